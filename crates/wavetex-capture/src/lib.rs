@@ -1,0 +1,1 @@
+//! wavetex-capture (under construction).

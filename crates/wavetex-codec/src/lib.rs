@@ -1,0 +1,1 @@
+//! wavetex-codec (under construction).

@@ -1,0 +1,1 @@
+//! wavetex-reflectance (under construction).

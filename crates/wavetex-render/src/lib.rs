@@ -1,0 +1,1 @@
+//! wavetex-render (under construction).

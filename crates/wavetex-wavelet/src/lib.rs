@@ -1,0 +1,1 @@
+//! wavetex-wavelet (under construction).

@@ -1,0 +1,1 @@
+//! wavetex facade (under construction).
