@@ -1,1 +1,36 @@
-//! wavetex-capture (under construction).
+//! wavetex-capture: reads a `wavetex-capture/1` turntable capture, separates diffuse and specular
+//! reflection (circular polarizers), and unwraps every view onto the geometry crate's
+//! triangle-patch atlas.
+//!
+//! Data flow:
+//!
+//! 1. [`spec`]: `capture.json` (or `heldout.json`) is parsed and validated into a
+//!    [`spec::CaptureSpec`] / [`spec::ViewSpec`]s; every error names the file and JSON path
+//!    ([`CaptureError`]).
+//! 2. [`Capture::open`] loads the mesh, decodes all images in parallel to linear [`ImageRgb`]
+//!    with per-pixel validity ([`image`]), checks sizes against cameras and computes the gain
+//!    ([`separate::white_gain`]).
+//! 3. [`unwrap::unwrap`] builds the atlas and, per view, solves texel values (least squares through
+//!    the sample matrix, [`solve`]) for the diffuse (`gain * filtered`) and unfiltered images; the
+//!    result [`Unwrapped`] holds per-patch [`PatchSequences`] `[view][texel][rgb]` and weights.
+//! 4. [`roundtrip`] renders the unwrapped atlas back and measures the RMSE; [`summary`] and
+//!    [`dump`] serve `wavetex capture check`.
+
+// Per-channel loops over `[f32; 3]` read more clearly with an index.
+#![allow(clippy::needless_range_loop)]
+
+pub mod capture;
+pub mod dump;
+pub mod error;
+pub mod image;
+pub mod roundtrip;
+pub mod separate;
+pub mod solve;
+pub mod spec;
+pub mod summary;
+pub mod unwrap;
+
+pub use capture::{Capture, View};
+pub use error::CaptureError;
+pub use image::ImageRgb;
+pub use unwrap::{unwrap, PatchSequences, Silhouette, UnwrapMethod, UnwrapParams, Unwrapped};

@@ -1,8 +1,16 @@
-//! `wavetex capture check DIR [--json] [--dump OUT]`.
+//! `wavetex capture check DIR [--json] [--dump OUT] [--patch-size N]`: validates a capture,
+//! unwraps it onto the atlas and prints a summary (text, or one JSON object with `--json`).
+//! All the work is in `wavetex_capture` (`summary`, `dump`); this module only formats.
 
 use std::path::PathBuf;
 
+use anyhow::Context;
 use clap::Subcommand;
+use wavetex_capture::roundtrip::{object_masks, round_trip};
+use wavetex_capture::{dump, summary, unwrap, Capture, UnwrapParams};
+
+/// Views written by `--dump`.
+const DUMP_VIEWS: usize = 3;
 
 #[derive(Debug, Subcommand)]
 pub enum CaptureCommand {
@@ -17,15 +25,47 @@ pub enum CaptureCommand {
         #[arg(long)]
         dump: Option<PathBuf>,
         /// Force one patch size (texels per square side) for every triangle pair.
-        #[arg(long)]
+        #[arg(long, value_parser = clap::value_parser!(u32).range(2..=256))]
         patch_size: Option<u32>,
     },
 }
 
 pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
     match cmd {
-        CaptureCommand::Check { dir, .. } => {
-            anyhow::bail!("capture check is not implemented yet ({})", dir.display())
+        CaptureCommand::Check {
+            dir,
+            json,
+            dump: dump_dir,
+            patch_size,
+        } => {
+            let capture = Capture::open(&dir)?;
+            let mut params = UnwrapParams::default();
+            params.atlas.patch_size = patch_size;
+            let unwrapped = unwrap(&capture, &params);
+            let masks = object_masks(&capture, &unwrapped)?;
+            let rt = round_trip(&capture, &unwrapped, &masks);
+            let s = summary::summarize(&capture, &unwrapped, rt.mean_object_pixels);
+            if json {
+                let mut v = serde_json::to_value(&s)?;
+                if let Some(o) = v.as_object_mut() {
+                    o.insert("round_trip_rmse_srgb8".into(), rt.rmse_srgb8.into());
+                }
+                println!("{}", serde_json::to_string(&v)?);
+            } else {
+                println!("{s}");
+                println!(
+                    "round-trip RMSE              {:.3} (8-bit sRGB, object pixels)",
+                    rt.rmse_srgb8
+                );
+            }
+            if let Some(out) = dump_dir {
+                let files = dump::dump(&capture, &unwrapped, &out, DUMP_VIEWS)
+                    .with_context(|| format!("writing dump to {}", out.display()))?;
+                if !json {
+                    println!("wrote {} files to {}", files.len(), out.display());
+                }
+            }
+            Ok(())
         }
     }
 }

@@ -5,6 +5,9 @@
 use clap::{Parser, Subcommand};
 
 mod cmd_capture;
+mod cmd_eval;
+mod cmd_model;
+mod progress;
 
 /// Photographs of a real object in, a small renderable appearance model out.
 #[derive(Debug, Parser)]
@@ -19,12 +22,30 @@ enum Command {
     /// Inspect and validate a capture folder.
     #[command(subcommand)]
     Capture(cmd_capture::CaptureCommand),
+    /// Build a .wtex model from a capture.
+    Build(cmd_model::BuildArgs),
+    /// Render views of a model.
+    Render(cmd_model::RenderArgs),
+    /// Show a model file's sections and options.
+    Inspect(cmd_model::InspectArgs),
+    /// Build at several keep ratios and write an evaluation report.
+    Eval(cmd_eval::EvalArgs),
+    /// Write a synthetic capture with known ground truth.
+    Synth(cmd_eval::SynthArgs),
+    /// Run the whole method on an embedded synthetic capture and write a report.
+    Demo(cmd_eval::DemoArgs),
 }
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Capture(c) => cmd_capture::run(c),
+        Command::Build(a) => cmd_model::build(a),
+        Command::Render(a) => cmd_model::render(a),
+        Command::Inspect(a) => cmd_model::inspect(a),
+        Command::Eval(a) => cmd_eval::eval_cmd(a),
+        Command::Synth(a) => cmd_eval::synth_cmd(a),
+        Command::Demo(a) => cmd_eval::demo_cmd(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

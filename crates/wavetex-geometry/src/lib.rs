@@ -1,7 +1,29 @@
-//! Geometry for wavetex: meshes, cameras, lights, rasterization, shadows and the triangle-patch atlas.
+//! Geometry for wavetex: meshes, cameras, lights, rasterization, shadows and the triangle-patch
+//! atlas.
+//!
+//! Data flow: a [`Mesh`] (loaded from OBJ/PLY) and per-view [`Camera`]s go into [`rasterize`],
+//! which yields a [`Raster`] (triangle id, perspective-correct barycentrics and depth per
+//! sub-sample). [`Atlas::build`] sizes one square patch per pair of edge-adjacent triangles from
+//! the rasters' footprints and gives every texel a 3-D point and normal; [`SampleMatrix`] is the
+//! sparse linear map from atlas texel values to a view's pixels (re-rendering and least-squares
+//! unwrapping). [`ShadowMap`] answers whether a surface point is lit by a [`Light`].
 
+pub mod atlas;
 pub mod camera;
+pub mod error;
 pub mod light;
+pub mod mesh;
+pub mod raster;
+pub mod sampling;
+pub mod shadow;
 
+pub use atlas::{Atlas, AtlasLayout, AtlasParams, Patch, PatchLayout, TexelGraph};
 pub use camera::Camera;
+pub use error::{CameraError, GeometryError};
 pub use light::Light;
+pub use mesh::Mesh;
+pub use raster::{
+    coverage_counts, is_visible, is_visible_with, rasterize, Raster, RasterParams, Sample,
+};
+pub use sampling::{bilinear_gather, visible_texels, SampleMatrix};
+pub use shadow::{ShadowMap, ShadowParams};

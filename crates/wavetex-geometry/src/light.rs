@@ -7,12 +7,16 @@ use nalgebra::{Point3, Unit, Vector3};
 pub enum Light {
     /// Point light: irradiance at distance `d` is `intensity / d^2`.
     Point {
+        /// World position.
         position: Point3<f64>,
+        /// Radiant intensity per channel.
         intensity: [f64; 3],
     },
     /// Directional light; `direction` points from the object toward the light.
     Directional {
+        /// Unit direction toward the light.
         direction: Unit<Vector3<f64>>,
+        /// Radiant intensity per channel.
         intensity: [f64; 3],
     },
 }
@@ -38,6 +42,32 @@ impl Light {
                 direction,
                 intensity,
             } => (direction.into_inner(), intensity),
+        }
+    }
+}
+
+impl Light {
+    /// Position of a point light, `None` for a directional one.
+    pub fn position(&self) -> Option<Point3<f64>> {
+        match *self {
+            Light::Point { position, .. } => Some(position),
+            Light::Directional { .. } => None,
+        }
+    }
+
+    /// A position standing in for the light: the point light's position, or for a directional
+    /// light the point at `distance` from `center` along the light direction.
+    pub fn position_or_far(&self, center: &Point3<f64>, distance: f64) -> Point3<f64> {
+        match *self {
+            Light::Point { position, .. } => position,
+            Light::Directional { direction, .. } => center + direction.into_inner() * distance,
+        }
+    }
+
+    /// Per-channel intensity.
+    pub fn intensity(&self) -> [f64; 3] {
+        match *self {
+            Light::Point { intensity, .. } | Light::Directional { intensity, .. } => intensity,
         }
     }
 }

@@ -1,1 +1,57 @@
-//! wavetex-reflectance (under construction).
+//! Reflectance fitting for wavetex: per-texel Lambertian and Torrance–Sparrow parameters from
+//! the separated diffuse/specular patch sequences (Sato, Wheeler & Ikeuchi 1997, as used by the
+//! Wavelet-Texture method), interpolation where no highlight was seen, and model rendering in
+//! patch space.
+//!
+//! # Models
+//!
+//! - Diffuse (Lambertian): `I_d = K_d * E * cos(theta_i)`, `K_d` per channel.
+//! - Specular (simplified Torrance–Sparrow):
+//!   `I_s = K_s * E * exp(-alpha^2 / (2 sigma^2)) / cos(theta_r)`, `K_s` per channel, one `sigma`.
+//!
+//! `theta_i`: angle between normal and light; `theta_r`: between normal and view; `alpha`:
+//! between normal and the half vector of light and view; `E` = intensity / d^2 for a point light,
+//! the intensity for a directional one. The implied BRDFs (`K_d` and
+//! `K_s exp(..) / (cos theta_i cos theta_r)`) are reciprocal in light and view.
+//! Pure functions: [`lambert`], [`torrance_sparrow`], [`specular_lobe`], [`ShadingGeometry`].
+//!
+//! # Data flow
+//!
+//! [`FitInput`] (texel positions/normals, per-view [`ViewCondition`], diffuse/specular/weight/lit
+//! arrays in the layout `[view * n_texels + texel]`, a CSR [`TexelGraph`] of surface neighbours)
+//! + [`FitParams`] → [`fit`]:
+//!
+//! 1. noise level of the specular component (MAD far from the mirror direction, [`estimate_noise`]);
+//! 2. per texel, in parallel (rayon, order preserving, so deterministic): gather the usable
+//!    observations (valid, lit, not in cast shadow, not grazing), fit `K_d` by weighted linear
+//!    least squares (weights `cos theta_r`), then — when enough observations have significant
+//!    specular — `K_s`, `sigma` by variable-projection Levenberg–Marquardt ([`specular`]); the
+//!    fit is kept only if an observation lay near the mirror direction;
+//! 3. the remaining texels get `K_s`, `sigma` (and `K_d` where unobserved) by ring-wise
+//!    inverse-distance interpolation over the graph ([`interpolate`]);
+//!
+//! → [`Parameters`] (`kd`, `ks`, `sigma`, [`TexelStatus`]) and a [`FitReport`].
+//! [`render_texels`] predicts diffuse and specular per texel for any view; [`model_rmse`] and
+//! [`rmse`] compare predictions with observations.
+
+mod diffuse;
+mod driver;
+pub mod input;
+pub mod interpolate;
+pub mod model;
+mod observe;
+pub mod params;
+pub mod render;
+pub mod report;
+pub mod specular;
+
+pub use driver::{estimate_noise, fit};
+pub use input::{FitError, FitInput, TexelGraph, ViewCondition};
+pub use model::{
+    irradiance, lambert, specular_lobe, torrance_sparrow, torrance_sparrow_geom, unit,
+    ShadingGeometry, MIN_COS_R,
+};
+pub use params::{FitParams, LmParams, NoiseLevel, Parameters, TexelStatus};
+pub use render::{model_rmse, render_texels, rmse, ModelRmse};
+pub use report::{FitReport, LmSummary, ResidualStats};
+pub use specular::StopReason;

@@ -1,1 +1,28 @@
-//! wavetex facade (under construction).
+//! wavetex: the Wavelet-Texture pipeline facade.
+//!
+//! - [`build`](build::build): a [`Capture`](wavetex_capture::Capture) in, the bytes of a `.wtex`
+//!   model out ([`BuildParams`], [`Built`], [`BuildReport`]).
+//! - [`Model`]: a decoded model; [`Model::render`] draws it for any camera and light.
+//! - [`eval`]: builds at several keep ratios and measures bytes against image error, writing the
+//!   report of [`report`].
+//! - [`synth`]: synthetic captures with known ground truth; [`demo`]: the whole method on one.
+//!
+//! Sections of the file: [`sections`] (mesh, atlas, conditions, parameters) and [`residual`]
+//! (the wavelet-coded residual).
+
+pub mod build;
+pub mod demo;
+mod error;
+pub mod eval;
+pub mod io;
+pub mod model;
+pub mod progress;
+pub mod report;
+pub mod residual;
+pub mod sections;
+pub mod synth;
+
+pub use build::{build, BuildParams, BuildReport, Built};
+pub use error::Error;
+pub use model::{Meta, Model, RenderOptions, Rendered, ResidualMode};
+pub use progress::{NoProgress, Progress};

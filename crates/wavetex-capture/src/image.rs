@@ -1,0 +1,301 @@
+//! Linear RGB images with per-pixel validity, decoded from PNG/TIFF (8/16-bit, gray/RGB, with or
+//! without alpha) or OpenEXR (float, always linear), and written back as 8-bit sRGB PNGs.
+//!
+//! Integer images are mapped to linear `f32` through a lookup table (256 or 65,536 entries), either
+//! the IEC 61966-2-1 sRGB curve or plain scaling. A pixel with the top code value in any colour
+//! channel is saturated and marked invalid; an EXR pixel is invalid when not finite.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use image::DynamicImage;
+
+use crate::spec::Encoding;
+use crate::CaptureError;
+
+/// A linear-light RGB image, row-major, with a validity flag per pixel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageRgb {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Linear RGB, `width * height` entries, row-major.
+    pub data: Vec<[f32; 3]>,
+    /// `false` where the pixel carries no measurement (saturated or non-finite).
+    pub valid: Vec<bool>,
+}
+
+/// IEC 61966-2-1 decoding: sRGB-encoded value in [0, 1] to linear.
+pub fn srgb_to_linear(v: f64) -> f64 {
+    if v <= 0.04045 {
+        v / 12.92
+    } else {
+        ((v + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// IEC 61966-2-1 encoding: linear value to sRGB-encoded value in [0, 1] (clamped).
+pub fn linear_to_srgb(v: f64) -> f64 {
+    let v = v.clamp(0.0, 1.0);
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// Linear value to an 8-bit sRGB code value (rounded, clamped); NaN maps to 0.
+pub fn linear_to_srgb8(v: f32) -> u8 {
+    if v.is_nan() {
+        return 0;
+    }
+    (linear_to_srgb(f64::from(v)) * 255.0).round() as u8
+}
+
+fn lut(encoding: Encoding, bits16: bool) -> &'static [f32] {
+    static T: [OnceLock<Vec<f32>>; 4] = [
+        OnceLock::new(),
+        OnceLock::new(),
+        OnceLock::new(),
+        OnceLock::new(),
+    ];
+    let idx = usize::from(encoding == Encoding::Linear) * 2 + usize::from(bits16);
+    T[idx].get_or_init(|| {
+        let n: usize = if bits16 { 65_536 } else { 256 };
+        let top = (n - 1) as f64;
+        (0..n)
+            .map(|i| {
+                let v = i as f64 / top;
+                match encoding {
+                    Encoding::Srgb => srgb_to_linear(v) as f32,
+                    Encoding::Linear => v as f32,
+                }
+            })
+            .collect()
+    })
+}
+
+impl ImageRgb {
+    /// A black image, all pixels valid.
+    pub fn new(width: u32, height: u32) -> Self {
+        let n = width as usize * height as usize;
+        ImageRgb {
+            width,
+            height,
+            data: vec![[0.0; 3]; n],
+            valid: vec![true; n],
+        }
+    }
+
+    /// Number of pixels.
+    pub fn len(&self) -> usize {
+        self.data.len()
+    }
+
+    /// `true` when the image has no pixel.
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+
+    /// Pixel at `(x, y)`, or `None` outside the image.
+    pub fn get(&self, x: u32, y: u32) -> Option<[f32; 3]> {
+        if x < self.width && y < self.height {
+            self.data
+                .get(y as usize * self.width as usize + x as usize)
+                .copied()
+        } else {
+            None
+        }
+    }
+
+    /// Reads an image file, decoding integer code values with `encoding` (EXR is always linear).
+    pub fn read(path: &Path, encoding: Encoding) -> Result<Self, CaptureError> {
+        let reader = image::ImageReader::open(path)
+            .map_err(|source| CaptureError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?
+            .with_guessed_format()
+            .map_err(|source| CaptureError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        let img = reader.decode().map_err(|e| match e {
+            // A truncated or corrupt stream surfaces as an I/O error from the decoder.
+            image::ImageError::IoError(source)
+                if matches!(
+                    source.kind(),
+                    std::io::ErrorKind::UnexpectedEof | std::io::ErrorKind::InvalidData
+                ) =>
+            {
+                CaptureError::Decode {
+                    path: path.to_path_buf(),
+                    message: source.to_string(),
+                }
+            }
+            image::ImageError::IoError(source) => CaptureError::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+            image::ImageError::Unsupported(u) => CaptureError::unsupported(path, "", u.to_string()),
+            other => CaptureError::Decode {
+                path: path.to_path_buf(),
+                message: other.to_string(),
+            },
+        })?;
+        Self::from_dynamic(path, img, encoding)
+    }
+
+    /// Converts a decoded image (see [`ImageRgb::read`]).
+    pub fn from_dynamic(
+        path: &Path,
+        img: DynamicImage,
+        encoding: Encoding,
+    ) -> Result<Self, CaptureError> {
+        let (width, height) = (img.width(), img.height());
+        fn ints<T: Copy + Into<u32>>(
+            raw: &[T],
+            ch: usize,
+            colour: usize,
+            top: u32,
+            table: &[f32],
+        ) -> (Vec<[f32; 3]>, Vec<bool>) {
+            let mut data = Vec::with_capacity(raw.len() / ch);
+            let mut valid = Vec::with_capacity(raw.len() / ch);
+            for px in raw.chunks_exact(ch) {
+                let c: [u32; 3] = if colour == 1 {
+                    let g = px[0].into();
+                    [g; 3]
+                } else {
+                    [px[0].into(), px[1].into(), px[2].into()]
+                };
+                valid.push(c.iter().all(|&v| v < top));
+                data.push(c.map(|v| table.get(v as usize).copied().unwrap_or(0.0)));
+            }
+            (data, valid)
+        }
+        let t8 = || lut(encoding, false);
+        let t16 = || lut(encoding, true);
+        let (data, valid) = match &img {
+            DynamicImage::ImageLuma8(b) => ints(b.as_raw(), 1, 1, 255, t8()),
+            DynamicImage::ImageLumaA8(b) => ints(b.as_raw(), 2, 1, 255, t8()),
+            DynamicImage::ImageRgb8(b) => ints(b.as_raw(), 3, 3, 255, t8()),
+            DynamicImage::ImageRgba8(b) => ints(b.as_raw(), 4, 3, 255, t8()),
+            DynamicImage::ImageLuma16(b) => ints(b.as_raw(), 1, 1, 65_535, t16()),
+            DynamicImage::ImageLumaA16(b) => ints(b.as_raw(), 2, 1, 65_535, t16()),
+            DynamicImage::ImageRgb16(b) => ints(b.as_raw(), 3, 3, 65_535, t16()),
+            DynamicImage::ImageRgba16(b) => ints(b.as_raw(), 4, 3, 65_535, t16()),
+            DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_) => {
+                let rgb = img.to_rgb32f();
+                let mut data = Vec::with_capacity(rgb.len() / 3);
+                let mut valid = Vec::with_capacity(rgb.len() / 3);
+                for px in rgb.as_raw().chunks_exact(3) {
+                    let ok = px.iter().all(|v| v.is_finite());
+                    valid.push(ok);
+                    data.push(if ok { [px[0], px[1], px[2]] } else { [0.0; 3] });
+                }
+                (data, valid)
+            }
+            other => {
+                return Err(CaptureError::unsupported(
+                    path,
+                    "",
+                    format!("pixel layout {:?}", other.color()),
+                ))
+            }
+        };
+        if data.len() != width as usize * height as usize {
+            return Err(CaptureError::Decode {
+                path: path.to_path_buf(),
+                message: "pixel buffer size does not match the image size".into(),
+            });
+        }
+        Ok(ImageRgb {
+            width,
+            height,
+            data,
+            valid,
+        })
+    }
+
+    /// Encodes as 8-bit sRGB, row-major RGB bytes (invalid pixels are written as they are).
+    pub fn to_srgb8(&self) -> Vec<u8> {
+        self.data
+            .iter()
+            .flat_map(|p| p.map(linear_to_srgb8))
+            .collect()
+    }
+
+    /// Writes the image as an 8-bit sRGB PNG, atomically (temporary file in the same folder, then rename).
+    pub fn write_png_srgb8(&self, path: &Path) -> Result<(), CaptureError> {
+        let bytes = self.to_srgb8();
+        let buf = image::RgbImage::from_raw(self.width, self.height, bytes).ok_or_else(|| {
+            CaptureError::invalid(path, "", "image buffer does not match its size")
+        })?;
+        write_atomic(path, |tmp| {
+            buf.save_with_format(tmp, image::ImageFormat::Png)
+                .map_err(|e| std::io::Error::other(e.to_string()))
+        })
+    }
+}
+
+/// Writes a file through `write` into a temporary sibling, then renames it into place.
+pub fn write_atomic(
+    path: &Path,
+    write: impl FnOnce(&Path) -> std::io::Result<()>,
+) -> Result<(), CaptureError> {
+    let io = |source| CaptureError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
+    if let Err(e) = write(&tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io(e));
+    }
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io(e)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn srgb_round_trip_and_endpoints() {
+        assert_eq!(srgb_to_linear(0.0), 0.0);
+        assert!((srgb_to_linear(1.0) - 1.0).abs() < 1e-12);
+        for i in 0..=255u32 {
+            let lin = lut(Encoding::Srgb, false)[i as usize];
+            assert_eq!(u32::from(linear_to_srgb8(lin)), i);
+        }
+        // 16-bit table agrees with the 8-bit one at shared code values (x * 257).
+        for i in [0u32, 1, 17, 128, 200, 254] {
+            let a = lut(Encoding::Srgb, false)[i as usize];
+            let b = lut(Encoding::Srgb, true)[(i * 257) as usize];
+            assert!((a - b).abs() <= 1e-6 + 1e-6 * a.abs());
+        }
+    }
+
+    #[test]
+    fn saturation_marks_invalid() {
+        let mut b = image::RgbImage::new(2, 1);
+        b.put_pixel(0, 0, image::Rgb([10, 255, 3]));
+        b.put_pixel(1, 0, image::Rgb([254, 254, 254]));
+        let img = ImageRgb::from_dynamic(
+            Path::new("x.png"),
+            DynamicImage::ImageRgb8(b),
+            Encoding::Linear,
+        )
+        .unwrap();
+        assert_eq!(img.valid, vec![false, true]);
+        assert!((img.data[1][0] - 254.0 / 255.0).abs() < 1e-7);
+    }
+}

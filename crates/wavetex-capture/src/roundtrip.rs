@@ -1,0 +1,158 @@
+//! Round-trip measurement: render each view's unwrapped unfiltered texels back through the
+//! [`SampleMatrix`] (plus the true input background for uncovered parts of pixels) and compare with
+//! the input over object pixels, as RMSE in 8-bit sRGB units (unrounded). This is the resampling
+//! floor that later compression sits on.
+
+use std::path::Path;
+
+use rayon::prelude::*;
+
+use crate::capture::Capture;
+use crate::image::{linear_to_srgb, ImageRgb};
+use crate::unwrap::{view_operator, Unwrapped};
+use crate::CaptureError;
+
+/// Round-trip error of one view.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewRoundTrip {
+    /// View name.
+    pub name: String,
+    /// RMSE over the view's object pixels, 8-bit sRGB units.
+    pub rmse_srgb8: f64,
+    /// Object pixels compared.
+    pub object_pixels: usize,
+}
+
+/// Round-trip error of a whole capture.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RoundTrip {
+    /// Per view.
+    pub views: Vec<ViewRoundTrip>,
+    /// RMSE pooled over all views' object pixels and channels, 8-bit sRGB units.
+    pub rmse_srgb8: f64,
+    /// Mean object pixels per view (from the masks).
+    pub mean_object_pixels: f64,
+    /// Atlas texels divided by the mean object pixels per view.
+    pub texels_per_object_pixel: f64,
+}
+
+/// Reads an object mask (any image; a pixel is object when its first channel is >= half scale).
+pub fn read_mask(path: &Path, width: u32, height: u32) -> Result<Vec<bool>, CaptureError> {
+    let img = ImageRgb::read(path, crate::spec::Encoding::Linear)?;
+    if img.width != width || img.height != height {
+        return Err(CaptureError::invalid(
+            path,
+            "",
+            format!(
+                "mask is {}x{}, expected {width}x{height}",
+                img.width, img.height
+            ),
+        ));
+    }
+    Ok(img.data.iter().map(|p| p[0] >= 0.5).collect())
+}
+
+/// Object masks of every view: `mask/NAME.png` in the capture folder when present (fixtures),
+/// else pixels whose rasterized coverage (4 x 4 samples) is at least one half.
+pub fn object_masks(
+    capture: &Capture,
+    unwrapped: &Unwrapped,
+) -> Result<Vec<Vec<bool>>, CaptureError> {
+    capture
+        .views
+        .par_iter()
+        .map(|v| {
+            let path = capture.source.join("mask").join(format!("{}.png", v.name));
+            if path.is_file() {
+                read_mask(&path, v.camera.width, v.camera.height)
+            } else {
+                let (_, a) = view_operator(&capture.mesh, &unwrapped.atlas, &v.camera, 4);
+                Ok((0..a.rows()).map(|p| a.coverage(p) >= 0.5).collect())
+            }
+        })
+        .collect()
+}
+
+/// Renders view `view` of the unwrapped unfiltered atlas back into its camera, with the input
+/// image as background where pixels are not fully covered.
+pub fn render_unfiltered(capture: &Capture, unwrapped: &Unwrapped, view: usize) -> ImageRgb {
+    let v = &capture.views[view];
+    let (_, a) = view_operator(
+        &capture.mesh,
+        &unwrapped.atlas,
+        &v.camera,
+        unwrapped.params.samples_per_axis,
+    );
+    let texels = unwrapped.unfiltered.view(view);
+    let mut out = v.unfiltered.clone();
+    a.apply(&texels, &mut out.data);
+    for (p, o) in out.data.iter_mut().enumerate() {
+        let bgw = 1.0 - a.coverage(p);
+        let bg = v.unfiltered.data[p];
+        for c in 0..3 {
+            o[c] += bgw * bg[c];
+        }
+    }
+    out
+}
+
+/// Measures the round trip of every view over `masks` (one per view, `width * height`).
+pub fn round_trip(capture: &Capture, unwrapped: &Unwrapped, masks: &[Vec<bool>]) -> RoundTrip {
+    let per: Vec<(ViewRoundTrip, f64, usize)> = (0..capture.views.len())
+        .into_par_iter()
+        .map(|i| {
+            let v = &capture.views[i];
+            let r = render_unfiltered(capture, unwrapped, i);
+            let empty = Vec::new();
+            let mask = masks.get(i).unwrap_or(&empty);
+            let (mut se, mut n) = (0.0f64, 0usize);
+            for p in 0..r.len() {
+                if !mask.get(p).copied().unwrap_or(false) || !v.unfiltered.valid[p] {
+                    continue;
+                }
+                for c in 0..3 {
+                    let d = 255.0
+                        * (linear_to_srgb(f64::from(r.data[p][c]))
+                            - linear_to_srgb(f64::from(v.unfiltered.data[p][c])));
+                    se += d * d;
+                }
+                n += 1;
+            }
+            let rmse = if n > 0 {
+                (se / (3 * n) as f64).sqrt()
+            } else {
+                0.0
+            };
+            (
+                ViewRoundTrip {
+                    name: v.name.clone(),
+                    rmse_srgb8: rmse,
+                    object_pixels: n,
+                },
+                se,
+                n,
+            )
+        })
+        .collect();
+    let se: f64 = per.iter().map(|p| p.1).sum();
+    let n: usize = per.iter().map(|p| p.2).sum();
+    let mask_px: f64 = masks
+        .iter()
+        .map(|m| m.iter().filter(|&&b| b).count() as f64)
+        .sum::<f64>()
+        / masks.len().max(1) as f64;
+    RoundTrip {
+        views: per.into_iter().map(|p| p.0).collect(),
+        rmse_srgb8: if n > 0 {
+            (se / (3 * n) as f64).sqrt()
+        } else {
+            0.0
+        },
+        mean_object_pixels: mask_px,
+        texels_per_object_pixel: if mask_px > 0.0 {
+            unwrapped.atlas.texels_per_object_pixel(mask_px)
+        } else {
+            0.0
+        },
+    }
+}

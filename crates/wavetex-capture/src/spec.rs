@@ -1,0 +1,535 @@
+//! The `capture.json` document (`wavetex-capture/1`) and the `heldout.json` view list: a serde
+//! model of the raw JSON, and validation into typed, checked values ([`CaptureSpec`], [`ViewSpec`]).
+//!
+//! Shape errors (missing field, wrong type) come from serde with the JSON path of the field;
+//! semantic errors (non-rigid pose, non-positive focal length, unknown light type, ...) are found
+//! here and carry the same kind of path, e.g. `views[3].camera.fx`.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
+};
+use serde::Deserialize;
+use wavetex_geometry::{Camera, Light};
+
+use crate::CaptureError;
+
+/// The only format string this reader accepts.
+pub const FORMAT: &str = "wavetex-capture/1";
+
+/// Largest accepted image side, in pixels (guards allocations driven by the JSON).
+pub const MAX_IMAGE_SIDE: u32 = 1 << 15;
+
+/// How stored integer pixel values map to linear radiance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Encoding {
+    /// IEC 61966-2-1 transfer curve.
+    Srgb,
+    /// Values are linear already.
+    Linear,
+}
+
+/// Where the diffuse gain comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GainSource {
+    /// Two images of a white target, without and with the filters (absolute paths).
+    WhiteReference {
+        /// Unfiltered white image.
+        unfiltered: PathBuf,
+        /// Filtered white image.
+        filtered: PathBuf,
+    },
+    /// `filtered_gain` given in the JSON.
+    Given([f64; 3]),
+}
+
+/// One validated view: camera, light and the paths (resolved against the capture folder) of its images.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewSpec {
+    /// View name (unique within the document).
+    pub name: String,
+    /// Pinhole camera.
+    pub camera: Camera,
+    /// Light of this view.
+    pub light: Light,
+    /// Unfiltered image path.
+    pub unfiltered: PathBuf,
+    /// Filtered image path.
+    pub filtered: PathBuf,
+    /// Turntable angle in degrees, if given.
+    pub turntable_deg: Option<f64>,
+}
+
+/// A validated `capture.json`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CaptureSpec {
+    /// Path of the `capture.json` file.
+    pub file: PathBuf,
+    /// The capture folder.
+    pub dir: PathBuf,
+    /// Mesh path (resolved).
+    pub mesh: PathBuf,
+    /// Pixel encoding of integer images.
+    pub encoding: Encoding,
+    /// Gain source.
+    pub gain: GainSource,
+    /// Views in capture order (never empty).
+    pub views: Vec<ViewSpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCapture {
+    format: String,
+    mesh: String,
+    #[serde(default)]
+    encoding: Option<String>,
+    #[serde(default)]
+    white_reference: Option<RawWhite>,
+    #[serde(default)]
+    filtered_gain: Option<Vec<f64>>,
+    views: Vec<RawView>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawWhite {
+    unfiltered: String,
+    filtered: String,
+}
+
+#[derive(Deserialize)]
+struct RawViews {
+    views: Vec<RawView>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawView {
+    name: String,
+    camera: RawCamera,
+    light: RawLight,
+    unfiltered: String,
+    filtered: String,
+    #[serde(default)]
+    turntable_deg: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
+    width: u32,
+    height: u32,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    world_to_camera: Vec<Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum RawIntensity {
+    Scalar(f64),
+    Rgb(Vec<f64>),
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLight {
+    #[serde(rename = "type")]
+    kind: String,
+    #[serde(default)]
+    position: Option<Vec<f64>>,
+    #[serde(default)]
+    direction: Option<Vec<f64>>,
+    #[serde(default)]
+    intensity: Option<RawIntensity>,
+}
+
+fn read_json(file: &Path) -> Result<serde_json::Value, CaptureError> {
+    let text = std::fs::read_to_string(file).map_err(|source| CaptureError::Io {
+        path: file.to_path_buf(),
+        source,
+    })?;
+    serde_json::from_str(&mark_non_finite(&text)).map_err(|e| CaptureError::Decode {
+        path: file.to_path_buf(),
+        message: format!("invalid JSON: {e}"),
+    })
+}
+
+/// Prefix of the string that replaces a non-finite number token in the JSON text.
+const NON_FINITE: &str = "__wavetex_non_finite__:";
+
+/// Replaces number-like tokens that are not finite (`NaN`, `Infinity`, `-Infinity` as some writers
+/// emit them, or a literal such as `1e999` that overflows) by a marker string, so that the schema
+/// check reports them with their JSON path instead of failing the whole parse.
+fn mark_non_finite(text: &str) -> std::borrow::Cow<'_, str> {
+    let b = text.as_bytes();
+    let mut out: Option<String> = None;
+    let (mut i, mut last, mut in_str) = (0usize, 0usize, false);
+    while i < b.len() {
+        let c = b[i];
+        if in_str {
+            match c {
+                b'\\' => i += 1,
+                b'"' => in_str = false,
+                _ => {}
+            }
+            i += 1;
+            continue;
+        }
+        if c == b'"' {
+            in_str = true;
+            i += 1;
+            continue;
+        }
+        if c == b'-' || c == b'N' || c == b'I' || c.is_ascii_digit() {
+            let start = i;
+            while i < b.len()
+                && (b[i].is_ascii_alphanumeric() || matches!(b[i], b'+' | b'-' | b'.'))
+            {
+                i += 1;
+            }
+            let tok = &text[start..i];
+            let bad = matches!(tok, "NaN" | "Infinity" | "-Infinity" | "-NaN")
+                || tok.parse::<f64>().is_ok_and(|v| !v.is_finite());
+            if bad {
+                let o = out.get_or_insert_with(|| String::with_capacity(text.len() + 32));
+                o.push_str(&text[last..start]);
+                o.push('"');
+                o.push_str(NON_FINITE);
+                o.push_str(tok);
+                o.push('"');
+                last = i;
+            }
+            continue;
+        }
+        i += 1;
+    }
+    match out {
+        None => std::borrow::Cow::Borrowed(text),
+        Some(mut o) => {
+            o.push_str(&text[last..]);
+            std::borrow::Cow::Owned(o)
+        }
+    }
+}
+
+fn from_value<T: serde::de::DeserializeOwned>(
+    file: &Path,
+    value: serde_json::Value,
+) -> Result<T, CaptureError> {
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        let path = if path == "." { String::new() } else { path };
+        let msg = e.into_inner().to_string();
+        let msg = match msg.find(NON_FINITE) {
+            Some(k) => {
+                let tok: String = msg[k + NON_FINITE.len()..]
+                    .chars()
+                    .take_while(|&c| c != '"')
+                    .collect();
+                format!("not finite: {tok}")
+            }
+            None => msg,
+        };
+        CaptureError::invalid(file, path, msg)
+    })
+}
+
+/// Reads and validates a `capture.json`.
+pub fn parse_capture(file: &Path) -> Result<CaptureSpec, CaptureError> {
+    let value = read_json(file)?;
+    // The format is checked before the schema, so a future format is reported as such.
+    match value.get("format") {
+        Some(serde_json::Value::String(s)) if s == FORMAT => {}
+        Some(serde_json::Value::String(s)) => {
+            return Err(CaptureError::unsupported(
+                file,
+                "format",
+                format!("unknown format {s:?}, expected {FORMAT:?}"),
+            ))
+        }
+        Some(other) => {
+            return Err(CaptureError::invalid(
+                file,
+                "format",
+                format!("expected a string, got {other}"),
+            ))
+        }
+        None => return Err(CaptureError::invalid(file, "format", "missing field")),
+    }
+    let raw: RawCapture = from_value(file, value)?;
+    debug_assert_eq!(raw.format, FORMAT);
+    let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
+    let encoding = match raw.encoding.as_deref() {
+        None | Some("srgb") => Encoding::Srgb,
+        Some("linear") => Encoding::Linear,
+        Some(other) => {
+            return Err(CaptureError::unsupported(
+                file,
+                "encoding",
+                format!("unknown encoding {other:?}, expected \"srgb\" or \"linear\""),
+            ))
+        }
+    };
+    let gain = match (&raw.white_reference, &raw.filtered_gain) {
+        (Some(w), _) => GainSource::WhiteReference {
+            unfiltered: dir.join(&w.unfiltered),
+            filtered: dir.join(&w.filtered),
+        },
+        (None, Some(g)) => GainSource::Given(positive3(file, "filtered_gain", g)?),
+        (None, None) => {
+            return Err(CaptureError::invalid(
+                file,
+                "white_reference",
+                "neither `white_reference` nor `filtered_gain` is given; one is required",
+            ))
+        }
+    };
+    if raw.mesh.is_empty() {
+        return Err(CaptureError::invalid(file, "mesh", "empty mesh path"));
+    }
+    let views = validate_views(file, &dir, raw.views)?;
+    Ok(CaptureSpec {
+        file: file.to_path_buf(),
+        mesh: dir.join(&raw.mesh),
+        dir,
+        encoding,
+        gain,
+        views,
+    })
+}
+
+/// Reads and validates the `views[]` of a document with the capture view schema (`heldout.json`).
+/// Image paths are resolved against the document's folder.
+pub fn load_views(file: &Path) -> Result<Vec<ViewSpec>, CaptureError> {
+    let value = read_json(file)?;
+    let raw: RawViews = from_value(file, value)?;
+    let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
+    validate_views(file, &dir, raw.views)
+}
+
+fn validate_views(
+    file: &Path,
+    dir: &Path,
+    raw: Vec<RawView>,
+) -> Result<Vec<ViewSpec>, CaptureError> {
+    if raw.is_empty() {
+        return Err(CaptureError::invalid(file, "views", "no views"));
+    }
+    let mut names = std::collections::HashSet::new();
+    let mut out = Vec::with_capacity(raw.len());
+    for (i, v) in raw.into_iter().enumerate() {
+        let p = format!("views[{i}]");
+        if v.name.is_empty() {
+            return Err(CaptureError::invalid(
+                file,
+                format!("{p}.name"),
+                "empty name",
+            ));
+        }
+        if !names.insert(v.name.clone()) {
+            return Err(CaptureError::invalid(
+                file,
+                format!("{p}.name"),
+                format!("duplicate view name {:?}", v.name),
+            ));
+        }
+        let camera = validate_camera(file, &format!("{p}.camera"), &v.camera)?;
+        let light = validate_light(file, &format!("{p}.light"), &v.light)?;
+        if let Some(t) = v.turntable_deg {
+            if !t.is_finite() {
+                return Err(CaptureError::invalid(
+                    file,
+                    format!("{p}.turntable_deg"),
+                    "not finite",
+                ));
+            }
+        }
+        out.push(ViewSpec {
+            name: v.name,
+            camera,
+            light,
+            unfiltered: dir.join(&v.unfiltered),
+            filtered: dir.join(&v.filtered),
+            turntable_deg: v.turntable_deg,
+        });
+    }
+    Ok(out)
+}
+
+fn finite(file: &Path, path: &str, x: f64) -> Result<f64, CaptureError> {
+    if x.is_finite() {
+        Ok(x)
+    } else {
+        Err(CaptureError::invalid(
+            file,
+            path,
+            format!("not finite: {x}"),
+        ))
+    }
+}
+
+fn vec3(file: &Path, path: &str, v: &[f64]) -> Result<[f64; 3], CaptureError> {
+    if v.len() != 3 {
+        return Err(CaptureError::invalid(
+            file,
+            path,
+            format!("expected 3 numbers, got {}", v.len()),
+        ));
+    }
+    let mut o = [0.0; 3];
+    for (k, (dst, &x)) in o.iter_mut().zip(v).enumerate() {
+        *dst = finite(file, &format!("{path}[{k}]"), x)?;
+    }
+    Ok(o)
+}
+
+fn positive3(file: &Path, path: &str, v: &[f64]) -> Result<[f64; 3], CaptureError> {
+    let o = vec3(file, path, v)?;
+    for (k, &x) in o.iter().enumerate() {
+        if x <= 0.0 {
+            return Err(CaptureError::invalid(
+                file,
+                format!("{path}[{k}]"),
+                format!("must be positive, got {x}"),
+            ));
+        }
+    }
+    Ok(o)
+}
+
+/// Tolerance on `R^T R = I` and on the last row of `world_to_camera`.
+const RIGID_TOL: f64 = 1e-4;
+
+fn validate_camera(file: &Path, p: &str, c: &RawCamera) -> Result<Camera, CaptureError> {
+    for (name, v) in [("width", c.width), ("height", c.height)] {
+        if v == 0 || v > MAX_IMAGE_SIDE {
+            return Err(CaptureError::invalid(
+                file,
+                format!("{p}.{name}"),
+                format!("must be in 1..={MAX_IMAGE_SIDE}, got {v}"),
+            ));
+        }
+    }
+    for (name, v) in [("fx", c.fx), ("fy", c.fy)] {
+        let v = finite(file, &format!("{p}.{name}"), v)?;
+        if v <= 0.0 {
+            return Err(CaptureError::invalid(
+                file,
+                format!("{p}.{name}"),
+                format!("focal length must be positive, got {v}"),
+            ));
+        }
+    }
+    finite(file, &format!("{p}.cx"), c.cx)?;
+    finite(file, &format!("{p}.cy"), c.cy)?;
+    let wp = format!("{p}.world_to_camera");
+    let m = &c.world_to_camera;
+    if m.len() != 4 || m.iter().any(|r| r.len() != 4) {
+        return Err(CaptureError::invalid(
+            file,
+            &wp,
+            "expected a 4x4 row-major matrix (4 rows of 4 numbers)",
+        ));
+    }
+    for (i, row) in m.iter().enumerate() {
+        for (j, &x) in row.iter().enumerate() {
+            finite(file, &format!("{wp}[{i}][{j}]"), x)?;
+        }
+    }
+    let last = [0.0, 0.0, 0.0, 1.0];
+    for (j, (&x, &e)) in m[3].iter().zip(&last).enumerate() {
+        if (x - e).abs() > RIGID_TOL {
+            return Err(CaptureError::invalid(
+                file,
+                format!("{wp}[3][{j}]"),
+                format!("not rigid: last row must be [0, 0, 0, 1], got {:?}", m[3]),
+            ));
+        }
+    }
+    let r = Matrix3::from_fn(|i, j| m[i][j]);
+    let err = (r.transpose() * r - Matrix3::identity()).abs().max();
+    let det = r.determinant();
+    if err > RIGID_TOL || det <= 0.0 {
+        return Err(CaptureError::invalid(
+            file,
+            &wp,
+            format!(
+                "not rigid: rotation part must be orthonormal with determinant +1 \
+                 (|R^T R - I| = {err:.3e}, det = {det:.6})"
+            ),
+        ));
+    }
+    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+    let iso = Isometry3::from_parts(Translation3::new(m[0][3], m[1][3], m[2][3]), rot);
+    Ok(Camera {
+        width: c.width,
+        height: c.height,
+        fx: c.fx,
+        fy: c.fy,
+        cx: c.cx,
+        cy: c.cy,
+        world_to_camera: iso,
+    })
+}
+
+fn validate_light(file: &Path, p: &str, l: &RawLight) -> Result<Light, CaptureError> {
+    let intensity = match &l.intensity {
+        None => [1.0; 3],
+        Some(RawIntensity::Scalar(x)) => {
+            let x = finite(file, &format!("{p}.intensity"), *x)?;
+            [x; 3]
+        }
+        Some(RawIntensity::Rgb(v)) => vec3(file, &format!("{p}.intensity"), v)?,
+    };
+    if intensity.iter().any(|&x| x < 0.0) {
+        return Err(CaptureError::invalid(
+            file,
+            format!("{p}.intensity"),
+            format!("must be non-negative, got {intensity:?}"),
+        ));
+    }
+    match l.kind.as_str() {
+        "point" => {
+            let pos = l.position.as_deref().ok_or_else(|| {
+                CaptureError::invalid(file, format!("{p}.position"), "missing for a point light")
+            })?;
+            let pos = vec3(file, &format!("{p}.position"), pos)?;
+            Ok(Light::Point {
+                position: Point3::new(pos[0], pos[1], pos[2]),
+                intensity,
+            })
+        }
+        "directional" => {
+            let d = l.direction.as_deref().ok_or_else(|| {
+                CaptureError::invalid(
+                    file,
+                    format!("{p}.direction"),
+                    "missing for a directional light",
+                )
+            })?;
+            let d = vec3(file, &format!("{p}.direction"), d)?;
+            let v = Vector3::new(d[0], d[1], d[2]);
+            if v.norm() < 1e-12 {
+                return Err(CaptureError::invalid(
+                    file,
+                    format!("{p}.direction"),
+                    "zero direction",
+                ));
+            }
+            Ok(Light::Directional {
+                direction: Unit::new_normalize(v),
+                intensity,
+            })
+        }
+        other => Err(CaptureError::unsupported(
+            file,
+            format!("{p}.type"),
+            format!("unknown light type {other:?}, expected \"point\" or \"directional\""),
+        )),
+    }
+}

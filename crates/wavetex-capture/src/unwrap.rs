@@ -1,0 +1,430 @@
+//! Unwrapping: for every view and atlas texel, an observation (RGB) and a weight, for the diffuse
+//! (`gain * filtered`) and unfiltered images, and specular = unfiltered - diffuse.
+//!
+//! Per view: rasterize the mesh with `samples_per_axis^2` sub-samples per pixel, build the
+//! geometry crate's [`SampleMatrix`] `A` (pixels x texels, row sum = coverage), take the plain
+//! bilinear samples `x0` at each texel's projection, and (method [`UnwrapMethod::LeastSquares`])
+//! solve
+//!
+//! `min_x  sum_p m_p |(A x)_p - (b_p - (1 - c_p) bg_p)|^2 + lambda |x - x0|^2`
+//!
+//! with a few conjugate-gradient steps from `x0` over the texels visible in the view, so that
+//! rendering the atlas back reproduces the view. `m_p` marks pixels that carry a measurement: valid
+//! in the image and covered by the object; partially covered silhouette pixels either are excluded
+//! ([`Silhouette::Exclude`]) or have their unknown background `bg_p` estimated from the nearest
+//! uncovered pixels ([`Silhouette::EstimateBackground`]).
+//!
+//! Weights: a texel-view has weight 1 when the texel is visible (used, front-facing, unoccluded,
+//! inside the image) and the pixel nearest its projection is valid (unsaturated) in both images,
+//! else 0 (and its values are 0). Views run in parallel; each view's result depends only on its own
+//! inputs, so the output is identical for any thread count.
+
+use rayon::prelude::*;
+use wavetex_geometry::{
+    bilinear_gather, rasterize, visible_texels, Atlas, AtlasParams, Camera, RasterParams,
+    SampleMatrix,
+};
+
+use crate::capture::{Capture, View};
+use crate::image::ImageRgb;
+use crate::solve::{solve_tikhonov, Rgb, SolveParams};
+
+/// How texel values are obtained from a view.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UnwrapMethod {
+    /// Least squares so that rendering the atlas reproduces the view (CG from the bilinear samples).
+    LeastSquares,
+    /// Plain bilinear samples at each texel's projection (the baseline).
+    Bilinear,
+}
+
+/// Treatment of partially covered (silhouette) pixels in the least-squares fit. Measured on
+/// spot-36 (3.0 texels per object pixel): `Exclude` 3.11, `EstimateBackground` 3.17 RMSE, so
+/// `Exclude` is the default.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Silhouette {
+    /// Only pixels with full coverage enter the fit.
+    Exclude,
+    /// Pixels with coverage > 0 enter the fit, with the background estimated as the mean of the
+    /// uncovered pixels within a 5 x 5 window (excluded when there is none).
+    EstimateBackground,
+}
+
+/// Parameters of [`unwrap`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnwrapParams {
+    /// Sub-samples per pixel axis for rasterization and the sample matrix.
+    pub samples_per_axis: u32,
+    /// Method.
+    pub method: UnwrapMethod,
+    /// Conjugate-gradient settings (iterations, Tikhonov weight).
+    pub solve: SolveParams,
+    /// Silhouette pixel treatment.
+    pub silhouette: Silhouette,
+    /// Atlas parameters.
+    pub atlas: AtlasParams,
+}
+
+/// Default atlas density (texels per pixel of each triangle's largest footprint): on spot-36 it
+/// gives 2.9 texels per object pixel, inside the budget of 3.
+pub const DEFAULT_TEXELS_PER_PIXEL: f64 = 0.3;
+
+impl Default for UnwrapParams {
+    fn default() -> Self {
+        UnwrapParams {
+            samples_per_axis: 4,
+            method: UnwrapMethod::LeastSquares,
+            solve: SolveParams::default(),
+            silhouette: Silhouette::Exclude,
+            atlas: AtlasParams {
+                texels_per_pixel: DEFAULT_TEXELS_PER_PIXEL,
+                ..AtlasParams::default()
+            },
+        }
+    }
+}
+
+/// Per-patch image sequences: for patch `p` with `k` texels starting at atlas texel `o`, the block
+/// `data[n_views * o .. n_views * (o + k)]` holds `[view][texel_in_patch]` in that order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PatchSequences {
+    n_views: usize,
+    /// Per patch: (first texel, texel count).
+    patches: Vec<(usize, usize)>,
+    /// Per texel: its patch.
+    texel_patch: Vec<u32>,
+    /// RGB values, `n_views * texel_count` entries.
+    pub data: Vec<Rgb>,
+}
+
+impl PatchSequences {
+    /// Zero-filled sequences for `atlas` and `n_views` views.
+    pub fn zeros(atlas: &Atlas, n_views: usize) -> Self {
+        let mut texel_patch = vec![0u32; atlas.texel_count];
+        let patches: Vec<(usize, usize)> = atlas
+            .patches
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let k = p.size as usize * p.size as usize;
+                for t in texel_patch.iter_mut().skip(p.first_texel).take(k) {
+                    *t = i as u32;
+                }
+                (p.first_texel, k)
+            })
+            .collect();
+        PatchSequences {
+            n_views,
+            patches,
+            texel_patch,
+            data: vec![[0.0; 3]; n_views * atlas.texel_count],
+        }
+    }
+    /// Number of views.
+    pub fn n_views(&self) -> usize {
+        self.n_views
+    }
+    /// Number of texels.
+    pub fn texel_count(&self) -> usize {
+        self.texel_patch.len()
+    }
+    /// Flat index of `(view, texel)` (atlas texel index).
+    pub fn index(&self, view: usize, texel: usize) -> usize {
+        let (o, k) = self.patches[self.texel_patch[texel] as usize];
+        self.n_views * o + view * k + (texel - o)
+    }
+    /// Value at `(view, texel)`.
+    pub fn get(&self, view: usize, texel: usize) -> Rgb {
+        self.data[self.index(view, texel)]
+    }
+    /// The contiguous `[view][texel_in_patch]` block of patch `p`.
+    pub fn patch(&self, p: usize) -> &[Rgb] {
+        let (o, k) = self.patches[p];
+        &self.data[self.n_views * o..self.n_views * (o + k)]
+    }
+    /// One view's values for all texels, in atlas texel order.
+    pub fn view(&self, view: usize) -> Vec<Rgb> {
+        (0..self.texel_count()).map(|t| self.get(view, t)).collect()
+    }
+    fn set_view(&mut self, view: usize, values: &[Rgb]) {
+        for (t, v) in values.iter().enumerate() {
+            let i = self.index(view, t);
+            self.data[i] = *v;
+        }
+    }
+}
+
+/// Result of [`unwrap`].
+#[derive(Debug, Clone)]
+pub struct Unwrapped {
+    /// The atlas.
+    pub atlas: Atlas,
+    /// Number of views.
+    pub n_views: usize,
+    /// Diffuse observations `gain * filtered`.
+    pub diffuse: PatchSequences,
+    /// Specular observations `unfiltered - diffuse` (signed).
+    pub specular: PatchSequences,
+    /// Unfiltered observations.
+    pub unfiltered: PatchSequences,
+    /// Weight per texel-view, same layout as the sequences (index with [`PatchSequences::index`]).
+    pub weight: Vec<f32>,
+    /// Parameters used.
+    pub params: UnwrapParams,
+}
+
+impl Unwrapped {
+    /// Weight of `(view, texel)`.
+    pub fn weight_at(&self, view: usize, texel: usize) -> f32 {
+        self.weight[self.unfiltered.index(view, texel)]
+    }
+    /// Fraction of texel-views (over texels that belong to a triangle) with weight > 0.
+    pub fn observed_fraction(&self) -> f64 {
+        let used: Vec<usize> = (0..self.atlas.texel_count)
+            .filter(|&t| self.atlas.is_texel_used(t))
+            .collect();
+        let total = used.len() * self.n_views;
+        if total == 0 {
+            return 0.0;
+        }
+        let mut n = 0usize;
+        for v in 0..self.n_views {
+            n += used.iter().filter(|&&t| self.weight_at(v, t) > 0.0).count();
+        }
+        n as f64 / total as f64
+    }
+    /// Fraction of observed (weight > 0) texel-view channel values whose specular part is negative.
+    pub fn negative_specular_fraction(&self) -> f64 {
+        let (mut neg, mut tot) = (0usize, 0usize);
+        for (s, &w) in self.specular.data.iter().zip(&self.weight) {
+            if w > 0.0 {
+                tot += 3;
+                neg += s.iter().filter(|&&x| x < 0.0).count();
+            }
+        }
+        if tot == 0 {
+            0.0
+        } else {
+            neg as f64 / tot as f64
+        }
+    }
+}
+
+/// Rasterizes `camera` at `samples_per_axis` and builds its sample matrix.
+pub fn view_operator(
+    capture_mesh: &wavetex_geometry::Mesh,
+    atlas: &Atlas,
+    camera: &Camera,
+    samples_per_axis: u32,
+) -> (wavetex_geometry::Raster, SampleMatrix) {
+    let raster = rasterize(
+        capture_mesh,
+        camera,
+        &RasterParams {
+            samples_per_axis: samples_per_axis.max(1),
+            ..RasterParams::default()
+        },
+    );
+    let a = SampleMatrix::build(atlas, &raster);
+    (raster, a)
+}
+
+/// Estimated background per pixel: mean of the uncovered (coverage 0), valid pixels within a
+/// 5 x 5 window; `None` when there is none.
+fn estimate_background(img: &ImageRgb, a: &SampleMatrix) -> Vec<Option<Rgb>> {
+    let (w, h) = (img.width as i64, img.height as i64);
+    (0..img.len())
+        .map(|p| {
+            let cov = a.coverage(p);
+            if cov <= 0.0 || cov >= 1.0 {
+                return None;
+            }
+            let (x, y) = ((p as i64) % w, (p as i64) / w);
+            let (mut s, mut n) = ([0.0f32; 3], 0u32);
+            for yy in (y - 2).max(0)..=(y + 2).min(h - 1) {
+                for xx in (x - 2).max(0)..=(x + 2).min(w - 1) {
+                    let q = (yy * w + xx) as usize;
+                    if a.coverage(q) == 0.0 && img.valid[q] {
+                        for c in 0..3 {
+                            s[c] += img.data[q][c];
+                        }
+                        n += 1;
+                    }
+                }
+            }
+            (n > 0).then(|| s.map(|v| v / n as f32))
+        })
+        .collect()
+}
+
+/// Solves one image of one view; `values` is the linear image (already scaled by the gain when
+/// it is the diffuse one), `valid` its validity.
+fn solve_image(
+    atlas: &Atlas,
+    camera: &Camera,
+    a: &SampleMatrix,
+    img: &ImageRgb,
+    visible: &[bool],
+    params: &UnwrapParams,
+) -> Vec<Rgb> {
+    let gathered = bilinear_gather(atlas, camera, &img.data, img.width, img.height);
+    if params.method == UnwrapMethod::Bilinear {
+        return gathered
+            .into_iter()
+            .zip(visible)
+            .map(|(v, &ok)| if ok { v } else { [0.0; 3] })
+            .collect();
+    }
+    let bg = match params.silhouette {
+        Silhouette::EstimateBackground => estimate_background(img, a),
+        Silhouette::Exclude => vec![None; img.len()],
+    };
+    let mut b = img.data.clone();
+    let mask: Vec<bool> = (0..img.len())
+        .map(|p| {
+            let c = a.coverage(p);
+            if !img.valid[p] || c <= 0.0 {
+                return false;
+            }
+            if c >= 1.0 {
+                return true;
+            }
+            match bg[p] {
+                Some(g) => {
+                    for k in 0..3 {
+                        b[p][k] -= (1.0 - c) * g[k];
+                    }
+                    true
+                }
+                None => false,
+            }
+        })
+        .collect();
+    // Diagonal of A^T M A (Jacobi preconditioner); texels with a non-zero column are solved too,
+    // even where the centre-point visibility test failed (partly visible texels at silhouettes
+    // and occlusion boundaries), so that rendering the atlas reproduces the view.
+    let mut diag = vec![0.0f32; gathered.len()];
+    for (p, _) in mask.iter().enumerate().filter(|(_, &m)| m) {
+        let (idx, w) = a.row(p);
+        for (&t, &wt) in idx.iter().zip(w) {
+            if let Some(d) = diag.get_mut(t as usize) {
+                *d += wt * wt;
+            }
+        }
+    }
+    let free: Vec<bool> = visible
+        .iter()
+        .zip(&diag)
+        .map(|(&v, &d)| v || d > 0.0)
+        .collect();
+    let x0: Vec<Rgb> = gathered
+        .into_iter()
+        .zip(&free)
+        .map(|(v, &ok)| if ok { v } else { [0.0; 3] })
+        .collect();
+    solve_tikhonov(
+        |x, out| a.apply(x, out),
+        |y, out| a.apply_transpose(y, out),
+        &mask,
+        &b,
+        &x0,
+        &free,
+        Some(&diag),
+        &params.solve,
+    )
+}
+
+/// One view's unwrapped values in atlas texel order.
+struct ViewResult {
+    diffuse: Vec<Rgb>,
+    unfiltered: Vec<Rgb>,
+    weight: Vec<f32>,
+}
+
+fn unwrap_view(
+    mesh: &wavetex_geometry::Mesh,
+    atlas: &Atlas,
+    view: &View,
+    gain: [f32; 3],
+    params: &UnwrapParams,
+) -> ViewResult {
+    let cam = &view.camera;
+    let (raster, a) = view_operator(mesh, atlas, cam, params.samples_per_axis);
+    let visible = visible_texels(atlas, cam, &raster);
+    // Weight: visible and the nearest pixel is valid in both images.
+    let (w, h) = (cam.width as i64, cam.height as i64);
+    let weight: Vec<f32> = (0..atlas.texel_count)
+        .map(|t| {
+            if !visible[t] {
+                return 0.0;
+            }
+            let Some((u, v, _)) = cam.project(&atlas.texel_position(t)) else {
+                return 0.0;
+            };
+            let (x, y) = (u.round() as i64, v.round() as i64);
+            if x < 0 || y < 0 || x >= w || y >= h {
+                return 0.0;
+            }
+            let p = (y * w + x) as usize;
+            if view.unfiltered.valid[p] && view.filtered.valid[p] {
+                1.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let observed: Vec<bool> = weight.iter().map(|&x| x > 0.0).collect();
+    let mut diffuse_img = view.filtered.clone();
+    for p in &mut diffuse_img.data {
+        *p = crate::separate::diffuse(gain, *p);
+    }
+    let (diffuse, unfiltered) = rayon::join(
+        || solve_image(atlas, cam, &a, &diffuse_img, &observed, params),
+        || solve_image(atlas, cam, &a, &view.unfiltered, &observed, params),
+    );
+    ViewResult {
+        diffuse,
+        unfiltered,
+        weight,
+    }
+}
+
+/// Builds the atlas for the capture's cameras and unwraps every view.
+pub fn unwrap(capture: &Capture, params: &UnwrapParams) -> Unwrapped {
+    let atlas = Atlas::build(&capture.mesh, &capture.cameras(), &params.atlas);
+    unwrap_with_atlas(capture, atlas, params)
+}
+
+/// Unwraps every view onto a given atlas (built for `capture.mesh`).
+pub fn unwrap_with_atlas(capture: &Capture, atlas: Atlas, params: &UnwrapParams) -> Unwrapped {
+    let gain = capture.gain_f32();
+    let n_views = capture.views.len();
+    let results: Vec<ViewResult> = capture
+        .views
+        .par_iter()
+        .map(|v| unwrap_view(&capture.mesh, &atlas, v, gain, params))
+        .collect();
+    let mut diffuse = PatchSequences::zeros(&atlas, n_views);
+    let mut unfiltered = diffuse.clone();
+    let mut weight = vec![0.0f32; diffuse.data.len()];
+    for (v, r) in results.iter().enumerate() {
+        diffuse.set_view(v, &r.diffuse);
+        unfiltered.set_view(v, &r.unfiltered);
+        for (t, &w) in r.weight.iter().enumerate() {
+            weight[diffuse.index(v, t)] = w;
+        }
+    }
+    let mut specular = unfiltered.clone();
+    for (s, d) in specular.data.iter_mut().zip(&diffuse.data) {
+        *s = crate::separate::specular(*s, *d);
+    }
+    Unwrapped {
+        atlas,
+        n_views,
+        diffuse,
+        specular,
+        unfiltered,
+        weight,
+        params: params.clone(),
+    }
+}

@@ -1,0 +1,352 @@
+//! Table-driven malformed-capture test: a small valid synthetic capture is written to a temporary
+//! folder, one thing is broken per case, and `Capture::open` must return the right error kind with a
+//! message naming the file and the JSON path or field. Never a panic.
+
+use std::path::Path;
+
+use serde_json::{json, Value};
+use wavetex_capture::{Capture, CaptureError};
+
+const W: u32 = 16;
+const H: u32 = 16;
+
+const CUBE_OBJ: &str = "v -0.5 -0.5 -0.5\nv 0.5 -0.5 -0.5\nv 0.5 0.5 -0.5\nv -0.5 0.5 -0.5\n\
+v -0.5 -0.5 0.5\nv 0.5 -0.5 0.5\nv 0.5 0.5 0.5\nv -0.5 0.5 0.5\n\
+f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
+
+fn png(path: &Path, w: u32, h: u32, rgb: [u8; 3]) {
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    image::RgbImage::from_pixel(w, h, image::Rgb(rgb))
+        .save(path)
+        .unwrap();
+}
+
+fn view(name: &str) -> Value {
+    json!({
+        "name": name,
+        "camera": {"width": W, "height": H, "fx": 20.0, "fy": 20.0, "cx": 7.5, "cy": 7.5,
+            "world_to_camera": [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 5.0], [0.0, 0.0, 0.0, 1.0]]},
+        "light": {"type": "point", "position": [0.0, 0.0, -5.0], "intensity": [10.0, 10.0, 10.0]},
+        "unfiltered": format!("unfiltered/{name}.png"),
+        "filtered": format!("filtered/{name}.png"),
+        "turntable_deg": 0.0
+    })
+}
+
+/// Writes a valid capture into `dir` and returns its JSON.
+fn write_valid(dir: &Path) -> Value {
+    std::fs::write(dir.join("mesh.obj"), CUBE_OBJ).unwrap();
+    for n in ["000", "001"] {
+        png(
+            &dir.join(format!("unfiltered/{n}.png")),
+            W,
+            H,
+            [120, 110, 100],
+        );
+        png(&dir.join(format!("filtered/{n}.png")), W, H, [60, 50, 40]);
+    }
+    png(&dir.join("white/unfiltered.png"), 8, 8, [200, 200, 200]);
+    png(&dir.join("white/filtered.png"), 8, 8, [150, 160, 140]);
+    json!({
+        "format": "wavetex-capture/1",
+        "mesh": "mesh.obj",
+        "encoding": "srgb",
+        "white_reference": {"unfiltered": "white/unfiltered.png", "filtered": "white/filtered.png"},
+        "views": [view("000"), view("001")]
+    })
+}
+
+fn write_json(dir: &Path, v: &Value) {
+    std::fs::write(
+        dir.join("capture.json"),
+        serde_json::to_string_pretty(v).unwrap(),
+    )
+    .unwrap();
+}
+
+type Mutate = fn(&Path, &mut Value);
+
+struct Case {
+    name: &'static str,
+    mutate: Mutate,
+    /// Raw JSON text replacement applied after serialization (for tokens serde_json cannot write).
+    raw: Option<(&'static str, &'static str)>,
+    kind: &'static str,
+    /// Substrings the message must contain (file and field).
+    mentions: &'static [&'static str],
+}
+
+fn cases() -> Vec<Case> {
+    vec![
+        Case {
+            name: "unknown format",
+            mutate: |_, v| v["format"] = json!("wavetex-capture/9"),
+            raw: None,
+            kind: "unsupported",
+            mentions: &["capture.json", "format", "wavetex-capture/9"],
+        },
+        Case {
+            name: "missing image",
+            mutate: |d, _| std::fs::remove_file(d.join("filtered/001.png")).unwrap(),
+            raw: None,
+            kind: "io",
+            mentions: &["filtered/001.png"],
+        },
+        Case {
+            name: "unreadable image",
+            mutate: |d, _| {
+                std::fs::write(d.join("unfiltered/000.png"), b"\x89PNG\r\n\x1a\nbroken").unwrap()
+            },
+            raw: None,
+            kind: "decode",
+            mentions: &["unfiltered/000.png"],
+        },
+        Case {
+            name: "image size differs from camera",
+            mutate: |d, _| png(&d.join("unfiltered/001.png"), W + 1, H, [1, 2, 3]),
+            raw: None,
+            kind: "invalid",
+            mentions: &["unfiltered/001.png", "views[1].unfiltered", "17x16"],
+        },
+        Case {
+            name: "non-rigid world_to_camera",
+            mutate: |_, v| v["views"][1]["camera"]["world_to_camera"][0][0] = json!(2.0),
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views[1].camera.world_to_camera", "rigid"],
+        },
+        Case {
+            name: "bad last row of world_to_camera",
+            mutate: |_, v| v["views"][0]["camera"]["world_to_camera"][3][2] = json!(0.5),
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views[0].camera.world_to_camera[3][2]"],
+        },
+        Case {
+            name: "non-finite world_to_camera (NaN token)",
+            mutate: |_, v| v["views"][0]["camera"]["world_to_camera"][1][3] = json!(12345.25),
+            raw: Some(("12345.25", "NaN")),
+            kind: "invalid",
+            mentions: &[
+                "capture.json",
+                "views[0].camera.world_to_camera[1][3]",
+                "finite",
+            ],
+        },
+        Case {
+            name: "non-finite world_to_camera (overflow)",
+            mutate: |_, v| v["views"][1]["camera"]["world_to_camera"][2][3] = json!(12345.25),
+            raw: Some(("12345.25", "1e999")),
+            kind: "invalid",
+            mentions: &[
+                "capture.json",
+                "views[1].camera.world_to_camera[2][3]",
+                "finite",
+            ],
+        },
+        Case {
+            name: "non-positive focal length",
+            mutate: |_, v| v["views"][1]["camera"]["fx"] = json!(-2.0),
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views[1].camera.fx", "positive", "-2"],
+        },
+        Case {
+            name: "zero fy",
+            mutate: |_, v| v["views"][0]["camera"]["fy"] = json!(0.0),
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views[0].camera.fy"],
+        },
+        Case {
+            name: "unknown light type",
+            mutate: |_, v| v["views"][0]["light"]["type"] = json!("spot"),
+            raw: None,
+            kind: "unsupported",
+            mentions: &["capture.json", "views[0].light.type", "spot"],
+        },
+        Case {
+            name: "neither white_reference nor filtered_gain",
+            mutate: |_, v| {
+                v.as_object_mut().unwrap().remove("white_reference");
+            },
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "white_reference", "filtered_gain"],
+        },
+        Case {
+            name: "white reference with a zero channel",
+            mutate: |d, _| png(&d.join("white/filtered.png"), 8, 8, [150, 0, 140]),
+            raw: None,
+            kind: "invalid",
+            mentions: &["white/filtered.png", "white_reference", "channel g"],
+        },
+        Case {
+            name: "non-positive filtered_gain",
+            mutate: |_, v| {
+                v.as_object_mut().unwrap().remove("white_reference");
+                v["filtered_gain"] = json!([1.0, 0.0, 1.0]);
+            },
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "filtered_gain[1]"],
+        },
+        Case {
+            name: "mesh with no valid triangle",
+            mutate: |d, _| {
+                std::fs::write(d.join("mesh.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n").unwrap()
+            },
+            raw: None,
+            kind: "mesh",
+            mentions: &["mesh.obj"],
+        },
+        Case {
+            name: "missing mesh",
+            mutate: |d, _| std::fs::remove_file(d.join("mesh.obj")).unwrap(),
+            raw: None,
+            kind: "mesh",
+            mentions: &["mesh.obj"],
+        },
+        Case {
+            name: "empty views",
+            mutate: |_, v| v["views"] = json!([]),
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views", "no views"],
+        },
+        Case {
+            name: "missing camera field",
+            mutate: |_, v| {
+                v["views"][1]["camera"]
+                    .as_object_mut()
+                    .unwrap()
+                    .remove("cx");
+            },
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views[1].camera", "cx"],
+        },
+        Case {
+            name: "wrong matrix shape",
+            mutate: |_, v| v["views"][0]["camera"]["world_to_camera"] = json!([[1.0, 0.0, 0.0]]),
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views[0].camera.world_to_camera"],
+        },
+        Case {
+            name: "point light without position",
+            mutate: |_, v| {
+                v["views"][1]["light"]
+                    .as_object_mut()
+                    .unwrap()
+                    .remove("position");
+            },
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views[1].light.position"],
+        },
+        Case {
+            name: "duplicate view name",
+            mutate: |_, v| v["views"][1]["name"] = json!("000"),
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views[1].name"],
+        },
+        Case {
+            name: "unknown encoding",
+            mutate: |_, v| v["encoding"] = json!("log"),
+            raw: None,
+            kind: "unsupported",
+            mentions: &["capture.json", "encoding"],
+        },
+        Case {
+            name: "syntax error",
+            mutate: |_, _| {},
+            raw: Some(("\"views\"", "\"views\" ::")),
+            kind: "decode",
+            mentions: &["capture.json", "line"],
+        },
+        Case {
+            name: "missing capture.json",
+            mutate: |d, _| std::fs::create_dir_all(d.join("capture.json.d")).unwrap(),
+            raw: Some(("", "")),
+            kind: "io",
+            mentions: &["capture.json"],
+        },
+    ]
+}
+
+#[test]
+fn valid_synthetic_capture_opens() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = write_valid(dir.path());
+    write_json(dir.path(), &v);
+    let c = Capture::open(dir.path()).unwrap();
+    assert_eq!(c.views.len(), 2);
+    assert_eq!(c.mesh.triangles.len(), 12);
+    assert_eq!(c.image_size(), (W, H));
+    // gain = mean(white unfiltered) / mean(white filtered), in linear units.
+    let lin = |v: f64| wavetex_capture::image::srgb_to_linear(v / 255.0);
+    let want = [
+        lin(200.0) / lin(150.0),
+        lin(200.0) / lin(160.0),
+        lin(200.0) / lin(140.0),
+    ];
+    for k in 0..3 {
+        assert!(
+            (c.gain[k] - want[k]).abs() <= 1e-5 + 1e-5 * want[k],
+            "{:?} vs {want:?}",
+            c.gain
+        );
+    }
+}
+
+#[test]
+fn every_bad_input_is_reported_with_file_and_field() {
+    let mut failures = Vec::new();
+    for case in cases() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut v = write_valid(dir.path());
+        (case.mutate)(dir.path(), &mut v);
+        let mut text = serde_json::to_string_pretty(&v).unwrap();
+        match case.raw {
+            Some(("", "")) => {
+                // Case with no capture.json at all.
+                text.clear();
+            }
+            Some((from, to)) => {
+                assert!(
+                    text.contains(from),
+                    "{}: pattern {from:?} not in JSON",
+                    case.name
+                );
+                text = text.replacen(from, to, 1);
+            }
+            None => {}
+        }
+        if !text.is_empty() {
+            std::fs::write(dir.path().join("capture.json"), text).unwrap();
+        }
+        let got: Result<Capture, CaptureError> = Capture::open(dir.path());
+        match got {
+            Ok(_) => failures.push(format!("{}: opened without error", case.name)),
+            Err(e) => {
+                let msg = e.to_string();
+                if e.kind() != case.kind {
+                    failures.push(format!(
+                        "{}: kind {} (want {}): {msg}",
+                        case.name,
+                        e.kind(),
+                        case.kind
+                    ));
+                }
+                for m in case.mentions {
+                    if !msg.contains(m) {
+                        failures.push(format!("{}: message lacks {m:?}: {msg}", case.name));
+                    }
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "failures:\n{}", failures.join("\n"));
+}

@@ -1,0 +1,57 @@
+//! Round-trip figures on `../shared/fixtures/spot-36` (skipped when `../shared` is absent):
+//! unwrap the unfiltered images at the default density, render the atlas back into every view and
+//! compare over the fixture masks (8-bit sRGB RMSE). Least squares must beat plain bilinear
+//! sampling, and stay at or below the floor measured when it was written (3.39 at 2.90 texels per
+//! object pixel; the target of 2.5 is not reached at that density).
+
+use std::path::PathBuf;
+
+use wavetex_capture::roundtrip::{object_masks, round_trip};
+use wavetex_capture::{unwrap, Capture, UnwrapMethod, UnwrapParams};
+
+#[test]
+fn spot36_round_trip_figures() {
+    let dir = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/fixtures/spot-36"
+    ));
+    if !dir.is_dir() {
+        eprintln!("skipping: ../shared not found");
+        return;
+    }
+    let cap = Capture::open(&dir).unwrap();
+    let ls = unwrap(&cap, &UnwrapParams::default());
+    let masks = object_masks(&cap, &ls).unwrap();
+    assert!(dir.join("mask/000.png").is_file());
+    let rt_ls = round_trip(&cap, &ls, &masks);
+    let bl = unwrap(
+        &cap,
+        &UnwrapParams {
+            method: UnwrapMethod::Bilinear,
+            ..UnwrapParams::default()
+        },
+    );
+    let rt_bl = round_trip(&cap, &bl, &masks);
+    println!(
+        "spot-36 round trip: least squares {:.3}, bilinear {:.3} (8-bit sRGB RMSE), {:.2} texels per object pixel, observed {:.3}, negative specular {:.4}",
+        rt_ls.rmse_srgb8,
+        rt_bl.rmse_srgb8,
+        rt_ls.texels_per_object_pixel,
+        ls.observed_fraction(),
+        ls.negative_specular_fraction()
+    );
+    assert_eq!(rt_ls.views.len(), 36);
+    assert!(
+        rt_ls.texels_per_object_pixel <= 3.0,
+        "{}",
+        rt_ls.texels_per_object_pixel
+    );
+    assert!(rt_ls.rmse_srgb8 < rt_bl.rmse_srgb8);
+    assert!(
+        rt_ls.rmse_srgb8 <= 3.6,
+        "round trip regressed: {}",
+        rt_ls.rmse_srgb8
+    );
+    let f = ls.observed_fraction();
+    assert!(f > 0.3 && f < 0.6, "observed fraction {f}");
+}

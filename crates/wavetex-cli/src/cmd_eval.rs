@@ -1,0 +1,208 @@
+//! `wavetex eval`, `wavetex synth` and `wavetex demo`.
+
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+use wavetex::demo::{demo, DemoParams};
+use wavetex::eval::{eval, EvalParams};
+use wavetex::report::EvalReport;
+use wavetex::synth::{synthesize, Lobe, Shape, SynthParams};
+
+use crate::cmd_model::ResidualArg;
+use crate::progress::Bars;
+
+/// `wavetex eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Capture folder.
+    pub capture: PathBuf,
+    /// Held-out views (default: heldout.json in the capture folder, if any).
+    #[arg(long)]
+    pub heldout: Option<PathBuf>,
+    /// Keep percentages, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "0.4,2,10,26,50,100")]
+    pub keep: Vec<f64>,
+    /// Wavelet.
+    #[arg(long, default_value = "db4")]
+    pub wavelet: String,
+    /// Residual components to code.
+    #[arg(long, value_enum)]
+    pub residual: Option<ResidualArg>,
+    /// Report folder.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn print_report(r: &EvalReport) {
+    if let Some(m) = &r.model_only {
+        println!(
+            "reflection model alone: RMSE {:.2} ({:.1} dB) on the input views",
+            m.rmse8, m.psnr
+        );
+    }
+    println!(
+        "{:>6} {:>9} {:>8} {:>7} {:>9} {:>9} {:>8} {:>8}",
+        "keep%", "bytes", "ratio", "bits/c", "res.diff", "res.spec", "input", "heldout"
+    );
+    for p in &r.points {
+        let h = p
+            .heldout
+            .map_or("-".to_string(), |h| format!("{:.2}", h.rmse8));
+        println!(
+            "{:>6} {:>9} {:>8.1} {:>7.2} {:>9.3} {:>9.3} {:>8.2} {:>8}",
+            p.keep,
+            p.bytes,
+            p.ratio,
+            p.bits_per_coefficient,
+            p.residual_rmse.diffuse,
+            p.residual_rmse.specular,
+            p.input.rmse8,
+            h
+        );
+    }
+}
+
+pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
+    if args.keep.iter().any(|k| !(*k > 0.0 && *k <= 100.0)) {
+        anyhow::bail!(
+            "--keep: every value must be in (0, 100], got {:?}",
+            args.keep
+        );
+    }
+    wavetex_wavelet::Wavelet::from_name(&args.wavelet)?;
+    let mut p = EvalParams {
+        keeps: args.keep.clone(),
+        heldout: args.heldout.clone(),
+        ..EvalParams::default()
+    };
+    p.build.wavelet = args.wavelet.clone();
+    if let Some(r) = args.residual {
+        p.build.residual = match r {
+            ResidualArg::Separate => wavetex::ResidualMode::Separate,
+            ResidualArg::Unfiltered => wavetex::ResidualMode::Unfiltered,
+        };
+    }
+    let bars = Bars::new(args.quiet);
+    let (report, files) = eval(&args.capture, &p, &args.output, &bars)?;
+    print_report(&report);
+    println!("report: {}", files.index.display());
+    Ok(())
+}
+
+/// Lobe choice for `synth`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum LobeArg {
+    /// The method's Torrance–Sparrow lobe.
+    TorranceSparrow,
+    /// GGX with Fresnel.
+    Ggx,
+}
+
+/// `wavetex synth`.
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// Output capture folder.
+    pub output: PathBuf,
+    /// Procedural shape (ignored with --mesh).
+    #[arg(long, default_value = "blob")]
+    pub shape: Shape,
+    /// Mesh file (OBJ/PLY) instead of a procedural shape.
+    #[arg(long)]
+    pub mesh: Option<PathBuf>,
+    /// Views over one turn.
+    #[arg(long, default_value_t = 24)]
+    pub views: u32,
+    /// Image side in pixels.
+    #[arg(long, default_value_t = 96)]
+    pub size: u32,
+    /// Specular lobe.
+    #[arg(long, value_enum, default_value_t = LobeArg::TorranceSparrow)]
+    pub lobe: LobeArg,
+    /// Ambient light (fraction of the point light's irradiance).
+    #[arg(long, default_value_t = 0.0)]
+    pub ambient: f64,
+    /// No cast shadows.
+    #[arg(long)]
+    pub no_shadows: bool,
+    /// Sensor noise standard deviation (linear, full scale = 1).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// 8-bit PNGs instead of 16-bit.
+    #[arg(long)]
+    pub eight_bit: bool,
+    /// Exposure multiplier (above 1 clips highlights).
+    #[arg(long, default_value_t = 1.0)]
+    pub exposure: f64,
+    /// Fraction of the specular reflection leaking through the filters.
+    #[arg(long, default_value_t = 0.0)]
+    pub leak: f64,
+    /// Noise seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+pub fn synth_cmd(a: SynthArgs) -> anyhow::Result<()> {
+    if a.views == 0 || a.size < 8 || a.size > 4096 {
+        anyhow::bail!("--views must be positive and --size in 8..=4096");
+    }
+    let mut p = SynthParams {
+        shape: a.shape,
+        mesh_file: a.mesh.clone(),
+        views: a.views,
+        seed: a.seed,
+        ..SynthParams::default()
+    };
+    p.rig.size = a.size;
+    p.effects.lobe = match a.lobe {
+        LobeArg::TorranceSparrow => Lobe::TorranceSparrow,
+        LobeArg::Ggx => Lobe::GgxFresnel {
+            alpha: 0.15,
+            f0: 0.04,
+        },
+    };
+    p.effects.ambient = a.ambient;
+    p.effects.shadows = !a.no_shadows;
+    p.effects.noise = a.noise;
+    p.effects.quantize8 = a.eight_bit;
+    p.effects.exposure = a.exposure;
+    p.effects.leak = a.leak;
+    let out = synthesize(&a.output, &p)?;
+    println!("capture: {}", out.capture_json.display());
+    if let Some(h) = out.heldout_json {
+        println!("held-out views: {}", h.display());
+    }
+    Ok(())
+}
+
+/// `wavetex demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Output folder.
+    #[arg(long, default_value = "wavetex-demo")]
+    pub out: PathBuf,
+    /// A reduced, faster demo (smaller images, fewer views).
+    #[arg(long)]
+    pub reduced: bool,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
+    let t = std::time::Instant::now();
+    let params = if a.reduced {
+        DemoParams::reduced()
+    } else {
+        DemoParams::default()
+    };
+    let bars = Bars::new(a.quiet);
+    let out = demo(&a.out, &params, &bars)?;
+    print_report(&out.report);
+    println!("synthetic capture: {}", out.capture.display());
+    println!("report:            {}", out.files.index.display());
+    println!("demo finished in {:.1} s", t.elapsed().as_secs_f64());
+    Ok(())
+}

@@ -1,0 +1,217 @@
+//! `wavetex build`, `wavetex render` and `wavetex inspect`.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use wavetex::model::Model;
+use wavetex::{BuildParams, RenderOptions, ResidualMode};
+use wavetex_capture::spec::load_views;
+use wavetex_capture::Capture;
+
+use crate::progress::Bars;
+
+/// Which residual to code.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ResidualArg {
+    /// Diffuse and specular residuals separately (the paper).
+    Separate,
+    /// Their sum, the unfiltered image's residual.
+    Unfiltered,
+}
+
+/// `wavetex build`.
+#[derive(Debug, Args)]
+pub struct BuildArgs {
+    /// Capture folder (holding capture.json).
+    pub capture: PathBuf,
+    /// Output model file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Percentage of residual wavelet coefficients to keep.
+    #[arg(long, default_value_t = 2.0)]
+    pub keep: f64,
+    /// Wavelet (haar, db1..db38, sym2..sym20, coif1..coif17, bior4.4).
+    #[arg(long, default_value = "db4")]
+    pub wavelet: String,
+    /// Force one patch size (texels per square side) for every triangle pair.
+    #[arg(long)]
+    pub patch_size: Option<u32>,
+    /// Residual components to code.
+    #[arg(long, value_enum)]
+    pub residual: Option<ResidualArg>,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl BuildArgs {
+    /// The pipeline options these arguments select.
+    pub fn params(&self) -> anyhow::Result<BuildParams> {
+        if !(self.keep > 0.0 && self.keep <= 100.0) {
+            anyhow::bail!("--keep: must be in (0, 100], got {}", self.keep);
+        }
+        if let Some(s) = self.patch_size {
+            if !(2..=256).contains(&s) {
+                anyhow::bail!("--patch-size: must be in 2..=256, got {s}");
+            }
+        }
+        wavetex_wavelet::Wavelet::from_name(&self.wavelet)
+            .with_context(|| format!("--wavelet {}", self.wavelet))?;
+        let mut p = BuildParams {
+            keep: self.keep,
+            wavelet: self.wavelet.clone(),
+            patch_size: self.patch_size,
+            ..BuildParams::default()
+        };
+        if let Some(r) = self.residual {
+            p.residual = match r {
+                ResidualArg::Separate => ResidualMode::Separate,
+                ResidualArg::Unfiltered => ResidualMode::Unfiltered,
+            };
+        }
+        Ok(p)
+    }
+}
+
+pub fn build(args: BuildArgs) -> anyhow::Result<()> {
+    let params = args.params()?;
+    let bars = Bars::new(args.quiet);
+    let t = std::time::Instant::now();
+    let capture = Capture::open(&args.capture)?;
+    eprintln!("  {:<12} {:>8.2} s", "read", t.elapsed().as_secs_f64());
+    let built = wavetex::build(&capture, &params, &bars)?;
+    wavetex::io::write_atomic(&args.output, &built.bytes)?;
+    let r = &built.report;
+    println!("model {}:", args.output.display());
+    for (tag, n) in &r.sections {
+        println!("  {tag}  {n:>9} bytes");
+    }
+    println!(
+        "  total {:>9} bytes  (raw 8-bit unfiltered images: {} bytes, ratio {:.1}:1)",
+        r.bytes, r.raw_bytes, r.ratio
+    );
+    println!(
+        "  residual: {} of {} coefficients kept ({}%), {:.2} bits per kept coefficient",
+        r.residual.kept, r.residual.coefficients, params.keep, r.bits_per_coefficient
+    );
+    println!(
+        "  texels {}: {} fitted, {} interpolated, {} unobserved",
+        r.texels, r.fit.fitted, r.fit.interpolated, r.fit.unobserved
+    );
+    Ok(())
+}
+
+/// Output image format.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum FormatArg {
+    /// 8-bit sRGB PNG with alpha.
+    Png8,
+    /// 16-bit sRGB PNG with alpha.
+    Png16,
+    /// Linear float OpenEXR (RGBA).
+    Exr,
+}
+
+/// `wavetex render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// Model file.
+    pub model: PathBuf,
+    /// A JSON file with a `views[]` array in the capture schema (capture.json, heldout.json).
+    #[arg(long)]
+    pub views: PathBuf,
+    /// Output folder.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = FormatArg::Png8)]
+    pub format: FormatArg,
+    /// Render the reflection model alone.
+    #[arg(long)]
+    pub no_residual: bool,
+    /// Composite over black instead of leaving the background transparent.
+    #[arg(long)]
+    pub black: bool,
+}
+
+pub fn render(args: RenderArgs) -> anyhow::Result<()> {
+    let model = Model::open(&args.model)?;
+    let views = load_views(&args.views)?;
+    std::fs::create_dir_all(&args.output)
+        .with_context(|| format!("creating {}", args.output.display()))?;
+    let opts = RenderOptions {
+        residual: !args.no_residual,
+        ..RenderOptions::default()
+    };
+    for v in &views {
+        let t = std::time::Instant::now();
+        let img = model.render(&v.camera, &v.light, v.turntable_deg, &opts);
+        let ext = if args.format == FormatArg::Exr {
+            "exr"
+        } else {
+            "png"
+        };
+        let path = args.output.join(format!("{}.{ext}", v.name));
+        match args.format {
+            FormatArg::Png8 => wavetex::io::write_rendered_png(&path, &img, false, args.black)?,
+            FormatArg::Png16 => wavetex::io::write_rendered_png(&path, &img, true, args.black)?,
+            FormatArg::Exr => wavetex::io::write_rendered_exr(&path, &img, args.black)?,
+        }
+        println!(
+            "{} ({:.0} ms)",
+            path.display(),
+            t.elapsed().as_secs_f64() * 1000.0
+        );
+    }
+    Ok(())
+}
+
+/// `wavetex inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// Model file.
+    pub model: PathBuf,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
+    let model = Model::open(&args.model)?;
+    let sections: Vec<_> = model
+        .sections
+        .iter()
+        .map(|(t, n)| serde_json::json!({"tag": t, "bytes": n}))
+        .collect();
+    if args.json {
+        let v = serde_json::json!({
+            "file": args.model.display().to_string(),
+            "bytes": model.file_bytes,
+            "sections": sections,
+            "meta": model.meta,
+            "triangles": model.mesh.triangles.len(),
+            "vertices": model.mesh.positions.len(),
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!("{}: {} bytes", args.model.display(), model.file_bytes);
+    for (t, n) in &model.sections {
+        println!("  {t}  {n:>9} bytes");
+    }
+    let m = &model.meta;
+    println!(
+        "  wavelet {}, keep {}%, residual {:?}, patch size {:?}",
+        m.wavelet, m.keep, m.residual, m.patch_size
+    );
+    println!(
+        "  {} views of {} x {}, {} texels, {} triangles",
+        m.views,
+        m.width,
+        m.height,
+        m.texels,
+        model.mesh.triangles.len()
+    );
+    Ok(())
+}

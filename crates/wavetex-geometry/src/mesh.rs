@@ -1,0 +1,429 @@
+//! Triangle meshes: OBJ (via `tobj`) and PLY (ASCII and binary, via `ply-rs-bw`) loading, fan
+//! triangulation, cleaning (degenerate triangles dropped and counted), smooth vertex normals and
+//! edge adjacency.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{BufReader, Read, Seek};
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Point3, Vector3};
+
+use crate::error::GeometryError;
+
+/// Largest number of vertices or faces accepted from a file.
+pub const MAX_ELEMENTS: usize = 50_000_000;
+
+/// A cleaned triangle mesh in world (object) coordinates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mesh {
+    /// Vertex positions.
+    pub positions: Vec<Point3<f64>>,
+    /// Triangles as vertex indices (all valid and non-degenerate).
+    pub triangles: Vec<[u32; 3]>,
+    /// Smooth per-vertex normals: area-weighted sum of face normals, unit length (`+z` for
+    /// vertices used by no triangle).
+    pub normals: Vec<Vector3<f64>>,
+    /// How many input triangles were dropped as degenerate (repeated index or zero area).
+    pub dropped_degenerate: usize,
+}
+
+fn mem_path() -> PathBuf {
+    PathBuf::from("<in-memory mesh>")
+}
+
+impl Mesh {
+    /// Loads an OBJ or PLY file (chosen by extension). Polygons are triangulated as fans.
+    pub fn load(path: &Path) -> Result<Mesh, GeometryError> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .unwrap_or_default();
+        let (positions, polygons) = match ext.as_str() {
+            "obj" => read_obj(path)?,
+            "ply" => read_ply(path)?,
+            _ => {
+                return Err(GeometryError::Unsupported {
+                    path: path.to_path_buf(),
+                    extension: ext,
+                })
+            }
+        };
+        let mut triangles = Vec::new();
+        for (f, poly) in polygons.iter().enumerate() {
+            if poly.len() < 3 {
+                return Err(GeometryError::InvalidMesh {
+                    path: path.to_path_buf(),
+                    message: format!("face {f} has {} vertices (at least 3 needed)", poly.len()),
+                });
+            }
+            for k in 1..poly.len() - 1 {
+                triangles.push([poly[0], poly[k], poly[k + 1]]);
+            }
+        }
+        Self::clean(path.to_path_buf(), positions, triangles)
+    }
+
+    /// Builds a mesh from positions and triangles with the same cleaning as [`Mesh::load`].
+    pub fn from_triangles(
+        positions: Vec<Point3<f64>>,
+        triangles: Vec<[u32; 3]>,
+    ) -> Result<Mesh, GeometryError> {
+        Self::clean(mem_path(), positions, triangles)
+    }
+
+    fn clean(
+        path: PathBuf,
+        positions: Vec<Point3<f64>>,
+        triangles: Vec<[u32; 3]>,
+    ) -> Result<Mesh, GeometryError> {
+        if positions.len() > u32::MAX as usize {
+            return Err(GeometryError::Limit {
+                path,
+                message: format!("{} vertices", positions.len()),
+            });
+        }
+        for (i, p) in positions.iter().enumerate() {
+            if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
+                return Err(GeometryError::InvalidMesh {
+                    path,
+                    message: format!("vertex {i} has a non-finite position"),
+                });
+            }
+        }
+        let n = positions.len();
+        let mut kept = Vec::with_capacity(triangles.len());
+        let mut dropped = 0usize;
+        for (t, tri) in triangles.iter().enumerate() {
+            if let Some(&bad) = tri.iter().find(|&&v| v as usize >= n) {
+                return Err(GeometryError::InvalidMesh {
+                    path,
+                    message: format!("triangle {t} references vertex {bad} but there are {n}"),
+                });
+            }
+            let [a, b, c] = *tri;
+            if a == b || b == c || a == c {
+                dropped += 1;
+                continue;
+            }
+            let (pa, pb, pc) = (
+                positions[a as usize],
+                positions[b as usize],
+                positions[c as usize],
+            );
+            let cross = (pb - pa).cross(&(pc - pa)).norm();
+            let scale = (pb - pa)
+                .norm_squared()
+                .max((pc - pa).norm_squared())
+                .max((pc - pb).norm_squared());
+            if cross.is_nan() || cross <= 1e-12 * scale {
+                dropped += 1;
+                continue;
+            }
+            kept.push(*tri);
+        }
+        if kept.is_empty() {
+            return Err(GeometryError::InvalidMesh {
+                path,
+                message: format!(
+                    "no valid triangle ({} given, {dropped} degenerate)",
+                    triangles.len()
+                ),
+            });
+        }
+        let mut normals = vec![Vector3::zeros(); n];
+        for tri in &kept {
+            let [a, b, c] = tri.map(|v| v as usize);
+            let w = (positions[b] - positions[a]).cross(&(positions[c] - positions[a]));
+            normals[a] += w;
+            normals[b] += w;
+            normals[c] += w;
+        }
+        for nrm in &mut normals {
+            let len = nrm.norm();
+            *nrm = if len > 0.0 && len.is_finite() {
+                *nrm / len
+            } else {
+                Vector3::z()
+            };
+        }
+        Ok(Mesh {
+            positions,
+            triangles: kept,
+            normals,
+            dropped_degenerate: dropped,
+        })
+    }
+
+    /// Vertex positions of triangle `t`.
+    pub fn triangle_points(&self, t: usize) -> [Point3<f64>; 3] {
+        self.triangles[t].map(|v| self.positions[v as usize])
+    }
+
+    /// Unit face normal of triangle `t` (counter-clockwise winding, right-hand rule).
+    pub fn face_normal(&self, t: usize) -> Vector3<f64> {
+        let [a, b, c] = self.triangle_points(t);
+        (b - a).cross(&(c - a)).normalize()
+    }
+
+    /// Area of triangle `t`.
+    pub fn triangle_area(&self, t: usize) -> f64 {
+        let [a, b, c] = self.triangle_points(t);
+        0.5 * (b - a).cross(&(c - a)).norm()
+    }
+
+    /// Point of triangle `t` at barycentrics `b` (weights of its vertices 0, 1, 2).
+    pub fn point_at(&self, t: usize, b: [f64; 3]) -> Point3<f64> {
+        let [p0, p1, p2] = self.triangle_points(t);
+        Point3::from(p0.coords * b[0] + p1.coords * b[1] + p2.coords * b[2])
+    }
+
+    /// Interpolated smooth normal (unit) of triangle `t` at barycentrics `b`.
+    pub fn normal_at(&self, t: usize, b: [f64; 3]) -> Vector3<f64> {
+        let [a, bb, c] = self.triangles[t].map(|v| self.normals[v as usize]);
+        let n = a * b[0] + bb * b[1] + c * b[2];
+        let len = n.norm();
+        if len > 1e-12 {
+            n / len
+        } else {
+            self.face_normal(t)
+        }
+    }
+
+    /// For each triangle, the triangle across each edge (`u32::MAX` for none). Edge `k` is the
+    /// edge opposite vertex `k`, i.e. from vertex `(k + 1) % 3` to vertex `(k + 2) % 3`.
+    /// Edges shared by more than two triangles (non-manifold) count as having no neighbour.
+    pub fn triangle_neighbors(&self) -> Vec<[u32; 3]> {
+        let mut edges: HashMap<(u32, u32), Vec<(u32, u8)>> = HashMap::new();
+        for (t, tri) in self.triangles.iter().enumerate() {
+            for k in 0..3 {
+                let a = tri[(k + 1) % 3];
+                let b = tri[(k + 2) % 3];
+                edges
+                    .entry((a.min(b), a.max(b)))
+                    .or_default()
+                    .push((t as u32, k as u8));
+            }
+        }
+        let mut out = vec![[u32::MAX; 3]; self.triangles.len()];
+        for list in edges.values() {
+            if let [(t0, k0), (t1, k1)] = list[..] {
+                out[t0 as usize][k0 as usize] = t1;
+                out[t1 as usize][k1 as usize] = t0;
+            }
+        }
+        out
+    }
+
+    /// A sphere containing all vertices used by triangles: `(centre, radius)` with the centre at
+    /// the bounding box centre.
+    pub fn bounding_sphere(&self) -> (Point3<f64>, f64) {
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        for tri in &self.triangles {
+            for &v in tri {
+                let p = self.positions[v as usize].coords;
+                lo = lo.inf(&p);
+                hi = hi.sup(&p);
+            }
+        }
+        let c = Point3::from((lo + hi) * 0.5);
+        let mut r: f64 = 0.0;
+        for tri in &self.triangles {
+            for &v in tri {
+                r = r.max((self.positions[v as usize] - c).norm());
+            }
+        }
+        (c, r)
+    }
+}
+
+type RawMesh = (Vec<Point3<f64>>, Vec<Vec<u32>>);
+
+fn read_obj(path: &Path) -> Result<RawMesh, GeometryError> {
+    let file = File::open(path).map_err(|source| GeometryError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut reader = BufReader::new(file);
+    let opts = tobj::LoadOptions {
+        single_index: false,
+        triangulate: false,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let (models, _materials) =
+        tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed)).map_err(
+            |e| GeometryError::Decode {
+                path: path.to_path_buf(),
+                message: format!("OBJ: {e}"),
+            },
+        )?;
+    let mut positions = Vec::new();
+    let mut polygons = Vec::new();
+    for model in &models {
+        let m = &model.mesh;
+        let base = positions.len() as u64;
+        if m.positions.len() % 3 != 0 {
+            return Err(GeometryError::Decode {
+                path: path.to_path_buf(),
+                message: format!(
+                    "OBJ object {:?}: position count not a multiple of 3",
+                    model.name
+                ),
+            });
+        }
+        for p in m.positions.chunks_exact(3) {
+            positions.push(Point3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+        }
+        if positions.len() > MAX_ELEMENTS {
+            return Err(GeometryError::Limit {
+                path: path.to_path_buf(),
+                message: format!("more than {MAX_ELEMENTS} vertices"),
+            });
+        }
+        let remap = |i: u32| -> Result<u32, GeometryError> {
+            u32::try_from(base + i as u64).map_err(|_| GeometryError::Limit {
+                path: path.to_path_buf(),
+                message: "vertex index overflows u32".into(),
+            })
+        };
+        if m.face_arities.is_empty() {
+            if m.indices.len() % 3 != 0 {
+                return Err(GeometryError::Decode {
+                    path: path.to_path_buf(),
+                    message: "triangle index count not a multiple of 3".into(),
+                });
+            }
+            for f in m.indices.chunks_exact(3) {
+                polygons.push(vec![remap(f[0])?, remap(f[1])?, remap(f[2])?]);
+            }
+        } else {
+            let mut at = 0usize;
+            for &arity in &m.face_arities {
+                let end = at + arity as usize;
+                let Some(face) = m.indices.get(at..end) else {
+                    return Err(GeometryError::Decode {
+                        path: path.to_path_buf(),
+                        message: "face arities exceed the index list".into(),
+                    });
+                };
+                polygons.push(face.iter().map(|&i| remap(i)).collect::<Result<_, _>>()?);
+                at = end;
+            }
+        }
+    }
+    Ok((positions, polygons))
+}
+
+fn prop_f64(p: &ply_rs_bw::ply::Property) -> Option<f64> {
+    use ply_rs_bw::ply::Property as P;
+    Some(match *p {
+        P::Char(v) => v as f64,
+        P::UChar(v) => v as f64,
+        P::Short(v) => v as f64,
+        P::UShort(v) => v as f64,
+        P::Int(v) => v as f64,
+        P::UInt(v) => v as f64,
+        P::Float(v) => v as f64,
+        P::Double(v) => v,
+        _ => return None,
+    })
+}
+
+fn prop_index_list(p: &ply_rs_bw::ply::Property) -> Option<Vec<i64>> {
+    use ply_rs_bw::ply::Property as P;
+    Some(match p {
+        P::ListChar(v) => v.iter().map(|&x| x as i64).collect(),
+        P::ListUChar(v) => v.iter().map(|&x| x as i64).collect(),
+        P::ListShort(v) => v.iter().map(|&x| x as i64).collect(),
+        P::ListUShort(v) => v.iter().map(|&x| x as i64).collect(),
+        P::ListInt(v) => v.iter().map(|&x| x as i64).collect(),
+        P::ListUInt(v) => v.iter().map(|&x| x as i64).collect(),
+        _ => return None,
+    })
+}
+
+fn read_ply(path: &Path) -> Result<RawMesh, GeometryError> {
+    use ply_rs_bw::parser::Parser;
+    use ply_rs_bw::ply::{DefaultElement, Encoding};
+    let io = |source| GeometryError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dec = |message: String| GeometryError::Decode {
+        path: path.to_path_buf(),
+        message,
+    };
+    let file = File::open(path).map_err(io)?;
+    let file_len = file.metadata().map_err(io)?.len();
+    let mut reader = BufReader::new(file);
+    let parser = Parser::<DefaultElement>::new();
+    // Check the header's element counts against the file size before the payload is allocated.
+    let header = parser
+        .read_ply_header(&mut reader)
+        .map_err(|e| dec(format!("PLY header: {e}")))?;
+    let min_bytes_per_element: u64 = match header.encoding {
+        Encoding::Ascii => 2,
+        _ => 1,
+    };
+    let mut total: u64 = 0;
+    for (name, el) in header.elements.iter() {
+        if el.count > MAX_ELEMENTS {
+            return Err(GeometryError::Limit {
+                path: path.to_path_buf(),
+                message: format!("element {name:?} has {} entries", el.count),
+            });
+        }
+        total += el.count as u64 * min_bytes_per_element * el.properties.len().max(1) as u64;
+    }
+    if total > file_len {
+        return Err(dec(format!(
+            "PLY header declares more elements than the {file_len}-byte file can hold"
+        )));
+    }
+    reader.rewind().map_err(io)?;
+    let mut all = Vec::new();
+    reader.read_to_end(&mut all).map_err(io)?;
+    let ply = parser
+        .read_ply(&mut all.as_slice())
+        .map_err(|e| dec(format!("PLY: {e}")))?;
+    let verts = ply
+        .payload
+        .get("vertex")
+        .ok_or_else(|| dec("PLY has no `vertex` element".into()))?;
+    let mut positions = Vec::with_capacity(verts.len());
+    for (i, v) in verts.iter().enumerate() {
+        let mut xyz = [0.0; 3];
+        for (k, name) in ["x", "y", "z"].iter().enumerate() {
+            xyz[k] = v
+                .get(*name)
+                .and_then(prop_f64)
+                .ok_or_else(|| dec(format!("vertex {i}: missing or non-scalar `{name}`")))?;
+        }
+        positions.push(Point3::new(xyz[0], xyz[1], xyz[2]));
+    }
+    let faces = ply
+        .payload
+        .get("face")
+        .ok_or_else(|| dec("PLY has no `face` element".into()))?;
+    let mut polygons = Vec::with_capacity(faces.len());
+    for (f, face) in faces.iter().enumerate() {
+        let list = face
+            .get("vertex_indices")
+            .or_else(|| face.get("vertex_index"))
+            .and_then(prop_index_list)
+            .ok_or_else(|| dec(format!("face {f}: missing `vertex_indices` list")))?;
+        let mut poly = Vec::with_capacity(list.len());
+        for &i in &list {
+            let idx = u32::try_from(i).map_err(|_| GeometryError::InvalidMesh {
+                path: path.to_path_buf(),
+                message: format!("face {f} has vertex index {i}"),
+            })?;
+            poly.push(idx);
+        }
+        polygons.push(poly);
+    }
+    Ok((positions, polygons))
+}

@@ -1,0 +1,668 @@
+//! Deterministic z-buffer rasterizer.
+//!
+//! [`rasterize`] draws a [`Mesh`] into a [`Raster`] that stores, for every sub-sample of every
+//! pixel, the triangle id (`u32::MAX` = background), the perspective-correct barycentrics of the
+//! hit point with respect to that triangle's vertices 0, 1, 2, the camera depth `Z` and whether the
+//! hit is front-facing. Pixel `(x, y)` covers `[x - 0.5, x + 0.5) x [y - 0.5, y + 0.5)`; with `n`
+//! samples per axis, sub-sample `(i, j)` sits at `(x - 0.5 + (i + 0.5) / n, y - 0.5 + (j + 0.5) / n)`.
+//! Samples are stored pixel by pixel (row-major pixels, row-major sub-samples inside a pixel).
+//!
+//! Coverage rule: a sample exactly on an edge belongs to the triangle that contains the sample
+//! nudged by an infinitesimal `(-1, -ε)` (simulation of simplicity), and edge functions are
+//! evaluated from canonically ordered endpoints, so two triangles sharing an edge compute exactly
+//! negated values: every sample inside a closed mesh's silhouette is hit by exactly one triangle
+//! of each surface layer, never zero or two. Triangles are clipped at the near plane. Both sides
+//! are drawn; ties in depth go to the lower triangle index. Rows are processed in bands in
+//! parallel; every sample's result depends only on the triangle order, so output is bit-identical
+//! for any thread count.
+
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+
+use crate::camera::Camera;
+use crate::mesh::Mesh;
+
+/// Parameters of [`rasterize`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RasterParams {
+    /// Sub-samples per pixel axis: 1 = pixel centre only, 4 = 4 x 4 stratified sub-samples.
+    pub samples_per_axis: u32,
+    /// Near clipping plane (camera depth).
+    pub near: f64,
+}
+
+impl Default for RasterParams {
+    fn default() -> Self {
+        RasterParams {
+            samples_per_axis: 1,
+            near: 1e-4,
+        }
+    }
+}
+
+/// One sub-sample of a [`Raster`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Triangle id, `u32::MAX` for background.
+    pub tri: u32,
+    /// Perspective-correct barycentrics with respect to the triangle's vertices 0, 1, 2.
+    pub bary: [f32; 3],
+    /// Camera depth `Z` (`f32::INFINITY` for background).
+    pub depth: f32,
+    /// Whether the hit triangle faces the camera.
+    pub front: bool,
+}
+
+impl Sample {
+    /// Whether the sample hit the mesh.
+    pub fn is_hit(&self) -> bool {
+        self.tri != u32::MAX
+    }
+}
+
+/// Result of rasterizing a mesh into one view.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Raster {
+    width: u32,
+    height: u32,
+    n: u32,
+    tri: Vec<u32>,
+    bary: Vec<[f32; 3]>,
+    depth: Vec<f32>,
+    front: Vec<bool>,
+    /// Per mesh triangle, plane `(n, d)` in camera coordinates with `n . X + d = 0`.
+    planes: Vec<[f64; 4]>,
+}
+
+impl Raster {
+    /// Image width in pixels.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+    /// Image height in pixels.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+    /// Sub-samples per pixel axis.
+    pub fn samples_per_axis(&self) -> u32 {
+        self.n
+    }
+    /// Sub-samples per pixel.
+    pub fn samples_per_pixel(&self) -> usize {
+        (self.n * self.n) as usize
+    }
+    /// Index of sub-sample `(i, j)` of pixel `(x, y)` in the flat sample arrays.
+    pub fn sample_index(&self, x: u32, y: u32, i: u32, j: u32) -> usize {
+        (y as usize * self.width as usize + x as usize) * self.samples_per_pixel()
+            + (j * self.n + i) as usize
+    }
+    /// Pixel coordinates of sub-sample `(i, j)` of pixel `(x, y)`.
+    pub fn sample_position(&self, x: u32, y: u32, i: u32, j: u32) -> (f64, f64) {
+        let n = self.n as f64;
+        (
+            x as f64 - 0.5 + (i as f64 + 0.5) / n,
+            y as f64 - 0.5 + (j as f64 + 0.5) / n,
+        )
+    }
+    /// Sample at flat index `s`.
+    pub fn sample(&self, s: usize) -> Sample {
+        Sample {
+            tri: self.tri[s],
+            bary: self.bary[s],
+            depth: self.depth[s],
+            front: self.front[s],
+        }
+    }
+    /// All sub-samples of pixel `(x, y)` (background ones included), row-major.
+    pub fn samples(&self, x: u32, y: u32) -> impl Iterator<Item = Sample> + '_ {
+        let start = self.sample_index(x, y, 0, 0);
+        (start..start + self.samples_per_pixel()).map(move |s| self.sample(s))
+    }
+    /// Fraction of the pixel's sub-samples that hit the mesh.
+    pub fn coverage(&self, x: u32, y: u32) -> f32 {
+        let start = self.sample_index(x, y, 0, 0);
+        let m = self.samples_per_pixel();
+        let hits = self.tri[start..start + m]
+            .iter()
+            .filter(|&&t| t != u32::MAX)
+            .count();
+        hits as f32 / m as f32
+    }
+    /// Whether the pixel centre hits the mesh. For odd `n` this is the middle sub-sample (with
+    /// `n = 1` the sample is the pixel centre); for even `n`, whether more than half the
+    /// sub-samples hit.
+    pub fn hit_center(&self, x: u32, y: u32) -> bool {
+        if self.n % 2 == 1 {
+            let h = self.n / 2;
+            self.tri[self.sample_index(x, y, h, h)] != u32::MAX
+        } else {
+            self.coverage(x, y) > 0.5
+        }
+    }
+    /// Depth at the pixel centre (middle sub-sample for odd `n`, nearest of the hits otherwise),
+    /// `None` when nothing was hit.
+    pub fn depth_at_center(&self, x: u32, y: u32) -> Option<f32> {
+        if self.n % 2 == 1 {
+            let h = self.n / 2;
+            let d = self.depth[self.sample_index(x, y, h, h)];
+            d.is_finite().then_some(d)
+        } else {
+            self.samples(x, y)
+                .filter(|s| s.is_hit())
+                .map(|s| s.depth)
+                .reduce(f32::min)
+        }
+    }
+    /// Triangle id per sample (flat, pixel-major).
+    pub fn triangles(&self) -> &[u32] {
+        &self.tri
+    }
+    /// Barycentrics per sample.
+    pub fn barycentrics(&self) -> &[[f32; 3]] {
+        &self.bary
+    }
+    /// Camera depth per sample.
+    pub fn depths(&self) -> &[f32] {
+        &self.depth
+    }
+    /// Front-facing flag per sample.
+    pub fn front_facing(&self) -> &[bool] {
+        &self.front
+    }
+    /// Camera depth `Z` at which the ray through `(u, v)` meets the plane of triangle `t`
+    /// (`None` when the ray is parallel to it or `t` is out of range).
+    pub fn plane_depth(&self, camera: &Camera, t: u32, u: f64, v: f64) -> Option<f64> {
+        let p = self.planes.get(t as usize)?;
+        let d = camera.ray_direction_camera(u, v);
+        let den = p[0] * d.x + p[1] * d.y + p[2] * d.z;
+        if den.abs() < 1e-300 {
+            return None;
+        }
+        let z = -p[3] / den;
+        (z.is_finite() && z > 0.0).then_some(z)
+    }
+    /// Nearest sub-sample index to pixel coordinates `(u, v)`, `None` outside the image.
+    pub fn nearest_sample(&self, u: f64, v: f64) -> Option<usize> {
+        let n = self.n as f64;
+        let sx = ((u + 0.5) * n).floor();
+        let sy = ((v + 0.5) * n).floor();
+        let (wn, hn) = ((self.width * self.n) as f64, (self.height * self.n) as f64);
+        if !(sx >= 0.0 && sy >= 0.0 && sx < wn && sy < hn) {
+            return None;
+        }
+        let (sx, sy) = (sx as u32, sy as u32);
+        Some(self.sample_index(sx / self.n, sy / self.n, sx % self.n, sy % self.n))
+    }
+}
+
+/// Whether world point `point` with surface normal `normal` is seen by `camera`: it projects into
+/// the image, faces the camera, and is not occluded. The occlusion test takes the triangle hit by
+/// the nearest sub-sample, intersects the ray through the point's exact projection with that
+/// triangle's plane and accepts `Z_point <= Z_plane + tol`, where `tol = eps * Z_point` plus the
+/// depth change of the point's own surface over one sub-sample (`footprint * (0.5 + 0.75 tan θ)`,
+/// `θ` the viewing angle, `tan θ` capped at 8); a background sample counts as unoccluded
+/// (silhouette).
+pub fn is_visible(
+    raster: &Raster,
+    camera: &Camera,
+    point: &Point3<f64>,
+    normal: &Vector3<f64>,
+    eps: f64,
+) -> bool {
+    is_visible_with(raster, camera, point, normal, eps, |_| false)
+}
+
+/// [`is_visible`] that also accepts the point when the nearest sub-sample hit a triangle for
+/// which `same_surface(tri)` is true (e.g. the point's own triangle or its one-ring).
+pub fn is_visible_with(
+    raster: &Raster,
+    camera: &Camera,
+    point: &Point3<f64>,
+    normal: &Vector3<f64>,
+    eps: f64,
+    same_surface: impl Fn(u32) -> bool,
+) -> bool {
+    let to_cam = camera.center() - point;
+    let cos = normal.dot(&to_cam);
+    if cos.is_nan() || cos <= 0.0 {
+        return false;
+    }
+    let Some((u, v, z)) = camera.project(point) else {
+        return false;
+    };
+    if !camera.contains(u, v) {
+        return false;
+    }
+    let Some(s) = raster.nearest_sample(u, v) else {
+        return false;
+    };
+    let t = raster.tri[s];
+    if t == u32::MAX || same_surface(t) {
+        return true;
+    }
+    let z_occ = raster
+        .plane_depth(camera, t, u, v)
+        .unwrap_or(raster.depth[s] as f64);
+    let c = (cos / (normal.norm() * to_cam.norm())).clamp(1e-9, 1.0);
+    let tan = ((1.0 - c * c).sqrt() / c).min(8.0);
+    let footprint = z / (camera.fx.min(camera.fy) * raster.n as f64);
+    z <= z_occ + eps * z + footprint * (0.5 + 0.75 * tan)
+}
+
+/// A triangle ready for scan conversion, in sample coordinates (sample centres at integers).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ScreenTri {
+    pub p: [[f64; 2]; 3],
+    /// Depth per vertex (camera `Z`, or orthographic depth).
+    pub z: [f64; 3],
+    /// Barycentrics of the original mesh triangle at each vertex.
+    pub attr: [[f64; 3]; 3],
+    pub id: u32,
+    pub front: bool,
+}
+
+pub(crate) struct Buffers {
+    pub tri: Vec<u32>,
+    pub bary: Vec<[f32; 3]>,
+    pub depth: Vec<f32>,
+    pub front: Vec<bool>,
+}
+
+const BARY_ID: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+/// Clips and projects all triangles for a perspective camera.
+fn prepare_perspective(mesh: &Mesh, camera: &Camera, n: u32, near: f64) -> Vec<ScreenTri> {
+    let nf = n as f64;
+    let cam: Vec<Point3<f64>> = mesh.positions.iter().map(|p| camera.to_camera(p)).collect();
+    let to_screen = |c: &Point3<f64>| -> [f64; 2] {
+        let u = camera.fx * c.x / c.z + camera.cx;
+        let v = camera.fy * c.y / c.z + camera.cy;
+        [(u + 0.5) * nf - 0.5, (v + 0.5) * nf - 0.5]
+    };
+    let screen: Vec<[f64; 2]> = cam
+        .iter()
+        .map(|c| {
+            if c.z >= near {
+                to_screen(c)
+            } else {
+                [f64::NAN; 2]
+            }
+        })
+        .collect();
+    let mut out = Vec::with_capacity(mesh.triangles.len());
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        let idx = tri.map(|v| v as usize);
+        let c = idx.map(|i| cam[i]);
+        let nrm = (c[1] - c[0]).cross(&(c[2] - c[0]));
+        let front = nrm.dot(&c[0].coords) < 0.0;
+        let inside = c.map(|p| p.z >= near);
+        if inside.iter().all(|&b| b) {
+            out.push(ScreenTri {
+                p: idx.map(|i| screen[i]),
+                z: c.map(|p| p.z),
+                attr: BARY_ID,
+                id: t as u32,
+                front,
+            });
+            continue;
+        }
+        if !inside.iter().any(|&b| b) {
+            continue;
+        }
+        // Sutherland-Hodgman against z = near; edge interpolation from the lower mesh index.
+        let mut poly: Vec<(Point3<f64>, [f64; 3])> = Vec::with_capacity(4);
+        for k in 0..3 {
+            let k2 = (k + 1) % 3;
+            if inside[k] {
+                poly.push((c[k], BARY_ID[k]));
+            }
+            if inside[k] != inside[k2] {
+                let (a, b) = if idx[k] < idx[k2] { (k, k2) } else { (k2, k) };
+                let s = (near - c[a].z) / (c[b].z - c[a].z);
+                let p = c[a] + (c[b] - c[a]) * s;
+                let mut at = [0.0; 3];
+                at[a] = 1.0 - s;
+                at[b] = s;
+                poly.push((Point3::new(p.x, p.y, near), at));
+            }
+        }
+        for k in 1..poly.len().saturating_sub(1) {
+            let vs = [poly[0], poly[k], poly[k + 1]];
+            out.push(ScreenTri {
+                p: vs.map(|(p, _)| to_screen(&p)),
+                z: vs.map(|(p, _)| p.z),
+                attr: vs.map(|(_, a)| a),
+                id: t as u32,
+                front,
+            });
+        }
+    }
+    out
+}
+
+/// Scan-converts `tris` into buffers of `width x height` pixels with `n x n` samples each.
+pub(crate) fn scan(
+    tris: &[ScreenTri],
+    width: u32,
+    height: u32,
+    n: u32,
+    perspective: bool,
+) -> Buffers {
+    scan_impl(tris, width, height, n, perspective, None)
+}
+
+fn scan_impl(
+    tris: &[ScreenTri],
+    width: u32,
+    height: u32,
+    n: u32,
+    perspective: bool,
+    counts: Option<&mut [u32]>,
+) -> Buffers {
+    let spp = (n * n) as usize;
+    let total = width as usize * height as usize * spp;
+    let mut buf = Buffers {
+        tri: vec![u32::MAX; total],
+        bary: vec![[0.0; 3]; total],
+        depth: vec![f32::INFINITY; total],
+        front: vec![false; total],
+    };
+    const BAND: u32 = 16;
+    let band_len = BAND as usize * width as usize * spp;
+    let bands = total.div_ceil(band_len.max(1));
+    let col_off: Vec<usize> = (0..width * n)
+        .map(|sx| (sx / n) as usize * spp + (sx % n) as usize)
+        .collect();
+    // One setup per triangle (in triangle order), binned by band rows.
+    let (wn, hn) = ((width * n) as f64, (height * n) as f64);
+    let setups: Vec<Setup> = tris
+        .iter()
+        .filter_map(|st| Setup::new(st, wn, hn, perspective))
+        .collect();
+    let band_rows = BAND * n;
+    let mut band_lists: Vec<Vec<u32>> = vec![Vec::new(); bands];
+    for (k, su) in setups.iter().enumerate() {
+        for list in band_lists
+            .iter_mut()
+            .take((su.y1 / band_rows) as usize + 1)
+            .skip((su.y0 / band_rows) as usize)
+        {
+            list.push(k as u32);
+        }
+    }
+    let mut dummy: Vec<u32> = Vec::new();
+    let counting = counts.is_some();
+    let counts: &mut [u32] = match counts {
+        Some(c) => c,
+        None => &mut dummy,
+    };
+    let count_chunks: Vec<Option<&mut [u32]>> = if counting {
+        counts.chunks_mut(band_len).map(Some).collect()
+    } else {
+        (0..bands).map(|_| None).collect()
+    };
+    buf.tri
+        .par_chunks_mut(band_len)
+        .zip(buf.bary.par_chunks_mut(band_len))
+        .zip(buf.depth.par_chunks_mut(band_len))
+        .zip(buf.front.par_chunks_mut(band_len))
+        .zip(count_chunks.into_par_iter())
+        .enumerate()
+        .for_each(|(band, ((((tri, bary), depth), front), counts))| {
+            let y0 = band as u32 * band_rows;
+            let y1 = ((band as u32 + 1) * BAND).min(height) * n; // exclusive, sample rows
+            let mut out = BandOut {
+                tri,
+                bary,
+                depth,
+                front,
+                counts,
+                y0,
+                y1,
+                n,
+                spp,
+                row_pixels: width as usize,
+                col_off: &col_off,
+            };
+            for &k in &band_lists[band] {
+                out.draw(&setups[k as usize]);
+            }
+        });
+    buf
+}
+
+struct BandOut<'a> {
+    tri: &'a mut [u32],
+    bary: &'a mut [[f32; 3]],
+    depth: &'a mut [f32],
+    front: &'a mut [bool],
+    counts: Option<&'a mut [u32]>,
+    y0: u32,
+    y1: u32,
+    n: u32,
+    spp: usize,
+    row_pixels: usize,
+    col_off: &'a [usize],
+}
+
+/// Per-triangle scan-conversion setup (computed once, shared by all bands).
+struct Setup {
+    e: [Edge; 3],
+    x0: u32,
+    x1: u32,
+    y0: u32,
+    y1: u32,
+    /// Per vertex: `1 / z` (perspective) or 1 (orthographic).
+    inv_z: [f64; 3],
+    z: [f64; 3],
+    attr: [[f64; 3]; 3],
+    id: u32,
+    front: bool,
+    perspective: bool,
+}
+
+impl Setup {
+    fn new(st: &ScreenTri, wn: f64, hn: f64, perspective: bool) -> Option<Setup> {
+        let [p0, p1, p2] = st.p;
+        let area = (p1[0] - p0[0]) * (p2[1] - p0[1]) - (p1[1] - p0[1]) * (p2[0] - p0[0]);
+        if !(area.is_finite() && area != 0.0) {
+            return None;
+        }
+        let minx = p0[0].min(p1[0]).min(p2[0]).ceil().max(0.0);
+        let maxx = p0[0].max(p1[0]).max(p2[0]).floor().min(wn - 1.0);
+        let miny = p0[1].min(p1[1]).min(p2[1]).ceil().max(0.0);
+        let maxy = p0[1].max(p1[1]).max(p2[1]).floor().min(hn - 1.0);
+        if !(minx <= maxx && miny <= maxy) {
+            return None;
+        }
+        let isign = area.signum();
+        Some(Setup {
+            e: [
+                Edge::new(p1, p2, isign),
+                Edge::new(p2, p0, isign),
+                Edge::new(p0, p1, isign),
+            ],
+            x0: minx as u32,
+            x1: maxx as u32,
+            y0: miny as u32,
+            y1: maxy as u32,
+            inv_z: if perspective {
+                st.z.map(|z| 1.0 / z)
+            } else {
+                [1.0; 3]
+            },
+            z: st.z,
+            attr: st.attr,
+            id: st.id,
+            front: st.front,
+            perspective,
+        })
+    }
+}
+
+/// Canonical edge: endpoints ordered by (y, x) so both triangles sharing it compute bitwise
+/// negated edge functions.
+#[derive(Clone, Copy)]
+struct Edge {
+    ax: f64,
+    ay: f64,
+    dx: f64,
+    dy: f64,
+    /// +1 or -1: orientation relative to the triangle interior.
+    sign: f64,
+    /// Whether a sample exactly on the edge belongs to the interior side.
+    tie_inside: bool,
+}
+
+impl Edge {
+    fn new(a: [f64; 2], b: [f64; 2], interior_sign: f64) -> Edge {
+        let (a, b, flip) = if (a[1], a[0]) > (b[1], b[0]) {
+            (b, a, -1.0)
+        } else {
+            (a, b, 1.0)
+        };
+        let dx = b[0] - a[0];
+        let dy = b[1] - a[1];
+        let sign = flip * interior_sign;
+        // Perturbation (-1, -ε): sign of E' there is +1 if dy > 0, else (horizontal, dx > 0) -1.
+        let tie = if dy > 0.0 { 1.0 } else { -1.0 };
+        Edge {
+            ax: a[0],
+            ay: a[1],
+            dx,
+            dy,
+            sign,
+            tie_inside: tie * sign > 0.0,
+        }
+    }
+    /// Edge function, positive inside (negation by `sign` is exact, so shared edges stay
+    /// bitwise antisymmetric).
+    #[inline]
+    fn eval(&self, x: f64, y: f64) -> f64 {
+        self.sign * (self.dx * (y - self.ay) - self.dy * (x - self.ax))
+    }
+    #[inline]
+    fn inside(&self, v: f64) -> bool {
+        v > 0.0 || (v == 0.0 && self.tie_inside)
+    }
+}
+
+impl BandOut<'_> {
+    fn draw(&mut self, su: &Setup) {
+        let ya = su.y0.max(self.y0);
+        let yb = su.y1.min(self.y1.saturating_sub(1));
+        if ya > yb || self.y1 == 0 {
+            return;
+        }
+        let [e0, e1, e2] = su.e;
+        for sy in ya..=yb {
+            let y = sy as f64;
+            let ly = sy - self.y0;
+            let row_off = (ly / self.n) as usize * self.row_pixels * self.spp
+                + ((ly % self.n) * self.n) as usize;
+            // Conservative span of this row (one sample of margin); the exact test decides.
+            let (mut lo, mut hi) = (su.x0 as f64, su.x1 as f64);
+            for e in &su.e {
+                let b = e.sign * e.dy;
+                if b != 0.0 {
+                    let xb = e.ax + e.dx * (y - e.ay) / e.dy;
+                    if b > 0.0 {
+                        hi = hi.min(xb.floor() + 1.0);
+                    } else {
+                        lo = lo.max(xb.ceil() - 1.0);
+                    }
+                }
+            }
+            if lo.is_nan() || hi.is_nan() || lo > hi {
+                continue;
+            }
+            for sx in lo as u32..=hi as u32 {
+                let x = sx as f64;
+                let q0 = e0.eval(x, y);
+                if !e0.inside(q0) {
+                    continue;
+                }
+                let q1 = e1.eval(x, y);
+                if !e1.inside(q1) {
+                    continue;
+                }
+                let q2 = e2.eval(x, y);
+                if !e2.inside(q2) {
+                    continue;
+                }
+                // perspective-correct weights: lambda_k / z_k, normalised
+                let w = [q0 * su.inv_z[0], q1 * su.inv_z[1], q2 * su.inv_z[2]];
+                let ws = w[0] + w[1] + w[2];
+                if ws.is_nan() || ws <= 0.0 {
+                    continue;
+                }
+                let r = 1.0 / ws;
+                let w = [w[0] * r, w[1] * r, w[2] * r];
+                let depth = if su.perspective {
+                    (q0 + q1 + q2) * r
+                } else {
+                    w[0] * su.z[0] + w[1] * su.z[1] + w[2] * su.z[2]
+                };
+                let d32 = depth as f32;
+                let idx = row_off + self.col_off[sx as usize];
+                if let Some(c) = self.counts.as_deref_mut() {
+                    c[idx] += 1;
+                }
+                if d32 < self.depth[idx] {
+                    self.depth[idx] = d32;
+                    self.tri[idx] = su.id;
+                    self.front[idx] = su.front;
+                    let a = &su.attr;
+                    self.bary[idx] = [
+                        (w[0] * a[0][0] + w[1] * a[1][0] + w[2] * a[2][0]) as f32,
+                        (w[0] * a[0][1] + w[1] * a[1][1] + w[2] * a[2][1]) as f32,
+                        (w[0] * a[0][2] + w[1] * a[1][2] + w[2] * a[2][2]) as f32,
+                    ];
+                }
+            }
+        }
+    }
+}
+
+/// Diagnostic: for every sub-sample (same layout as [`Raster`]), how many triangles cover it,
+/// without a depth test (front and back faces). A closed mesh gives an even count everywhere.
+pub fn coverage_counts(mesh: &Mesh, camera: &Camera, params: &RasterParams) -> Vec<u32> {
+    let n = params.samples_per_axis.max(1);
+    let tris = prepare_perspective(mesh, camera, n, params.near.max(1e-12));
+    let mut counts = vec![0u32; camera.pixel_count() * (n * n) as usize];
+    scan_impl(
+        &tris,
+        camera.width,
+        camera.height,
+        n,
+        true,
+        Some(&mut counts),
+    );
+    counts
+}
+
+/// Rasterizes `mesh` into `camera`'s image (see the module doc for conventions).
+pub fn rasterize(mesh: &Mesh, camera: &Camera, params: &RasterParams) -> Raster {
+    let n = params.samples_per_axis.max(1);
+    let tris = prepare_perspective(mesh, camera, n, params.near.max(1e-12));
+    let buf = scan(&tris, camera.width, camera.height, n, true);
+    let planes = mesh
+        .triangles
+        .iter()
+        .map(|tri| {
+            let c = tri.map(|v| camera.to_camera(&mesh.positions[v as usize]));
+            let nrm = (c[1] - c[0]).cross(&(c[2] - c[0]));
+            [nrm.x, nrm.y, nrm.z, -nrm.dot(&c[0].coords)]
+        })
+        .collect();
+    Raster {
+        width: camera.width,
+        height: camera.height,
+        n,
+        tri: buf.tri,
+        bary: buf.bary,
+        depth: buf.depth,
+        front: buf.front,
+        planes,
+    }
+}

@@ -1,0 +1,410 @@
+//! Atlas layout, texel geometry, texel graph and sampling operator on self-made meshes.
+#![allow(clippy::needless_range_loop)]
+
+mod common;
+
+use common::{cube, uv_sphere};
+use nalgebra::{Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use wavetex_geometry::{
+    atlas::texel_in_a, bilinear_gather, rasterize, visible_texels, Atlas, AtlasLayout, AtlasParams,
+    Camera, GeometryError, Mesh, PatchLayout, RasterParams, SampleMatrix,
+};
+
+fn ring_cameras(n: usize, size: u32, f: f64) -> Vec<Camera> {
+    (0..n)
+        .map(|k| {
+            let a = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+            Camera::look_at(
+                size,
+                size,
+                f,
+                Point3::new(3.0 * a.cos(), 0.8, 3.0 * a.sin()),
+                Point3::origin(),
+                Vector3::y(),
+            )
+        })
+        .collect()
+}
+
+fn sphere_atlas() -> (Mesh, Vec<Camera>, Atlas) {
+    let mesh = uv_sphere(Point3::origin(), 1.0, 16, 8);
+    let cams = ring_cameras(6, 48, 50.0);
+    let atlas = Atlas::build(
+        &mesh,
+        &cams,
+        &AtlasParams {
+            texels_per_pixel: 1.0,
+            ..Default::default()
+        },
+    );
+    (mesh, cams, atlas)
+}
+
+#[test]
+fn every_triangle_in_exactly_one_patch_and_texels_on_their_triangle() {
+    let (mesh, _, atlas) = sphere_atlas();
+    let mut seen = vec![0; mesh.triangles.len()];
+    let mut next = 0usize;
+    for p in &atlas.patches {
+        assert_eq!(p.first_texel, next, "texels contiguous, patch by patch");
+        next += (p.size * p.size) as usize;
+        for &t in &p.tris {
+            if t != u32::MAX {
+                seen[t as usize] += 1;
+            }
+        }
+    }
+    assert_eq!(next, atlas.texel_count);
+    assert!(seen.iter().all(|&c| c == 1));
+    assert!(
+        atlas.class_histogram().len() > 1,
+        "sizes vary with the footprint"
+    );
+    for p in &atlas.patches {
+        let s = p.size;
+        for j in 0..s {
+            for i in 0..s {
+                let t = p.first_texel + (j * s + i) as usize;
+                let owner = if texel_in_a(i, j, s) {
+                    p.tris[0]
+                } else {
+                    p.tris[1]
+                };
+                assert_eq!(atlas.texel_triangle(t), owner);
+                if owner == u32::MAX {
+                    continue;
+                }
+                let b = atlas.texel_barycentric(t);
+                assert!(b.iter().all(|&v| v >= -1e-12), "{b:?}");
+                assert!((b.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+                let q = mesh.point_at(owner as usize, b);
+                assert!((q - atlas.texel_position(t)).norm() < 1e-12);
+                assert!((atlas.texel_normal(t).norm() - 1.0).abs() < 1e-12);
+                // the point lies on the triangle's plane
+                let [a, _, _] = mesh.triangle_points(owner as usize);
+                let n = mesh.face_normal(owner as usize);
+                assert!((atlas.texel_position(t) - a).dot(&n).abs() < 1e-12);
+            }
+        }
+    }
+    // texel counts: A gets s(s+1)/2, B s(s-1)/2
+    let p = atlas.patches[0];
+    let count_a = (0..p.size * p.size)
+        .filter(|&k| atlas.texel_triangle(p.first_texel + k as usize) == p.tris[0])
+        .count();
+    assert_eq!(count_a as u32, p.size * (p.size + 1) / 2);
+}
+
+#[test]
+fn joined_pairs_are_continuous_across_the_diagonal() {
+    let (mesh, _, atlas) = sphere_atlas();
+    let nb = mesh.triangle_neighbors();
+    let mut joined = 0;
+    for p in &atlas.patches {
+        let [a, b] = p.tris;
+        if b == u32::MAX || !nb[a as usize].contains(&b) {
+            continue;
+        }
+        joined += 1;
+        // the same (u, v) on the diagonal maps to the same 3-D point from both triangles
+        let sa = *atlas.triangle_slot(a as usize);
+        let sb = *atlas.triangle_slot(b as usize);
+        for k in 0..5 {
+            let u = k as f64 / 4.0;
+            let pa = mesh.point_at(
+                a as usize,
+                wavetex_geometry::atlas::uv_to_bary(&sa, u, 1.0 - u),
+            );
+            let pb = mesh.point_at(
+                b as usize,
+                wavetex_geometry::atlas::uv_to_bary(&sb, u, 1.0 - u),
+            );
+            assert!((pa - pb).norm() < 1e-12);
+        }
+    }
+    assert_eq!(joined, atlas.joined_pair_count());
+    eprintln!("joined pairs: {joined} of {} patches", atlas.patches.len());
+    assert!(
+        joined * 2 >= atlas.patches.len(),
+        "most pairs share an edge"
+    );
+    // with one size class, greedy matching joins nearly all pairs
+    let one = Atlas::build(
+        &mesh,
+        &[],
+        &AtlasParams {
+            patch_size: Some(4),
+            ..Default::default()
+        },
+    );
+    assert!(one.joined_pair_count() * 10 >= one.patches.len() * 9);
+}
+
+#[test]
+fn layout_round_trip_is_exact_and_validated() {
+    let (mesh, _, atlas) = sphere_atlas();
+    let layout = atlas.layout();
+    let json = serde_json::to_string(&layout).unwrap();
+    let back: AtlasLayout = serde_json::from_str(&json).unwrap();
+    let rebuilt = Atlas::from_layout(&mesh, &back).unwrap();
+    assert_eq!(rebuilt.patches, atlas.patches);
+    assert_eq!(rebuilt.texel_count, atlas.texel_count);
+    assert_eq!(rebuilt.texel_positions(), atlas.texel_positions());
+    assert_eq!(rebuilt.texel_normals(), atlas.texel_normals());
+    assert_eq!(rebuilt.texel_triangles(), atlas.texel_triangles());
+    for t in 0..atlas.texel_count {
+        assert_eq!(rebuilt.texel_barycentric(t), atlas.texel_barycentric(t));
+    }
+    assert_eq!(rebuilt.texel_graph(), atlas.texel_graph());
+
+    let bad = |f: &dyn Fn(&mut Vec<PatchLayout>)| {
+        let mut l = layout.clone();
+        f(&mut l.patches);
+        match Atlas::from_layout(&mesh, &l) {
+            Err(GeometryError::InvalidLayout { field, .. }) => field,
+            other => panic!("expected InvalidLayout, got {other:?}"),
+        }
+    };
+    assert_eq!(bad(&|p| p[0].size = 1), "patches[0].size");
+    assert_eq!(bad(&|p| p[1].size = 100_000), "patches[1].size");
+    assert_eq!(bad(&|p| p[2].tri_a = 9999), "patches[2].tri_a");
+    let dup = layout.patches[0].tri_a;
+    assert_eq!(bad(&|p| p[3].tri_a = dup), "patches[3].tri_a");
+    assert_eq!(
+        bad(&|p| {
+            p.pop();
+        }),
+        "patches"
+    );
+}
+
+#[test]
+fn forced_patch_size_and_leftovers() {
+    let mesh = cube(Point3::origin(), 1.0);
+    let atlas = Atlas::build(
+        &mesh,
+        &ring_cameras(3, 32, 30.0),
+        &AtlasParams {
+            patch_size: Some(5),
+            ..Default::default()
+        },
+    );
+    assert!(atlas.patches.iter().all(|p| p.size == 5));
+    assert_eq!(atlas.patches.len(), 6, "12 triangles pair into 6 squares");
+    assert_eq!(atlas.texel_count, 6 * 25);
+    // a mesh with an odd triangle count leaves one lone triangle with an unused half
+    let p = vec![
+        Point3::new(0.0, 0.0, 0.0),
+        Point3::new(1.0, 0.0, 0.0),
+        Point3::new(0.0, 1.0, 0.0),
+        Point3::new(1.0, 1.0, 0.0),
+        Point3::new(2.0, 0.0, 0.0),
+    ];
+    let mesh = Mesh::from_triangles(p, vec![[0, 1, 2], [1, 3, 2], [1, 4, 3]]).unwrap();
+    let atlas = Atlas::build(
+        &mesh,
+        &[],
+        &AtlasParams {
+            patch_size: Some(4),
+            ..Default::default()
+        },
+    );
+    assert_eq!(atlas.patches.len(), 2);
+    let lone = atlas
+        .patches
+        .iter()
+        .find(|p| p.tris[1] == u32::MAX)
+        .unwrap();
+    assert_eq!(
+        (0..16)
+            .filter(|&k| !atlas.is_texel_used(lone.first_texel + k))
+            .count(),
+        6
+    );
+    assert_eq!(atlas.used_texel_count(), 16 + 10);
+}
+
+#[test]
+fn texel_graph_is_symmetric_and_connects_across_edges() {
+    let (mesh, _, atlas) = sphere_atlas();
+    let g = atlas.texel_graph();
+    assert_eq!(g.offsets.len(), atlas.texel_count + 1);
+    let mut cross_patch = 0;
+    for t in 0..atlas.texel_count {
+        let ns = g.neighbors_of(t);
+        assert!(ns.windows(2).all(|w| w[0] < w[1]), "sorted, no duplicates");
+        if atlas.is_texel_used(t) {
+            assert!(!ns.is_empty(), "texel {t} isolated");
+        }
+        for &n in ns {
+            assert_ne!(n as usize, t);
+            assert!(
+                g.neighbors_of(n as usize).contains(&(t as u32)),
+                "asymmetric {t}-{n}"
+            );
+            // neighbours are close on the surface
+            let d = (atlas.texel_position(t) - atlas.texel_position(n as usize)).norm();
+            assert!(d < 0.5, "neighbours {t},{n} {d} apart");
+            let (tt, tn) = (atlas.texel_triangle(t), atlas.texel_triangle(n as usize));
+            if atlas.triangle_slot(tt as usize).patch != atlas.triangle_slot(tn as usize).patch {
+                cross_patch += 1;
+            }
+        }
+    }
+    assert!(cross_patch > 0);
+    // graph connectivity: BFS from texel 0 reaches every used texel (the sphere is connected)
+    let mut seen = vec![false; atlas.texel_count];
+    let mut stack = vec![0usize];
+    seen[0] = true;
+    while let Some(t) = stack.pop() {
+        for &n in g.neighbors_of(t) {
+            if !seen[n as usize] {
+                seen[n as usize] = true;
+                stack.push(n as usize);
+            }
+        }
+    }
+    assert_eq!(
+        seen.iter().filter(|&&s| s).count(),
+        atlas.used_texel_count()
+    );
+    let _ = mesh;
+}
+
+#[test]
+fn sample_matrix_rows_sum_to_coverage_and_transpose_is_adjoint() {
+    let (mesh, cams, atlas) = sphere_atlas();
+    let raster = rasterize(
+        &mesh,
+        &cams[1],
+        &RasterParams {
+            samples_per_axis: 4,
+            ..Default::default()
+        },
+    );
+    let m = SampleMatrix::build(&atlas, &raster);
+    assert_eq!(m.rows(), 48 * 48);
+    let mut partial = 0;
+    for p in 0..m.rows() {
+        let (idx, w) = m.row(p);
+        let sum: f32 = w.iter().sum();
+        assert!((sum - m.coverage(p)).abs() <= 1e-5 + 1e-5 * m.coverage(p));
+        assert_eq!(m.coverage(p), raster.coverage(p as u32 % 48, p as u32 / 48));
+        assert!(idx.iter().all(|&t| atlas.is_texel_used(t as usize)));
+        if m.coverage(p) > 0.0 && m.coverage(p) < 1.0 {
+            partial += 1;
+        }
+    }
+    assert!(partial > 10, "silhouette pixels have partial coverage");
+    // constant texels render to coverage * constant
+    let ones = vec![[1.0f32, 2.0, 3.0]; atlas.texel_count];
+    let mut out = vec![[0.0f32; 3]; m.rows()];
+    m.apply(&ones, &mut out);
+    for p in 0..m.rows() {
+        for c in 0..3 {
+            let want = m.coverage(p) * (c as f32 + 1.0);
+            assert!((out[p][c] - want).abs() <= 1e-5 + 1e-5 * want);
+        }
+    }
+    // <A x, y> = <x, A^T y>
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let x: Vec<[f32; 3]> = (0..atlas.texel_count)
+        .map(|_| [rng.random(), rng.random(), rng.random()])
+        .collect();
+    let y: Vec<[f32; 3]> = (0..m.rows())
+        .map(|_| [rng.random(), rng.random(), rng.random()])
+        .collect();
+    let mut ax = vec![[0.0f32; 3]; m.rows()];
+    m.apply(&x, &mut ax);
+    let mut aty = vec![[0.0f32; 3]; atlas.texel_count];
+    m.apply_transpose(&y, &mut aty);
+    for c in 0..3 {
+        let l: f64 = ax
+            .iter()
+            .zip(&y)
+            .map(|(a, b)| a[c] as f64 * b[c] as f64)
+            .sum();
+        let r: f64 = x
+            .iter()
+            .zip(&aty)
+            .map(|(a, b)| a[c] as f64 * b[c] as f64)
+            .sum();
+        assert!((l - r).abs() <= 1e-6 + 1e-5 * l.abs(), "{l} vs {r}");
+    }
+}
+
+#[test]
+fn rendering_a_linear_field_is_close_and_gather_reads_the_image() {
+    // texel value = 3-D position: rendering it back approximates the surface point per pixel
+    let mesh = uv_sphere(Point3::origin(), 1.0, 12, 6);
+    let cams = ring_cameras(4, 40, 45.0);
+    let atlas = Atlas::build(
+        &mesh,
+        &cams,
+        &AtlasParams {
+            patch_size: Some(8),
+            ..Default::default()
+        },
+    );
+    let raster = rasterize(&mesh, &cams[0], &RasterParams::default());
+    let m = SampleMatrix::build(&atlas, &raster);
+    let vals: Vec<[f32; 3]> = atlas
+        .texel_positions()
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+        .collect();
+    let mut out = vec![[0.0f32; 3]; m.rows()];
+    m.apply(&vals, &mut out);
+    let mut n = 0;
+    for y in 0..40u32 {
+        for x in 0..40u32 {
+            let s = raster.samples(x, y).next().unwrap();
+            if !s.is_hit() {
+                continue;
+            }
+            n += 1;
+            let p = mesh.point_at(s.tri as usize, s.bary.map(|v| v as f64));
+            let o = out[(y * 40 + x) as usize];
+            let err = (Point3::new(o[0] as f64, o[1] as f64, o[2] as f64) - p).norm();
+            // bilinear interpolation of a linear field is exact away from clamped patch borders
+            assert!(err < 0.1, "pixel ({x},{y}) error {err}");
+        }
+    }
+    assert!(n > 100);
+    // gather: an image equal to its pixel x coordinate gives each visible texel its projection
+    let img: Vec<[f32; 3]> = (0..40 * 40)
+        .map(|k| [(k % 40) as f32, (k / 40) as f32, 0.0])
+        .collect();
+    let g = bilinear_gather(&atlas, &cams[0], &img, 40, 40);
+    let vis = visible_texels(&atlas, &cams[0], &raster);
+    let mut checked = 0;
+    for t in 0..atlas.texel_count {
+        if !vis[t] {
+            continue;
+        }
+        let (u, v, _) = cams[0].project(&atlas.texel_position(t)).unwrap();
+        if u < 0.0 || v < 0.0 || u > 39.0 || v > 39.0 {
+            continue;
+        }
+        checked += 1;
+        assert!((g[t][0] as f64 - u).abs() < 1e-3 && (g[t][1] as f64 - v).abs() < 1e-3);
+    }
+    assert!(checked > 50);
+    // convex mesh: a texel is visible exactly when its face looks at the camera
+    let centre = cams[0].center();
+    let mut facing = 0;
+    for t in 0..atlas.texel_count {
+        if !atlas.is_texel_used(t) {
+            assert!(!vis[t]);
+            continue;
+        }
+        let n = atlas.triangle_normal(atlas.texel_triangle(t) as usize);
+        let p = atlas.texel_position(t);
+        let f = n.dot(&(centre - p)) > 0.0;
+        facing += f as usize;
+        assert_eq!(vis[t], f, "texel {t}: visible {} facing {f}", vis[t]);
+    }
+    assert!(facing > 100);
+}

@@ -1,0 +1,202 @@
+//! Recovery of known parameters from synthetic captures rendered with exactly the crate's models.
+
+mod common;
+
+use wavetex_reflectance::{
+    fit, model_rmse, render_texels, rmse, FitParams, Parameters, TexelStatus,
+};
+
+struct Errors {
+    fitted: usize,
+    interpolated: usize,
+    kd_max: f64,
+    kd_median: f64,
+    ks_max: f64,
+    ks_median: f64,
+    sigma_max: f64,
+    sigma_median: f64,
+    interp_sigma_median: f64,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+fn errors(syn: &common::Synthetic, p: &Parameters) -> Errors {
+    let (mut kd, mut ks, mut sg, mut isg) = (vec![], vec![], vec![], vec![]);
+    for t in 0..syn.positions.len() {
+        let st = p.status[t];
+        if st != TexelStatus::Unobserved {
+            let e = (0..3)
+                .map(|c| rel(p.kd[t][c] as f64, syn.kd[t][c]))
+                .fold(0.0, f64::max);
+            kd.push(e);
+        }
+        if st == TexelStatus::Fitted {
+            let e = (0..3)
+                .map(|c| rel(p.ks[t][c] as f64, syn.ks[t][c]))
+                .fold(0.0, f64::max);
+            ks.push(e);
+            sg.push(rel(p.sigma[t] as f64, syn.sigma[t]));
+        }
+        if st == TexelStatus::Interpolated {
+            isg.push(rel(p.sigma[t] as f64, syn.sigma[t]));
+        }
+    }
+    Errors {
+        fitted: ks.len(),
+        interpolated: isg.len(),
+        kd_max: kd.iter().copied().fold(0.0, f64::max),
+        kd_median: median(kd),
+        ks_max: ks.iter().copied().fold(0.0, f64::max),
+        ks_median: median(ks),
+        sigma_max: sg.iter().copied().fold(0.0, f64::max),
+        sigma_median: median(sg),
+        interp_sigma_median: median(isg),
+    }
+}
+
+#[test]
+fn exact_data_recovers_parameters() {
+    let syn = common::sphere(30, 60, 36, 2, 0.0, 1);
+    let (p, report) = fit(&syn.input(), &FitParams::default()).unwrap();
+    let e = errors(&syn, &p);
+    println!("{}", serde_json::to_string(&report).unwrap());
+    let n = syn.positions.len();
+    assert_eq!(
+        report.fitted + report.interpolated + report.diffuse_only + report.unobserved,
+        n
+    );
+    assert!(e.fitted * 10 >= n, "only {} of {n} texels fitted", e.fitted);
+    assert!(e.kd_max < 0.01, "K_d max rel error {}", e.kd_max);
+    assert!(e.ks_max < 0.05, "K_s max rel error {}", e.ks_max);
+    assert!(e.sigma_max < 0.05, "sigma max rel error {}", e.sigma_max);
+    // sigma varies only with longitude, so interpolation across latitude is nearly exact.
+    assert!(e.interp_sigma_median < 0.05, "{}", e.interp_sigma_median);
+    let rm = model_rmse(&syn.input(), &p).unwrap();
+    println!("model rmse (all observations): {rm:?}");
+    // Over the observations of texels with their own fit the model reproduces the data.
+    let n = syn.positions.len();
+    let mut pd = vec![[0f32; 3]; syn.diffuse.len()];
+    let mut ps = pd.clone();
+    let mut w = syn.weight.clone();
+    for (v, view) in syn.views.iter().enumerate() {
+        let r = v * n..(v + 1) * n;
+        render_texels(
+            &syn.positions,
+            &syn.normals,
+            &p,
+            view,
+            &syn.lit[r.clone()],
+            &mut pd[r.clone()],
+            &mut ps[r],
+        )
+        .unwrap();
+        for t in 0..n {
+            if p.status[t] != TexelStatus::Fitted {
+                w[v * n + t] = 0.0;
+            }
+        }
+    }
+    let rd = rmse(&pd, &syn.diffuse, &w).unwrap();
+    let rs = rmse(&ps, &syn.specular, &w).unwrap();
+    println!("fitted texels: diffuse rmse {rd:?} specular rmse {rs:?}");
+    assert!(rd[3] < 1e-5 && rs[3] < 1e-5, "{rd:?} {rs:?}");
+}
+
+#[test]
+fn cast_shadows_are_excluded() {
+    // The occluder darkens some observations; counting them would bias K_d low.
+    let mut syn = common::sphere(24, 48, 24, 2, 0.0, 2);
+    let shadowed = syn.lit.iter().filter(|l| !**l).count();
+    assert!(shadowed > 0, "the occluder casts no shadow");
+    let (p, _) = fit(&syn.input(), &FitParams::default()).unwrap();
+    let e = errors(&syn, &p);
+    assert!(e.kd_max < 0.01, "K_d max rel error {}", e.kd_max);
+    // Now pretend everything is lit: the fit must be affected (so the test can fail).
+    syn.lit.iter_mut().for_each(|l| *l = true);
+    let (p2, _) = fit(&syn.input(), &FitParams::default()).unwrap();
+    assert!(errors(&syn, &p2).kd_max > 0.01);
+}
+
+#[test]
+fn noise_degrades_gracefully() {
+    println!("noise_std  fitted  interp  Kd_med   Kd_max   Ks_med   Ks_max   sig_med  sig_max");
+    let mut prev_ks_med = 0.0;
+    for (k, &noise) in [0.0, 0.002, 0.005, 0.01, 0.02].iter().enumerate() {
+        let syn = common::sphere(30, 60, 36, 2, noise, 10 + k as u64);
+        let (p, report) = fit(&syn.input(), &FitParams::default()).unwrap();
+        let e = errors(&syn, &p);
+        println!(
+            "{noise:<9}  {:>6}  {:>6}  {:.5}  {:.5}  {:.5}  {:.5}  {:.5}  {:.5}  (noise est {:.5})",
+            e.fitted,
+            e.interpolated,
+            e.kd_median,
+            e.kd_max,
+            e.ks_median,
+            e.ks_max,
+            e.sigma_median,
+            e.sigma_max,
+            report.noise_level
+        );
+        println!("  {}", serde_json::to_string(&report.lm).unwrap());
+        assert!(e.fitted > 0);
+        // Specular peaks are ~0.4, diffuse values ~0.7: up to noise 0.005 (about 1% of the
+        // specular peak) the median errors stay within the noise-free tolerances.
+        if noise <= 0.005 {
+            assert!(
+                e.kd_median < 0.01,
+                "noise {noise}: Kd median {}",
+                e.kd_median
+            );
+            assert!(
+                e.ks_median < 0.05,
+                "noise {noise}: Ks median {}",
+                e.ks_median
+            );
+            assert!(
+                e.sigma_median < 0.05,
+                "noise {noise}: sigma median {}",
+                e.sigma_median
+            );
+        }
+        assert!(
+            e.ks_median >= prev_ks_med * 0.5,
+            "error should not shrink sharply with noise"
+        );
+        prev_ks_med = e.ks_median;
+        if noise > 0.0 {
+            // The MAD estimate finds the injected noise level.
+            assert!(
+                // of the channel mean: sigma / sqrt(3)
+                rel(report.noise_level, noise / 3f64.sqrt()) < 0.2,
+                "noise estimate {} vs {noise}",
+                report.noise_level
+            );
+        }
+    }
+}
+
+#[test]
+fn deterministic_across_thread_counts() {
+    let syn = common::sphere(20, 40, 18, 2, 0.01, 3);
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| fit(&syn.input(), &FitParams::default()).unwrap())
+    };
+    let (p1, r1) = run(1);
+    let (p4, r4) = run(4);
+    assert_eq!(p1, p4);
+    assert_eq!(r1, r4);
+}

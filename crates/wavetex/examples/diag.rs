@@ -1,0 +1,69 @@
+//! Development diagnostics: build a capture at a few keeps and print figures.
+//! `cargo run --release -p wavetex --example diag -- CAPTURE_DIR [keep ...]`
+
+use wavetex::eval::{input_targets, score};
+use wavetex::{build, BuildParams, NoProgress, RenderOptions, ResidualMode};
+use wavetex_capture::Capture;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let dir = std::path::PathBuf::from(&args[1]);
+    let keeps: Vec<f64> = args[2..].iter().filter_map(|s| s.parse().ok()).collect();
+    let mode = if std::env::var("SEPARATE").is_ok() {
+        ResidualMode::Separate
+    } else {
+        ResidualMode::Unfiltered
+    };
+    let t = std::time::Instant::now();
+    let cap = Capture::open(&dir).expect("open");
+    eprintln!("open {:.2}s", t.elapsed().as_secs_f64());
+    let spec = wavetex_capture::spec::parse_capture(&dir.join("capture.json")).expect("spec");
+    let unf: Vec<_> = spec.views.iter().map(|v| v.unfiltered.clone()).collect();
+    let targets = input_targets(&cap, &unf).expect("targets");
+    for keep in keeps {
+        let mut p = BuildParams {
+            keep,
+            residual: mode,
+            ..BuildParams::default()
+        };
+        if let Ok(v) = std::env::var("TPP") {
+            p.texels_per_pixel = v.parse().unwrap();
+        }
+        if let Ok(v) = std::env::var("WAVELET") {
+            p.wavelet = v;
+        }
+        if let Ok(v) = std::env::var("STEP") {
+            p.step_ratio = v.parse().unwrap();
+        }
+        if let Ok(v) = std::env::var("MESHBITS") {
+            p.mesh_bits = v.parse().unwrap();
+        }
+        if let Ok(v) = std::env::var("PSTEPS") {
+            let x: Vec<f32> = v.split(',').map(|s| s.parse().unwrap()).collect();
+            p.param_steps = Some(wavetex::sections::ParamSteps {
+                kd: x[0],
+                ks: x[1],
+                sigma: x[2],
+            });
+        }
+        let t = std::time::Instant::now();
+        let built = build(&cap, &p, &NoProgress).expect("build");
+        let bt = t.elapsed().as_secs_f64();
+        let (s, _) = score(&built.model, &targets, &RenderOptions::default());
+        let (m, _) = score(
+            &built.model,
+            &targets,
+            &RenderOptions {
+                residual: false,
+                ..RenderOptions::default()
+            },
+        );
+        println!("keep {keep:>6}: {:>7} B  rmse8 {:.3}  model-only {:.3}  texels {}  kept {}  bpc {:.2}  build {:.1}s  {:?}",
+            built.report.bytes, s.rmse8, m.rmse8, built.report.texels, built.report.residual.kept, built.report.bits_per_coefficient, bt, built.report.sections);
+        eprintln!("  stages {:?}", built.report.seconds);
+        eprintln!(
+            "  fit {}",
+            serde_json::to_string(&built.report.fit).unwrap()
+        );
+    }
+}

@@ -1,0 +1,416 @@
+//! `wavetex build`: a capture in, the bytes of a `.wtex` model out.
+//!
+//! Stages: mesh coding (everything downstream uses the decoded, quantized mesh, exactly as the
+//! decoder will) -> unwrapping onto the atlas -> cast shadows -> reflectance fit -> parameter
+//! coding (the residual is taken against the DECODED parameters) -> residual per texel-view ->
+//! unobserved texel-views filled along the view axis (they are never displayed, so they are made
+//! as cheap to code as possible: the fill interpolates between the texel's observed views) ->
+//! residual coding -> container. The bytes are then decoded into a [`Model`] so that every figure
+//! the build reports is a figure of what a user's decoder gets.
+
+use std::collections::BTreeMap;
+
+use rayon::prelude::*;
+use serde::Serialize;
+use serde_json::json;
+use wavetex_capture::unwrap::{unwrap, UnwrapParams, Unwrapped};
+use wavetex_capture::Capture;
+use wavetex_codec::container::Container;
+use wavetex_codec::mesh::{encode_mesh, MeshParams};
+use wavetex_geometry::AtlasParams;
+use wavetex_reflectance::{fit, FitInput, FitParams, FitReport, TexelGraph, ViewCondition};
+use wavetex_render::Condition;
+
+use crate::model::{
+    lit_mask, mesh_from_decoded, model_texels, tags, Meta, Model, ResidualMode, MODEL_FORMAT,
+};
+use crate::progress::{Progress, Stages};
+use crate::residual::{encode_residual, ResidualParams, ResidualStats, TexelViews};
+use crate::sections::{decode_params, encode_atlas, encode_conditions, encode_params, ParamSteps};
+use crate::Error;
+
+/// Options of [`build`]; `Default` gives the command line's defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BuildParams {
+    /// Percentage of residual coefficients to keep (`--keep`).
+    pub keep: f64,
+    /// Wavelet (`--wavelet`).
+    pub wavelet: String,
+    /// Force one patch size (`--patch-size`).
+    pub patch_size: Option<u32>,
+    /// Target atlas density (texels per pixel of each triangle's largest footprint).
+    pub texels_per_pixel: f64,
+    /// Which residual to code.
+    pub residual: ResidualMode,
+    /// Quantizer step relative to the selection threshold.
+    pub step_ratio: f64,
+    /// Bits per mesh coordinate.
+    pub mesh_bits: u8,
+    /// Parameter-map quantizer steps (`None`: tied to `keep`).
+    pub param_steps: Option<ParamSteps>,
+    /// Reflectance fitting options.
+    pub fit: FitParams,
+    /// Shadow map resolution for the cast-shadow test.
+    pub shadow_resolution: u32,
+}
+
+impl Default for BuildParams {
+    fn default() -> Self {
+        Self {
+            keep: 2.0,
+            wavelet: "db4".into(),
+            patch_size: None,
+            texels_per_pixel: AtlasParams::default().texels_per_pixel,
+            residual: ResidualMode::Unfiltered,
+            step_ratio: 1.0,
+            mesh_bits: 12,
+            param_steps: None,
+            fit: FitParams::default(),
+            shadow_resolution: 1024,
+        }
+    }
+}
+
+/// Figures of one build.
+#[derive(Debug, Clone, Serialize)]
+pub struct BuildReport {
+    /// Bytes per section, in file order.
+    pub sections: Vec<(String, usize)>,
+    /// File size.
+    pub bytes: usize,
+    /// Raw 8-bit unfiltered images: views x width x height x 3.
+    pub raw_bytes: usize,
+    /// `raw_bytes / bytes`.
+    pub ratio: f64,
+    /// Bits of the residual section per kept coefficient.
+    pub bits_per_coefficient: f64,
+    /// Residual coding figures.
+    pub residual: ResidualStats,
+    /// Reflectance fit report.
+    pub fit: FitReport,
+    /// Texels of the atlas.
+    pub texels: usize,
+    /// Seconds per stage.
+    pub seconds: BTreeMap<String, f64>,
+}
+
+/// What the encoder knew, for measuring the decoded model against it.
+#[derive(Debug, Clone)]
+pub struct EncoderSide {
+    /// Unwrapped diffuse observations per texel-view.
+    pub diffuse: TexelViews,
+    /// Unwrapped specular observations per texel-view.
+    pub specular: TexelViews,
+    /// Observation weights `[view * n_texels + texel]` (0 = unobserved).
+    pub weight: Vec<f32>,
+    /// Residual components as coded (before filling).
+    pub residual: Vec<TexelViews>,
+}
+
+/// The result of [`build`].
+#[derive(Debug)]
+pub struct Built {
+    /// The `.wtex` bytes.
+    pub bytes: Vec<u8>,
+    /// The bytes, decoded.
+    pub model: Model,
+    /// Figures.
+    pub report: BuildReport,
+    /// The encoder's observations and residuals.
+    pub encoder: EncoderSide,
+}
+
+fn texel_views(u: &Unwrapped, seq: &wavetex_capture::unwrap::PatchSequences) -> TexelViews {
+    let nt = u.atlas.texel_count;
+    let nv = u.n_views;
+    let mut out = TexelViews::zeros(nv, nt);
+    out.data
+        .par_chunks_mut(nt)
+        .enumerate()
+        .for_each(|(v, row)| {
+            for (t, px) in row.iter_mut().enumerate() {
+                *px = seq.get(v, t);
+            }
+        });
+    out
+}
+
+/// Fills the unobserved entries of each texel's sequence by linear interpolation between its
+/// nearest observed views (circularly when `circular`: a full turntable turn), or zero when the
+/// texel is never observed.
+pub fn fill_unobserved(values: &mut TexelViews, weight: &[f32], circular: bool) {
+    let (nv, nt) = (values.n_views, values.n_texels);
+    let cols: Vec<Vec<[f32; 3]>> = (0..nt)
+        .into_par_iter()
+        .map(|t| {
+            let obs: Vec<usize> = (0..nv).filter(|&v| weight[v * nt + t] > 0.0).collect();
+            let mut col: Vec<[f32; 3]> = (0..nv).map(|v| values.data[v * nt + t]).collect();
+            if obs.is_empty() {
+                return vec![[0.0; 3]; nv];
+            }
+            for v in 0..nv {
+                if weight[v * nt + t] > 0.0 {
+                    continue;
+                }
+                // Previous and next observed views.
+                let next = obs.iter().copied().find(|&o| o > v);
+                let prev = obs.iter().rev().copied().find(|&o| o < v);
+                let (first, last) = (obs[0], obs[obs.len() - 1]);
+                let (p, n, dp, dn) = match (prev, next) {
+                    (Some(p), Some(n)) => (p, n, v - p, n - v),
+                    (None, Some(n)) if circular => (last, n, v + nv - last, n - v),
+                    (Some(p), None) if circular => (p, first, v - p, first + nv - v),
+                    (Some(p), None) => (p, p, 1, 1),
+                    (None, Some(n)) => (n, n, 1, 1),
+                    (None, None) => (first, first, 1, 1),
+                };
+                let wn = dp as f32 / (dp + dn) as f32;
+                let (a, b) = (values.data[p * nt + t], values.data[n * nt + t]);
+                col[v] = std::array::from_fn(|c| a[c] * (1.0 - wn) + b[c] * wn);
+            }
+            col
+        })
+        .collect();
+    for (t, col) in cols.into_iter().enumerate() {
+        for (v, x) in col.into_iter().enumerate() {
+            values.data[v * nt + t] = x;
+        }
+    }
+}
+
+fn is_full_turn(capture: &Capture) -> bool {
+    capture.views.len() >= 3 && capture.views.iter().all(|v| v.turntable_deg.is_some())
+}
+
+/// Builds a model of `capture`.
+pub fn build(
+    capture: &Capture,
+    params: &BuildParams,
+    progress: &dyn Progress,
+) -> Result<Built, Error> {
+    let mut stages = Stages::default();
+    let nv = capture.views.len();
+    // 1. Mesh: code it, and continue with exactly what the decoder will see.
+    let (mesh_bytes, mesh) = stages.run(progress, "mesh", 1, || -> Result<_, Error> {
+        let pos: Vec<[f32; 3]> = capture
+            .mesh
+            .positions
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+            .collect();
+        let enc = encode_mesh(
+            &pos,
+            &capture.mesh.triangles,
+            &MeshParams {
+                position_bits: params.mesh_bits,
+                ..MeshParams::default()
+            },
+        )?;
+        let mesh = mesh_from_decoded(&enc.mesh)?;
+        Ok((enc.bytes, mesh))
+    })?;
+    let mut cap = capture.clone();
+    cap.mesh = mesh.clone();
+    // 2. Unwrap.
+    let unwrap_params = UnwrapParams {
+        atlas: AtlasParams {
+            patch_size: params.patch_size,
+            texels_per_pixel: params.texels_per_pixel,
+            ..AtlasParams::default()
+        },
+        ..UnwrapParams::default()
+    };
+    let u = stages.run(progress, "unwrap", nv as u64, || {
+        unwrap(&cap, &unwrap_params)
+    });
+    let atlas = &u.atlas;
+    let nt = atlas.texel_count;
+    let diffuse = texel_views(&u, &u.diffuse);
+    let specular = texel_views(&u, &u.specular);
+    let weight: Vec<f32> = (0..nv * nt).map(|i| u.weight_at(i / nt, i % nt)).collect();
+    // 3. Cast shadows per view.
+    let conds: Vec<Condition> = capture
+        .views
+        .iter()
+        .map(|v| Condition {
+            camera_center: v.camera.center(),
+            light: v.light,
+            turntable_deg: v.turntable_deg,
+        })
+        .collect();
+    let lit: Vec<bool> = stages.run(progress, "shadows", nv as u64, || {
+        let per_view: Vec<Vec<bool>> = conds
+            .par_iter()
+            .map(|c| lit_mask(&mesh, atlas, &c.light, params.shadow_resolution))
+            .collect();
+        per_view.concat()
+    });
+    // 4. Fit.
+    let views: Vec<ViewCondition> = conds
+        .iter()
+        .map(|c| ViewCondition {
+            camera_center: c.camera_center,
+            light: c.light,
+        })
+        .collect();
+    let graph = atlas.texel_graph();
+    let (fitted, fit_report) = stages.run(progress, "fit", nt as u64, || {
+        fit(
+            &FitInput {
+                positions: atlas.texel_positions(),
+                normals: atlas.texel_normals(),
+                views: &views,
+                diffuse: &diffuse.data,
+                specular: &specular.data,
+                weight: &weight,
+                lit: &lit,
+                graph: TexelGraph {
+                    offsets: &graph.offsets,
+                    neighbors: &graph.neighbors,
+                },
+            },
+            &params.fit,
+        )
+    })?;
+    // 5. Parameter maps, coded; continue with the decoded ones.
+    let steps = params
+        .param_steps
+        .unwrap_or_else(|| ParamSteps::for_keep(params.keep));
+    let (param_bytes, decoded) =
+        stages.run(progress, "parameters", 1, || -> Result<_, Error> {
+            let bytes = encode_params(atlas, &fitted, &steps, &params.wavelet)?;
+            let decoded = decode_params(atlas, &bytes, &params.wavelet)?;
+            Ok((bytes, decoded))
+        })?;
+    // 6. Residual.
+    let residual: Vec<TexelViews> = stages.run(progress, "residual", nv as u64, || {
+        type Pair = (Vec<[f32; 3]>, Vec<[f32; 3]>);
+        let per_view: Vec<Pair> = (0..nv)
+            .into_par_iter()
+            .map(|v| {
+                let (md, ms) = model_texels(atlas, &decoded, &conds[v], &lit[v * nt..(v + 1) * nt]);
+                let (d, s) = (diffuse.view(v), specular.view(v));
+                let rd = (0..nt)
+                    .map(|t| std::array::from_fn(|c| d[t][c] - md[t][c]))
+                    .collect();
+                let rs = (0..nt)
+                    .map(|t| std::array::from_fn(|c| s[t][c] - ms[t][c]))
+                    .collect();
+                (rd, rs)
+            })
+            .collect();
+        let mut rd = TexelViews::zeros(nv, nt);
+        let mut rs = TexelViews::zeros(nv, nt);
+        for (v, (a, b)) in per_view.into_iter().enumerate() {
+            rd.data[v * nt..(v + 1) * nt].copy_from_slice(&a);
+            rs.data[v * nt..(v + 1) * nt].copy_from_slice(&b);
+        }
+        // Unobserved texel-views carry no residual.
+        for (i, &w) in weight.iter().enumerate() {
+            if w <= 0.0 {
+                rd.data[i] = [0.0; 3];
+                rs.data[i] = [0.0; 3];
+            }
+        }
+        match params.residual {
+            ResidualMode::Separate => vec![rd, rs],
+            ResidualMode::Unfiltered => {
+                let mut sum = rd;
+                for (a, b) in sum.data.iter_mut().zip(&rs.data) {
+                    for c in 0..3 {
+                        a[c] += b[c];
+                    }
+                }
+                vec![sum]
+            }
+        }
+    });
+    let circular = is_full_turn(capture);
+    let (resid_bytes, resid_stats) =
+        stages.run(progress, "wavelet", 1, || -> Result<_, Error> {
+            let mut filled = residual.clone();
+            for r in &mut filled {
+                fill_unobserved(r, &weight, circular);
+            }
+            let refs: Vec<&TexelViews> = filled.iter().collect();
+            encode_residual(
+                atlas,
+                &refs,
+                &ResidualParams {
+                    wavelet: params.wavelet.clone(),
+                    keep_percent: params.keep,
+                    step_ratio: params.step_ratio,
+                    ..ResidualParams::default()
+                },
+            )
+        })?;
+    // 7. Container.
+    let (w, h) = capture.image_size();
+    let meta = Meta {
+        format: MODEL_FORMAT.into(),
+        wavelet: params.wavelet.clone(),
+        keep: params.keep,
+        patch_size: params.patch_size,
+        residual: params.residual,
+        texels: nt,
+        views: nv,
+        width: w,
+        height: h,
+        summary: json!({
+            "capture": capture.source.display().to_string(),
+            "triangles": mesh.triangles.len(),
+            "mesh_bits": params.mesh_bits,
+            "texels_per_pixel": params.texels_per_pixel,
+            "step_ratio": params.step_ratio,
+            "param_steps": steps,
+            "kept_coefficients": resid_stats.kept,
+            "coefficients": resid_stats.coefficients,
+        }),
+    };
+    let meta_json =
+        serde_json::to_value(&meta).map_err(|e| Error::encode("META", e.to_string()))?;
+    let mut c = Container::with_meta(&meta_json)?;
+    c.push(tags::MESH, mesh_bytes);
+    c.push(tags::ATLAS, encode_atlas(&mesh, &atlas.layout())?);
+    c.push(tags::COND, encode_conditions(&conds));
+    c.push(tags::PARAMS, param_bytes);
+    c.push(tags::RESIDUAL, resid_bytes);
+    let bytes = c.to_bytes()?;
+    let model = stages.run(progress, "decode", 1, || Model::from_bytes(&bytes))?;
+    let raw_bytes = capture
+        .views
+        .iter()
+        .map(|v| (v.camera.width * v.camera.height * 3) as usize)
+        .sum::<usize>();
+    let resid_section = model
+        .sections
+        .iter()
+        .find(|s| s.0 == "RESD")
+        .map_or(0, |s| s.1);
+    let report = BuildReport {
+        sections: model.sections.clone(),
+        bytes: bytes.len(),
+        raw_bytes,
+        ratio: raw_bytes as f64 / bytes.len() as f64,
+        bits_per_coefficient: if resid_stats.kept > 0 {
+            resid_section as f64 * 8.0 / resid_stats.kept as f64
+        } else {
+            0.0
+        },
+        residual: resid_stats,
+        fit: fit_report,
+        texels: nt,
+        seconds: stages.to_map(),
+    };
+    Ok(Built {
+        bytes,
+        model,
+        report,
+        encoder: EncoderSide {
+            diffuse,
+            specular,
+            weight,
+            residual,
+        },
+    })
+}

@@ -1,0 +1,336 @@
+//! A decoded Wavelet-Texture model ([`Model`]) and rendering it for any camera and light.
+//!
+//! [`Model::from_bytes`] reads the container, decodes the mesh, rebuilds the atlas from its
+//! layout, decodes the parameter maps, the captured conditions and the residual.
+//! [`Model::texel_values`] evaluates the reflection models per texel for a condition (with cast
+//! shadows from a shadow map) and adds the residual blended from the nearest captured conditions;
+//! [`Model::render`] rasterizes the result with sub-pixel coverage.
+
+use std::path::Path;
+
+use nalgebra::Point3;
+use serde::{Deserialize, Serialize};
+use wavetex_codec::container::Container;
+use wavetex_codec::mesh::decode_mesh;
+use wavetex_geometry::{
+    rasterize, Atlas, Camera, Light, Mesh, RasterParams, SampleMatrix, ShadowMap, ShadowParams,
+};
+use wavetex_reflectance::{render_texels, Parameters, ViewCondition};
+use wavetex_render::{residual_weights, Condition};
+
+use crate::residual::{decode_residual, TexelViews};
+use crate::sections::{decode_atlas, decode_conditions, decode_params};
+use crate::Error;
+
+/// Section tags of a model file.
+pub mod tags {
+    /// Quantized mesh.
+    pub const MESH: [u8; 4] = *b"MESH";
+    /// Atlas layout.
+    pub const ATLAS: [u8; 4] = *b"ATLS";
+    /// Captured conditions.
+    pub const COND: [u8; 4] = *b"COND";
+    /// Reflectance parameter maps.
+    pub const PARAMS: [u8; 4] = *b"PARM";
+    /// Residual coefficients.
+    pub const RESIDUAL: [u8; 4] = *b"RESD";
+}
+
+/// Value of the `format` key of the metadata.
+pub const MODEL_FORMAT: &str = "wavetex-model/1";
+
+/// Which residual the file codes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ResidualMode {
+    /// Diffuse and specular residuals separately (the paper's choice).
+    Separate,
+    /// Their sum, the residual of the unfiltered image.
+    Unfiltered,
+}
+
+/// The `META` section: what the decoder needs besides the binary sections, and a summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Meta {
+    /// Always [`MODEL_FORMAT`].
+    pub format: String,
+    /// Wavelet of the residual and the parameter maps.
+    pub wavelet: String,
+    /// Percentage of residual coefficients kept.
+    pub keep: f64,
+    /// Forced patch size, if any.
+    pub patch_size: Option<u32>,
+    /// Residual components.
+    pub residual: ResidualMode,
+    /// Texel count of the atlas.
+    pub texels: usize,
+    /// Captured views.
+    pub views: usize,
+    /// Image size of the capture.
+    pub width: u32,
+    /// Image size of the capture.
+    pub height: u32,
+    /// Free-form summary of the source capture and the build options.
+    pub summary: serde_json::Value,
+}
+
+/// Options of [`Model::render`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderOptions {
+    /// Add the decoded residual (off: the reflection model alone).
+    pub residual: bool,
+    /// Sub-samples per pixel axis (antialiasing, like the photographs).
+    pub samples_per_axis: u32,
+    /// Shadow map resolution.
+    pub shadow_resolution: u32,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            residual: true,
+            samples_per_axis: 4,
+            shadow_resolution: 1024,
+        }
+    }
+}
+
+/// A rendered view: linear RGB premultiplied by coverage, and the coverage.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rendered {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Linear RGB times coverage (composite: `rgb + (1 - alpha) * background`).
+    pub rgb: Vec<[f32; 3]>,
+    /// Coverage per pixel.
+    pub alpha: Vec<f32>,
+}
+
+/// A decoded model.
+#[derive(Debug, Clone)]
+pub struct Model {
+    /// Metadata.
+    pub meta: Meta,
+    /// The (quantized) mesh.
+    pub mesh: Mesh,
+    /// The atlas.
+    pub atlas: Atlas,
+    /// Decoded reflectance parameters.
+    pub params: Parameters,
+    /// The captured conditions, in view order.
+    pub conditions: Vec<Condition>,
+    /// Decoded residual components (one for [`ResidualMode::Unfiltered`], diffuse and specular
+    /// for [`ResidualMode::Separate`]).
+    pub residual: Vec<TexelViews>,
+    /// Bytes per section, in file order (tag, bytes).
+    pub sections: Vec<(String, usize)>,
+    /// File size in bytes.
+    pub file_bytes: usize,
+}
+
+impl Model {
+    /// Reads a model file.
+    pub fn open(path: &Path) -> Result<Model, Error> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        Self::from_bytes(&bytes)
+    }
+
+    /// Decodes a model from the bytes of a `.wtex` file.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Model, Error> {
+        let c = Container::from_bytes(bytes)?;
+        let meta: Meta = serde_json::from_value(c.meta()?).map_err(|e| {
+            Error::Codec(wavetex_codec::CodecError::Corrupt {
+                what: format!("META section: {e}"),
+            })
+        })?;
+        if meta.format != MODEL_FORMAT {
+            return Err(Error::Codec(wavetex_codec::CodecError::Corrupt {
+                what: format!(
+                    "META section: format {:?}, expected {MODEL_FORMAT:?}",
+                    meta.format
+                ),
+            }));
+        }
+        let m = decode_mesh(c.require(&tags::MESH)?)?;
+        let mesh = mesh_from_decoded(&m)?;
+        let atlas = decode_atlas(&mesh, c.require(&tags::ATLAS)?)?;
+        let params = decode_params(&atlas, c.require(&tags::PARAMS)?, &meta.wavelet)?;
+        let conditions = decode_conditions(c.require(&tags::COND)?)?;
+        let residual = decode_residual(&atlas, c.require(&tags::RESIDUAL)?, &meta.wavelet)?;
+        let expect = match meta.residual {
+            ResidualMode::Separate => 2,
+            ResidualMode::Unfiltered => 1,
+        };
+        if residual.len() != expect || residual.iter().any(|r| r.n_views != conditions.len()) {
+            return Err(Error::Codec(wavetex_codec::CodecError::Corrupt {
+                what: format!(
+                    "RESD section: {} components of {} views, META says {:?} with {} conditions",
+                    residual.len(),
+                    residual.first().map_or(0, |r| r.n_views),
+                    meta.residual,
+                    conditions.len()
+                ),
+            }));
+        }
+        let sections = c
+            .sections
+            .iter()
+            .map(|s| (wavetex_codec::container::tag_str(&s.tag), s.data.len()))
+            .collect();
+        Ok(Model {
+            meta,
+            mesh,
+            atlas,
+            params,
+            conditions,
+            residual,
+            sections,
+            file_bytes: bytes.len(),
+        })
+    }
+
+    /// Centre of the object (directions for residual interpolation are measured from here).
+    pub fn center(&self) -> Point3<f64> {
+        self.mesh.bounding_sphere().0
+    }
+
+    /// Per texel: in cast shadow or not under `light`.
+    pub fn lit_mask(&self, light: &Light, resolution: u32) -> Vec<bool> {
+        lit_mask(&self.mesh, &self.atlas, light, resolution)
+    }
+
+    /// Texel radiance (diffuse + specular model, plus the blended residual when asked) for a
+    /// condition.
+    pub fn texel_values(&self, cond: &Condition, opts: &RenderOptions) -> Vec<[f32; 3]> {
+        let nt = self.atlas.texel_count;
+        let lit = self.lit_mask(&cond.light, opts.shadow_resolution);
+        let (d, s) = model_texels(&self.atlas, &self.params, cond, &lit);
+        let mut out: Vec<[f32; 3]> = d
+            .iter()
+            .zip(&s)
+            .map(|(a, b)| [a[0] + b[0], a[1] + b[1], a[2] + b[2]])
+            .collect();
+        if opts.residual {
+            for (view, w) in residual_weights(&self.conditions, cond, &self.center()) {
+                for comp in &self.residual {
+                    let r = comp.view(view);
+                    for t in 0..nt {
+                        for c in 0..3 {
+                            out[t][c] += w * r[t][c];
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Renders the model for `camera` under `light`.
+    pub fn render(
+        &self,
+        camera: &Camera,
+        light: &Light,
+        turntable_deg: Option<f64>,
+        opts: &RenderOptions,
+    ) -> Rendered {
+        let cond = Condition {
+            camera_center: camera.center(),
+            light: *light,
+            turntable_deg,
+        };
+        let texels = self.texel_values(&cond, opts);
+        render_texel_values(
+            &self.mesh,
+            &self.atlas,
+            camera,
+            &texels,
+            opts.samples_per_axis,
+        )
+    }
+}
+
+/// Rebuilds a geometry mesh from a decoded mesh stream.
+pub fn mesh_from_decoded(m: &wavetex_codec::mesh::DecodedMesh) -> Result<Mesh, Error> {
+    let pos = m
+        .positions
+        .iter()
+        .map(|p| Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+        .collect();
+    Ok(Mesh::from_triangles(pos, m.triangles.clone())?)
+}
+
+/// Per texel of `atlas`: lit by `light` (shadow map test) or not.
+pub fn lit_mask(mesh: &Mesh, atlas: &Atlas, light: &Light, resolution: u32) -> Vec<bool> {
+    let map = ShadowMap::build(
+        mesh,
+        light,
+        &ShadowParams {
+            resolution,
+            ..ShadowParams::default()
+        },
+    );
+    let pos = atlas.texel_positions();
+    let nrm = atlas.texel_normals();
+    pos.iter().zip(nrm).map(|(p, n)| map.lit(p, n)).collect()
+}
+
+/// Diffuse and specular model radiance per texel for a condition.
+pub fn model_texels(
+    atlas: &Atlas,
+    params: &Parameters,
+    cond: &Condition,
+    lit: &[bool],
+) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    let nt = atlas.texel_count;
+    let mut d = vec![[0.0f32; 3]; nt];
+    let mut s = vec![[0.0f32; 3]; nt];
+    let vc = ViewCondition {
+        camera_center: cond.camera_center,
+        light: cond.light,
+    };
+    // Lengths agree by construction (all arrays are per texel of `atlas`).
+    if render_texels(
+        atlas.texel_positions(),
+        atlas.texel_normals(),
+        params,
+        &vc,
+        lit,
+        &mut d,
+        &mut s,
+    )
+    .is_err()
+    {
+        d.iter_mut().chain(s.iter_mut()).for_each(|x| *x = [0.0; 3]);
+    }
+    (d, s)
+}
+
+/// Rasterizes texel values into a view with `n x n` sub-samples per pixel.
+pub fn render_texel_values(
+    mesh: &Mesh,
+    atlas: &Atlas,
+    camera: &Camera,
+    texels: &[[f32; 3]],
+    n: u32,
+) -> Rendered {
+    let raster = rasterize(
+        mesh,
+        camera,
+        &RasterParams {
+            samples_per_axis: n.max(1),
+            ..RasterParams::default()
+        },
+    );
+    let m = SampleMatrix::build(atlas, &raster);
+    let mut rgb = vec![[0.0f32; 3]; m.rows()];
+    m.apply(texels, &mut rgb);
+    let alpha = (0..m.rows()).map(|p| m.coverage(p)).collect();
+    Rendered {
+        width: camera.width,
+        height: camera.height,
+        rgb,
+        alpha,
+    }
+}

@@ -1,0 +1,52 @@
+//! Atomic file writes and PNG encoding.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use super::{ReportError, Rgb8Image};
+
+/// Writes `bytes` to `dir/name` atomically: `dir/name.tmp` first, then a rename over the target.
+pub(crate) fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf, ReportError> {
+    let path = dir.join(name);
+    let tmp = dir.join(format!("{name}.tmp"));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, &path)
+    })();
+    match result {
+        Ok(()) => Ok(path),
+        Err(source) => {
+            // Best effort: leave no half-written temporary behind.
+            let _ = std::fs::remove_file(&tmp);
+            Err(ReportError::Io { path, source })
+        }
+    }
+}
+
+/// Encodes `img` as PNG in memory.
+pub(crate) fn encode_png(name: &str, img: &Rgb8Image) -> Result<Vec<u8>, ReportError> {
+    img.validate(name)?;
+    let mut out = Vec::new();
+    let encoder = image::codecs::png::PngEncoder::new(&mut out);
+    image::ImageEncoder::write_image(
+        encoder,
+        &img.data,
+        img.width,
+        img.height,
+        image::ExtendedColorType::Rgb8,
+    )
+    .map_err(|e| ReportError::Encode {
+        what: name.to_string(),
+        message: e.to_string(),
+    })?;
+    Ok(out)
+}
+
+/// Encodes `img` as PNG and writes it atomically to `dir/name`.
+pub(crate) fn write_png(dir: &Path, name: &str, img: &Rgb8Image) -> Result<PathBuf, ReportError> {
+    let bytes = encode_png(name, img)?;
+    write_atomic(dir, name, &bytes)
+}

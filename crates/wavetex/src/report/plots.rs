@@ -1,0 +1,330 @@
+//! The two plots of the report, each drawn once to a bitmap (PNG) and once to SVG.
+//!
+//! - `residual_rmse`: residual RMSE per component vs keep % on a log axis (Figure 11);
+//! - `psnr_bytes`: PSNR against input and held-out views vs file bytes (log axis), with any
+//!   reference curves and the reflection-model-only level as a dashed line.
+//!
+//! Non-finite values and non-positive x values (which a log axis cannot show) are left out.
+
+use std::collections::BTreeMap;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::font::{ensure_font, FAMILY};
+use super::{psnr_from_rmse8, EvalReport, ReportError, Rgb8Image};
+
+/// The plot files [`render_plots`] produces, in order.
+pub(crate) const PLOT_FILES: [&str; 4] = [
+    "residual_rmse.png",
+    "residual_rmse.svg",
+    "psnr_bytes.png",
+    "psnr_bytes.svg",
+];
+
+const WIDTH: u32 = 900;
+const HEIGHT: u32 = 560;
+
+/// One plot, rendered both ways.
+pub(crate) struct RenderedPlot {
+    pub png_name: String,
+    pub png: Rgb8Image,
+    pub svg_name: String,
+    pub svg: String,
+}
+
+/// A named polyline with its colour.
+struct Series {
+    label: String,
+    color: RGBColor,
+    points: Vec<(f64, f64)>,
+}
+
+/// Data of one chart, backend independent.
+struct Chart {
+    caption: String,
+    x_desc: String,
+    y_desc: String,
+    x_format: fn(&f64) -> String,
+    series: Vec<Series>,
+    /// Horizontal dashed reference line (label, y).
+    hline: Option<(String, f64)>,
+    /// Default x range when no series has a point.
+    default_x: (f64, f64),
+    /// Whether the y axis starts at zero (otherwise it is fitted to the data).
+    y_from_zero: bool,
+    /// Where the legend goes (the corner the curves usually leave empty).
+    legend: SeriesLabelPosition,
+}
+
+const BLUE_: RGBColor = RGBColor(31, 119, 180);
+const ORANGE_: RGBColor = RGBColor(255, 127, 14);
+const GREEN_: RGBColor = RGBColor(44, 160, 44);
+const REFERENCE_COLORS: [RGBColor; 5] = [
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(188, 189, 34),
+];
+const GREY_: RGBColor = RGBColor(110, 110, 110);
+
+/// Renders both plots of `report`.
+pub(crate) fn render_plots(report: &EvalReport) -> Result<Vec<RenderedPlot>, ReportError> {
+    ensure_font()?;
+    Ok(vec![
+        render("residual_rmse", &residual_chart(report))?,
+        render("psnr_bytes", &psnr_chart(report))?,
+    ])
+}
+
+fn residual_chart(report: &EvalReport) -> Chart {
+    let diffuse = report
+        .points
+        .iter()
+        .map(|p| (p.keep, p.residual_rmse.diffuse))
+        .collect();
+    let specular = report
+        .points
+        .iter()
+        .map(|p| (p.keep, p.residual_rmse.specular))
+        .collect();
+    Chart {
+        caption: "Residual RMSE vs keep ratio (Figure 11)".into(),
+        x_desc: "coefficients kept (%, log scale)".into(),
+        y_desc: "residual RMSE (8-bit units)".into(),
+        x_format: format_percent,
+        series: vec![
+            Series {
+                label: "diffuse".into(),
+                color: BLUE_,
+                points: diffuse,
+            },
+            Series {
+                label: "specular".into(),
+                color: ORANGE_,
+                points: specular,
+            },
+        ],
+        hline: None,
+        default_x: (0.1, 100.0),
+        y_from_zero: true,
+        legend: SeriesLabelPosition::UpperRight,
+    }
+}
+
+fn psnr_chart(report: &EvalReport) -> Chart {
+    let mut series = vec![Series {
+        label: "Wavelet-Texture vs input views".into(),
+        color: BLUE_,
+        points: report
+            .points
+            .iter()
+            .map(|p| (p.bytes as f64, p.input.psnr))
+            .collect(),
+    }];
+    let heldout: Vec<(f64, f64)> = report
+        .points
+        .iter()
+        .filter_map(|p| p.heldout.map(|h| (p.bytes as f64, h.psnr)))
+        .collect();
+    if !heldout.is_empty() {
+        series.push(Series {
+            label: "Wavelet-Texture vs held-out views".into(),
+            color: GREEN_,
+            points: heldout,
+        });
+    }
+    let mut by_label: BTreeMap<&str, Vec<(f64, f64)>> = BTreeMap::new();
+    for r in &report.reference {
+        by_label
+            .entry(r.label.as_str())
+            .or_default()
+            .push((r.bytes as f64, psnr_from_rmse8(r.rmse8)));
+    }
+    for (i, (label, mut pts)) in by_label.into_iter().enumerate() {
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        series.push(Series {
+            label: label.to_string(),
+            color: REFERENCE_COLORS[i % REFERENCE_COLORS.len()],
+            points: pts,
+        });
+    }
+    Chart {
+        caption: "Image PSNR vs file size".into(),
+        x_desc: "bytes (log scale)".into(),
+        y_desc: "PSNR (dB, 8-bit sRGB, object pixels)".into(),
+        x_format: format_bytes,
+        series,
+        hline: report
+            .model_only
+            .map(|m| ("reflection model only vs input".to_string(), m.psnr)),
+        default_x: (1e3, 1e6),
+        y_from_zero: false,
+        legend: SeriesLabelPosition::UpperLeft,
+    }
+}
+
+fn render(stem: &str, chart: &Chart) -> Result<RenderedPlot, ReportError> {
+    let mut buf = vec![255u8; WIDTH as usize * HEIGHT as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (WIDTH, HEIGHT)).into_drawing_area();
+        draw_chart(&root, chart).map_err(|e| plot_err(stem, "png", e))?;
+        root.present().map_err(|e| plot_err(stem, "png", e))?;
+    }
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, HEIGHT)).into_drawing_area();
+        draw_chart(&root, chart).map_err(|e| plot_err(stem, "svg", e))?;
+        root.present().map_err(|e| plot_err(stem, "svg", e))?;
+    }
+    Ok(RenderedPlot {
+        png_name: format!("{stem}.png"),
+        png: Rgb8Image {
+            width: WIDTH,
+            height: HEIGHT,
+            data: buf,
+        },
+        svg_name: format!("{stem}.svg"),
+        svg,
+    })
+}
+
+fn plot_err(stem: &str, kind: &str, e: impl std::fmt::Display) -> ReportError {
+    ReportError::Plot {
+        what: format!("{stem}.{kind}: {e}"),
+    }
+}
+
+/// Points of a series that a log-x chart can show.
+fn usable(points: &[(f64, f64)]) -> impl Iterator<Item = (f64, f64)> + '_ {
+    points
+        .iter()
+        .copied()
+        .filter(|&(x, y)| x.is_finite() && x > 0.0 && y.is_finite())
+}
+
+fn x_range(chart: &Chart) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for s in &chart.series {
+        for (x, _) in usable(&s.points) {
+            lo = lo.min(x);
+            hi = hi.max(x);
+        }
+    }
+    if lo > hi {
+        return chart.default_x;
+    }
+    // A factor 1.6 of margin on each side keeps the end points off the frame.
+    (lo / 1.6, hi * 1.6)
+}
+
+fn y_range(chart: &Chart) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for s in &chart.series {
+        for (_, y) in usable(&s.points) {
+            lo = lo.min(y);
+            hi = hi.max(y);
+        }
+    }
+    if let Some((_, y)) = chart.hline.as_ref().filter(|(_, y)| y.is_finite()) {
+        lo = lo.min(*y);
+        hi = hi.max(*y);
+    }
+    if lo > hi {
+        return (0.0, 1.0);
+    }
+    if chart.y_from_zero {
+        let top = if hi > 0.0 { hi * 1.15 } else { 1.0 };
+        (lo.min(0.0), top)
+    } else {
+        let pad = ((hi - lo) * 0.1).max(1.0);
+        ((lo - pad).max(0.0), hi + pad)
+    }
+}
+
+fn draw_chart<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    chart: &Chart,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let (x0, x1) = x_range(chart);
+    let (y0, y1) = y_range(chart);
+    let mut ctx = ChartBuilder::on(root)
+        .caption(&chart.caption, (FAMILY, 26).into_font())
+        .margin(16)
+        .x_label_area_size(56)
+        .y_label_area_size(72)
+        .build_cartesian_2d((x0..x1).log_scale(), y0..y1)?;
+    ctx.configure_mesh()
+        .x_desc(chart.x_desc.as_str())
+        .y_desc(chart.y_desc.as_str())
+        .x_label_formatter(&chart.x_format)
+        .y_label_formatter(&|y: &f64| format!("{y:.1}"))
+        .label_style((FAMILY, 16))
+        .axis_desc_style((FAMILY, 18))
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .draw()?;
+
+    let mut any_label = false;
+    for s in &chart.series {
+        let pts: Vec<(f64, f64)> = usable(&s.points).collect();
+        if pts.is_empty() {
+            continue;
+        }
+        let color = s.color;
+        ctx.draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
+            .label(s.label.as_str())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))
+            });
+        ctx.draw_series(pts.iter().map(|&p| Circle::new(p, 5, color.filled())))?;
+        any_label = true;
+    }
+    if let Some((label, y)) = chart.hline.as_ref().filter(|(_, y)| y.is_finite()) {
+        let style = GREY_.stroke_width(2);
+        ctx.draw_series(DashedLineSeries::new(
+            vec![(x0, *y), (x1, *y)],
+            10,
+            6,
+            style,
+        ))?
+        .label(label.as_str())
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+        any_label = true;
+    }
+    if any_label {
+        ctx.configure_series_labels()
+            .position(chart.legend.clone())
+            .label_font((FAMILY, 16))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
+    }
+    Ok(())
+}
+
+fn format_percent(v: &f64) -> String {
+    if *v >= 10.0 {
+        format!("{v:.0}%")
+    } else if *v >= 1.0 {
+        format!("{v:.1}%")
+    } else {
+        format!("{v:.2}%")
+    }
+}
+
+/// Human-readable byte counts (decimal units).
+pub(crate) fn format_bytes(v: &f64) -> String {
+    let v = *v;
+    if v >= 1e9 {
+        format!("{:.1} GB", v / 1e9)
+    } else if v >= 1e6 {
+        format!("{:.1} MB", v / 1e6)
+    } else if v >= 1e3 {
+        format!("{:.1} kB", v / 1e3)
+    } else {
+        format!("{v:.0} B")
+    }
+}

@@ -1,0 +1,377 @@
+//! The model file's sections besides the residual: `MESH` (the codec's mesh stream), `ATLS` (the
+//! atlas layout), `COND` (the captured conditions the residual belongs to) and `PARM` (the
+//! reflectance parameter maps, coded lossily per patch with the wavelet machinery).
+//!
+//! Every decoder here checks sizes against what it read before allocating, and reports a
+//! [`CodecError`] naming the section.
+
+use nalgebra::{Point3, Unit, Vector3};
+use wavetex_codec::container::{compress, decompress_bounded};
+use wavetex_codec::image::{ImageCodec, ImageParams};
+use wavetex_codec::CodecError;
+use wavetex_geometry::{Atlas, AtlasLayout, Light, Mesh, PatchLayout};
+use wavetex_reflectance::{Parameters, TexelStatus};
+use wavetex_render::Condition;
+
+use crate::residual::{dyadic_levels, Reader};
+use crate::Error;
+
+fn corrupt(what: impl Into<String>) -> Error {
+    Error::Codec(CodecError::Corrupt { what: what.into() })
+}
+
+fn put_varint(out: &mut Vec<u8>, mut v: u64) {
+    loop {
+        let b = (v & 0x7f) as u8;
+        v >>= 7;
+        if v == 0 {
+            out.push(b);
+            return;
+        }
+        out.push(b | 0x80);
+    }
+}
+
+fn get_varint(r: &mut Reader<'_>) -> Result<u64, Error> {
+    let mut v = 0u64;
+    for shift in (0..64).step_by(7) {
+        let b = r.u8()?;
+        v |= u64::from(b & 0x7f) << shift;
+        if b & 0x80 == 0 {
+            return Ok(v);
+        }
+    }
+    Err(corrupt("atlas section: varint longer than 64 bits"))
+}
+
+/// Codes the atlas layout: per run of equal patch sizes `(size, count)`, then per patch the
+/// gap to the previous `A` triangle and how to find `B` (0..=2: across that edge of `A`;
+/// 3: none; 4: explicit index follows). zstd on top.
+pub fn encode_atlas(mesh: &Mesh, layout: &AtlasLayout) -> Result<Vec<u8>, Error> {
+    let nbrs = mesh.triangle_neighbors();
+    let mut raw = Vec::new();
+    let mut runs: Vec<(u32, u64)> = Vec::new();
+    for p in &layout.patches {
+        match runs.last_mut() {
+            Some((s, n)) if *s == p.size => *n += 1,
+            _ => runs.push((p.size, 1)),
+        }
+    }
+    put_varint(&mut raw, runs.len() as u64);
+    for (s, n) in &runs {
+        put_varint(&mut raw, u64::from(*s));
+        put_varint(&mut raw, *n);
+    }
+    let mut prev: i64 = -1;
+    let mut prev_size = 0;
+    for p in &layout.patches {
+        if p.size != prev_size {
+            prev = -1;
+            prev_size = p.size;
+        }
+        let a = i64::from(p.tri_a);
+        // Zig-zag the gap: patches are sorted by A within a size, but keep it general.
+        let gap = a - prev - 1;
+        put_varint(&mut raw, ((gap << 1) ^ (gap >> 63)) as u64);
+        prev = a;
+        let code = if p.tri_b == u32::MAX {
+            3
+        } else {
+            match nbrs
+                .get(p.tri_a as usize)
+                .and_then(|n| n.iter().position(|&x| x == p.tri_b))
+            {
+                Some(k) => k as u64,
+                None => 4,
+            }
+        };
+        put_varint(&mut raw, code);
+        if code == 4 {
+            put_varint(&mut raw, u64::from(p.tri_b));
+        }
+    }
+    Ok(compress(&raw)?)
+}
+
+/// Decodes and validates an atlas layout for `mesh`.
+pub fn decode_atlas(mesh: &Mesh, data: &[u8]) -> Result<Atlas, Error> {
+    let nt = mesh.triangles.len();
+    // Each patch costs at least two bytes raw; a mesh has at most `nt` patches.
+    let raw = decompress_bounded(data, 16 + nt.saturating_mul(24))?;
+    let nbrs = mesh.triangle_neighbors();
+    let mut r = Reader::new(&raw, "atlas section");
+    let n_runs = get_varint(&mut r)? as usize;
+    if n_runs > nt {
+        return Err(corrupt(format!(
+            "atlas section: {n_runs} size runs for {nt} triangles"
+        )));
+    }
+    let mut runs = Vec::with_capacity(n_runs);
+    let mut total = 0usize;
+    for _ in 0..n_runs {
+        let s = get_varint(&mut r)?;
+        let n = get_varint(&mut r)? as usize;
+        total = total.saturating_add(n);
+        if s > u64::from(wavetex_geometry::atlas::MAX_PATCH_SIZE) || total > nt {
+            return Err(corrupt(format!(
+                "atlas section: run of {n} patches of size {s}"
+            )));
+        }
+        runs.push((s as u32, n));
+    }
+    let mut patches = Vec::with_capacity(total);
+    for (size, n) in runs {
+        let mut prev: i64 = -1;
+        for _ in 0..n {
+            let z = get_varint(&mut r)?;
+            let gap = ((z >> 1) as i64) ^ -((z & 1) as i64);
+            let a = prev + 1 + gap;
+            if a < 0 || a as usize >= nt {
+                return Err(corrupt(format!("atlas section: triangle {a} of {nt}")));
+            }
+            prev = a;
+            let tri_a = a as u32;
+            let tri_b = match get_varint(&mut r)? {
+                k @ 0..=2 => nbrs[tri_a as usize][k as usize],
+                3 => u32::MAX,
+                4 => get_varint(&mut r)? as u32,
+                k => return Err(corrupt(format!("atlas section: partner code {k}"))),
+            };
+            patches.push(PatchLayout { size, tri_a, tri_b });
+        }
+    }
+    Ok(Atlas::from_layout(mesh, &AtlasLayout { patches })?)
+}
+
+/// Codes the captured conditions: per view the camera centre, the light and the turntable angle
+/// (`f32`; NaN for none).
+pub fn encode_conditions(conds: &[Condition]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(4 + conds.len() * 45);
+    out.extend_from_slice(&(conds.len() as u32).to_le_bytes());
+    let f = |out: &mut Vec<u8>, v: f64| out.extend_from_slice(&(v as f32).to_le_bytes());
+    for c in conds {
+        for k in 0..3 {
+            f(&mut out, c.camera_center[k]);
+        }
+        let (kind, v, i) = match c.light {
+            Light::Point {
+                position,
+                intensity,
+            } => (0u8, position.coords, intensity),
+            Light::Directional {
+                direction,
+                intensity,
+            } => (1u8, direction.into_inner(), intensity),
+        };
+        out.push(kind);
+        for k in 0..3 {
+            f(&mut out, v[k]);
+        }
+        for x in i {
+            f(&mut out, x);
+        }
+        f(&mut out, c.turntable_deg.unwrap_or(f64::NAN));
+    }
+    out
+}
+
+/// Decodes the captured conditions.
+pub fn decode_conditions(data: &[u8]) -> Result<Vec<Condition>, Error> {
+    let mut r = Reader::new(data, "conditions section");
+    let n = r.u32()? as usize;
+    const PER_VIEW: usize = 12 + 1 + 12 + 12 + 4;
+    if n.saturating_mul(PER_VIEW) != data.len() - 4 {
+        return Err(corrupt(format!(
+            "conditions section: {n} views in {} bytes",
+            data.len()
+        )));
+    }
+    let mut out = Vec::with_capacity(n);
+    for k in 0..n {
+        let v3 = |r: &mut Reader<'_>| -> Result<Vector3<f64>, Error> {
+            Ok(Vector3::new(
+                f64::from(r.f32()?),
+                f64::from(r.f32()?),
+                f64::from(r.f32()?),
+            ))
+        };
+        let c = v3(&mut r)?;
+        let kind = r.u8()?;
+        let v = v3(&mut r)?;
+        let i = v3(&mut r)?;
+        let deg = r.f32()?;
+        if !(c
+            .iter()
+            .chain(v.iter())
+            .chain(i.iter())
+            .all(|x| x.is_finite()))
+        {
+            return Err(corrupt(format!(
+                "conditions section: view {k} is not finite"
+            )));
+        }
+        let intensity = [i.x, i.y, i.z];
+        let light = match kind {
+            0 => Light::Point {
+                position: Point3::from(v),
+                intensity,
+            },
+            1 => Light::Directional {
+                direction: Unit::try_new(v, 1e-12).ok_or_else(|| {
+                    corrupt(format!(
+                        "conditions section: view {k}: zero light direction"
+                    ))
+                })?,
+                intensity,
+            },
+            other => {
+                return Err(corrupt(format!(
+                    "conditions section: view {k}: light type {other}"
+                )))
+            }
+        };
+        out.push(Condition {
+            camera_center: Point3::from(c),
+            light,
+            turntable_deg: deg.is_finite().then_some(f64::from(deg)),
+        });
+    }
+    Ok(out)
+}
+
+/// Quantizer steps of the parameter maps for a given keep percentage: `K_d` (coded as
+/// `sqrt(K_d)`, closer to perceptual uniformity), `K_s` and `sigma`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ParamSteps {
+    /// Step of `sqrt(K_d)` per channel.
+    pub kd: f32,
+    /// Step of `K_s` per channel.
+    pub ks: f32,
+    /// Step of `sigma` (radians).
+    pub sigma: f32,
+}
+
+impl ParamSteps {
+    /// Steps tied to `keep` (percent): finer parameters when more residual is kept.
+    pub fn for_keep(keep: f64) -> Self {
+        let f = (2.0 / keep.max(0.05)).sqrt().clamp(0.25, 4.0) as f32;
+        Self {
+            kd: 0.006 * f,
+            ks: 0.004 * f,
+            sigma: 0.01 * f,
+        }
+    }
+}
+
+const PARAM_CHANNELS: usize = 7;
+
+fn param_codec(wavelet: &str, size: usize) -> Result<ImageCodec, Error> {
+    let l = dyadic_levels(size, 3);
+    Ok(ImageCodec::new(&ImageParams {
+        wavelet: wavelet.to_string(),
+        block_shape: vec![size, size],
+        levels: vec![l, l],
+        channels: PARAM_CHANNELS,
+    })?)
+}
+
+fn size_runs(atlas: &Atlas) -> Vec<(usize, usize, usize)> {
+    // (size, first patch, count)
+    let mut out: Vec<(usize, usize, usize)> = Vec::new();
+    for (p, patch) in atlas.patches.iter().enumerate() {
+        let s = patch.size as usize;
+        match out.last_mut() {
+            Some(r) if r.0 == s => r.2 += 1,
+            _ => out.push((s, p, 1)),
+        }
+    }
+    out
+}
+
+/// Codes the parameter maps per size class. Stream: `u32 class count`, per class `u32 length`,
+/// then the classes' image streams.
+pub fn encode_params(
+    atlas: &Atlas,
+    params: &Parameters,
+    steps: &ParamSteps,
+    wavelet: &str,
+) -> Result<Vec<u8>, Error> {
+    let mut heads = Vec::new();
+    let mut body = Vec::new();
+    let runs = size_runs(atlas);
+    for &(size, first, count) in &runs {
+        let codec = param_codec(wavelet, size)?;
+        let s2 = size * size;
+        let mut values = vec![0.0f32; count * PARAM_CHANNELS * s2];
+        for i in 0..count {
+            let patch = &atlas.patches[first + i];
+            let dst = &mut values[i * PARAM_CHANNELS * s2..(i + 1) * PARAM_CHANNELS * s2];
+            for t in 0..s2 {
+                let g = patch.first_texel + t;
+                for c in 0..3 {
+                    dst[c * s2 + t] = params.kd[g][c].max(0.0).sqrt();
+                    dst[(3 + c) * s2 + t] = params.ks[g][c];
+                }
+                dst[6 * s2 + t] = params.sigma[g];
+            }
+        }
+        let st = [
+            steps.kd,
+            steps.kd,
+            steps.kd,
+            steps.ks,
+            steps.ks,
+            steps.ks,
+            steps.sigma,
+        ];
+        let bytes = codec.encode(&values, &st)?;
+        heads.extend_from_slice(&(bytes.len() as u32).to_le_bytes());
+        body.extend_from_slice(&bytes);
+    }
+    let mut out = (runs.len() as u32).to_le_bytes().to_vec();
+    out.extend_from_slice(&heads);
+    out.extend_from_slice(&body);
+    Ok(out)
+}
+
+/// Decodes the parameter maps. `sigma` is kept positive (the model needs it).
+pub fn decode_params(atlas: &Atlas, data: &[u8], wavelet: &str) -> Result<Parameters, Error> {
+    let runs = size_runs(atlas);
+    let mut r = Reader::new(data, "parameter section");
+    let n = r.u32()? as usize;
+    if n != runs.len() {
+        return Err(corrupt(format!(
+            "parameter section: {n} classes, the atlas has {}",
+            runs.len()
+        )));
+    }
+    let lens: Vec<usize> = (0..n)
+        .map(|_| r.u32().map(|x| x as usize))
+        .collect::<Result<_, _>>()?;
+    let nt = atlas.texel_count;
+    let mut p = Parameters {
+        kd: vec![[0.0; 3]; nt],
+        ks: vec![[0.0; 3]; nt],
+        sigma: vec![0.1; nt],
+        status: vec![TexelStatus::Fitted; nt],
+    };
+    for (&(size, first, count), len) in runs.iter().zip(lens) {
+        let codec = param_codec(wavelet, size)?;
+        let values = codec.decode(r.bytes(len)?, count)?;
+        let s2 = size * size;
+        for i in 0..count {
+            let patch = &atlas.patches[first + i];
+            let src = &values[i * PARAM_CHANNELS * s2..(i + 1) * PARAM_CHANNELS * s2];
+            for t in 0..s2 {
+                let g = patch.first_texel + t;
+                for c in 0..3 {
+                    let q = src[c * s2 + t].max(0.0);
+                    p.kd[g][c] = q * q;
+                    p.ks[g][c] = src[(3 + c) * s2 + t].max(0.0);
+                }
+                p.sigma[g] = src[6 * s2 + t].max(1e-3);
+            }
+        }
+    }
+    Ok(p)
+}

@@ -1,0 +1,424 @@
+//! `wavetex synth`: synthetic `wavetex-capture/1` folders rendered by the project's own renderer,
+//! with known ground truth.
+//!
+//! [`SynthParams`] picks a procedural [`shapes::Shape`] (or a mesh file), the turntable
+//! [`scene::Rig`], the [`scene::Materials`] and the [`scene::Effects`] the method's models cannot
+//! represent. [`synthesize`] renders every view (unfiltered = diffuse + specular, filtered =
+//! transmittance x (diffuse + leak x specular)), the white reference, the object masks, held-out
+//! novel and relit views, and writes `capture.json`, `heldout.json` and `truth.json`.
+//! Deterministic for a seed: the noise of view `k` comes from its own seeded stream.
+
+pub mod scene;
+pub mod shapes;
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Point3, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
+use serde::Serialize;
+use serde_json::json;
+use wavetex_geometry::{Camera, Light, Mesh, ShadowMap, ShadowParams};
+use wavetex_reflectance::model::{lambert, torrance_sparrow};
+use wavetex_render::{render_surface, RenderParams, SurfaceHit};
+
+pub use scene::{Effects, Lobe, Materials, Pattern, Rig};
+pub use shapes::Shape;
+
+use crate::io::{srgb_encode, write_png_atomic, PngDepth};
+use crate::Error;
+
+/// Everything `synthesize` needs; `Default` is the demo's capture.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SynthParams {
+    /// Procedural shape, used when `mesh_file` is `None`.
+    pub shape: Shape,
+    /// Mesh file (OBJ/PLY) to use instead of a procedural shape.
+    pub mesh_file: Option<PathBuf>,
+    /// Tessellation of procedural shapes: rings (latitude steps); segments = 2 x rings.
+    pub rings: u32,
+    /// Number of turntable views, evenly spaced over 360 degrees.
+    pub views: u32,
+    /// Camera and light rig.
+    pub rig: Rig,
+    /// Reflectance of the object.
+    pub materials: Materials,
+    /// Effects outside the models.
+    pub effects: Effects,
+    /// Per-channel transmittance of the crossed filters (the white reference measures it).
+    pub transmittance: [f64; 3],
+    /// Write held-out novel (halfway angles) and relit (light turned 25 degrees) views.
+    pub heldout: bool,
+    /// Sub-samples per pixel side (antialiasing).
+    pub samples_per_axis: u32,
+    /// Seed of the sensor noise.
+    pub seed: u64,
+}
+
+impl Default for SynthParams {
+    fn default() -> Self {
+        Self {
+            shape: Shape::Blob,
+            mesh_file: None,
+            rings: 16,
+            views: 24,
+            rig: Rig::default(),
+            materials: Materials::default(),
+            effects: Effects::default(),
+            transmittance: [0.7, 0.75, 0.72],
+            heldout: true,
+            samples_per_axis: 4,
+            seed: 1,
+        }
+    }
+}
+
+/// What `synthesize` wrote.
+#[derive(Debug, Clone)]
+pub struct SynthOutput {
+    /// The capture folder.
+    pub dir: PathBuf,
+    /// `capture.json`.
+    pub capture_json: PathBuf,
+    /// `heldout.json`, when held-out views were written.
+    pub heldout_json: Option<PathBuf>,
+}
+
+/// One rendering condition of the synthetic capture.
+struct Condition {
+    name: String,
+    camera: Camera,
+    light: Light,
+    deg: f64,
+    heldout: bool,
+}
+
+/// Linear radiance images of one condition (premultiplied by coverage): diffuse, specular.
+struct Layers {
+    diffuse: Vec<[f32; 3]>,
+    specular: Vec<[f32; 3]>,
+}
+
+fn build_mesh(params: &SynthParams) -> Result<Mesh, Error> {
+    match &params.mesh_file {
+        Some(path) => Ok(Mesh::load(path)?),
+        None => {
+            let (pos, tris) = shapes::generate(params.shape, params.rings, params.rings * 2);
+            Ok(Mesh::from_triangles(pos, tris)?)
+        }
+    }
+}
+
+fn conditions(params: &SynthParams) -> Vec<Condition> {
+    let n = params.views.max(1);
+    let step = 360.0 / f64::from(n);
+    let mut out = Vec::new();
+    for k in 0..n {
+        let deg = step * f64::from(k);
+        let (camera, light) = params.rig.view(deg, 0.0);
+        out.push(Condition {
+            name: format!("{k:03}"),
+            camera,
+            light,
+            deg,
+            heldout: false,
+        });
+    }
+    if params.heldout {
+        // Novel views halfway between captured ones, spread over the turn.
+        for (i, k) in (0..n).step_by((n as usize / 4).max(1)).enumerate() {
+            let deg = step * (f64::from(k) + 0.5);
+            let (camera, light) = params.rig.view(deg, 0.0);
+            out.push(Condition {
+                name: format!("novel{i:03}"),
+                camera,
+                light,
+                deg,
+                heldout: true,
+            });
+        }
+        for (i, k) in (0..n).step_by((n as usize / 2).max(1)).enumerate() {
+            let deg = step * f64::from(k);
+            let (camera, light) = params.rig.view(deg, 25.0);
+            out.push(Condition {
+                name: format!("relight{i:03}"),
+                camera,
+                light,
+                deg,
+                heldout: true,
+            });
+        }
+    }
+    out
+}
+
+fn render_layers(mesh: &Mesh, params: &SynthParams, cond: &Condition) -> Layers {
+    let shadow = params
+        .effects
+        .shadows
+        .then(|| ShadowMap::build(mesh, &cond.light, &ShadowParams::default()));
+    let center = cond.camera.center();
+    let mats = &params.materials;
+    let fx = &params.effects;
+    let ambient_e = {
+        let (_, e) = cond.light.incident(&Point3::origin());
+        e.map(|x| x * fx.ambient)
+    };
+    let rp = RenderParams {
+        samples_per_axis: params.samples_per_axis,
+    };
+    let shade = |hit: &SurfaceHit| -> [[f32; 3]; 2] {
+        let p = hit.position;
+        let n: Vector3<f64> = hit.normal;
+        let (l, e) = cond.light.incident(&p);
+        let v = (center - p).normalize();
+        let lit = shadow.as_ref().is_none_or(|s| s.lit(&p, &n));
+        let kd = mats.kd(&p);
+        let mut d = if lit {
+            lambert(kd, e, n.dot(&l))
+        } else {
+            [0.0; 3]
+        };
+        for c in 0..3 {
+            d[c] += kd[c] * ambient_e[c];
+        }
+        let s = if !lit {
+            [0.0; 3]
+        } else {
+            match fx.lobe {
+                Lobe::TorranceSparrow => torrance_sparrow(mats.ks, mats.sigma(&p), e, &n, &l, &v),
+                Lobe::GgxFresnel { alpha, f0 } => {
+                    let k = scene::ggx_lobe(alpha, f0, &n, &l, &v);
+                    [
+                        mats.ks[0] * e[0] * k,
+                        mats.ks[1] * e[1] * k,
+                        mats.ks[2] * e[2] * k,
+                    ]
+                }
+            }
+        };
+        [d.map(|x| x as f32), s.map(|x| x as f32)]
+    };
+    let img = render_surface(mesh, &cond.camera, &rp, &shade);
+    let [diffuse, specular] = img.layers;
+    Layers { diffuse, specular }
+}
+
+/// Sensor model: exposure, noise, then the transfer curve into integer code values.
+fn to_codes(lin: &[[f32; 3]], fx: &Effects, rng: &mut ChaCha8Rng) -> Vec<u16> {
+    let noise = Normal::new(0.0, fx.noise.max(0.0)).ok();
+    let mut out = Vec::with_capacity(lin.len() * 3);
+    let top = if fx.quantize8 { 255.0 } else { 65535.0 };
+    for px in lin {
+        for &c in px {
+            let mut x = f64::from(c) * fx.exposure;
+            if let (Some(nz), true) = (noise.as_ref(), fx.noise > 0.0) {
+                x += nz.sample(rng);
+            }
+            let code = (srgb_encode(x.clamp(0.0, 1.0)) * top).round();
+            out.push(code as u16);
+        }
+    }
+    out
+}
+
+/// Renders and writes a synthetic capture into `dir` (created; existing files are replaced).
+pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error> {
+    let mesh = build_mesh(params)?;
+    let conds = conditions(params);
+    for sub in [
+        "unfiltered",
+        "filtered",
+        "mask",
+        "white",
+        "heldout/unfiltered",
+        "heldout/filtered",
+        "heldout/mask",
+    ] {
+        std::fs::create_dir_all(dir.join(sub)).map_err(|e| Error::io(dir.join(sub), e))?;
+    }
+    let depth = if params.effects.quantize8 {
+        PngDepth::Eight
+    } else {
+        PngDepth::Sixteen
+    };
+    let size = params.rig.size;
+    let fx = params.effects;
+    let t = params.transmittance;
+    conds
+        .par_iter()
+        .enumerate()
+        .try_for_each(|(k, cond)| -> Result<(), Error> {
+            let layers = render_layers(&mesh, params, cond);
+            let unf: Vec<[f32; 3]> = layers
+                .diffuse
+                .iter()
+                .zip(&layers.specular)
+                .map(|(d, s)| [d[0] + s[0], d[1] + s[1], d[2] + s[2]])
+                .collect();
+            let fil: Vec<[f32; 3]> = layers
+                .diffuse
+                .iter()
+                .zip(&layers.specular)
+                .map(|(d, s)| {
+                    let l = fx.leak as f32;
+                    [
+                        t[0] as f32 * (d[0] + l * s[0]),
+                        t[1] as f32 * (d[1] + l * s[1]),
+                        t[2] as f32 * (d[2] + l * s[2]),
+                    ]
+                })
+                .collect();
+            let mut rng = ChaCha8Rng::seed_from_u64(
+                params.seed.wrapping_mul(1_000_003).wrapping_add(k as u64),
+            );
+            let prefix = if cond.heldout { "heldout/" } else { "" };
+            let unf_codes = to_codes(&unf, &fx, &mut rng);
+            let fil_codes = to_codes(&fil, &fx, &mut rng);
+            write_png_atomic(
+                &dir.join(format!("{prefix}unfiltered/{}.png", cond.name)),
+                size,
+                size,
+                3,
+                depth,
+                &unf_codes,
+            )?;
+            write_png_atomic(
+                &dir.join(format!("{prefix}filtered/{}.png", cond.name)),
+                size,
+                size,
+                3,
+                depth,
+                &fil_codes,
+            )?;
+            // Mask: 255 where the pixel centre sees the object (like the fixtures' masks).
+            let centre = render_surface(
+                &mesh,
+                &cond.camera,
+                &RenderParams {
+                    samples_per_axis: 1,
+                },
+                &|_: &SurfaceHit| -> [[f32; 3]; 0] { [] },
+            );
+            let mask: Vec<u16> = centre
+                .alpha
+                .iter()
+                .map(|&a| if a > 0.5 { 255 } else { 0 })
+                .collect();
+            write_png_atomic(
+                &dir.join(format!("{prefix}mask/{}.png", cond.name)),
+                size,
+                size,
+                1,
+                PngDepth::Eight,
+                &mask,
+            )?;
+            Ok(())
+        })?;
+    // White reference: a matte white target filling the frame, without and with the filters.
+    let white = 0.8f32;
+    let w_unf = vec![[white; 3]; (size * size) as usize];
+    let w_fil: Vec<[f32; 3]> = w_unf
+        .iter()
+        .map(|_| {
+            [
+                white * t[0] as f32,
+                white * t[1] as f32,
+                white * t[2] as f32,
+            ]
+        })
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0x5eed_0fff);
+    let clean = Effects {
+        exposure: 1.0,
+        ..fx
+    };
+    write_png_atomic(
+        &dir.join("white/unfiltered.png"),
+        size,
+        size,
+        3,
+        depth,
+        &to_codes(&w_unf, &clean, &mut rng),
+    )?;
+    write_png_atomic(
+        &dir.join("white/filtered.png"),
+        size,
+        size,
+        3,
+        depth,
+        &to_codes(&w_fil, &clean, &mut rng),
+    )?;
+    // Mesh, JSON documents.
+    let mesh_path = dir.join("mesh.obj");
+    crate::io::write_obj_atomic(&mesh_path, &mesh)?;
+    let view_json = |c: &Condition, prefix: &str| {
+        let m = c.camera.world_to_camera.to_homogeneous();
+        let rows: Vec<Vec<f64>> = (0..4)
+            .map(|r| (0..4).map(|col| m[(r, col)]).collect())
+            .collect();
+        let light = match c.light {
+            Light::Point {
+                position,
+                intensity,
+            } => {
+                json!({"type": "point", "position": [position.x, position.y, position.z], "intensity": intensity})
+            }
+            Light::Directional {
+                direction,
+                intensity,
+            } => {
+                json!({"type": "directional", "direction": [direction.x, direction.y, direction.z], "intensity": intensity})
+            }
+        };
+        json!({
+            "name": c.name,
+            "camera": {"width": c.camera.width, "height": c.camera.height, "fx": c.camera.fx,
+                       "fy": c.camera.fy, "cx": c.camera.cx, "cy": c.camera.cy, "world_to_camera": rows},
+            "light": light,
+            "unfiltered": format!("{prefix}unfiltered/{}.png", c.name),
+            "filtered": format!("{prefix}filtered/{}.png", c.name),
+            "turntable_deg": c.deg,
+        })
+    };
+    let captured: Vec<_> = conds
+        .iter()
+        .filter(|c| !c.heldout)
+        .map(|c| view_json(c, ""))
+        .collect();
+    let capture = json!({
+        "format": "wavetex-capture/1",
+        "mesh": "mesh.obj",
+        "encoding": "srgb",
+        "white_reference": {"unfiltered": "white/unfiltered.png", "filtered": "white/filtered.png"},
+        "views": captured,
+    });
+    let capture_json = dir.join("capture.json");
+    crate::io::write_json_atomic(&capture_json, &capture)?;
+    let heldout_json = if params.heldout {
+        let views: Vec<_> = conds
+            .iter()
+            .filter(|c| c.heldout)
+            .map(|c| view_json(c, "heldout/"))
+            .collect();
+        let p = dir.join("heldout.json");
+        crate::io::write_json_atomic(&p, &json!({ "views": views }))?;
+        Some(p)
+    } else {
+        None
+    };
+    let truth = json!({
+        "renderer": "wavetex synth",
+        "params": params,
+        "filtered_gain": t.map(|x| 1.0 / x),
+        "kd": "procedural: see wavetex::synth::Materials::kd",
+    });
+    crate::io::write_json_atomic(&dir.join("truth.json"), &truth)?;
+    Ok(SynthOutput {
+        dir: dir.to_path_buf(),
+        capture_json,
+        heldout_json,
+    })
+}
