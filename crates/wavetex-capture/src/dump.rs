@@ -99,7 +99,7 @@ pub fn dump(
 ) -> Result<Vec<PathBuf>, CaptureError> {
     std::fs::create_dir_all(out).map_err(|source| CaptureError::Io {
         path: out.to_path_buf(),
-        source,
+        cause: source,
     })?;
     let layout = sheet_layout(unwrapped);
     let mut abs_spec = unwrapped.specular.clone();

@@ -7,13 +7,12 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum CaptureError {
     /// A file could not be opened or read.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
+        /// The underlying error (shown in the message, so not chained as a `source`).
+        cause: std::io::Error,
     },
     /// A file was read but its contents could not be decoded (bad JSON syntax, corrupt image).
     #[error("{}: cannot decode: {message}", path.display())]
@@ -41,6 +40,14 @@ pub enum CaptureError {
         /// JSON path of the field (empty when the cause is the file itself).
         json_path: String,
         /// What is unsupported.
+        message: String,
+    },
+    /// A file exceeds a size limit of this reader (image larger than `MAX_IMAGE_SIDE`).
+    #[error("{}: limit exceeded: {message}", path.display())]
+    Limit {
+        /// The file.
+        path: PathBuf,
+        /// Which limit.
         message: String,
     },
     /// The mesh could not be loaded or has no usable triangle.
@@ -87,6 +94,7 @@ impl CaptureError {
             CaptureError::Decode { .. } => "decode",
             CaptureError::Invalid { .. } => "invalid",
             CaptureError::Unsupported { .. } => "unsupported",
+            CaptureError::Limit { .. } => "limit",
             CaptureError::Mesh { .. } => "mesh",
         }
     }

@@ -114,13 +114,18 @@ impl ImageRgb {
         let reader = image::ImageReader::open(path)
             .map_err(|source| CaptureError::Io {
                 path: path.to_path_buf(),
-                source,
+                cause: source,
             })?
             .with_guessed_format()
             .map_err(|source| CaptureError::Io {
                 path: path.to_path_buf(),
-                source,
+                cause: source,
             })?;
+        let mut reader = reader;
+        let mut limits = image::Limits::default();
+        limits.max_image_width = Some(crate::spec::MAX_IMAGE_SIDE);
+        limits.max_image_height = Some(crate::spec::MAX_IMAGE_SIDE);
+        reader.limits(limits);
         let img = reader.decode().map_err(|e| match e {
             // A truncated or corrupt stream surfaces as an I/O error from the decoder.
             image::ImageError::IoError(source)
@@ -136,9 +141,13 @@ impl ImageRgb {
             }
             image::ImageError::IoError(source) => CaptureError::Io {
                 path: path.to_path_buf(),
-                source,
+                cause: source,
             },
             image::ImageError::Unsupported(u) => CaptureError::unsupported(path, "", u.to_string()),
+            image::ImageError::Limits(l) => CaptureError::Limit {
+                path: path.to_path_buf(),
+                message: l.to_string(),
+            },
             other => CaptureError::Decode {
                 path: path.to_path_buf(),
                 message: other.to_string(),
@@ -247,7 +256,7 @@ pub fn write_atomic(
 ) -> Result<(), CaptureError> {
     let io = |source| CaptureError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     };
     let name = path
         .file_name()

@@ -151,7 +151,7 @@ struct RawLight {
 fn read_json(file: &Path) -> Result<serde_json::Value, CaptureError> {
     let text = std::fs::read_to_string(file).map_err(|source| CaptureError::Io {
         path: file.to_path_buf(),
-        source,
+        cause: source,
     })?;
     serde_json::from_str(&mark_non_finite(&text)).map_err(|e| CaptureError::Decode {
         path: file.to_path_buf(),

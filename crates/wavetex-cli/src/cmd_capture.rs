@@ -54,7 +54,7 @@ pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
             } else {
                 println!("{s}");
                 println!(
-                    "round-trip RMSE              {:.3} (8-bit sRGB, object pixels)",
+                    "round-trip RMSE             {:.3} (8-bit sRGB, object pixels)",
                     rt.rmse_srgb8
                 );
             }

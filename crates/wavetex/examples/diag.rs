@@ -35,8 +35,11 @@ fn main() {
         if let Ok(v) = std::env::var("STEP") {
             p.step_ratio = v.parse().unwrap();
         }
+        if let Ok(v) = std::env::var("SMOOTH") {
+            p.specular_smoothing = v.parse().unwrap();
+        }
         if let Ok(v) = std::env::var("MESHBITS") {
-            p.mesh_bits = v.parse().unwrap();
+            p.mesh_bits = Some(v.parse().unwrap());
         }
         if let Ok(v) = std::env::var("PSTEPS") {
             let x: Vec<f32> = v.split(',').map(|s| s.parse().unwrap()).collect();
@@ -44,6 +47,7 @@ fn main() {
                 kd: x[0],
                 ks: x[1],
                 sigma: x[2],
+                specular_detail: x.len() > 3,
             });
         }
         let t = std::time::Instant::now();

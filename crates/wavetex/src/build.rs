@@ -44,14 +44,17 @@ pub struct BuildParams {
     pub residual: ResidualMode,
     /// Quantizer step relative to the selection threshold.
     pub step_ratio: f64,
-    /// Bits per mesh coordinate.
-    pub mesh_bits: u8,
+    /// Bits per mesh coordinate (`None`: the fewest that keep the quantization under a quarter
+    /// of a pixel in every view).
+    pub mesh_bits: Option<u8>,
     /// Parameter-map quantizer steps (`None`: tied to `keep`).
     pub param_steps: Option<ParamSteps>,
     /// Reflectance fitting options.
     pub fit: FitParams,
     /// Shadow map resolution for the cast-shadow test.
     pub shadow_resolution: u32,
+    /// Rounds of neighbour averaging of `K_s` and `sigma` over the surface after fitting.
+    pub specular_smoothing: u32,
 }
 
 impl Default for BuildParams {
@@ -60,13 +63,14 @@ impl Default for BuildParams {
             keep: 2.0,
             wavelet: "db4".into(),
             patch_size: None,
-            texels_per_pixel: AtlasParams::default().texels_per_pixel,
+            texels_per_pixel: 0.55,
             residual: ResidualMode::Unfiltered,
             step_ratio: 1.0,
-            mesh_bits: 12,
+            mesh_bits: None,
             param_steps: None,
             fit: FitParams::default(),
             shadow_resolution: 1024,
+            specular_smoothing: 0,
         }
     }
 }
@@ -178,6 +182,56 @@ pub fn fill_unobserved(values: &mut TexelViews, weight: &[f32], circular: bool) 
     }
 }
 
+/// Bits per coordinate so that one quantization step of the mesh's bounding box projects to at
+/// most a quarter pixel in every view (between 8 and 16).
+pub fn auto_mesh_bits(capture: &Capture) -> u8 {
+    let (center, radius) = capture.mesh.bounding_sphere();
+    let mut px: f64 = 1.0;
+    for v in &capture.views {
+        let c = v.camera.world_to_camera * center;
+        if c.z > radius {
+            // Box extent (<= 2 r per axis) in pixels at the nearest depth.
+            px = px.max(2.0 * radius * v.camera.fx.max(v.camera.fy) / (c.z - radius));
+        }
+    }
+    (px / 0.25).log2().ceil().clamp(8.0, 16.0) as u8
+}
+
+/// `rounds` rounds of averaging `K_s` and `sigma` with their surface neighbours (Jacobi: each
+/// round reads the previous round's values only, so the result is order-independent). Per-texel
+/// specular fits scatter around the surface's lobe; the smoothed maps render alike and code in a
+/// fraction of the bytes.
+pub fn smooth_specular(
+    p: &mut wavetex_reflectance::Parameters,
+    graph: &wavetex_geometry::TexelGraph,
+    rounds: u32,
+) {
+    let n = p.sigma.len();
+    for _ in 0..rounds {
+        let next: Vec<([f32; 3], f32)> = (0..n)
+            .into_par_iter()
+            .map(|t| {
+                let nb = graph.neighbors_of(t);
+                let mut ks = p.ks[t];
+                let mut sg = p.sigma[t];
+                for &j in nb {
+                    let j = j as usize;
+                    for (a, b) in ks.iter_mut().zip(p.ks[j]) {
+                        *a += b;
+                    }
+                    sg += p.sigma[j];
+                }
+                let k = 1.0 / (1 + nb.len()) as f32;
+                (ks.map(|x| x * k), sg * k)
+            })
+            .collect();
+        for (t, (ks, sg)) in next.into_iter().enumerate() {
+            p.ks[t] = ks;
+            p.sigma[t] = sg;
+        }
+    }
+}
+
 fn is_full_turn(capture: &Capture) -> bool {
     capture.views.len() >= 3 && capture.views.iter().all(|v| v.turntable_deg.is_some())
 }
@@ -191,6 +245,7 @@ pub fn build(
     let mut stages = Stages::default();
     let nv = capture.views.len();
     // 1. Mesh: code it, and continue with exactly what the decoder will see.
+    let mesh_bits = params.mesh_bits.unwrap_or_else(|| auto_mesh_bits(capture));
     let (mesh_bytes, mesh) = stages.run(progress, "mesh", 1, || -> Result<_, Error> {
         let pos: Vec<[f32; 3]> = capture
             .mesh
@@ -202,7 +257,7 @@ pub fn build(
             &pos,
             &capture.mesh.triangles,
             &MeshParams {
-                position_bits: params.mesh_bits,
+                position_bits: mesh_bits,
                 ..MeshParams::default()
             },
         )?;
@@ -272,6 +327,8 @@ pub fn build(
             &params.fit,
         )
     })?;
+    let mut fitted = fitted;
+    smooth_specular(&mut fitted, &graph, params.specular_smoothing);
     // 5. Parameter maps, coded; continue with the decoded ones.
     let steps = params
         .param_steps
@@ -357,9 +414,9 @@ pub fn build(
         width: w,
         height: h,
         summary: json!({
-            "capture": capture.source.display().to_string(),
+            "capture": capture.source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
             "triangles": mesh.triangles.len(),
-            "mesh_bits": params.mesh_bits,
+            "mesh_bits": mesh_bits,
             "texels_per_pixel": params.texels_per_pixel,
             "step_ratio": params.step_ratio,
             "param_steps": steps,
@@ -372,7 +429,7 @@ pub fn build(
     let mut c = Container::with_meta(&meta_json)?;
     c.push(tags::MESH, mesh_bytes);
     c.push(tags::ATLAS, encode_atlas(&mesh, &atlas.layout())?);
-    c.push(tags::COND, encode_conditions(&conds));
+    c.push(tags::COND, encode_conditions(&conds)?);
     c.push(tags::PARAMS, param_bytes);
     c.push(tags::RESIDUAL, resid_bytes);
     let bytes = c.to_bytes()?;

@@ -153,26 +153,47 @@ impl Model {
                 ),
             }));
         }
-        let m = decode_mesh(c.require(&tags::MESH)?)?;
-        let mesh = mesh_from_decoded(&m)?;
-        let atlas = decode_atlas(&mesh, c.require(&tags::ATLAS)?)?;
-        let params = decode_params(&atlas, c.require(&tags::PARAMS)?, &meta.wavelet)?;
-        let conditions = decode_conditions(c.require(&tags::COND)?)?;
-        let residual = decode_residual(&atlas, c.require(&tags::RESIDUAL)?, &meta.wavelet)?;
+        wavetex_wavelet::Wavelet::from_name(&meta.wavelet)
+            .map_err(|e| section_error("META", Error::from(e)))?;
+        let m =
+            decode_mesh(c.require(&tags::MESH)?).map_err(|e| section_error("MESH", e.into()))?;
+        let mesh = mesh_from_decoded(&m).map_err(|e| section_error("MESH", e))?;
+        let atlas = decode_atlas(&mesh, c.require(&tags::ATLAS)?, meta.texels)
+            .map_err(|e| section_error("ATLS", e))?;
+        let params = decode_params(&atlas, c.require(&tags::PARAMS)?, &meta.wavelet)
+            .map_err(|e| section_error("PARM", e))?;
+        let conditions =
+            decode_conditions(c.require(&tags::COND)?).map_err(|e| section_error("COND", e))?;
+        if conditions.len() != meta.views {
+            return Err(section_error(
+                "COND",
+                corrupt_error(format!(
+                    "{} views, the metadata says {}",
+                    conditions.len(),
+                    meta.views
+                )),
+            ));
+        }
+        let residual = decode_residual(
+            &atlas,
+            c.require(&tags::RESIDUAL)?,
+            &meta.wavelet,
+            conditions.len(),
+        )
+        .map_err(|e| section_error("RESD", e))?;
         let expect = match meta.residual {
             ResidualMode::Separate => 2,
             ResidualMode::Unfiltered => 1,
         };
-        if residual.len() != expect || residual.iter().any(|r| r.n_views != conditions.len()) {
-            return Err(Error::Codec(wavetex_codec::CodecError::Corrupt {
-                what: format!(
-                    "RESD section: {} components of {} views, META says {:?} with {} conditions",
+        if residual.len() != expect {
+            return Err(section_error(
+                "RESD",
+                corrupt_error(format!(
+                    "{} components, the metadata says {:?}",
                     residual.len(),
-                    residual.first().map_or(0, |r| r.n_views),
-                    meta.residual,
-                    conditions.len()
-                ),
-            }));
+                    meta.residual
+                )),
+            ));
         }
         let sections = c
             .sections
@@ -248,6 +269,35 @@ impl Model {
             &texels,
             opts.samples_per_axis,
         )
+    }
+}
+
+fn corrupt_error(what: String) -> Error {
+    Error::Codec(wavetex_codec::CodecError::Corrupt { what })
+}
+
+/// Prefixes a section decoder's error with the section's tag, so a user learns which part of
+/// the file is damaged.
+fn section_error(tag: &str, e: Error) -> Error {
+    use wavetex_codec::CodecError as C;
+    match e {
+        Error::Codec(C::Corrupt { what }) => corrupt_error(format!("{tag} section: {what}")),
+        Error::Codec(C::Truncated {
+            what,
+            needed,
+            available,
+        }) => Error::Codec(C::Truncated {
+            what: format!("{tag} section: {what}"),
+            needed,
+            available,
+        }),
+        Error::Codec(C::Limits { what }) => Error::Codec(C::Limits {
+            what: format!("{tag} section: {what}"),
+        }),
+        Error::Codec(C::InvalidInput { what }) => corrupt_error(format!("{tag} section: {what}")),
+        Error::Geometry(g) => corrupt_error(format!("{tag} section: {g}")),
+        Error::Wavelet(w) => corrupt_error(format!("{tag} section: {w}")),
+        other => other,
     }
 }
 

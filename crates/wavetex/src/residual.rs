@@ -109,11 +109,11 @@ const OPP: [[f32; 3]; 3] = [
     [0.408_248_3, -0.816_496_6, 0.408_248_3],
 ];
 
-fn to_opponent(c: [f32; 3]) -> [f32; 3] {
+pub(crate) fn to_opponent(c: [f32; 3]) -> [f32; 3] {
     std::array::from_fn(|k| OPP[k][0] * c[0] + OPP[k][1] * c[1] + OPP[k][2] * c[2])
 }
 
-fn from_opponent(o: [f32; 3]) -> [f32; 3] {
+pub(crate) fn from_opponent(o: [f32; 3]) -> [f32; 3] {
     std::array::from_fn(|c| OPP[0][c] * o[0] + OPP[1][c] * o[1] + OPP[2][c] * o[2])
 }
 
@@ -338,11 +338,14 @@ pub fn encode_residual(
     Ok((w.0, stats))
 }
 
-/// Decodes a residual stream written by [`encode_residual`] for the same atlas.
+/// Decodes a residual stream written by [`encode_residual`] for the same atlas, whose header
+/// must declare `expected_views` views (the decoder knows them from the conditions section;
+/// checked before anything is allocated).
 pub fn decode_residual(
     atlas: &Atlas,
     data: &[u8],
     wavelet: &str,
+    expected_views: usize,
 ) -> Result<Vec<TexelViews>, Error> {
     let wavelet = Wavelet::from_name(wavelet)?;
     let mut r = Reader::new(data, "residual section");
@@ -359,7 +362,7 @@ pub fn decode_residual(
     if !(step.is_finite() && step > 0.0) {
         return Err(corrupt(format!("residual section: quantizer step {step}")));
     }
-    if nv == 0 || nv > 1 << 16 || view_levels > 16 {
+    if nv != expected_views || view_levels > 16 {
         return Err(corrupt(format!(
             "residual section: {nv} views, {view_levels} levels"
         )));

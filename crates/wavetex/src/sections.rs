@@ -93,8 +93,9 @@ pub fn encode_atlas(mesh: &Mesh, layout: &AtlasLayout) -> Result<Vec<u8>, Error>
     Ok(compress(&raw)?)
 }
 
-/// Decodes and validates an atlas layout for `mesh`.
-pub fn decode_atlas(mesh: &Mesh, data: &[u8]) -> Result<Atlas, Error> {
+/// Decodes and validates an atlas layout for `mesh`; its texel count must be `expected_texels`
+/// (from the metadata), checked before the atlas is allocated.
+pub fn decode_atlas(mesh: &Mesh, data: &[u8], expected_texels: usize) -> Result<Atlas, Error> {
     let nt = mesh.triangles.len();
     // Each patch costs at least two bytes raw; a mesh has at most `nt` patches.
     let raw = decompress_bounded(data, 16 + nt.saturating_mul(24))?;
@@ -140,12 +141,28 @@ pub fn decode_atlas(mesh: &Mesh, data: &[u8]) -> Result<Atlas, Error> {
             patches.push(PatchLayout { size, tri_a, tri_b });
         }
     }
+    let texels: u64 = patches
+        .iter()
+        .map(|p| u64::from(p.size) * u64::from(p.size))
+        .sum();
+    if texels != expected_texels as u64 {
+        return Err(corrupt(format!(
+            "atlas section: {texels} texels, the metadata says {expected_texels}"
+        )));
+    }
     Ok(Atlas::from_layout(mesh, &AtlasLayout { patches })?)
 }
 
 /// Codes the captured conditions: per view the camera centre, the light and the turntable angle
-/// (`f32`; NaN for none).
-pub fn encode_conditions(conds: &[Condition]) -> Vec<u8> {
+/// (`f32`; NaN for none), zstd on top.
+pub fn encode_conditions(conds: &[Condition]) -> Result<Vec<u8>, Error> {
+    Ok(compress(&encode_conditions_raw(conds))?)
+}
+
+/// Most views a conditions section may declare.
+pub const MAX_VIEWS: usize = 1 << 16;
+
+fn encode_conditions_raw(conds: &[Condition]) -> Vec<u8> {
     let mut out = Vec::with_capacity(4 + conds.len() * 45);
     out.extend_from_slice(&(conds.len() as u32).to_le_bytes());
     let f = |out: &mut Vec<u8>, v: f64| out.extend_from_slice(&(v as f32).to_le_bytes());
@@ -177,6 +194,8 @@ pub fn encode_conditions(conds: &[Condition]) -> Vec<u8> {
 
 /// Decodes the captured conditions.
 pub fn decode_conditions(data: &[u8]) -> Result<Vec<Condition>, Error> {
+    let raw = decompress_bounded(data, 4 + MAX_VIEWS * 41)?;
+    let data = &raw[..];
     let mut r = Reader::new(data, "conditions section");
     let n = r.u32()? as usize;
     const PER_VIEW: usize = 12 + 1 + 12 + 12 + 4;
@@ -249,6 +268,8 @@ pub struct ParamSteps {
     pub ks: f32,
     /// Step of `sigma` (radians).
     pub sigma: f32,
+    /// Code per-texel detail of `K_s` and `sigma` (otherwise one value per patch).
+    pub specular_detail: bool,
 }
 
 impl ParamSteps {
@@ -256,21 +277,37 @@ impl ParamSteps {
     pub fn for_keep(keep: f64) -> Self {
         let f = (2.0 / keep.max(0.05)).sqrt().clamp(0.25, 4.0) as f32;
         Self {
-            kd: 0.006 * f,
-            ks: 0.004 * f,
-            sigma: 0.01 * f,
+            kd: 0.012 * f,
+            ks: 0.01 * f,
+            sigma: 0.02 * f,
+            specular_detail: false,
         }
+    }
+
+    /// Per coded channel: `sqrt(K_d)` luma, chroma (twice coarser: the eye and the sRGB error
+    /// are less sensitive to it), `K_s` RGB, `sigma`.
+    fn channel_steps(&self) -> [f32; PARAM_CHANNELS] {
+        [
+            self.kd,
+            2.0 * self.kd,
+            2.0 * self.kd,
+            self.ks,
+            self.ks,
+            self.ks,
+            self.sigma,
+        ]
     }
 }
 
 const PARAM_CHANNELS: usize = 7;
+/// Levels of the 1-D transform over the patch means of a class.
+const DC_LEVELS: usize = 4;
 
-fn param_codec(wavelet: &str, size: usize) -> Result<ImageCodec, Error> {
-    let l = dyadic_levels(size, 3);
+fn param_codec(wavelet: &str, shape: Vec<usize>, levels: Vec<usize>) -> Result<ImageCodec, Error> {
     Ok(ImageCodec::new(&ImageParams {
         wavelet: wavelet.to_string(),
-        block_shape: vec![size, size],
-        levels: vec![l, l],
+        block_shape: shape,
+        levels,
         channels: PARAM_CHANNELS,
     })?)
 }
@@ -288,8 +325,29 @@ fn size_runs(atlas: &Atlas) -> Vec<(usize, usize, usize)> {
     out
 }
 
-/// Codes the parameter maps per size class. Stream: `u32 class count`, per class `u32 length`,
-/// then the classes' image streams.
+/// The 7 coded channels of a texel: `sqrt(K_d)` in the opponent basis of the residual codec
+/// (luma, two chroma), `K_s` RGB, `sigma`.
+fn param_channels(p: &Parameters, g: usize) -> [f32; PARAM_CHANNELS] {
+    let q = crate::residual::to_opponent(p.kd[g].map(|x| x.max(0.0).sqrt()));
+    [
+        q[0], q[1], q[2], p.ks[g][0], p.ks[g][1], p.ks[g][2], p.sigma[g],
+    ]
+}
+
+fn set_param_channels(p: &mut Parameters, g: usize, v: &[f32; PARAM_CHANNELS]) {
+    let q = crate::residual::from_opponent([v[0], v[1], v[2]]);
+    p.kd[g] = q.map(|x| {
+        let x = x.max(0.0);
+        x * x
+    });
+    p.ks[g] = [v[3].max(0.0), v[4].max(0.0), v[5].max(0.0)];
+    p.sigma[g] = v[6].max(1e-3);
+}
+
+/// Codes the parameter maps per size class: the patch means of each channel as a 1-D signal
+/// over the class's patches (neighbouring patches in atlas order are mostly neighbours on the
+/// mesh, so their means correlate), and each patch's deviation from its means as a 2-D block.
+/// Stream: `u32 class count`, per class `u32 means length, u32 blocks length`, then the streams.
 pub fn encode_params(
     atlas: &Atlas,
     params: &Parameters,
@@ -299,34 +357,57 @@ pub fn encode_params(
     let mut heads = Vec::new();
     let mut body = Vec::new();
     let runs = size_runs(atlas);
+    let st = steps.channel_steps();
     for &(size, first, count) in &runs {
-        let codec = param_codec(wavelet, size)?;
         let s2 = size * size;
+        let l = dyadic_levels(size, 3);
+        let blocks_codec = param_codec(wavelet, vec![size, size], vec![l, l])?;
+        let n_pad = count.div_ceil(1 << DC_LEVELS) << DC_LEVELS;
+        let means_codec = param_codec("db1", vec![n_pad], vec![DC_LEVELS])?;
         let mut values = vec![0.0f32; count * PARAM_CHANNELS * s2];
+        let mut means = vec![0.0f32; PARAM_CHANNELS * n_pad];
         for i in 0..count {
             let patch = &atlas.patches[first + i];
             let dst = &mut values[i * PARAM_CHANNELS * s2..(i + 1) * PARAM_CHANNELS * s2];
             for t in 0..s2 {
-                let g = patch.first_texel + t;
-                for c in 0..3 {
-                    dst[c * s2 + t] = params.kd[g][c].max(0.0).sqrt();
-                    dst[(3 + c) * s2 + t] = params.ks[g][c];
+                let v = param_channels(params, patch.first_texel + t);
+                for c in 0..PARAM_CHANNELS {
+                    dst[c * s2 + t] = v[c];
                 }
-                dst[6 * s2 + t] = params.sigma[g];
+            }
+            for c in 0..PARAM_CHANNELS {
+                let m = dst[c * s2..(c + 1) * s2].iter().sum::<f32>() / s2 as f32;
+                means[c * n_pad + i] = m;
             }
         }
-        let st = [
-            steps.kd,
-            steps.kd,
-            steps.kd,
-            steps.ks,
-            steps.ks,
-            steps.ks,
-            steps.sigma,
-        ];
-        let bytes = codec.encode(&values, &st)?;
-        heads.extend_from_slice(&(bytes.len() as u32).to_le_bytes());
-        body.extend_from_slice(&bytes);
+        // Pad the means by repeating the last one (cheap to code), then code and decode them so
+        // the blocks are coded against the means the decoder will have.
+        for c in 0..PARAM_CHANNELS {
+            let last = means[c * n_pad + count - 1];
+            means[c * n_pad + count..(c + 1) * n_pad]
+                .iter_mut()
+                .for_each(|m| *m = last);
+        }
+        let mean_steps: Vec<f32> = st.iter().map(|x| x * 0.5).collect();
+        let mean_bytes = means_codec.encode(&means, &mean_steps)?;
+        let dec_means = means_codec.decode(&mean_bytes, 1)?;
+        for i in 0..count {
+            let dst = &mut values[i * PARAM_CHANNELS * s2..(i + 1) * PARAM_CHANNELS * s2];
+            for c in 0..PARAM_CHANNELS {
+                let m = dec_means[c * n_pad + i];
+                // K_s and sigma are coded per patch only: fitted per texel they are mostly
+                // noise around a smooth lobe, and their detail cost more than it returned.
+                let keep_detail = c < 3 || steps.specular_detail;
+                dst[c * s2..(c + 1) * s2]
+                    .iter_mut()
+                    .for_each(|x| *x = if keep_detail { *x - m } else { 0.0 });
+            }
+        }
+        let block_bytes = blocks_codec.encode(&values, &st)?;
+        heads.extend_from_slice(&(mean_bytes.len() as u32).to_le_bytes());
+        heads.extend_from_slice(&(block_bytes.len() as u32).to_le_bytes());
+        body.extend_from_slice(&mean_bytes);
+        body.extend_from_slice(&block_bytes);
     }
     let mut out = (runs.len() as u32).to_le_bytes().to_vec();
     out.extend_from_slice(&heads);
@@ -345,9 +426,10 @@ pub fn decode_params(atlas: &Atlas, data: &[u8], wavelet: &str) -> Result<Parame
             runs.len()
         )));
     }
-    let lens: Vec<usize> = (0..n)
-        .map(|_| r.u32().map(|x| x as usize))
-        .collect::<Result<_, _>>()?;
+    let mut lens = Vec::with_capacity(n);
+    for _ in 0..n {
+        lens.push((r.u32()? as usize, r.u32()? as usize));
+    }
     let nt = atlas.texel_count;
     let mut p = Parameters {
         kd: vec![[0.0; 3]; nt],
@@ -355,21 +437,21 @@ pub fn decode_params(atlas: &Atlas, data: &[u8], wavelet: &str) -> Result<Parame
         sigma: vec![0.1; nt],
         status: vec![TexelStatus::Fitted; nt],
     };
-    for (&(size, first, count), len) in runs.iter().zip(lens) {
-        let codec = param_codec(wavelet, size)?;
-        let values = codec.decode(r.bytes(len)?, count)?;
+    for (&(size, first, count), (mean_len, block_len)) in runs.iter().zip(lens) {
+        let l = dyadic_levels(size, 3);
+        let blocks_codec = param_codec(wavelet, vec![size, size], vec![l, l])?;
+        let n_pad = count.div_ceil(1 << DC_LEVELS) << DC_LEVELS;
+        let means_codec = param_codec("db1", vec![n_pad], vec![DC_LEVELS])?;
+        let means = means_codec.decode(r.bytes(mean_len)?, 1)?;
+        let values = blocks_codec.decode(r.bytes(block_len)?, count)?;
         let s2 = size * size;
         for i in 0..count {
             let patch = &atlas.patches[first + i];
             let src = &values[i * PARAM_CHANNELS * s2..(i + 1) * PARAM_CHANNELS * s2];
             for t in 0..s2 {
-                let g = patch.first_texel + t;
-                for c in 0..3 {
-                    let q = src[c * s2 + t].max(0.0);
-                    p.kd[g][c] = q * q;
-                    p.ks[g][c] = src[(3 + c) * s2 + t].max(0.0);
-                }
-                p.sigma[g] = src[6 * s2 + t].max(1e-3);
+                let v: [f32; PARAM_CHANNELS] =
+                    std::array::from_fn(|c| src[c * s2 + t] + means[c * n_pad + i]);
+                set_param_channels(&mut p, patch.first_texel + t, &v);
             }
         }
     }

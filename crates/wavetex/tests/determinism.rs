@@ -19,17 +19,31 @@ fn small_capture(dir: &std::path::Path) -> Capture {
 }
 
 fn pool(n: usize) -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("rayon pool")
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .expect("rayon pool")
 }
 
 /// Builds `cap` in `pool` and renders view 3 (with the residual) and a novel light from the
 /// decoded file, also in `pool`.
 fn build_and_render(pool: &rayon::ThreadPool, cap: &Capture) -> (Vec<u8>, Vec<Rendered>) {
     pool.install(|| {
-        let built = build(cap, &BuildParams { keep: 2.0, ..BuildParams::default() }, &NoProgress).expect("build");
+        let built = build(
+            cap,
+            &BuildParams {
+                keep: 2.0,
+                ..BuildParams::default()
+            },
+            &NoProgress,
+        )
+        .expect("build");
         let model = Model::from_bytes(&built.bytes).expect("decode");
         let v = &cap.views[3];
-        let opts = RenderOptions { shadow_resolution: 256, ..RenderOptions::default() };
+        let opts = RenderOptions {
+            shadow_resolution: 256,
+            ..RenderOptions::default()
+        };
         let a = model.render(&v.camera, &v.light, v.turntable_deg, &opts);
         let w = &cap.views[5];
         let b = model.render(&w.camera, &v.light, Some(17.0), &opts);
@@ -39,7 +53,10 @@ fn build_and_render(pool: &rayon::ThreadPool, cap: &Capture) -> (Vec<u8>, Vec<Re
 
 /// First index where two byte strings differ, for the failure message.
 fn first_difference(a: &[u8], b: &[u8]) -> Option<usize> {
-    a.iter().zip(b).position(|(x, y)| x != y).or((a.len() != b.len()).then(|| a.len().min(b.len())))
+    a.iter()
+        .zip(b)
+        .position(|(x, y)| x != y)
+        .or((a.len() != b.len()).then(|| a.len().min(b.len())))
 }
 
 fn assert_same_bytes(what: &str, a: &[u8], b: &[u8]) {
@@ -54,10 +71,18 @@ fn assert_same_bytes(what: &str, a: &[u8], b: &[u8]) {
 
 /// Bit-exact comparison (NaN-safe, unlike `PartialEq` on `f32`).
 fn assert_same_pixels(what: &str, a: &Rendered, b: &Rendered) {
-    assert_eq!((a.width, a.height), (b.width, b.height), "{what}: image size");
+    assert_eq!(
+        (a.width, a.height),
+        (b.width, b.height),
+        "{what}: image size"
+    );
     assert_eq!(a.rgb.len(), b.rgb.len(), "{what}: pixel count");
     let bits = |r: &Rendered| -> Vec<u32> {
-        r.rgb.iter().flat_map(|p| p.iter().map(|x| x.to_bits())).chain(r.alpha.iter().map(|x| x.to_bits())).collect()
+        r.rgb
+            .iter()
+            .flat_map(|p| p.iter().map(|x| x.to_bits()))
+            .chain(r.alpha.iter().map(|x| x.to_bits()))
+            .collect()
     };
     let (x, y) = (bits(a), bits(b));
     let diff = x.iter().zip(&y).filter(|(p, q)| p != q).count();
@@ -75,8 +100,14 @@ fn same_file_and_pixels_with_1_2_and_3_threads() {
     let (b3, r3) = build_and_render(&p3, &cap);
     assert!(b1.len() > 100, "a real file was built ({} bytes)", b1.len());
     // Renders are not trivially empty (so equality below means something).
-    assert!(r1[0].alpha.iter().any(|&a| a > 0.5), "view 3 covers some pixels");
-    assert!(r1[0].rgb.iter().any(|p| p.iter().any(|&x| x > 0.0)), "view 3 has some light");
+    assert!(
+        r1[0].alpha.iter().any(|&a| a > 0.5),
+        "view 3 covers some pixels"
+    );
+    assert!(
+        r1[0].rgb.iter().any(|p| p.iter().any(|&x| x > 0.0)),
+        "view 3 has some light"
+    );
 
     assert_same_bytes("same pool (2 threads), two builds", &b2, &b2again);
     assert_same_bytes("1 vs 2 threads", &b1, &b2);
@@ -95,8 +126,51 @@ fn same_file_from_a_fresh_read_of_the_capture() {
     let cap_a = small_capture(tmp.path());
     let cap_b = Capture::open(tmp.path()).expect("reopen");
     let p = pool(2);
-    let params = BuildParams { keep: 2.0, ..BuildParams::default() };
-    let a = p.install(|| build(&cap_a, &params, &NoProgress)).expect("build a");
-    let b = p.install(|| build(&cap_b, &params, &NoProgress)).expect("build b");
+    let params = BuildParams {
+        keep: 2.0,
+        ..BuildParams::default()
+    };
+    let a = p
+        .install(|| build(&cap_a, &params, &NoProgress))
+        .expect("build a");
+    let b = p
+        .install(|| build(&cap_b, &params, &NoProgress))
+        .expect("build b");
     assert_same_bytes("two reads of one capture", &a.bytes, &b.bytes);
+}
+
+#[test]
+fn folder_name_only_reaches_the_metadata_summary() {
+    // The same synthetic capture written to two folders: every binary section is identical, and
+    // META differs at most in `summary.capture` (the source path, recorded on purpose).
+    let (ta, tb) = (
+        tempfile::tempdir().expect("tempdir"),
+        tempfile::tempdir().expect("tempdir"),
+    );
+    let (cap_a, cap_b) = (small_capture(ta.path()), small_capture(tb.path()));
+    let p = pool(2);
+    let params = BuildParams {
+        keep: 2.0,
+        ..BuildParams::default()
+    };
+    let a = p
+        .install(|| build(&cap_a, &params, &NoProgress))
+        .expect("build a");
+    let b = p
+        .install(|| build(&cap_b, &params, &NoProgress))
+        .expect("build b");
+    let ca = wavetex_codec::container::Container::from_bytes(&a.bytes).expect("container a");
+    let cb = wavetex_codec::container::Container::from_bytes(&b.bytes).expect("container b");
+    assert_eq!(ca.sections.len(), cb.sections.len());
+    for (x, y) in ca.sections.iter().zip(&cb.sections).skip(1) {
+        assert_eq!(x.tag, y.tag);
+        assert_same_bytes(&wavetex_codec::container::tag_str(&x.tag), &x.data, &y.data);
+    }
+    let (mut ma, mut mb) = (ca.meta().expect("meta a"), cb.meta().expect("meta b"));
+    for m in [&mut ma, &mut mb] {
+        if let Some(s) = m.get_mut("summary").and_then(|s| s.as_object_mut()) {
+            s.remove("capture");
+        }
+    }
+    assert_eq!(ma, mb, "META differs beyond summary.capture");
 }
