@@ -158,6 +158,17 @@ pub fn heldout_targets(file: &Path, capture: &Capture) -> Result<Vec<Target>, Er
         .collect()
 }
 
+/// Whether a held-out target is a relit view: its camera centre is that of a captured view
+/// (within 1e-6 of the object's scale) and only the light moved. Otherwise it is a novel view.
+pub fn is_relit(target: &Target, capture: &Capture) -> bool {
+    let (_, r) = capture.mesh.bounding_sphere();
+    let c = target.camera.center();
+    capture
+        .views
+        .iter()
+        .any(|v| (v.camera.center() - c).norm() <= 1e-6 * r.max(1.0))
+}
+
 /// Composites a rendering over the reference's background and converts both to 8-bit sRGB.
 pub fn to_rgb8(img: &Rendered, background: &ImageRgb) -> Rgb8Image {
     let mut data = Vec::with_capacity(img.rgb.len() * 3);
@@ -226,7 +237,7 @@ pub fn score(
 
 /// Patch-space RMSE (8-bit linear units, x255) of the decoded residual against the encoder's,
 /// over observed texel-views. For [`ResidualMode::Unfiltered`] both fields hold the RMSE of the
-/// coded sum.
+/// coded sum ([`eval`] then measures the components with a separate build).
 pub fn residual_rmse(built: &Built) -> ComponentRmse {
     let w = &built.encoder.weight;
     let one = |k: usize| -> f64 {
@@ -293,11 +304,28 @@ pub fn eval(
     keeps.sort_by(f64::total_cmp);
     keeps.dedup();
     let opts = RenderOptions::default();
+    let relit: Vec<bool> = held.iter().map(|t| is_relit(t, &capture)).collect();
+    let novel_t: Vec<Target> = held
+        .iter()
+        .zip(&relit)
+        .filter(|(_, &r)| !r)
+        .map(|(t, _)| t.clone())
+        .collect();
+    let relit_t: Vec<Target> = held
+        .iter()
+        .zip(&relit)
+        .filter(|(_, &r)| r)
+        .map(|(t, _)| t.clone())
+        .collect();
+    let score_opt =
+        |m: &Model, t: &[Target], o: &RenderOptions| (!t.is_empty()).then(|| score(m, t, o).0);
     let grid_in = pick(inputs.len(), params.grid_views);
     let grid_held = pick(held.len(), params.grid_views);
     let mut points = Vec::new();
     let mut per_keep_imgs: Vec<(f64, Vec<Rgb8Image>, Vec<Rgb8Image>)> = Vec::new();
     let mut model_only = None;
+    let mut model_only_novel = None;
+    let mut model_only_relit = None;
     let mut model_only_imgs: (Vec<Rgb8Image>, Vec<Rgb8Image>) = (Vec::new(), Vec::new());
     let mut summary = json!({});
     for &keep in &keeps {
@@ -319,6 +347,8 @@ pub fn eval(
             let (s, i) = score(&built.model, &held, &opts);
             (Some(s), i)
         };
+        let heldout_novel = score_opt(&built.model, &novel_t, &opts);
+        let heldout_relit = score_opt(&built.model, &relit_t, &opts);
         let render_s = t.elapsed().as_secs_f64();
         if model_only.is_none() {
             let no = RenderOptions {
@@ -328,6 +358,8 @@ pub fn eval(
             let (s, i) = score(&built.model, &inputs, &no);
             let (_, hi) = score(&built.model, &held, &no);
             model_only = Some(s);
+            model_only_novel = score_opt(&built.model, &novel_t, &no);
+            model_only_relit = score_opt(&built.model, &relit_t, &no);
             model_only_imgs = (i, hi);
             summary = json!({
                 "views": capture.views.len(),
@@ -336,11 +368,27 @@ pub fn eval(
                 "triangles": built.model.mesh.triangles.len(),
                 "texels": built.report.texels,
                 "heldout_views": held.len(),
+                "heldout_novel_views": novel_t.len(),
+                "heldout_relit_views": relit_t.len(),
                 "residual_mode": built.model.meta.residual,
                 "wavelet": built.model.meta.wavelet,
                 "fit": built.report.fit,
             });
         }
+        // Figure 11 is per component: when the model codes the unfiltered sum, a build that codes
+        // the components separately (same keep) provides the per-component figures.
+        let (residual_rmse, coded) = match built.model.meta.residual {
+            ResidualMode::Separate => (residual_rmse(&built), None),
+            ResidualMode::Unfiltered => {
+                let sep = BuildParams {
+                    keep,
+                    residual: ResidualMode::Separate,
+                    ..params.build.clone()
+                };
+                let sep = build(&capture, &sep, progress)?;
+                (residual_rmse(&sep), Some(residual_rmse(&built).diffuse))
+            }
+        };
         let mut seconds: BTreeMap<String, f64> = built.report.seconds.clone();
         seconds.insert("build_total".into(), build_s);
         seconds.insert("render_and_score".into(), render_s);
@@ -349,9 +397,12 @@ pub fn eval(
             bytes: built.report.bytes as u64,
             ratio: built.report.ratio,
             bits_per_coefficient: built.report.bits_per_coefficient,
-            residual_rmse: residual_rmse(&built),
+            residual_rmse,
             input,
             heldout,
+            heldout_novel,
+            heldout_relit,
+            residual_rmse_coded: coded,
             seconds,
             sections: built
                 .report
@@ -400,6 +451,8 @@ pub fn eval(
         capture: dir.display().to_string(),
         summary,
         model_only,
+        model_only_novel,
+        model_only_relit,
         points,
         reference: Vec::new(),
     };

@@ -235,11 +235,35 @@ impl Model {
             .collect();
         if opts.residual {
             for (view, w) in residual_weights(&self.conditions, cond, &self.center()) {
+                let captured = &self.conditions[view];
+                // Under the captured light the residual applies as is. Under another light only
+                // its diffuse-like part transfers: scaled by the change of diffuse shading, and
+                // faded out where the captured view's model had a highlight (there the residual
+                // mostly corrects the specular lobe, which moved with the light).
+                let relit = !same_light_geometry(captured, cond, &self.center());
+                let transfer: Option<Vec<f32>> = relit.then(|| {
+                    let lit_k = self.lit_mask(&captured.light, opts.shadow_resolution);
+                    let (dk, sk) = model_texels(&self.atlas, &self.params, captured, &lit_k);
+                    (0..nt)
+                        .map(|t| {
+                            let (a, b) = (luma(&d[t]), luma(&dk[t]));
+                            let spec = luma(&sk[t]);
+                            let ratio = if b > 1e-6 {
+                                (a / b).clamp(0.0, 4.0)
+                            } else {
+                                0.0
+                            };
+                            let diffuse_share = b / (b + 4.0 * spec + 1e-6);
+                            ratio * diffuse_share
+                        })
+                        .collect()
+                });
                 for comp in &self.residual {
                     let r = comp.view(view);
                     for t in 0..nt {
+                        let k = w * transfer.as_ref().map_or(1.0, |f| f[t]);
                         for c in 0..3 {
-                            out[t][c] += w * r[t][c];
+                            out[t][c] += k * r[t][c];
                         }
                     }
                 }
@@ -270,6 +294,28 @@ impl Model {
             opts.samples_per_axis,
         )
     }
+}
+
+fn luma(c: &[f32; 3]) -> f32 {
+    (c[0] + c[1] + c[2]) / 3.0
+}
+
+/// Whether two conditions light the object the same way relative to their cameras: the angle
+/// between the light and view directions (seen from the object centre) differs by under half
+/// a degree. A turntable's new angle keeps it (camera and light turn together); a moved light
+/// changes it.
+fn same_light_geometry(a: &Condition, b: &Condition, center: &Point3<f64>) -> bool {
+    let rel = |c: &Condition| {
+        let (l, _) = c.light.incident(center);
+        let v = (c.camera_center - center).normalize();
+        l.angle(&v)
+    };
+    let same_kind = matches!(
+        (&a.light, &b.light),
+        (Light::Point { .. }, Light::Point { .. })
+            | (Light::Directional { .. }, Light::Directional { .. })
+    );
+    same_kind && (rel(a) - rel(b)).abs() < 0.5f64.to_radians()
 }
 
 fn corrupt_error(what: String) -> Error {

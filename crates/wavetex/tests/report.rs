@@ -39,6 +39,9 @@ fn made_up_report() -> EvalReport {
                 } else {
                     None
                 },
+                heldout_novel: None,
+                heldout_relit: None,
+                residual_rmse_coded: Some(1.0 / (1.0 + i as f64)),
                 seconds: BTreeMap::from([
                     ("build".to_string(), 1.5 + i as f64),
                     ("render".to_string(), 0.25),
@@ -54,6 +57,8 @@ fn made_up_report() -> EvalReport {
         capture: "made-up/test-capture <&>".into(),
         summary: serde_json::json!({"views": 12, "image": [64, 48], "note": "TEST INPUT"}),
         model_only: Some(ImageScore::from_rmse8(14.0)),
+        model_only_novel: None,
+        model_only_relit: None,
         points,
         reference: vec![
             ReferencePoint {
@@ -267,6 +272,8 @@ fn empty_report_still_writes_plots_and_page() {
         capture: "empty".into(),
         summary: serde_json::Value::Null,
         model_only: None,
+        model_only_novel: None,
+        model_only_relit: None,
         points: vec![],
         reference: vec![],
     };

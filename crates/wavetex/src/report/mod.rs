@@ -49,6 +49,12 @@ pub struct EvalReport {
     pub summary: serde_json::Value,
     /// The reflection model alone (no residual) scored against the input views.
     pub model_only: Option<ImageScore>,
+    /// The reflection model alone against the held-out novel views.
+    #[serde(default)]
+    pub model_only_novel: Option<ImageScore>,
+    /// The reflection model alone against the held-out relit views.
+    #[serde(default)]
+    pub model_only_relit: Option<ImageScore>,
     /// One point per keep ratio, ascending keep.
     pub points: Vec<EvalPoint>,
     /// Optional external rate/distortion curves (e.g. a video codec), drawn on the PSNR plot.
@@ -73,6 +79,16 @@ pub struct EvalPoint {
     pub input: ImageScore,
     /// Rendered views vs held-out views; `None` (JSON `null`) when there are none.
     pub heldout: Option<ImageScore>,
+    /// Held-out views at new camera positions (novel views).
+    #[serde(default)]
+    pub heldout_novel: Option<ImageScore>,
+    /// Held-out views at a captured camera position under a moved light (relit views).
+    #[serde(default)]
+    pub heldout_relit: Option<ImageScore>,
+    /// RMSE (8-bit linear units) of the residual as coded by this model (for the unfiltered
+    /// mode: the sum of both components); `residual_rmse` is always per component.
+    #[serde(default)]
+    pub residual_rmse_coded: Option<f64>,
     /// Wall time per pipeline stage in seconds.
     #[serde(default)]
     pub seconds: BTreeMap<String, f64>,
