@@ -65,9 +65,11 @@ pub struct UnwrapParams {
     pub atlas: AtlasParams,
 }
 
-/// Default atlas density (texels per pixel of each triangle's largest footprint): on spot-36 it
-/// gives 2.9 texels per object pixel, inside the budget of 3.
-pub const DEFAULT_TEXELS_PER_PIXEL: f64 = 0.3;
+/// Default atlas density (texels per pixel of each triangle's largest footprint). Chosen by the
+/// rate-distortion measurement of whole models on spot-36 (`docs/RESULTS.md`): 0.55 (about 4
+/// texels per object pixel, round trip 2.0) gave the smallest file at RMSE 5; 0.3 (2.9 texels
+/// per object pixel, round trip 3.4) cost 14% more bytes there and cannot go below 3.4.
+pub const DEFAULT_TEXELS_PER_PIXEL: f64 = 0.55;
 
 impl Default for UnwrapParams {
     fn default() -> Self {

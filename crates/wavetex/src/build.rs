@@ -63,7 +63,7 @@ impl Default for BuildParams {
             keep: 2.0,
             wavelet: "db4".into(),
             patch_size: None,
-            texels_per_pixel: 0.55,
+            texels_per_pixel: wavetex_capture::unwrap::DEFAULT_TEXELS_PER_PIXEL,
             residual: ResidualMode::Unfiltered,
             step_ratio: 1.0,
             mesh_bits: None,
@@ -109,6 +109,8 @@ pub struct EncoderSide {
     pub weight: Vec<f32>,
     /// Residual components as coded (before filling).
     pub residual: Vec<TexelViews>,
+    /// The fitted parameters, before they were coded.
+    pub fitted: wavetex_reflectance::Parameters,
 }
 
 /// The result of [`build`].
@@ -329,6 +331,7 @@ pub fn build(
     })?;
     let mut fitted = fitted;
     smooth_specular(&mut fitted, &graph, params.specular_smoothing);
+    let fitted_out = fitted.clone();
     // 5. Parameter maps, coded; continue with the decoded ones.
     let steps = params
         .param_steps
@@ -468,6 +471,7 @@ pub fn build(
             specular,
             weight,
             residual,
+            fitted: fitted_out,
         },
     })
 }

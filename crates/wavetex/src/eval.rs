@@ -235,6 +235,65 @@ pub fn score(
     )
 }
 
+/// The resampling floor: the unwrapped observations themselves (diffuse + specular per texel;
+/// the decoded model where a texel has no observation in that view) rendered back into each
+/// captured view and scored like a model. Compression sits on top of it.
+pub fn resampling_floor(capture: &Capture, built: &Built, targets: &[Target]) -> f64 {
+    let enc = &built.encoder;
+    let nt = built.model.atlas.texel_count;
+    let model_only = RenderOptions {
+        residual: false,
+        ..RenderOptions::default()
+    };
+    let (se, n) = targets
+        .par_iter()
+        .enumerate()
+        .take(capture.views.len())
+        .map(|(k, t)| {
+            let model = built
+                .model
+                .texel_values(&built.model.conditions[k], &model_only);
+            let values: Vec<[f32; 3]> = (0..nt)
+                .map(|t| {
+                    if enc.weight[k * nt + t] > 0.0 {
+                        let (d, s) = (enc.diffuse.get(k, t), enc.specular.get(k, t));
+                        [d[0] + s[0], d[1] + s[1], d[2] + s[2]]
+                    } else {
+                        model[t]
+                    }
+                })
+                .collect();
+            let r = crate::model::render_texel_values(
+                &built.model.mesh,
+                &built.model.atlas,
+                &t.camera,
+                &values,
+                4,
+            );
+            let img = to_rgb8(&r, &t.image);
+            let reference = image_rgb8(&t.image);
+            let mut se = 0.0;
+            let mut n = 0usize;
+            for (p, &m) in t.mask.iter().enumerate() {
+                if m {
+                    for c in 0..3 {
+                        let d =
+                            f64::from(img.data[p * 3 + c]) - f64::from(reference.data[p * 3 + c]);
+                        se += d * d;
+                    }
+                    n += 3;
+                }
+            }
+            (se, n)
+        })
+        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    if n > 0 {
+        (se / n as f64).sqrt()
+    } else {
+        0.0
+    }
+}
+
 /// Patch-space RMSE (8-bit linear units, x255) of the decoded residual against the encoder's,
 /// over observed texel-views. For [`ResidualMode::Unfiltered`] both fields hold the RMSE of the
 /// coded sum ([`eval`] then measures the components with a separate build).
