@@ -14,6 +14,7 @@ pub mod build;
 pub mod demo;
 mod error;
 pub mod eval;
+pub mod fitdump;
 pub mod io;
 pub mod model;
 pub mod progress;

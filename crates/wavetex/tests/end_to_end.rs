@@ -94,8 +94,7 @@ fn parameters_are_recovered_and_the_residual_is_near_zero() {
     assert!(sg50 < 0.05 && sg90 < 0.10, "sigma {sg50} {sg90}");
     // The residual of an exactly modelled capture is near zero: what is left is resampling
     // (silhouette texels, highlight peaks): under 7.5% of the observations' RMS (measured when
-    // written: 5.0%; a modelling error, e.g. a wrong lobe or a lost shadow, gives several times
-    // that).
+    // written: 5.0%).
     let r = &built.encoder.residual[0];
     let (d, sp) = (&built.encoder.diffuse, &built.encoder.specular);
     let (mut se, mut so, mut n) = (0.0f64, 0.0f64, 0usize);

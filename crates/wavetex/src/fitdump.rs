@@ -1,0 +1,1 @@
+//! `wavetex fit DIR --dump OUT` (under construction).
