@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use anyhow::Context;
 use clap::{Args, ValueEnum};
 use wavetex::demo::{demo, DemoParams};
 use wavetex::eval::{eval, EvalParams};
@@ -31,28 +32,44 @@ pub struct EvalArgs {
     /// Report folder.
     #[arg(short, long)]
     pub output: PathBuf,
+    /// JSON file with external rate/distortion points to draw beside ours:
+    /// `[{"label": "AV1", "bytes": 18500, "rmse8": 5.03}, ...]`.
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
 }
 
 fn print_report(r: &EvalReport) {
+    let f = |s: Option<wavetex::report::ImageScore>| {
+        s.map_or("-".to_string(), |h| format!("{:.2}", h.rmse8))
+    };
     if let Some(m) = &r.model_only {
         println!(
-            "reflection model alone: RMSE {:.2} ({:.1} dB) on the input views",
-            m.rmse8, m.psnr
+            "reflection model alone: RMSE {:.2} ({:.1} dB) on the input views, {} on novel views, {} on relit views",
+            m.rmse8,
+            m.psnr,
+            f(r.model_only_novel),
+            f(r.model_only_relit)
         );
     }
     println!(
-        "{:>6} {:>9} {:>8} {:>7} {:>9} {:>9} {:>8} {:>8}",
-        "keep%", "bytes", "ratio", "bits/c", "res.diff", "res.spec", "input", "heldout"
+        "{:>6} {:>9} {:>7} {:>7} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7}",
+        "keep%",
+        "bytes",
+        "ratio",
+        "bits/c",
+        "res.diff",
+        "res.spec",
+        "input",
+        "PSNR",
+        "novel",
+        "relit"
     );
     for p in &r.points {
-        let h = p
-            .heldout
-            .map_or("-".to_string(), |h| format!("{:.2}", h.rmse8));
         println!(
-            "{:>6} {:>9} {:>8.1} {:>7.2} {:>9.3} {:>9.3} {:>8.2} {:>8}",
+            "{:>6} {:>9} {:>7.1} {:>7.2} {:>9.3} {:>9.3} {:>7.2} {:>7.2} {:>7} {:>7}",
             p.keep,
             p.bytes,
             p.ratio,
@@ -60,9 +77,12 @@ fn print_report(r: &EvalReport) {
             p.residual_rmse.diffuse,
             p.residual_rmse.specular,
             p.input.rmse8,
-            h
+            p.input.psnr,
+            f(p.heldout_novel),
+            f(p.heldout_relit)
         );
     }
+    println!("(RMSE in 8-bit sRGB over object pixels; residual RMSE per component in 8-bit linear units)");
 }
 
 pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
@@ -84,6 +104,16 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
             ResidualArg::Separate => wavetex::ResidualMode::Separate,
             ResidualArg::Unfiltered => wavetex::ResidualMode::Unfiltered,
         };
+    }
+    if let Some(f) = &args.reference {
+        let text =
+            std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
+        p.reference = serde_json::from_str(&text).with_context(|| {
+            format!(
+                "{}: expected [{{\"label\", \"bytes\", \"rmse8\"}}, ...]",
+                f.display()
+            )
+        })?;
     }
     let bars = Bars::new(args.quiet);
     let (report, files) = eval(&args.capture, &p, &args.output, &bars)?;

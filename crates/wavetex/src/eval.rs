@@ -39,6 +39,8 @@ pub struct EvalParams {
     pub heldout: Option<PathBuf>,
     /// How many views the figure grids show (input views and held-out views each).
     pub grid_views: usize,
+    /// External rate/distortion points drawn next to ours (e.g. a video codec's).
+    pub reference: Vec<crate::report::ReferencePoint>,
 }
 
 impl Default for EvalParams {
@@ -48,6 +50,7 @@ impl Default for EvalParams {
             build: BuildParams::default(),
             heldout: None,
             grid_views: 2,
+            reference: Vec::new(),
         }
     }
 }
@@ -513,7 +516,7 @@ pub fn eval(
         model_only_novel,
         model_only_relit,
         points,
-        reference: Vec::new(),
+        reference: params.reference.clone(),
     };
     let files = write_report(out, &report, &ReportImages { views })?;
     Ok((report, files))

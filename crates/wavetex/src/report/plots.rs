@@ -259,7 +259,15 @@ fn draw_chart<DB: DrawingBackend>(
     ctx.configure_mesh()
         .x_desc(chart.x_desc.as_str())
         .y_desc(chart.y_desc.as_str())
-        .x_label_formatter(&chart.x_format)
+        // A log axis gets a label at every 1..9 x 10^k; keep 1, 2 and 5 so labels never collide.
+        .x_label_formatter(&|x: &f64| {
+            let lead = (x / 10f64.powf(x.log10().floor())).round();
+            if [1.0, 2.0, 5.0].contains(&lead) {
+                (chart.x_format)(x)
+            } else {
+                String::new()
+            }
+        })
         .y_label_formatter(&|y: &f64| format!("{y:.1}"))
         .label_style((FAMILY, 16))
         .axis_desc_style((FAMILY, 18))
