@@ -136,7 +136,8 @@ pub struct RenderArgs {
 }
 
 pub fn render(args: RenderArgs) -> anyhow::Result<()> {
-    let model = Model::open(&args.model)?;
+    use std::io::Write;
+    let model = Model::open(&args.model).with_context(|| format!("reading model {}", args.model.display()))?;
     let views = load_views(&args.views)?;
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("creating {}", args.output.display()))?;
@@ -158,11 +159,12 @@ pub fn render(args: RenderArgs) -> anyhow::Result<()> {
             FormatArg::Png16 => wavetex::io::write_rendered_png(&path, &img, true, args.black)?,
             FormatArg::Exr => wavetex::io::write_rendered_exr(&path, &img, args.black)?,
         }
-        println!(
+        writeln!(
+            std::io::stdout().lock(),
             "{} ({:.0} ms)",
             path.display(),
             t.elapsed().as_secs_f64() * 1000.0
-        );
+        )?;
     }
     Ok(())
 }
@@ -178,7 +180,7 @@ pub struct InspectArgs {
 }
 
 pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
-    let model = Model::open(&args.model)?;
+    let model = Model::open(&args.model).with_context(|| format!("reading model {}", args.model.display()))?;
     let sections: Vec<_> = model
         .sections
         .iter()

@@ -55,6 +55,14 @@ fn benches(c: &mut Criterion) {
         .expect("pool");
     for (name, opts) in [
         (
+            "render_512_one_core_1x1_shadow512",
+            RenderOptions {
+                samples_per_axis: 1,
+                shadow_resolution: 512,
+                ..RenderOptions::default()
+            },
+        ),
+        (
             "render_512_one_core_2x2_shadow512",
             RenderOptions {
                 samples_per_axis: 2,

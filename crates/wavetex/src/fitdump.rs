@@ -222,7 +222,8 @@ fn to_err(e: wavetex_reflectance::FitError) -> Error {
 /// Patch-space model-only RMSE of `params` over every view of the build.
 fn patch_rmse(built: &Built, params: &Parameters, lit: &[Vec<bool>]) -> Result<PatchRmse, Error> {
     let m = &built.model;
-    let per_view: Vec<(Vec<[f32; 3]>, Vec<[f32; 3]>)> = m
+    type Pair = (Vec<[f32; 3]>, Vec<[f32; 3]>);
+    let per_view: Vec<Pair> = m
         .conditions
         .par_iter()
         .zip(lit)
