@@ -137,7 +137,8 @@ pub struct RenderArgs {
 
 pub fn render(args: RenderArgs) -> anyhow::Result<()> {
     use std::io::Write;
-    let model = Model::open(&args.model).with_context(|| format!("reading model {}", args.model.display()))?;
+    let model = Model::open(&args.model)
+        .with_context(|| format!("reading model {}", args.model.display()))?;
     let views = load_views(&args.views)?;
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("creating {}", args.output.display()))?;
@@ -180,7 +181,8 @@ pub struct InspectArgs {
 }
 
 pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
-    let model = Model::open(&args.model).with_context(|| format!("reading model {}", args.model.display()))?;
+    let model = Model::open(&args.model)
+        .with_context(|| format!("reading model {}", args.model.display()))?;
     let sections: Vec<_> = model
         .sections
         .iter()

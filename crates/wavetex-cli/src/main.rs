@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod cmd_capture;
 mod cmd_eval;
+mod cmd_fit;
 mod cmd_model;
 mod progress;
 
@@ -22,6 +23,8 @@ enum Command {
     /// Inspect and validate a capture folder.
     #[command(subcommand)]
     Capture(cmd_capture::CaptureCommand),
+    /// Fit the reflection models and write the parameter maps (K_d, K_s, sigma, status) as PNGs.
+    Fit(cmd_fit::FitArgs),
     /// Build a .wtex model from a capture.
     Build(cmd_model::BuildArgs),
     /// Render views of a model.
@@ -40,6 +43,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Capture(c) => cmd_capture::run(c),
+        Command::Fit(a) => cmd_fit::run(a),
         Command::Build(a) => cmd_model::build(a),
         Command::Render(a) => cmd_model::render(a),
         Command::Inspect(a) => cmd_model::inspect(a),
@@ -51,9 +55,10 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         // A closed pipe (`wavetex render ... | head`) is not an error worth reporting.
         Err(e)
-            if e
-                .chain()
-                .any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)) =>
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) =>
         {
             std::process::ExitCode::SUCCESS
         }

@@ -59,17 +59,21 @@ fn parameters_are_recovered_and_the_residual_is_near_zero() {
         match fitted.status[t] {
             wavetex_reflectance::TexelStatus::Fitted => {
                 let kd = truth.kd(&p);
-                for c in 0..3 {
-                    kd_err.push((f64::from(fitted.kd[t][c]) - kd[c]).abs() / kd[c]);
-                    ks_err.push((f64::from(fitted.ks[t][c]) - truth.ks[c]).abs() / truth.ks[c]);
+                for ((&f, &k), (&fs, &ks)) in fitted.kd[t]
+                    .iter()
+                    .zip(&kd)
+                    .zip(fitted.ks[t].iter().zip(&truth.ks))
+                {
+                    kd_err.push((f64::from(f) - k).abs() / k);
+                    ks_err.push((f64::from(fs) - ks).abs() / ks);
                 }
                 sg_err.push((f64::from(fitted.sigma[t]) - truth.sigma(&p)).abs() / truth.sigma(&p));
             }
             wavetex_reflectance::TexelStatus::Interpolated
             | wavetex_reflectance::TexelStatus::DiffuseOnly => {
                 let kd = truth.kd(&p);
-                for c in 0..3 {
-                    kd_err.push((f64::from(fitted.kd[t][c]) - kd[c]).abs() / kd[c]);
+                for (&f, &k) in fitted.kd[t].iter().zip(&kd) {
+                    kd_err.push((f64::from(f) - k).abs() / k);
                 }
             }
             wavetex_reflectance::TexelStatus::Unobserved => {}
