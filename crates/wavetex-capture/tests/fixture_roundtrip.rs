@@ -1,8 +1,9 @@
 //! Round-trip figures on `../shared/fixtures/spot-36` (skipped when `../shared` is absent):
-//! unwrap the unfiltered images at the default density, render the atlas back into every view and
-//! compare over the fixture masks (8-bit sRGB RMSE). Least squares must beat plain bilinear
-//! sampling, and stay at or below the floor measured when it was written (3.39 at 2.90 texels per
-//! object pixel; the target of 2.5 is not reached at that density).
+//! unwrap the unfiltered images, render the atlas back into every view and compare over the
+//! fixture masks (8-bit sRGB RMSE). Least squares must beat plain bilinear sampling, and stay at
+//! or below the floor measured when it was written: 1.98 at the default density (3.99 texels per
+//! object pixel, chosen by the model's rate-distortion), and 3.39 within the budget of 3
+//! texels per object pixel (density 0.3; the target of 2.5 is not reached there).
 
 use std::path::PathBuf;
 
@@ -41,16 +42,30 @@ fn spot36_round_trip_figures() {
         ls.negative_specular_fraction()
     );
     assert_eq!(rt_ls.views.len(), 36);
-    assert!(
-        rt_ls.texels_per_object_pixel <= 3.0,
-        "{}",
-        rt_ls.texels_per_object_pixel
-    );
     assert!(rt_ls.rmse_srgb8 < rt_bl.rmse_srgb8);
     assert!(
-        rt_ls.rmse_srgb8 <= 3.6,
+        rt_ls.rmse_srgb8 <= 2.1,
         "round trip regressed: {}",
         rt_ls.rmse_srgb8
+    );
+    // Within the budget of 3 texels per object pixel.
+    let mut budget = UnwrapParams::default();
+    budget.atlas.texels_per_pixel = 0.3;
+    let lb = unwrap(&cap, &budget);
+    let rt_b = round_trip(&cap, &lb, &object_masks(&cap, &lb).unwrap());
+    println!(
+        "spot-36 round trip at density 0.3: least squares {:.3}, {:.2} texels per object pixel",
+        rt_b.rmse_srgb8, rt_b.texels_per_object_pixel
+    );
+    assert!(
+        rt_b.texels_per_object_pixel <= 3.0,
+        "{}",
+        rt_b.texels_per_object_pixel
+    );
+    assert!(
+        rt_b.rmse_srgb8 <= 3.6,
+        "round trip regressed: {}",
+        rt_b.rmse_srgb8
     );
     let f = ls.observed_fraction();
     assert!(f > 0.3 && f < 0.6, "observed fraction {f}");
