@@ -192,7 +192,7 @@ impl Lines<'_> {
 /// Fill the wrap-around rows of a transposed scratch whose rows `p..p + n` hold one period:
 /// row `e` gets period row `(e - p) mod n`.
 #[inline(always)]
-fn fill_wrap<T: Float>(ext: &mut [T], rows: usize, p: usize, n: usize, cols: usize) {
+pub(crate) fn fill_wrap<T: Float>(ext: &mut [T], rows: usize, p: usize, n: usize, cols: usize) {
     for e in (0..p).chain(p + n..rows) {
         let src = wrap(e, p, n) + p;
         ext.copy_within(src * cols..(src + 1) * cols, e * cols);

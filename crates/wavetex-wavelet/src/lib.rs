@@ -17,6 +17,7 @@
 //! - Selection ([`select`]): [`keep_count`], [`select_largest`] (O(n) quickselect,
 //!   deterministic ties) and batch variants, [`keep_by_threshold`], [`zero_all_but`].
 
+mod contig;
 mod dwt1d;
 mod error;
 mod filters;

@@ -17,6 +17,7 @@
 
 use rayon::prelude::*;
 
+use crate::contig;
 use crate::error::WaveletError;
 use crate::float::Float;
 use crate::kernel::{self, FwdTaps, InvTaps, LineMatrices, Lines, Run, SHORT_RUN};
@@ -41,9 +42,21 @@ struct Step<T> {
     bases: Vec<usize>,
     /// `(first run, end run, first line, columns)` per tile.
     tiles: Vec<(usize, usize, usize, usize)>,
-    /// Short contiguous lines (`stride == 1`, `n` in 2, 4, 8, 16): dense level matrices used
-    /// instead of the tiles.
-    matrices: Option<LineMatrices<T>>,
+    /// How the lines are transformed.
+    method: Method<T>,
+}
+
+/// The kernel family of one [`Step`].
+#[derive(Debug, Clone)]
+enum Method<T> {
+    /// Tiles of lines (`kernel`: in-place direct kernels or transposing gathers).
+    Tiles,
+    /// Short contiguous lines (`stride == 1`, `n` in 2, 4, 8, 16): dense level matrices.
+    Matrix(LineMatrices<T>),
+    /// Short strided lines (`n` in 2, 4, 8): dense level matrices across runs of lines.
+    MatrixRuns(LineMatrices<T>),
+    /// Longer contiguous lines, one at a time, vectorised along the line (`contig`).
+    Line,
 }
 
 impl<T> Step<T> {
@@ -136,13 +149,20 @@ impl<T: Float> Plan<T> {
                 .collect();
             for (a, _) in levels.iter().enumerate().filter(|(_, &la)| la >= l) {
                 let mut step = make_step(&ext, &strides, a);
-                if step.stride == 1 && matches!(step.n, 2 | 4 | 8 | 16) {
-                    step.matrices = Some(LineMatrices::new(step.n, &fwd64, &inv64));
-                }
+                step.method = match (step.stride, step.n) {
+                    (1, 2 | 4 | 8 | 16) => {
+                        Method::Matrix(LineMatrices::new(step.n, &fwd64, &inv64))
+                    }
+                    (1, _) => Method::Line,
+                    (_, 2 | 4 | 8) => Method::MatrixRuns(LineMatrices::new(step.n, &fwd64, &inv64)),
+                    _ => Method::Tiles,
+                };
                 let cols_max = step.tiles.iter().map(|t| t.3).max().unwrap_or(0);
                 scratch_len = scratch_len
                     .max(kernel::fwd_scratch_len(step.n, flen, cols_max))
-                    .max(kernel::inv_scratch_len(step.n, flen, cols_max));
+                    .max(kernel::inv_scratch_len(step.n, flen, cols_max))
+                    .max(contig::fwd_line_scratch_len(step.n, flen))
+                    .max(contig::inv_line_scratch_len(step.n, flen));
                 steps.push(step);
             }
         }
@@ -211,6 +231,12 @@ impl<T: Float> Plan<T> {
     fn forward_block(&self, data: &mut [T], scratch: &mut Scratch<T>) {
         self.ensure(scratch);
         #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked just above).
+            unsafe { self.forward_avx512(data, &mut scratch.buf) };
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { self.forward_avx2(data, &mut scratch.buf) };
@@ -221,6 +247,12 @@ impl<T: Float> Plan<T> {
 
     fn inverse_block(&self, data: &mut [T], scratch: &mut Scratch<T>) {
         self.ensure(scratch);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked just above).
+            unsafe { self.inverse_avx512(data, &mut scratch.buf) };
+            return;
+        }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
@@ -244,12 +276,43 @@ impl<T: Float> Plan<T> {
         self.inverse_generic(data, buf);
     }
 
+    /// The same code compiled for AVX-512F (no FMA either: bit-identical results).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn forward_avx512(&self, data: &mut [T], buf: &mut [T]) {
+        self.forward_generic(data, buf);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn inverse_avx512(&self, data: &mut [T], buf: &mut [T]) {
+        self.inverse_generic(data, buf);
+    }
+
     #[inline(always)]
     fn forward_generic(&self, data: &mut [T], buf: &mut [T]) {
         for s in &self.steps {
-            if let Some(m) = &s.matrices {
-                matrix_pass(data, &s.bases, s.n, &m.fwd);
-                continue;
+            match &s.method {
+                Method::Matrix(m) => {
+                    matrix_pass(data, &s.bases, s.n, &m.fwd);
+                    continue;
+                }
+                Method::MatrixRuns(m) => {
+                    matrix_runs_pass(data, &s.runs, s.stride, s.n, &m.fwd);
+                    continue;
+                }
+                Method::Line => {
+                    for &b in &s.bases {
+                        let line = &mut data[b..b + s.n];
+                        if kernel::chunk::<T>() == 32 {
+                            contig::forward_line::<T, 32>(line, &self.fwd, buf);
+                        } else {
+                            contig::forward_line::<T, 16>(line, &self.fwd, buf);
+                        }
+                    }
+                    continue;
+                }
+                Method::Tiles => {}
             }
             for &tile in &s.tiles {
                 let (lines, cols) = s.lines(tile);
@@ -271,9 +334,27 @@ impl<T: Float> Plan<T> {
     #[inline(always)]
     fn inverse_generic(&self, data: &mut [T], buf: &mut [T]) {
         for s in self.steps.iter().rev() {
-            if let Some(m) = &s.matrices {
-                matrix_pass(data, &s.bases, s.n, &m.inv);
-                continue;
+            match &s.method {
+                Method::Matrix(m) => {
+                    matrix_pass(data, &s.bases, s.n, &m.inv);
+                    continue;
+                }
+                Method::MatrixRuns(m) => {
+                    matrix_runs_pass(data, &s.runs, s.stride, s.n, &m.inv);
+                    continue;
+                }
+                Method::Line => {
+                    for &b in &s.bases {
+                        let line = &mut data[b..b + s.n];
+                        if kernel::chunk::<T>() == 32 {
+                            contig::inverse_line::<T, 32>(line, &self.inv, buf);
+                        } else {
+                            contig::inverse_line::<T, 16>(line, &self.inv, buf);
+                        }
+                    }
+                    continue;
+                }
+                Method::Tiles => {}
             }
             for &tile in &s.tiles {
                 let (lines, cols) = s.lines(tile);
@@ -419,6 +500,16 @@ fn matrix_pass<T: Float>(data: &mut [T], bases: &[usize], n: usize, m: &[T]) {
     }
 }
 
+/// One level on short strided lines through the dense level matrix `m`.
+#[inline(always)]
+fn matrix_runs_pass<T: Float>(data: &mut [T], runs: &[Run], stride: usize, n: usize, m: &[T]) {
+    match n {
+        2 => contig::matrix_runs::<T, 2>(data, runs, stride, m),
+        4 => contig::matrix_runs::<T, 4>(data, runs, stride, m),
+        _ => contig::matrix_runs::<T, 8>(data, runs, stride, m),
+    }
+}
+
 /// Lines along axis `a` of the box `ext` (inside an array with `strides`), grouped into runs of
 /// consecutive offsets and split into tiles of at most [`TILE`] lines.
 fn make_step<T>(ext: &[usize], strides: &[usize], a: usize) -> Step<T> {
@@ -483,6 +574,6 @@ fn make_step<T>(ext: &[usize], strides: &[usize], a: usize) -> Step<T> {
         runs,
         bases,
         tiles,
-        matrices: None,
+        method: Method::Tiles,
     }
 }

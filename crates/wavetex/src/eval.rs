@@ -201,6 +201,24 @@ pub fn image_rgb8(img: &ImageRgb) -> Rgb8Image {
     }
 }
 
+/// Sum of squared 8-bit differences between `img` and the target's image over its object
+/// pixels, and the number of values summed.
+fn masked_squared_error(img: &Rgb8Image, t: &Target) -> (f64, usize) {
+    let reference = image_rgb8(&t.image);
+    let mut se = 0.0;
+    let mut n = 0usize;
+    for (p, &m) in t.mask.iter().enumerate() {
+        if m {
+            for c in 0..3 {
+                let d = f64::from(img.data[p * 3 + c]) - f64::from(reference.data[p * 3 + c]);
+                se += d * d;
+            }
+            n += 3;
+        }
+    }
+    (se, n)
+}
+
 /// Renders every target and returns the RMSE over all their object pixels, plus the renderings.
 pub fn score(
     model: &Model,
@@ -212,19 +230,7 @@ pub fn score(
         .map(|t| {
             let r = model.render(&t.camera, &t.light, t.turntable_deg, opts);
             let img = to_rgb8(&r, &t.image);
-            let reference = image_rgb8(&t.image);
-            let mut se = 0.0;
-            let mut n = 0usize;
-            for (p, &m) in t.mask.iter().enumerate() {
-                if m {
-                    for c in 0..3 {
-                        let d =
-                            f64::from(img.data[p * 3 + c]) - f64::from(reference.data[p * 3 + c]);
-                        se += d * d;
-                    }
-                    n += 3;
-                }
-            }
+            let (se, n) = masked_squared_error(&img, t);
             (se, n, img)
         })
         .collect();
@@ -273,21 +279,7 @@ pub fn resampling_floor(capture: &Capture, built: &Built, targets: &[Target]) ->
                 &values,
                 4,
             );
-            let img = to_rgb8(&r, &t.image);
-            let reference = image_rgb8(&t.image);
-            let mut se = 0.0;
-            let mut n = 0usize;
-            for (p, &m) in t.mask.iter().enumerate() {
-                if m {
-                    for c in 0..3 {
-                        let d =
-                            f64::from(img.data[p * 3 + c]) - f64::from(reference.data[p * 3 + c]);
-                        se += d * d;
-                    }
-                    n += 3;
-                }
-            }
-            (se, n)
+            masked_squared_error(&to_rgb8(&r, &t.image), t)
         })
         .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
     if n > 0 {

@@ -233,3 +233,55 @@ fn reduced_demo_writes_a_parsable_report() {
         .model_only
         .is_some_and(|m| m.rmse8 > r.points.last().map_or(0.0, |p| p.input.rmse8)));
 }
+
+#[test]
+fn synth_is_deterministic_for_a_seed() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let mut p = SynthParams::default();
+    p.rig.size = 24;
+    p.views = 4;
+    p.rings = 6;
+    p.effects.noise = 0.01;
+    let files = |dir: &std::path::Path| -> Vec<(String, Vec<u8>)> {
+        let mut out = Vec::new();
+        for sub in [
+            "",
+            "unfiltered",
+            "filtered",
+            "mask",
+            "white",
+            "heldout/unfiltered",
+        ] {
+            let d = dir.join(sub);
+            let mut names: Vec<_> = std::fs::read_dir(&d)
+                .expect("dir")
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| p.is_file())
+                .collect();
+            names.sort();
+            for f in names {
+                out.push((
+                    f.strip_prefix(dir).unwrap().display().to_string(),
+                    std::fs::read(&f).unwrap(),
+                ));
+            }
+        }
+        out
+    };
+    synthesize(&tmp.path().join("a"), &p).expect("a");
+    synthesize(&tmp.path().join("b"), &p).expect("b");
+    let (a, b) = (files(&tmp.path().join("a")), files(&tmp.path().join("b")));
+    assert!(a.len() > 10);
+    assert_eq!(a, b, "same seed, different files");
+    p.seed = 2;
+    synthesize(&tmp.path().join("c"), &p).expect("c");
+    let c = files(&tmp.path().join("c"));
+    let differ = a.iter().zip(&c).filter(|(x, y)| x.1 != y.1).count();
+    assert!(differ > 0, "another seed must change the noisy images");
+    let truth: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("a/truth.json")).unwrap()).unwrap();
+    assert!(truth["kd_vertices"]
+        .as_array()
+        .is_some_and(|v| !v.is_empty()));
+}

@@ -409,11 +409,18 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
     } else {
         None
     };
+    // The true parameter maps, sampled at the mesh vertices (`mesh.obj` order); `K_s` is
+    // constant; the albedo and sigma functions are `Materials::kd` and `Materials::sigma`.
+    let mats = &params.materials;
+    let kd_vertices: Vec<[f64; 3]> = mesh.positions.iter().map(|p| mats.kd(p)).collect();
+    let sigma_vertices: Vec<f64> = mesh.positions.iter().map(|p| mats.sigma(p)).collect();
     let truth = json!({
         "renderer": "wavetex synth",
         "params": params,
         "filtered_gain": t.map(|x| 1.0 / x),
-        "kd": "procedural: see wavetex::synth::Materials::kd",
+        "ks": mats.ks,
+        "kd_vertices": kd_vertices,
+        "sigma_vertices": sigma_vertices,
     });
     crate::io::write_json_atomic(&dir.join("truth.json"), &truth)?;
     Ok(SynthOutput {

@@ -1,0 +1,187 @@
+//! Kernels that avoid the transposing gather of `kernel`:
+//!
+//! - [`forward_line`] / [`inverse_line`]: one periodization level on a single *contiguous*
+//!   line, vectorised along the line itself. The forward pass splits the (wrap-extended) line
+//!   into its even and odd samples so that every filter tap reads a contiguous, shifted slice;
+//!   the inverse computes the even and odd outputs (the two polyphase phases) as contiguous
+//!   vectors and interleaves them. Same summation order as `kernel::forward_tile` /
+//!   `kernel::inverse_tile`, so the results are the same numbers.
+//! - [`matrix_runs`]: short *strided* lines (`n` in 2, 4, 8) through the dense level matrix of
+//!   `kernel::LineMatrices`, vectorised over runs of adjacent lines (same order as
+//!   `kernel::matrix_lines`).
+
+use crate::float::Float;
+use crate::kernel::{fill_wrap, FwdTaps, InvTaps, Run};
+
+/// Scratch elements [`forward_line`] needs for a line of length `n`.
+pub(crate) fn fwd_line_scratch_len(n: usize, flen: usize) -> usize {
+    2 * (n + flen)
+}
+
+/// Scratch elements [`inverse_line`] needs for a line of length `n`.
+pub(crate) fn inv_line_scratch_len(n: usize, flen: usize) -> usize {
+    2 * (n / 2 + flen) + n
+}
+
+/// One forward periodization level on the contiguous `line` (even length), in place, Mallat
+/// order (`[0, n/2)` low-pass, `[n/2, n)` high-pass). `scratch` at least
+/// [`fwd_line_scratch_len`].
+#[inline(always)]
+pub(crate) fn forward_line<T: Float, const CH: usize>(
+    line: &mut [T],
+    taps: &FwdTaps<T>,
+    scratch: &mut [T],
+) {
+    let n = line.len();
+    let f = taps.len();
+    let p = f / 2 - 1;
+    let rows = n + f - 2;
+    let h = n / 2;
+    let hr = rows / 2;
+    let (ext, rest) = scratch.split_at_mut(rows);
+    let (ev, rest) = rest.split_at_mut(hr);
+    let od = &mut rest[..hr];
+    ext[p..p + n].copy_from_slice(line);
+    fill_wrap(ext, rows, p, n, 1);
+    for ((e, o), pair) in ev.iter_mut().zip(od.iter_mut()).zip(ext.chunks_exact(2)) {
+        *e = pair[0];
+        *o = pair[1];
+    }
+    // out[k] = sum_i tap[i] * ext[2k + i]: even taps read `ev[k + i/2]`, odd taps `od[k + i/2]`.
+    let full = h - h % CH;
+    let (lo_out, hi_out) = line.split_at_mut(h);
+    for k0 in (0..full).step_by(CH) {
+        let mut al = [T::ZERO; CH];
+        let mut ah = [T::ZERO; CH];
+        for i in 0..f {
+            let src = if i % 2 == 0 { &*ev } else { &*od };
+            let s = &src[k0 + i / 2..k0 + i / 2 + CH];
+            let (a, b) = (taps.lo[i], taps.hi[i]);
+            for j in 0..CH {
+                al[j] += a * s[j];
+                ah[j] += b * s[j];
+            }
+        }
+        lo_out[k0..k0 + CH].copy_from_slice(&al);
+        hi_out[k0..k0 + CH].copy_from_slice(&ah);
+    }
+    for k in full..h {
+        let mut al = T::ZERO;
+        let mut ah = T::ZERO;
+        for i in 0..f {
+            let v = ext[2 * k + i];
+            al += taps.lo[i] * v;
+            ah += taps.hi[i] * v;
+        }
+        lo_out[k] = al;
+        hi_out[k] = ah;
+    }
+}
+
+/// One inverse periodization level on the contiguous `line` (approximation in `[0, n/2)`,
+/// detail in `[n/2, n)`), in place. `scratch` at least [`inv_line_scratch_len`].
+#[inline(always)]
+pub(crate) fn inverse_line<T: Float, const CH: usize>(
+    line: &mut [T],
+    taps: &InvTaps<T>,
+    scratch: &mut [T],
+) {
+    let n = line.len();
+    let h = n / 2;
+    let rows = h + taps.flen;
+    let half = taps.flen / 2;
+    let (ea, rest) = scratch.split_at_mut(rows);
+    let (ed, rest) = rest.split_at_mut(rows);
+    let (x0, rest) = rest.split_at_mut(h);
+    let x1 = &mut rest[..h];
+    ea[taps.pad..taps.pad + h].copy_from_slice(&line[..h]);
+    ed[taps.pad..taps.pad + h].copy_from_slice(&line[h..]);
+    fill_wrap(ea, rows, taps.pad, h, 1);
+    fill_wrap(ed, rows, taps.pad, h, 1);
+    let full = h - h % CH;
+    for (q, xq) in [&mut *x0, &mut *x1].into_iter().enumerate() {
+        for m0 in (0..full).step_by(CH) {
+            let mut acc = [T::ZERO; CH];
+            let b = m0 + taps.base[q];
+            for i in 0..half {
+                let ra = &ea[b - i..b - i + CH];
+                let rd = &ed[b - i..b - i + CH];
+                let (x, y) = (taps.lo[q][i], taps.hi[q][i]);
+                for j in 0..CH {
+                    acc[j] += x * ra[j];
+                    acc[j] += y * rd[j];
+                }
+            }
+            xq[m0..m0 + CH].copy_from_slice(&acc);
+        }
+        for (m, v) in xq.iter_mut().enumerate().skip(full) {
+            let mut acc = T::ZERO;
+            let b = m + taps.base[q];
+            for i in 0..half {
+                acc += taps.lo[q][i] * ea[b - i];
+                acc += taps.hi[q][i] * ed[b - i];
+            }
+            *v = acc;
+        }
+    }
+    for ((pair, &a), &b) in line.chunks_exact_mut(2).zip(x0.iter()).zip(x1.iter()) {
+        pair[0] = a;
+        pair[1] = b;
+    }
+}
+
+/// Apply the `N x N` level matrix `m` (`out[j] = sum_r x[r] * m[r * N + j]`) to `W` adjacent
+/// lines of element stride `stride` starting at `base`.
+#[inline(always)]
+fn matrix_cols<T: Float, const N: usize, const W: usize>(
+    data: &mut [T],
+    base: usize,
+    stride: usize,
+    m: &[T],
+) {
+    let mut x = [[T::ZERO; W]; N];
+    for (r, xr) in x.iter_mut().enumerate() {
+        let s = base + r * stride;
+        xr.copy_from_slice(&data[s..s + W]);
+    }
+    let mut acc = [[T::ZERO; W]; N];
+    for (r, xr) in x.iter().enumerate() {
+        let row = &m[r * N..(r + 1) * N];
+        for (aj, &mv) in acc.iter_mut().zip(row) {
+            for c in 0..W {
+                aj[c] += xr[c] * mv;
+            }
+        }
+    }
+    for (r, ar) in acc.iter().enumerate() {
+        let s = base + r * stride;
+        data[s..s + W].copy_from_slice(ar);
+    }
+}
+
+/// One level on short strided lines (length `N`, element stride `stride`) given as runs of
+/// adjacent lines, through the dense level matrix `m` (vectorised across each run).
+#[inline(always)]
+pub(crate) fn matrix_runs<T: Float, const N: usize>(
+    data: &mut [T],
+    runs: &[Run],
+    stride: usize,
+    m: &[T],
+) {
+    let m = &m[..N * N];
+    for r in runs {
+        let mut c = 0;
+        while c + 8 <= r.len {
+            matrix_cols::<T, N, 8>(data, r.base + c, stride, m);
+            c += 8;
+        }
+        while c + 4 <= r.len {
+            matrix_cols::<T, N, 4>(data, r.base + c, stride, m);
+            c += 4;
+        }
+        while c < r.len {
+            matrix_cols::<T, N, 1>(data, r.base + c, stride, m);
+            c += 1;
+        }
+    }
+}
