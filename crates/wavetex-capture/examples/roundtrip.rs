@@ -35,6 +35,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         use UnwrapMethod::*;
         configs.extend([
             (0.3, None, LeastSquares, Exclude, 0.05, 8),
+            (0.3, None, LeastSquares, Exclude, 0.005, 30),
+            (0.33, None, LeastSquares, Exclude, 0.005, 30),
+            (0.33, None, LeastSquares, EstimateBackground, 0.005, 30),
+            (0.33, None, LeastSquares, Exclude, 0.0005, 60),
             (0.35, None, LeastSquares, Exclude, 0.05, 8),
             (0.35, None, Bilinear, Exclude, 0.05, 8),
             (0.35, None, LeastSquares, EstimateBackground, 0.05, 8),

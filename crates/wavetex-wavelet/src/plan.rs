@@ -242,7 +242,11 @@ impl<T: Float> Plan<T> {
             unsafe { self.forward_avx2(data, &mut scratch.buf) };
             return;
         }
-        self.forward_generic(data, &mut scratch.buf);
+        if kernel::chunk::<T>() == 32 {
+            self.forward_generic::<32>(data, &mut scratch.buf);
+        } else {
+            self.forward_generic::<16>(data, &mut scratch.buf);
+        }
     }
 
     fn inverse_block(&self, data: &mut [T], scratch: &mut Scratch<T>) {
@@ -259,7 +263,11 @@ impl<T: Float> Plan<T> {
             unsafe { self.inverse_avx2(data, &mut scratch.buf) };
             return;
         }
-        self.inverse_generic(data, &mut scratch.buf);
+        if kernel::chunk::<T>() == 32 {
+            self.inverse_generic::<32>(data, &mut scratch.buf);
+        } else {
+            self.inverse_generic::<16>(data, &mut scratch.buf);
+        }
     }
 
     /// The same code compiled for AVX2 (wider vectors; no FMA, so results are bit-identical to
@@ -267,30 +275,48 @@ impl<T: Float> Plan<T> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn forward_avx2(&self, data: &mut [T], buf: &mut [T]) {
-        self.forward_generic(data, buf);
+        if kernel::chunk::<T>() == 32 {
+            self.forward_generic::<32>(data, buf);
+        } else {
+            self.forward_generic::<16>(data, buf);
+        }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn inverse_avx2(&self, data: &mut [T], buf: &mut [T]) {
-        self.inverse_generic(data, buf);
+        if kernel::chunk::<T>() == 32 {
+            self.inverse_generic::<32>(data, buf);
+        } else {
+            self.inverse_generic::<16>(data, buf);
+        }
     }
 
     /// The same code compiled for AVX-512F (no FMA either: bit-identical results).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     unsafe fn forward_avx512(&self, data: &mut [T], buf: &mut [T]) {
-        self.forward_generic(data, buf);
+        if kernel::chunk::<T>() == 32 {
+            self.forward_generic::<64>(data, buf);
+        } else {
+            self.forward_generic::<32>(data, buf);
+        }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     unsafe fn inverse_avx512(&self, data: &mut [T], buf: &mut [T]) {
-        self.inverse_generic(data, buf);
+        if kernel::chunk::<T>() == 32 {
+            self.inverse_generic::<64>(data, buf);
+        } else {
+            self.inverse_generic::<32>(data, buf);
+        }
     }
 
+    /// Forward passes with register-accumulator chunks of `CH` columns (a multiple of the
+    /// vector width; any `CH` gives the same numbers).
     #[inline(always)]
-    fn forward_generic(&self, data: &mut [T], buf: &mut [T]) {
+    fn forward_generic<const CH: usize>(&self, data: &mut [T], buf: &mut [T]) {
         for s in &self.steps {
             match &s.method {
                 Method::Matrix(m) => {
@@ -304,11 +330,7 @@ impl<T: Float> Plan<T> {
                 Method::Line => {
                     for &b in &s.bases {
                         let line = &mut data[b..b + s.n];
-                        if kernel::chunk::<T>() == 32 {
-                            contig::forward_line::<T, 32>(line, &self.fwd, buf);
-                        } else {
-                            contig::forward_line::<T, 16>(line, &self.fwd, buf);
-                        }
+                        contig::forward_line::<T, CH>(line, &self.fwd, buf);
                     }
                     continue;
                 }
@@ -317,22 +339,17 @@ impl<T: Float> Plan<T> {
             for &tile in &s.tiles {
                 let (lines, cols) = s.lines(tile);
                 if let (Lines::Runs(&[run]), true) = (lines, s.n >= self.fwd.len()) {
-                    if kernel::chunk::<T>() == 32 {
-                        kernel::forward_direct::<T, 32>(data, run, s.n, s.stride, &self.fwd, buf);
-                    } else {
-                        kernel::forward_direct::<T, 16>(data, run, s.n, s.stride, &self.fwd, buf);
-                    }
-                } else if kernel::chunk::<T>() == 32 {
-                    kernel::forward_tile::<T, 32>(data, lines, cols, s.n, s.stride, &self.fwd, buf);
+                    kernel::forward_direct::<T, CH>(data, run, s.n, s.stride, &self.fwd, buf);
                 } else {
-                    kernel::forward_tile::<T, 16>(data, lines, cols, s.n, s.stride, &self.fwd, buf);
+                    kernel::forward_tile::<T, CH>(data, lines, cols, s.n, s.stride, &self.fwd, buf);
                 }
             }
         }
     }
 
+    /// Inverse passes, chunks as in [`Plan::forward_generic`].
     #[inline(always)]
-    fn inverse_generic(&self, data: &mut [T], buf: &mut [T]) {
+    fn inverse_generic<const CH: usize>(&self, data: &mut [T], buf: &mut [T]) {
         for s in self.steps.iter().rev() {
             match &s.method {
                 Method::Matrix(m) => {
@@ -346,11 +363,7 @@ impl<T: Float> Plan<T> {
                 Method::Line => {
                     for &b in &s.bases {
                         let line = &mut data[b..b + s.n];
-                        if kernel::chunk::<T>() == 32 {
-                            contig::inverse_line::<T, 32>(line, &self.inv, buf);
-                        } else {
-                            contig::inverse_line::<T, 16>(line, &self.inv, buf);
-                        }
+                        contig::inverse_line::<T, CH>(line, &self.inv, buf);
                     }
                     continue;
                 }
@@ -359,15 +372,9 @@ impl<T: Float> Plan<T> {
             for &tile in &s.tiles {
                 let (lines, cols) = s.lines(tile);
                 if let (Lines::Runs(&[run]), true) = (lines, s.n / 2 >= self.inv.flen) {
-                    if kernel::chunk::<T>() == 32 {
-                        kernel::inverse_direct::<T, 32>(data, run, s.n, s.stride, &self.inv, buf);
-                    } else {
-                        kernel::inverse_direct::<T, 16>(data, run, s.n, s.stride, &self.inv, buf);
-                    }
-                } else if kernel::chunk::<T>() == 32 {
-                    kernel::inverse_tile::<T, 32>(data, lines, cols, s.n, s.stride, &self.inv, buf);
+                    kernel::inverse_direct::<T, CH>(data, run, s.n, s.stride, &self.inv, buf);
                 } else {
-                    kernel::inverse_tile::<T, 16>(data, lines, cols, s.n, s.stride, &self.inv, buf);
+                    kernel::inverse_tile::<T, CH>(data, lines, cols, s.n, s.stride, &self.inv, buf);
                 }
             }
         }
