@@ -11,11 +11,11 @@
 //!   `kernel::matrix_lines`).
 
 use crate::float::Float;
-use crate::kernel::{fill_wrap, FwdTaps, InvTaps, Run};
+use crate::kernel::{fill_wrap, wrap, FwdTaps, InvTaps, Run};
 
 /// Scratch elements [`forward_line`] needs for a line of length `n`.
 pub(crate) fn fwd_line_scratch_len(n: usize, flen: usize) -> usize {
-    2 * (n + flen)
+    n + flen
 }
 
 /// Scratch elements [`inverse_line`] needs for a line of length `n`.
@@ -35,47 +35,67 @@ pub(crate) fn forward_line<T: Float, const CH: usize>(
     let n = line.len();
     let f = taps.len();
     let p = f / 2 - 1;
-    let rows = n + f - 2;
     let h = n / 2;
-    let hr = rows / 2;
-    let (ext, rest) = scratch.split_at_mut(rows);
-    let (ev, rest) = rest.split_at_mut(hr);
+    let hr = (n + f - 2) / 2;
+    let (ev, rest) = scratch.split_at_mut(hr);
     let od = &mut rest[..hr];
-    ext[p..p + n].copy_from_slice(line);
-    fill_wrap(ext, rows, p, n, 1);
-    for ((e, o), pair) in ev.iter_mut().zip(od.iter_mut()).zip(ext.chunks_exact(2)) {
+    // ev[u] = ext[2u], od[u] = ext[2u + 1] with ext[e] = line[(e - p) mod n]: wrap-free in the
+    // middle (`u0..u1`), by index arithmetic at the ends.
+    let u0 = p.div_ceil(2).min(hr);
+    let u1 = ((n + p) / 2).clamp(u0, hr);
+    let mid = &line[2 * u0 - p..2 * u1 - p];
+    for ((e, o), pair) in ev[u0..u1]
+        .iter_mut()
+        .zip(od[u0..u1].iter_mut())
+        .zip(mid.chunks_exact(2))
+    {
         *e = pair[0];
         *o = pair[1];
     }
+    for u in (0..u0).chain(u1..hr) {
+        ev[u] = line[wrap(2 * u, p, n)];
+        od[u] = line[wrap(2 * u + 1, p, n)];
+    }
     // out[k] = sum_i tap[i] * ext[2k + i]: even taps read `ev[k + i/2]`, odd taps `od[k + i/2]`.
-    let full = h - h % CH;
     let (lo_out, hi_out) = line.split_at_mut(h);
-    for k0 in (0..full).step_by(CH) {
-        let mut al = [T::ZERO; CH];
-        let mut ah = [T::ZERO; CH];
-        for i in 0..f {
-            let src = if i % 2 == 0 { &*ev } else { &*od };
-            let s = &src[k0 + i / 2..k0 + i / 2 + CH];
-            let (a, b) = (taps.lo[i], taps.hi[i]);
-            for j in 0..CH {
-                al[j] += a * s[j];
-                ah[j] += b * s[j];
-            }
-        }
-        lo_out[k0..k0 + CH].copy_from_slice(&al);
-        hi_out[k0..k0 + CH].copy_from_slice(&ah);
+    let mut k0 = 0;
+    while k0 + CH <= h {
+        fwd_block::<T, CH>(ev, od, taps, k0, lo_out, hi_out);
+        k0 += CH;
     }
-    for k in full..h {
-        let mut al = T::ZERO;
-        let mut ah = T::ZERO;
-        for i in 0..f {
-            let v = ext[2 * k + i];
-            al += taps.lo[i] * v;
-            ah += taps.hi[i] * v;
-        }
-        lo_out[k] = al;
-        hi_out[k] = ah;
+    while k0 + 8 <= h {
+        fwd_block::<T, 8>(ev, od, taps, k0, lo_out, hi_out);
+        k0 += 8;
     }
+    while k0 < h {
+        fwd_block::<T, 1>(ev, od, taps, k0, lo_out, hi_out);
+        k0 += 1;
+    }
+}
+
+/// Forward outputs `k0..k0 + W` of [`forward_line`] from the even/odd split extended line.
+#[inline(always)]
+fn fwd_block<T: Float, const W: usize>(
+    ev: &[T],
+    od: &[T],
+    taps: &FwdTaps<T>,
+    k0: usize,
+    lo_out: &mut [T],
+    hi_out: &mut [T],
+) {
+    let mut al = [T::ZERO; W];
+    let mut ah = [T::ZERO; W];
+    for i in 0..taps.len() {
+        let src = if i % 2 == 0 { ev } else { od };
+        let s = &src[k0 + i / 2..k0 + i / 2 + W];
+        let (a, b) = (taps.lo[i], taps.hi[i]);
+        for j in 0..W {
+            al[j] += a * s[j];
+            ah[j] += b * s[j];
+        }
+    }
+    lo_out[k0..k0 + W].copy_from_slice(&al);
+    hi_out[k0..k0 + W].copy_from_slice(&ah);
 }
 
 /// One inverse periodization level on the contiguous `line` (approximation in `[0, n/2)`,
@@ -89,7 +109,6 @@ pub(crate) fn inverse_line<T: Float, const CH: usize>(
     let n = line.len();
     let h = n / 2;
     let rows = h + taps.flen;
-    let half = taps.flen / 2;
     let (ea, rest) = scratch.split_at_mut(rows);
     let (ed, rest) = rest.split_at_mut(rows);
     let (x0, rest) = rest.split_at_mut(h);
@@ -98,36 +117,49 @@ pub(crate) fn inverse_line<T: Float, const CH: usize>(
     ed[taps.pad..taps.pad + h].copy_from_slice(&line[h..]);
     fill_wrap(ea, rows, taps.pad, h, 1);
     fill_wrap(ed, rows, taps.pad, h, 1);
-    let full = h - h % CH;
     for (q, xq) in [&mut *x0, &mut *x1].into_iter().enumerate() {
-        for m0 in (0..full).step_by(CH) {
-            let mut acc = [T::ZERO; CH];
-            let b = m0 + taps.base[q];
-            for i in 0..half {
-                let ra = &ea[b - i..b - i + CH];
-                let rd = &ed[b - i..b - i + CH];
-                let (x, y) = (taps.lo[q][i], taps.hi[q][i]);
-                for j in 0..CH {
-                    acc[j] += x * ra[j];
-                    acc[j] += y * rd[j];
-                }
-            }
-            xq[m0..m0 + CH].copy_from_slice(&acc);
+        let mut m0 = 0;
+        while m0 + CH <= h {
+            inv_block::<T, CH>(ea, ed, taps, q, m0, xq);
+            m0 += CH;
         }
-        for (m, v) in xq.iter_mut().enumerate().skip(full) {
-            let mut acc = T::ZERO;
-            let b = m + taps.base[q];
-            for i in 0..half {
-                acc += taps.lo[q][i] * ea[b - i];
-                acc += taps.hi[q][i] * ed[b - i];
-            }
-            *v = acc;
+        while m0 + 8 <= h {
+            inv_block::<T, 8>(ea, ed, taps, q, m0, xq);
+            m0 += 8;
+        }
+        while m0 < h {
+            inv_block::<T, 1>(ea, ed, taps, q, m0, xq);
+            m0 += 1;
         }
     }
     for ((pair, &a), &b) in line.chunks_exact_mut(2).zip(x0.iter()).zip(x1.iter()) {
         pair[0] = a;
         pair[1] = b;
     }
+}
+
+/// Phase-`q` outputs `m0..m0 + W` of [`inverse_line`] from the extended coefficients.
+#[inline(always)]
+fn inv_block<T: Float, const W: usize>(
+    ea: &[T],
+    ed: &[T],
+    taps: &InvTaps<T>,
+    q: usize,
+    m0: usize,
+    xq: &mut [T],
+) {
+    let mut acc = [T::ZERO; W];
+    let b = m0 + taps.base[q];
+    for i in 0..taps.flen / 2 {
+        let ra = &ea[b - i..b - i + W];
+        let rd = &ed[b - i..b - i + W];
+        let (x, y) = (taps.lo[q][i], taps.hi[q][i]);
+        for j in 0..W {
+            acc[j] += x * ra[j];
+            acc[j] += y * rd[j];
+        }
+    }
+    xq[m0..m0 + W].copy_from_slice(&acc);
 }
 
 /// Apply the `N x N` level matrix `m` (`out[j] = sum_r x[r] * m[r * N + j]`) to `W` adjacent

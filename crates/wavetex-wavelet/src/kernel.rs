@@ -94,7 +94,7 @@ pub(crate) fn inv_scratch_len(n: usize, flen: usize, cols: usize) -> usize {
 
 /// `(e - p) mod n` for non-negative `e` and any `p`.
 #[inline(always)]
-fn wrap(e: usize, p: usize, n: usize) -> usize {
+pub(crate) fn wrap(e: usize, p: usize, n: usize) -> usize {
     (e + n * (p / n + 1) - p) % n
 }
 
@@ -195,7 +195,10 @@ impl Lines<'_> {
 pub(crate) fn fill_wrap<T: Float>(ext: &mut [T], rows: usize, p: usize, n: usize, cols: usize) {
     for e in (0..p).chain(p + n..rows) {
         let src = wrap(e, p, n) + p;
-        ext.copy_within(src * cols..(src + 1) * cols, e * cols);
+        // Element loop, not `copy_within`: rows are short (often one element).
+        for c in 0..cols {
+            ext[e * cols + c] = ext[src * cols + c];
+        }
     }
 }
 
