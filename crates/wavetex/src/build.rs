@@ -200,9 +200,8 @@ pub fn auto_mesh_bits(capture: &Capture) -> u8 {
 }
 
 /// `rounds` rounds of averaging `K_s` and `sigma` with their surface neighbours (Jacobi: each
-/// round reads the previous round's values only, so the result is order-independent). Per-texel
-/// specular fits scatter around the surface's lobe; the smoothed maps render alike and code in a
-/// fraction of the bytes.
+/// round reads the previous round's values only, so the result is order-independent). Off by
+/// default: on spot-36 it saved under 2 KB and cost 0.3-0.8 RMSE (`docs/RESULTS.md`).
 pub fn smooth_specular(
     p: &mut wavetex_reflectance::Parameters,
     graph: &wavetex_geometry::TexelGraph,
@@ -234,8 +233,29 @@ pub fn smooth_specular(
     }
 }
 
+/// Whether the views form a full turntable turn: every view has an angle and no gap between
+/// neighbouring angles (around the circle) exceeds twice the typical step. Then a texel's
+/// sequence is periodic and unobserved views are filled across the wrap.
 fn is_full_turn(capture: &Capture) -> bool {
-    capture.views.len() >= 3 && capture.views.iter().all(|v| v.turntable_deg.is_some())
+    let mut a: Vec<f64> = match capture
+        .views
+        .iter()
+        .map(|v| v.turntable_deg.map(|d| d.rem_euclid(360.0)))
+        .collect()
+    {
+        Some(a) => a,
+        None => return false,
+    };
+    if a.len() < 3 {
+        return false;
+    }
+    a.sort_by(f64::total_cmp);
+    let mut gaps: Vec<f64> = a.windows(2).map(|w| w[1] - w[0]).collect();
+    gaps.push(a[0] + 360.0 - a[a.len() - 1]);
+    let mut sorted = gaps.clone();
+    sorted.sort_by(f64::total_cmp);
+    let typical = sorted[sorted.len() / 2];
+    typical > 0.0 && gaps.iter().all(|&g| g <= 2.0 * typical + 1e-9)
 }
 
 /// Builds a model of `capture`.
