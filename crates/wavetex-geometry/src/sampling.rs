@@ -154,6 +154,57 @@ impl SampleMatrix {
     }
 }
 
+/// Renders texel values straight into pixels: the same weights as [`SampleMatrix::build`]
+/// followed by [`SampleMatrix::apply`], without storing the matrix (for display, where each view
+/// is drawn once; about a third faster). Returns the premultiplied colours and the coverage of
+/// every pixel, row-major.
+pub fn render_texels(
+    atlas: &Atlas,
+    raster: &Raster,
+    texels: &[[f32; 3]],
+) -> (Vec<[f32; 3]>, Vec<f32>) {
+    let (w, h) = (raster.width(), raster.height());
+    let spp = raster.samples_per_pixel();
+    let inv = 1.0 / spp as f64;
+    let rows: Vec<(Vec<[f32; 3]>, Vec<f32>)> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let mut rgb = Vec::with_capacity(w as usize);
+            let mut cov = Vec::with_capacity(w as usize);
+            let mut acc: Vec<(u32, f64)> = Vec::with_capacity(8);
+            for x in 0..w {
+                let mut px = [0.0f64; 3];
+                let mut hits = 0usize;
+                for s in raster.samples(x, y) {
+                    if !s.is_hit() || s.tri as usize >= atlas.triangle_count() {
+                        continue;
+                    }
+                    hits += 1;
+                    acc.clear();
+                    sample_weights(atlas, s.tri, s.bary.map(|v| v as f64), inv, &mut acc);
+                    for &(t, wt) in &acc {
+                        if let Some(v) = texels.get(t as usize) {
+                            for c in 0..3 {
+                                px[c] += wt * f64::from(v[c]);
+                            }
+                        }
+                    }
+                }
+                rgb.push(px.map(|v| v as f32));
+                cov.push(hits as f32 / spp as f32);
+            }
+            (rgb, cov)
+        })
+        .collect();
+    let mut rgb = Vec::with_capacity(w as usize * h as usize);
+    let mut cov = Vec::with_capacity(w as usize * h as usize);
+    for (r, c) in rows {
+        rgb.extend(r);
+        cov.extend(c);
+    }
+    (rgb, cov)
+}
+
 /// Appends the bilinear weights (times `scale`) of one sample on triangle `tri` at barycentrics
 /// `b`.
 fn sample_weights(atlas: &Atlas, tri: u32, b: [f64; 3], scale: f64, acc: &mut Vec<(u32, f64)>) {

@@ -408,3 +408,39 @@ fn rendering_a_linear_field_is_close_and_gather_reads_the_image() {
     }
     assert!(facing > 100);
 }
+
+#[test]
+fn fused_render_equals_the_sample_matrix() {
+    let (mesh, cams, atlas) = sphere_atlas();
+    let raster = rasterize(
+        &mesh,
+        &cams[1],
+        &RasterParams {
+            samples_per_axis: 3,
+            ..Default::default()
+        },
+    );
+    // Texel values that vary across the atlas.
+    let texels: Vec<[f32; 3]> = (0..atlas.texel_count)
+        .map(|t| {
+            let p = atlas.texel_position(t);
+            [p.x as f32, p.y as f32 * 0.5 + 0.5, (t % 7) as f32 / 7.0]
+        })
+        .collect();
+    let m = SampleMatrix::build(&atlas, &raster);
+    let mut expect = vec![[0.0f32; 3]; m.rows()];
+    m.apply(&texels, &mut expect);
+    let (rgb, cov) = wavetex_geometry::render_texels(&atlas, &raster, &texels);
+    assert_eq!(rgb.len(), m.rows());
+    for p in 0..m.rows() {
+        assert_eq!(cov[p], m.coverage(p));
+        for c in 0..3 {
+            assert!(
+                (rgb[p][c] - expect[p][c]).abs() <= 1e-5,
+                "pixel {p}: {:?} vs {:?}",
+                rgb[p],
+                expect[p]
+            );
+        }
+    }
+}

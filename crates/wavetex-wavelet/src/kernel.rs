@@ -391,7 +391,9 @@ fn row_at(e: usize, p: usize, n: usize) -> usize {
 }
 
 /// Forward level on one run of `cols` adjacent lines, reading the input rows in place (no
-/// gather; needs `n >= filter_len`). Same summation order as [`forward_tile`].
+/// gather; needs `n >= filter_len`). Same summation order as [`forward_tile`]. Columns are
+/// independent lines: each chunk of `CH` columns is transformed into an `n x CH` scratch (L1)
+/// and written back before the next.
 #[inline(always)]
 pub(crate) fn forward_direct<T: Float, const CH: usize>(
     data: &mut [T],
@@ -401,51 +403,55 @@ pub(crate) fn forward_direct<T: Float, const CH: usize>(
     taps: &FwdTaps<T>,
     scratch: &mut [T],
 ) {
+    let cols = run.len;
+    let full = cols - cols % CH;
+    for c0 in (0..full).step_by(CH) {
+        forward_direct_cols::<T, CH>(data, run.base + c0, n, stride, taps, scratch);
+    }
+    for c in full..cols {
+        forward_direct_cols::<T, 1>(data, run.base + c, n, stride, taps, scratch);
+    }
+}
+
+/// [`forward_direct`] on the `W` adjacent lines starting at offset `base`.
+#[inline(always)]
+fn forward_direct_cols<T: Float, const W: usize>(
+    data: &mut [T],
+    base: usize,
+    n: usize,
+    stride: usize,
+    taps: &FwdTaps<T>,
+    scratch: &mut [T],
+) {
     let f = taps.len();
     let p = f / 2 - 1;
     let h = n / 2;
-    let cols = run.len;
-    let out = &mut scratch[..n * cols];
-    let (out_lo, out_hi) = out.split_at_mut(h * cols);
-    let src = |e: usize| run.base + row_at(e, p, n) * stride;
-    let full = cols - cols % CH;
-    for c0 in (0..full).step_by(CH) {
-        for k in 0..h {
-            let mut al = [T::ZERO; CH];
-            let mut ah = [T::ZERO; CH];
-            for i in 0..f {
-                let s = src(2 * k + i) + c0;
-                let row = &data[s..s + CH];
-                let (a, b) = (taps.lo[i], taps.hi[i]);
-                for j in 0..CH {
-                    al[j] += a * row[j];
-                    ah[j] += b * row[j];
-                }
-            }
-            out_lo[k * cols + c0..k * cols + c0 + CH].copy_from_slice(&al);
-            out_hi[k * cols + c0..k * cols + c0 + CH].copy_from_slice(&ah);
-        }
-    }
-    if full < cols {
-        for k in 0..h {
-            let ol = &mut out_lo[k * cols + full..(k + 1) * cols];
-            let oh = &mut out_hi[k * cols + full..(k + 1) * cols];
-            ol.fill(T::ZERO);
-            oh.fill(T::ZERO);
-            for i in 0..f {
-                let s = src(2 * k + i);
-                axpy2(ol, oh, taps.lo[i], taps.hi[i], &data[s + full..s + cols]);
+    let out = &mut scratch[..n * W];
+    let (out_lo, out_hi) = out.split_at_mut(h * W);
+    for k in 0..h {
+        let mut al = [T::ZERO; W];
+        let mut ah = [T::ZERO; W];
+        for i in 0..f {
+            let s = base + row_at(2 * k + i, p, n) * stride;
+            let row = &data[s..s + W];
+            let (a, b) = (taps.lo[i], taps.hi[i]);
+            for j in 0..W {
+                al[j] += a * row[j];
+                ah[j] += b * row[j];
             }
         }
+        out_lo[k * W..(k + 1) * W].copy_from_slice(&al);
+        out_hi[k * W..(k + 1) * W].copy_from_slice(&ah);
     }
     for k in 0..n {
-        let d = run.base + k * stride;
-        data[d..d + cols].copy_from_slice(&out[k * cols..(k + 1) * cols]);
+        let d = base + k * stride;
+        data[d..d + W].copy_from_slice(&out[k * W..(k + 1) * W]);
     }
 }
 
 /// Inverse level on one run of adjacent lines, reading the coefficient rows in place (needs
-/// `n / 2 >= filter_len`). Same summation order as [`inverse_tile`].
+/// `n / 2 >= filter_len`). Same summation order as [`inverse_tile`]; chunked like
+/// [`forward_direct`].
 #[inline(always)]
 pub(crate) fn inverse_direct<T: Float, const CH: usize>(
     data: &mut [T],
@@ -455,55 +461,52 @@ pub(crate) fn inverse_direct<T: Float, const CH: usize>(
     taps: &InvTaps<T>,
     scratch: &mut [T],
 ) {
-    let h = n / 2;
-    let half = taps.flen / 2;
     let cols = run.len;
-    let out = &mut scratch[..n * cols];
-    let ra = |u: usize| run.base + row_at(u, taps.pad, h) * stride;
-    let rd = |u: usize| run.base + (h + row_at(u, taps.pad, h)) * stride;
     let full = cols - cols % CH;
     for c0 in (0..full).step_by(CH) {
-        for m in 0..h {
-            for q in 0..2 {
-                let mut acc = [T::ZERO; CH];
-                let b = m + taps.base[q];
-                for i in 0..half {
-                    let (sa, sd) = (ra(b - i) + c0, rd(b - i) + c0);
-                    let xa = &data[sa..sa + CH];
-                    let xd = &data[sd..sd + CH];
-                    let (x, y) = (taps.lo[q][i], taps.hi[q][i]);
-                    for j in 0..CH {
-                        acc[j] += x * xa[j];
-                        acc[j] += y * xd[j];
-                    }
-                }
-                let o = (2 * m + q) * cols + c0;
-                out[o..o + CH].copy_from_slice(&acc);
-            }
-        }
+        inverse_direct_cols::<T, CH>(data, run.base + c0, n, stride, taps, scratch);
     }
-    if full < cols {
-        for m in 0..h {
-            for q in 0..2 {
-                let o = &mut out[(2 * m + q) * cols + full..(2 * m + q + 1) * cols];
-                o.fill(T::ZERO);
-                let b = m + taps.base[q];
-                for i in 0..half {
-                    let (sa, sd) = (ra(b - i), rd(b - i));
-                    axpy2_same(
-                        o,
-                        taps.lo[q][i],
-                        &data[sa + full..sa + cols],
-                        taps.hi[q][i],
-                        &data[sd + full..sd + cols],
-                    );
+    for c in full..cols {
+        inverse_direct_cols::<T, 1>(data, run.base + c, n, stride, taps, scratch);
+    }
+}
+
+/// [`inverse_direct`] on the `W` adjacent lines starting at offset `base`.
+#[inline(always)]
+fn inverse_direct_cols<T: Float, const W: usize>(
+    data: &mut [T],
+    base: usize,
+    n: usize,
+    stride: usize,
+    taps: &InvTaps<T>,
+    scratch: &mut [T],
+) {
+    let h = n / 2;
+    let half = taps.flen / 2;
+    let out = &mut scratch[..n * W];
+    let ra = |u: usize| base + row_at(u, taps.pad, h) * stride;
+    let rd = |u: usize| base + (h + row_at(u, taps.pad, h)) * stride;
+    for m in 0..h {
+        for q in 0..2 {
+            let mut acc = [T::ZERO; W];
+            let b = m + taps.base[q];
+            for i in 0..half {
+                let (sa, sd) = (ra(b - i), rd(b - i));
+                let xa = &data[sa..sa + W];
+                let xd = &data[sd..sd + W];
+                let (x, y) = (taps.lo[q][i], taps.hi[q][i]);
+                for j in 0..W {
+                    acc[j] += x * xa[j];
+                    acc[j] += y * xd[j];
                 }
             }
+            let o = (2 * m + q) * W;
+            out[o..o + W].copy_from_slice(&acc);
         }
     }
     for k in 0..n {
-        let d = run.base + k * stride;
-        data[d..d + cols].copy_from_slice(&out[k * cols..(k + 1) * cols]);
+        let d = base + k * stride;
+        data[d..d + W].copy_from_slice(&out[k * W..(k + 1) * W]);
     }
 }
 

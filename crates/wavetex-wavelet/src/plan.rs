@@ -29,6 +29,14 @@ const TILE: usize = 256;
 /// Runs at least this long on average get a tile each (no gather, see `forward_direct`).
 const LONG_RUN: usize = 32;
 
+/// Lines at least this many bytes apart are gathered into narrow tiles rather than read in
+/// place: rows a multiple of 4 KiB apart share L1 cache sets, so the direct kernels, which
+/// revisit each input row `filter_len / 2` times, would miss on every visit.
+const FAR_STRIDE_BYTES: usize = 16 * 1024;
+
+/// Tile width (lines) for gathered tiles of far-apart rows (64 `f64` = 512 bytes a row).
+const TILE_FAR: usize = 16;
+
 /// Tile width for transposing gathers (lines with short runs, e.g. the contiguous last axis).
 const TILE_TRANSPOSE: usize = 32;
 
@@ -44,6 +52,8 @@ struct Step<T> {
     tiles: Vec<(usize, usize, usize, usize)>,
     /// How the lines are transformed.
     method: Method<T>,
+    /// Single-run tiles may be read in place (the direct kernels).
+    direct: bool,
 }
 
 /// The kernel family of one [`Step`].
@@ -338,7 +348,7 @@ impl<T: Float> Plan<T> {
             }
             for &tile in &s.tiles {
                 let (lines, cols) = s.lines(tile);
-                if let (Lines::Runs(&[run]), true) = (lines, s.n >= self.fwd.len()) {
+                if let (Lines::Runs(&[run]), true) = (lines, s.direct && s.n >= self.fwd.len()) {
                     kernel::forward_direct::<T, CH>(data, run, s.n, s.stride, &self.fwd, buf);
                 } else {
                     kernel::forward_tile::<T, CH>(data, lines, cols, s.n, s.stride, &self.fwd, buf);
@@ -371,7 +381,7 @@ impl<T: Float> Plan<T> {
             }
             for &tile in &s.tiles {
                 let (lines, cols) = s.lines(tile);
-                if let (Lines::Runs(&[run]), true) = (lines, s.n / 2 >= self.inv.flen) {
+                if let (Lines::Runs(&[run]), true) = (lines, s.direct && s.n / 2 >= self.inv.flen) {
                     kernel::inverse_direct::<T, CH>(data, run, s.n, s.stride, &self.inv, buf);
                 } else {
                     kernel::inverse_tile::<T, CH>(data, lines, cols, s.n, s.stride, &self.inv, buf);
@@ -551,9 +561,24 @@ fn make_step<T>(ext: &[usize], strides: &[usize], a: usize) -> Step<T> {
     }
     // Short runs mean a transposing gather (line by line): keep such tiles narrow so the
     // scratch stays in L1 and its rows do not alias the same cache sets.
-    // Long runs: one run per tile, read in place by the direct kernels.
+    // Long runs: one run per tile, read in place by the direct kernels, unless the rows are
+    // far apart (then gathered, row by row, into narrow tiles).
+    let far = strides[a] * std::mem::size_of::<T>() >= FAR_STRIDE_BYTES;
+    if far {
+        runs = runs
+            .iter()
+            .flat_map(|r| {
+                (0..r.len).step_by(TILE_FAR).map(move |o| Run {
+                    base: r.base + o,
+                    len: (r.len - o).min(TILE_FAR),
+                })
+            })
+            .collect();
+    }
     let tile = if runs.len() * SHORT_RUN > bases.len() {
         TILE_TRANSPOSE
+    } else if far {
+        TILE_FAR
     } else if runs.len() * LONG_RUN <= bases.len() {
         1
     } else {
@@ -582,5 +607,6 @@ fn make_step<T>(ext: &[usize], strides: &[usize], a: usize) -> Step<T> {
         bases,
         tiles,
         method: Method::Tiles,
+        direct: !far,
     }
 }

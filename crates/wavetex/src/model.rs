@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use wavetex_codec::container::Container;
 use wavetex_codec::mesh::decode_mesh;
 use wavetex_geometry::{
-    rasterize, Atlas, Camera, Light, Mesh, RasterParams, SampleMatrix, ShadowMap, ShadowParams,
+    rasterize, Atlas, Camera, Light, Mesh, RasterParams, ShadowMap, ShadowParams,
 };
 use wavetex_reflectance::{render_texels, Parameters, ViewCondition};
 use wavetex_render::{residual_weights, Condition};
@@ -419,10 +419,7 @@ pub fn render_texel_values(
             ..RasterParams::default()
         },
     );
-    let m = SampleMatrix::build(atlas, &raster);
-    let mut rgb = vec![[0.0f32; 3]; m.rows()];
-    m.apply(texels, &mut rgb);
-    let alpha = (0..m.rows()).map(|p| m.coverage(p)).collect();
+    let (rgb, alpha) = wavetex_geometry::render_texels(atlas, &raster, texels);
     Rendered {
         width: camera.width,
         height: camera.height,
