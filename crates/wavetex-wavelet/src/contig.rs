@@ -20,7 +20,7 @@ pub(crate) fn fwd_line_scratch_len(n: usize, flen: usize) -> usize {
 
 /// Scratch elements [`inverse_line`] needs for a line of length `n`.
 pub(crate) fn inv_line_scratch_len(n: usize, flen: usize) -> usize {
-    2 * (n / 2 + flen) + n
+    2 * (n / 2 + flen)
 }
 
 /// One forward periodization level on the contiguous `line` (even length), in place, Mallat
@@ -62,6 +62,10 @@ pub(crate) fn forward_line<T: Float, const CH: usize>(
     while k0 + CH <= h {
         fwd_block::<T, CH>(ev, od, taps, k0, lo_out, hi_out);
         k0 += CH;
+    }
+    while k0 + 16 <= h {
+        fwd_block::<T, 16>(ev, od, taps, k0, lo_out, hi_out);
+        k0 += 16;
     }
     while k0 + 8 <= h {
         fwd_block::<T, 8>(ev, od, taps, k0, lo_out, hi_out);
@@ -110,41 +114,61 @@ pub(crate) fn inverse_line<T: Float, const CH: usize>(
     let h = n / 2;
     let rows = h + taps.flen;
     let (ea, rest) = scratch.split_at_mut(rows);
-    let (ed, rest) = rest.split_at_mut(rows);
-    let (x0, rest) = rest.split_at_mut(h);
-    let x1 = &mut rest[..h];
+    let ed = &mut rest[..rows];
     ea[taps.pad..taps.pad + h].copy_from_slice(&line[..h]);
     ed[taps.pad..taps.pad + h].copy_from_slice(&line[h..]);
     fill_wrap(ea, rows, taps.pad, h, 1);
     fill_wrap(ed, rows, taps.pad, h, 1);
-    for (q, xq) in [&mut *x0, &mut *x1].into_iter().enumerate() {
-        let mut m0 = 0;
-        while m0 + CH <= h {
-            inv_block::<T, CH>(ea, ed, taps, q, m0, xq);
-            m0 += CH;
-        }
-        while m0 + 8 <= h {
-            inv_block::<T, 8>(ea, ed, taps, q, m0, xq);
-            m0 += 8;
-        }
-        while m0 < h {
-            inv_block::<T, 1>(ea, ed, taps, q, m0, xq);
-            m0 += 1;
-        }
+    // The inputs are in the scratch now: both phases of each block are interleaved straight
+    // into the line.
+    let mut m0 = 0;
+    while m0 + CH <= h {
+        inv_pair::<T, CH>(ea, ed, taps, m0, line);
+        m0 += CH;
     }
-    for ((pair, &a), &b) in line.chunks_exact_mut(2).zip(x0.iter()).zip(x1.iter()) {
-        pair[0] = a;
-        pair[1] = b;
+    while m0 + 16 <= h {
+        inv_pair::<T, 16>(ea, ed, taps, m0, line);
+        m0 += 16;
+    }
+    while m0 + 8 <= h {
+        inv_pair::<T, 8>(ea, ed, taps, m0, line);
+        m0 += 8;
+    }
+    while m0 < h {
+        inv_pair::<T, 1>(ea, ed, taps, m0, line);
+        m0 += 1;
     }
 }
 
-/// Phase-`q` outputs `m0..m0 + W` of [`inverse_line`] from the extended coefficients.
+/// Outputs `2 * m0..2 * (m0 + W)` of [`inverse_line`] (both phases, interleaved into `line`).
+#[inline(always)]
+fn inv_pair<T: Float, const W: usize>(
+    ea: &[T],
+    ed: &[T],
+    taps: &InvTaps<T>,
+    m0: usize,
+    line: &mut [T],
+) {
+    let mut x = [[T::ZERO; W]; 2];
+    for (q, xq) in x.iter_mut().enumerate() {
+        inv_block::<T, W>(ea, ed, taps, q, 0, m0, xq);
+    }
+    let out = &mut line[2 * m0..2 * (m0 + W)];
+    for j in 0..W {
+        out[2 * j] = x[0][j];
+        out[2 * j + 1] = x[1][j];
+    }
+}
+
+/// Phase-`q` outputs `m0..m0 + W` of [`inverse_line`] from the extended coefficients, into
+/// `xq[o0..o0 + W]`.
 #[inline(always)]
 fn inv_block<T: Float, const W: usize>(
     ea: &[T],
     ed: &[T],
     taps: &InvTaps<T>,
     q: usize,
+    o0: usize,
     m0: usize,
     xq: &mut [T],
 ) {
@@ -159,7 +183,7 @@ fn inv_block<T: Float, const W: usize>(
             acc[j] += y * rd[j];
         }
     }
-    xq[m0..m0 + W].copy_from_slice(&acc);
+    xq[o0..o0 + W].copy_from_slice(&acc);
 }
 
 /// Apply the `N x N` level matrix `m` (`out[j] = sum_r x[r] * m[r * N + j]`) to `W` adjacent

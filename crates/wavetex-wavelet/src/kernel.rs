@@ -95,7 +95,16 @@ pub(crate) fn inv_scratch_len(n: usize, flen: usize, cols: usize) -> usize {
 /// `(e - p) mod n` for non-negative `e` and any `p`.
 #[inline(always)]
 pub(crate) fn wrap(e: usize, p: usize, n: usize) -> usize {
-    (e + n * (p / n + 1) - p) % n
+    // No division (this runs per wrap row of every line): `e - p` is within a few periods.
+    let mut v = e;
+    while v < p {
+        v += n;
+    }
+    v -= p;
+    while v >= n {
+        v -= n;
+    }
+    v
 }
 
 /// The lines of one tile: runs of consecutive offsets, or one offset per line.
@@ -403,13 +412,22 @@ pub(crate) fn forward_direct<T: Float, const CH: usize>(
     taps: &FwdTaps<T>,
     scratch: &mut [T],
 ) {
-    let cols = run.len;
-    let full = cols - cols % CH;
-    for c0 in (0..full).step_by(CH) {
-        forward_direct_cols::<T, CH>(data, run.base + c0, n, stride, taps, scratch);
+    let (cols, mut c) = (run.len, 0);
+    while c + CH <= cols {
+        forward_direct_cols::<T, CH>(data, run.base + c, n, stride, taps, scratch);
+        c += CH;
     }
-    for c in full..cols {
+    while c + 8 <= cols {
+        forward_direct_cols::<T, 8>(data, run.base + c, n, stride, taps, scratch);
+        c += 8;
+    }
+    while c + 4 <= cols {
+        forward_direct_cols::<T, 4>(data, run.base + c, n, stride, taps, scratch);
+        c += 4;
+    }
+    while c < cols {
         forward_direct_cols::<T, 1>(data, run.base + c, n, stride, taps, scratch);
+        c += 1;
     }
 }
 
@@ -461,13 +479,22 @@ pub(crate) fn inverse_direct<T: Float, const CH: usize>(
     taps: &InvTaps<T>,
     scratch: &mut [T],
 ) {
-    let cols = run.len;
-    let full = cols - cols % CH;
-    for c0 in (0..full).step_by(CH) {
-        inverse_direct_cols::<T, CH>(data, run.base + c0, n, stride, taps, scratch);
+    let (cols, mut c) = (run.len, 0);
+    while c + CH <= cols {
+        inverse_direct_cols::<T, CH>(data, run.base + c, n, stride, taps, scratch);
+        c += CH;
     }
-    for c in full..cols {
+    while c + 8 <= cols {
+        inverse_direct_cols::<T, 8>(data, run.base + c, n, stride, taps, scratch);
+        c += 8;
+    }
+    while c + 4 <= cols {
+        inverse_direct_cols::<T, 4>(data, run.base + c, n, stride, taps, scratch);
+        c += 4;
+    }
+    while c < cols {
         inverse_direct_cols::<T, 1>(data, run.base + c, n, stride, taps, scratch);
+        c += 1;
     }
 }
 

@@ -6,13 +6,17 @@
 //! current all-low-pass box (each axis `d` at extent `n_d >> min(l - 1, L_d)`), which is
 //! exactly PyWavelets' `wavedecn` with periodization, laid out in place.
 //!
-//! A [`Plan`] precomputes, for each (level, axis) pass, the lines to transform grouped into
-//! tiles (see `kernel`): long runs of adjacent lines are read in place, short runs are gathered
-//! transposed into the [`Scratch`], so every convolution loop runs over contiguous columns.
-//! Short contiguous lines (the last axis with `n` in 2, 4, 8, 16) instead go through a dense
-//! `n x n` level matrix, read and written in place.
-//! On x86-64 the same code is also compiled for AVX2 and picked at run time (no FMA, so the
-//! result is bit-identical on every CPU). Blocks of a batch are independent: the result does not
+//! A [`Plan`] precomputes, for each (level, axis) pass, the lines to transform and a kernel
+//! family (`Method`), all working in cache on one block at a time:
+//! - contiguous lines (`stride == 1`): `n` in 2, 4, 8, 16 through a dense `n x n` level
+//!   matrix; longer lines one by one, vectorised along the line (`contig`);
+//! - strided lines: `n` in 2, 4, 8 through the level matrix across runs of adjacent lines;
+//!   `n / 2 >= filter_len` read in place by the direct kernels (`kernel`), columns of a run in
+//!   register-sized chunks; anything else in tiles gathered transposed into the [`Scratch`].
+//!
+//! On x86-64 the same code is also compiled for AVX2 and AVX-512F and picked at run time (no
+//! FMA, same summation order in every path, so the result is bit-identical on every CPU; a
+//! unit test checks every path). Blocks of a batch are independent: the result does not
 //! depend on the thread count.
 
 use rayon::prelude::*;
@@ -29,14 +33,6 @@ const TILE: usize = 256;
 /// Runs at least this long on average get a tile each (no gather, see `forward_direct`).
 const LONG_RUN: usize = 32;
 
-/// Lines at least this many bytes apart are gathered into narrow tiles rather than read in
-/// place: rows a multiple of 4 KiB apart share L1 cache sets, so the direct kernels, which
-/// revisit each input row `filter_len / 2` times, would miss on every visit.
-const FAR_STRIDE_BYTES: usize = 16 * 1024;
-
-/// Tile width (lines) for gathered tiles of far-apart rows (64 `f64` = 512 bytes a row).
-const TILE_FAR: usize = 16;
-
 /// Tile width for transposing gathers (lines with short runs, e.g. the contiguous last axis).
 const TILE_TRANSPOSE: usize = 32;
 
@@ -52,8 +48,6 @@ struct Step<T> {
     tiles: Vec<(usize, usize, usize, usize)>,
     /// How the lines are transformed.
     method: Method<T>,
-    /// Single-run tiles may be read in place (the direct kernels).
-    direct: bool,
 }
 
 /// The kernel family of one [`Step`].
@@ -67,6 +61,9 @@ enum Method<T> {
     MatrixRuns(LineMatrices<T>),
     /// Longer contiguous lines, one at a time, vectorised along the line (`contig`).
     Line,
+    /// Strided lines with `n / 2 >= filter_len`: every run of adjacent lines read in place by
+    /// the direct kernels, whatever its length.
+    Direct,
 }
 
 impl<T> Step<T> {
@@ -165,6 +162,7 @@ impl<T: Float> Plan<T> {
                     }
                     (1, _) => Method::Line,
                     (_, 2 | 4 | 8) => Method::MatrixRuns(LineMatrices::new(step.n, &fwd64, &inv64)),
+                    (_, n) if n / 2 >= flen => Method::Direct,
                     _ => Method::Tiles,
                 };
                 let cols_max = step.tiles.iter().map(|t| t.3).max().unwrap_or(0);
@@ -344,11 +342,17 @@ impl<T: Float> Plan<T> {
                     }
                     continue;
                 }
+                Method::Direct => {
+                    for &run in &s.runs {
+                        kernel::forward_direct::<T, CH>(data, run, s.n, s.stride, &self.fwd, buf);
+                    }
+                    continue;
+                }
                 Method::Tiles => {}
             }
             for &tile in &s.tiles {
                 let (lines, cols) = s.lines(tile);
-                if let (Lines::Runs(&[run]), true) = (lines, s.direct && s.n >= self.fwd.len()) {
+                if let (Lines::Runs(&[run]), true) = (lines, s.n >= self.fwd.len()) {
                     kernel::forward_direct::<T, CH>(data, run, s.n, s.stride, &self.fwd, buf);
                 } else {
                     kernel::forward_tile::<T, CH>(data, lines, cols, s.n, s.stride, &self.fwd, buf);
@@ -377,11 +381,17 @@ impl<T: Float> Plan<T> {
                     }
                     continue;
                 }
+                Method::Direct => {
+                    for &run in &s.runs {
+                        kernel::inverse_direct::<T, CH>(data, run, s.n, s.stride, &self.inv, buf);
+                    }
+                    continue;
+                }
                 Method::Tiles => {}
             }
             for &tile in &s.tiles {
                 let (lines, cols) = s.lines(tile);
-                if let (Lines::Runs(&[run]), true) = (lines, s.direct && s.n / 2 >= self.inv.flen) {
+                if let (Lines::Runs(&[run]), true) = (lines, s.n / 2 >= self.inv.flen) {
                     kernel::inverse_direct::<T, CH>(data, run, s.n, s.stride, &self.inv, buf);
                 } else {
                     kernel::inverse_tile::<T, CH>(data, lines, cols, s.n, s.stride, &self.inv, buf);
@@ -561,24 +571,9 @@ fn make_step<T>(ext: &[usize], strides: &[usize], a: usize) -> Step<T> {
     }
     // Short runs mean a transposing gather (line by line): keep such tiles narrow so the
     // scratch stays in L1 and its rows do not alias the same cache sets.
-    // Long runs: one run per tile, read in place by the direct kernels, unless the rows are
-    // far apart (then gathered, row by row, into narrow tiles).
-    let far = strides[a] * std::mem::size_of::<T>() >= FAR_STRIDE_BYTES;
-    if far {
-        runs = runs
-            .iter()
-            .flat_map(|r| {
-                (0..r.len).step_by(TILE_FAR).map(move |o| Run {
-                    base: r.base + o,
-                    len: (r.len - o).min(TILE_FAR),
-                })
-            })
-            .collect();
-    }
+    // Long runs: one run per tile, read in place by the direct kernels.
     let tile = if runs.len() * SHORT_RUN > bases.len() {
         TILE_TRANSPOSE
-    } else if far {
-        TILE_FAR
     } else if runs.len() * LONG_RUN <= bases.len() {
         1
     } else {
@@ -607,6 +602,79 @@ fn make_step<T>(ext: &[usize], strides: &[usize], a: usize) -> Step<T> {
         bases,
         tiles,
         method: Method::Tiles,
-        direct: !far,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every instruction-set path and chunk width gives the same bits (no FMA, same summation
+    /// order everywhere), forward and inverse, on shapes that use every [`Method`].
+    fn same_bits_on_every_path<T: Float>(to_bits: fn(T) -> u64) {
+        let w = Wavelet::from_name("db4").unwrap();
+        for (shape, levels) in [
+            (vec![36usize, 8, 8], vec![2usize, 2, 2]),
+            (vec![64, 16, 40], vec![2, 3, 1]),
+            (vec![6, 20, 64], vec![1, 2, 3]),
+        ] {
+            let plan = Plan::<T>::new(&w, &shape, &levels).unwrap();
+            let x: Vec<T> = (0..plan.block_len())
+                .map(|i| T::from_f64(((i * 7919 + 13) % 1009) as f64 / 504.5 - 1.0))
+                .collect();
+            let mut buf = vec![T::ZERO; plan.scratch_len];
+            let run = |f: &dyn Fn(&mut [T], &mut [T]), inv: bool, buf: &mut [T]| {
+                let mut d = x.clone();
+                if inv {
+                    plan.forward_generic::<16>(&mut d, buf);
+                }
+                f(&mut d, buf);
+                d.iter().map(|&v| to_bits(v)).collect::<Vec<_>>()
+            };
+            for inv in [false, true] {
+                let go = |d: &mut [T], b: &mut [T], ch: usize| match (inv, ch) {
+                    (false, 8) => plan.forward_generic::<8>(d, b),
+                    (false, _) => plan.forward_generic::<64>(d, b),
+                    (true, 8) => plan.inverse_generic::<8>(d, b),
+                    (true, _) => plan.inverse_generic::<64>(d, b),
+                };
+                let base = run(&|d, b| go(d, b, 8), inv, &mut buf);
+                assert_eq!(base, run(&|d, b| go(d, b, 64), inv, &mut buf), "{shape:?}");
+                #[cfg(target_arch = "x86_64")]
+                for (feature, detected) in [
+                    ("avx2", std::arch::is_x86_feature_detected!("avx2")),
+                    ("avx512f", std::arch::is_x86_feature_detected!("avx512f")),
+                ] {
+                    if !detected {
+                        eprintln!("{feature} not available: path not checked");
+                        continue;
+                    }
+                    let got = run(
+                        // SAFETY: the feature was detected just above.
+                        &|d, b| unsafe {
+                            match (feature, inv) {
+                                ("avx2", false) => plan.forward_avx2(d, b),
+                                ("avx2", true) => plan.inverse_avx2(d, b),
+                                (_, false) => plan.forward_avx512(d, b),
+                                (_, true) => plan.inverse_avx512(d, b),
+                            }
+                        },
+                        inv,
+                        &mut buf,
+                    );
+                    assert_eq!(base, got, "{feature} {shape:?} inverse={inv}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn every_path_gives_the_same_bits_f32() {
+        same_bits_on_every_path::<f32>(|v| u64::from(v.to_bits()));
+    }
+
+    #[test]
+    fn every_path_gives_the_same_bits_f64() {
+        same_bits_on_every_path::<f64>(f64::to_bits);
     }
 }
