@@ -8,19 +8,9 @@ use wavetex_geometry::Mesh;
 
 use crate::Error;
 
-/// IEC 61966-2-1 transfer curve: linear `[0, 1]` to encoded `[0, 1]`.
-pub fn srgb_encode(x: f64) -> f64 {
-    if x <= 0.003_130_8 {
-        12.92 * x.max(0.0)
-    } else {
-        1.055 * x.powf(1.0 / 2.4) - 0.055
-    }
-}
-
-/// Linear radiance to an 8-bit sRGB code value (rounded, clamped).
-pub fn linear_to_srgb8(x: f32) -> u8 {
-    (srgb_encode(f64::from(x).clamp(0.0, 1.0)) * 255.0).round() as u8
-}
+/// The sRGB transfer curve (linear to encoded, clamped to `[0, 1]`) and the 8-bit code of a
+/// linear value: the capture crate's, so reading and writing agree exactly.
+pub use wavetex_capture::image::{linear_to_srgb as srgb_encode, linear_to_srgb8};
 
 /// Sample depth of a PNG written by [`write_png_atomic`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
