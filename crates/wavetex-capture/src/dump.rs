@@ -80,6 +80,26 @@ pub fn atlas_sheet(
     img
 }
 
+/// Nearest-neighbour enlargement by the whole factor (at most 8) that brings the longer side to
+/// at least 512 pixels, so that texel-sized detail is visible in an image viewer.
+pub fn enlarge_for_viewing(img: &ImageRgb) -> ImageRgb {
+    let side = img.width.max(img.height).max(1);
+    let f = 512u32.div_ceil(side).clamp(1, 8);
+    if f == 1 {
+        return img.clone();
+    }
+    let mut out = ImageRgb::new(img.width * f, img.height * f);
+    for y in 0..out.height {
+        for x in 0..out.width {
+            let src = (y / f) as usize * img.width as usize + (x / f) as usize;
+            let dst = y as usize * out.width as usize + x as usize;
+            out.data[dst] = img.data[src];
+            out.valid[dst] = img.valid[src];
+        }
+    }
+    out
+}
+
 /// Indices of the views to dump: up to `count`, spread evenly over the capture.
 pub fn dump_views(n_views: usize, count: usize) -> Vec<usize> {
     let count = count.min(n_views);
@@ -90,7 +110,7 @@ pub fn dump_views(n_views: usize, count: usize) -> Vec<usize> {
 
 /// Writes, for up to `count` views, `NAME_diffuse_atlas.png`, `NAME_specular_atlas.png` (absolute
 /// value of the signed specular), `NAME_input.png` and `NAME_render.png` into `out` (created if
-/// missing). Returns the paths written.
+/// missing), enlarged for viewing ([`enlarge_for_viewing`]). Returns the paths written.
 pub fn dump(
     capture: &Capture,
     unwrapped: &Unwrapped,
@@ -133,7 +153,7 @@ pub fn dump(
         ];
         for (what, img) in files {
             let path = out.join(format!("{name}_{what}.png"));
-            img.write_png_srgb8(&path)?;
+            enlarge_for_viewing(&img).write_png_srgb8(&path)?;
             written.push(path);
         }
     }
