@@ -41,6 +41,9 @@ proptest! {
     fn brdfs_are_reciprocal(n in v3(), l in v3(), v in v3(),
                             ks in prop::array::uniform3(0.01f64..2.0),
                             sigma in 0.01f64..1.0) {
+        // Light and view on the normal's side (reciprocity concerns lit, visible points).
+        let l = if n.dot(&l) < 0.0 { -l } else { l };
+        let v = if n.dot(&v) < 0.0 { -v } else { v };
         let g = ShadingGeometry::new(&n, &l, &v);
         prop_assume!(g.is_some());
         let g = g.unwrap();
