@@ -1,7 +1,7 @@
 //! Development diagnostics: build a capture at a few keeps and print figures.
 //! `cargo run --release -p wavetex --example diag -- CAPTURE_DIR [keep ...]`
 
-use wavetex::eval::{input_targets, score};
+use wavetex::eval::{capture_targets, score};
 use wavetex::{build, BuildParams, NoProgress, RenderOptions, ResidualMode};
 use wavetex_capture::Capture;
 
@@ -17,9 +17,7 @@ fn main() {
     let t = std::time::Instant::now();
     let cap = Capture::open(&dir).expect("open");
     eprintln!("open {:.2}s", t.elapsed().as_secs_f64());
-    let spec = wavetex_capture::spec::parse_capture(&dir.join("capture.json")).expect("spec");
-    let unf: Vec<_> = spec.views.iter().map(|v| v.unfiltered.clone()).collect();
-    let targets = input_targets(&cap, &unf).expect("targets");
+    let targets = capture_targets(&cap).expect("targets");
     for keep in keeps {
         let mut p = BuildParams {
             keep,

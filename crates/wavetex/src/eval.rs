@@ -135,6 +135,25 @@ pub fn input_targets(
         .collect()
 }
 
+/// The capture's own views as targets, with the object masks found beside their images
+/// (`capture.json` is read again for the image paths; without it, the mesh silhouette).
+pub fn capture_targets(capture: &Capture) -> Result<Vec<Target>, Error> {
+    input_targets(capture, &unfiltered_paths(capture)?)
+}
+
+/// Unfiltered image paths of the capture's views (for the object masks beside them), or empty
+/// paths (mesh silhouette) when the capture has no readable `capture.json`.
+fn unfiltered_paths(capture: &Capture) -> Result<Vec<PathBuf>, Error> {
+    let file = capture.source.join("capture.json");
+    if file.is_file() {
+        let spec = wavetex_capture::spec::parse_capture(&file)?;
+        if spec.views.len() == capture.views.len() {
+            return Ok(spec.views.into_iter().map(|v| v.unfiltered).collect());
+        }
+    }
+    Ok(vec![PathBuf::new(); capture.views.len()])
+}
+
 /// Held-out views of `file` as targets (images decoded with the capture's encoding).
 pub fn heldout_targets(file: &Path, capture: &Capture) -> Result<Vec<Target>, Error> {
     let specs = load_views(file)?;
@@ -343,9 +362,7 @@ pub fn eval(
     progress: &dyn Progress,
 ) -> Result<(EvalReport, ReportFiles), Error> {
     let capture = Capture::open(dir)?;
-    let spec = wavetex_capture::spec::parse_capture(&capture_json(dir))?;
-    let unf: Vec<PathBuf> = spec.views.iter().map(|v| v.unfiltered.clone()).collect();
-    let inputs = input_targets(&capture, &unf)?;
+    let inputs = capture_targets(&capture)?;
     let heldout_file = params
         .heldout
         .clone()

@@ -21,7 +21,7 @@
 //! the model-only rendering scored against the input views ([`crate::eval::score`], residual
 //! off; 8-bit sRGB over object pixels).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use rayon::prelude::*;
 use serde::Serialize;
@@ -30,7 +30,7 @@ use wavetex_geometry::Atlas;
 use wavetex_reflectance::{rmse, FitReport, Parameters, TexelStatus};
 
 use crate::build::{build, BuildParams, Built};
-use crate::eval::{input_targets, score};
+use crate::eval::{capture_targets, score};
 use crate::io::{srgb_encode, write_json_atomic, write_png_atomic, PngDepth};
 use crate::model::{lit_mask, model_texels, RenderOptions};
 use crate::progress::NoProgress;
@@ -366,19 +366,6 @@ fn code8(x: f64) -> u16 {
     (x.clamp(0.0, 1.0) * 255.0).round() as u16
 }
 
-/// Unfiltered image paths of the capture's views (for the object masks beside them), or empty
-/// paths (mesh silhouette) when the capture has no readable `capture.json`.
-fn unfiltered_paths(capture: &Capture) -> Result<Vec<PathBuf>, Error> {
-    let file = capture.source.join("capture.json");
-    if file.is_file() {
-        let spec = wavetex_capture::spec::parse_capture(&file)?;
-        if spec.views.len() == capture.views.len() {
-            return Ok(spec.views.into_iter().map(|v| v.unfiltered).collect());
-        }
-    }
-    Ok(vec![PathBuf::new(); capture.views.len()])
-}
-
 /// Builds `capture`, writes the parameter maps and `summary.json` into `out` (created if
 /// missing) and returns the summary.
 pub fn fit_dump(
@@ -449,7 +436,7 @@ pub fn fit_dump(
         .collect();
     let patch = patch_rmse(&built, &m.params, &lit)?;
     let patch_fitted = patch_rmse(&built, fitted, &lit)?;
-    let targets = input_targets(capture, &unfiltered_paths(capture)?)?;
+    let targets = capture_targets(capture)?;
     let model_only = RenderOptions {
         residual: false,
         ..RenderOptions::default()

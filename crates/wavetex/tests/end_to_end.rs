@@ -3,7 +3,7 @@
 
 use std::sync::OnceLock;
 
-use wavetex::eval::{eval, input_targets, score, EvalParams};
+use wavetex::eval::{capture_targets, eval, score, EvalParams};
 use wavetex::synth::{synthesize, Pattern, SynthParams};
 use wavetex::{build, BuildParams, NoProgress, RenderOptions};
 use wavetex_capture::Capture;
@@ -148,10 +148,7 @@ fn keep_100_reproduces_the_unwrapped_views() {
     assert!(worst <= 4.0 * step, "worst {worst} vs step {step}");
     // Rendering the input views reproduces them to the resampling floor: the floor is what the
     // unwrapped texels themselves render to (model + exact residual = unwrapped observation).
-    let spec =
-        wavetex_capture::spec::parse_capture(&cap.source.join("capture.json")).expect("spec");
-    let unf: Vec<_> = spec.views.iter().map(|v| v.unfiltered.clone()).collect();
-    let targets = input_targets(cap, &unf).expect("targets");
+    let targets = capture_targets(cap).expect("targets");
     let (s, _) = score(&built.model, &targets, &RenderOptions::default());
     let floor = wavetex::eval::resampling_floor(cap, &built, &targets);
     eprintln!(
