@@ -34,18 +34,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         use Silhouette::*;
         use UnwrapMethod::*;
         configs.extend([
-            (0.3, None, LeastSquares, Exclude, 0.05, 8),
-            (0.3, None, LeastSquares, Exclude, 0.005, 30),
-            (0.33, None, LeastSquares, Exclude, 0.005, 30),
-            (0.33, None, LeastSquares, EstimateBackground, 0.005, 30),
-            (0.33, None, LeastSquares, Exclude, 0.0005, 60),
-            (0.35, None, LeastSquares, Exclude, 0.05, 8),
-            (0.35, None, Bilinear, Exclude, 0.05, 8),
-            (0.35, None, LeastSquares, EstimateBackground, 0.05, 8),
-            (0.2, None, LeastSquares, Exclude, 0.05, 8),
-            (0.2, None, Bilinear, Exclude, 0.05, 8),
-            (0.7, None, LeastSquares, Exclude, 0.05, 8),
-            (0.7, None, Bilinear, Exclude, 0.05, 8),
+            (d.atlas.texels_per_pixel, None, Bilinear, Exclude, 0.05, 8),
+            (0.444, None, LeastSquares, Exclude, 0.05, 8),
+            (0.444, None, LeastSquares, Exclude, 0.02, 16),
+            (0.444, None, LeastSquares, Exclude, 0.005, 30),
+            (0.444, None, LeastSquares, EstimateBackground, 0.02, 16),
+            (0.444, None, Bilinear, Exclude, 0.05, 8),
+            (0.25, None, LeastSquares, Exclude, 0.05, 8),
+            (0.25, None, Bilinear, Exclude, 0.05, 8),
+            (0.15, None, LeastSquares, Exclude, 0.05, 8),
+            (0.55, None, LeastSquares, Exclude, 0.05, 8),
             (0.0, Some(4), LeastSquares, Exclude, 0.05, 8),
             (0.0, Some(4), Bilinear, Exclude, 0.05, 8),
         ]);

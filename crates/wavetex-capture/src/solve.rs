@@ -21,6 +21,9 @@ pub struct SolveParams {
     pub lambda: f32,
 }
 
+/// 8 steps with `lambda = 0.05`: on spot-36 more steps with a weaker pull lower the round trip
+/// (2.52 -> 2.40 with 16 steps and 0.02, 2.35 with 30 and 0.005, at 2.96 texels per object pixel)
+/// but make the whole model's file 1-3% larger at the same image RMSE (`docs/RESULTS.md`).
 impl Default for SolveParams {
     fn default() -> Self {
         SolveParams {

@@ -39,8 +39,8 @@ pub enum UnwrapMethod {
 }
 
 /// Treatment of partially covered (silhouette) pixels in the least-squares fit. Measured on
-/// spot-36 (3.0 texels per object pixel): `Exclude` 3.11, `EstimateBackground` 3.17 RMSE, so
-/// `Exclude` is the default.
+/// spot-36 (2.96 texels per object pixel, 16 solver steps): `Exclude` 2.40, `EstimateBackground`
+/// 2.48 RMSE, so `Exclude` is the default.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Silhouette {
     /// Only pixels with full coverage enter the fit.
@@ -66,10 +66,12 @@ pub struct UnwrapParams {
 }
 
 /// Default atlas density (texels per pixel of each triangle's largest footprint). Chosen by the
-/// rate-distortion measurement of whole models on spot-36 (`docs/RESULTS.md`): 0.55 (about 4
-/// texels per object pixel, round trip 2.0) gave the smallest file at RMSE 5; 0.3 (2.9 texels
-/// per object pixel, round trip 3.4) cost 14% more bytes there and cannot go below 3.4.
-pub const DEFAULT_TEXELS_PER_PIXEL: f64 = 0.55;
+/// rate-distortion measurement of whole models on spot-36 (`docs/RESULTS.md`): 0.67 (4.2 texels
+/// per object pixel, round trip 1.59) gave the smallest file at RMSE 5 (53.4 KB; 0.55 and 0.6:
+/// 53.7 and 53.6 KB). 0.444 meets the foundation issue's budget (2.96 texels per object pixel,
+/// round trip 2.52, or 2.40 with 16 solver steps) but costs about 5% more bytes at RMSE 5, and
+/// more solver steps cost bytes too (sharper per-view values fit and compress worse).
+pub const DEFAULT_TEXELS_PER_PIXEL: f64 = 0.67;
 
 impl Default for UnwrapParams {
     fn default() -> Self {

@@ -1,9 +1,10 @@
 //! Round-trip figures on `../shared/fixtures/spot-36` (skipped when `../shared` is absent):
 //! unwrap the unfiltered images, render the atlas back into every view and compare over the
-//! fixture masks (8-bit sRGB RMSE). Least squares must beat plain bilinear sampling, and stay at
-//! or below the floor measured when it was written: 1.98 at the default density (3.99 texels per
-//! object pixel, chosen by the model's rate-distortion), and 3.39 within the budget of 3
-//! texels per object pixel (density 0.3; the target of 2.5 is not reached there).
+//! fixture masks (8-bit sRGB RMSE). Least squares must beat plain bilinear sampling and stay at
+//! or below the floor measured when it was written at the default density (1.59 at 4.22 texels
+//! per object pixel; the density is chosen by the model's rate-distortion), and the atlas must
+//! meet the foundation issue's target: at most 2.5 within 3 texels per object pixel (measured
+//! 2.40 at 2.96, density 0.444 with 16 conjugate-gradient steps).
 
 use std::path::PathBuf;
 
@@ -44,17 +45,19 @@ fn spot36_round_trip_figures() {
     assert_eq!(rt_ls.views.len(), 36);
     assert!(rt_ls.rmse_srgb8 < rt_bl.rmse_srgb8);
     assert!(
-        rt_ls.rmse_srgb8 <= 2.1,
+        rt_ls.rmse_srgb8 <= 1.7,
         "round trip regressed: {}",
         rt_ls.rmse_srgb8
     );
     // Within the budget of 3 texels per object pixel.
     let mut budget = UnwrapParams::default();
-    budget.atlas.texels_per_pixel = 0.3;
+    budget.atlas.texels_per_pixel = 0.444;
+    budget.solve.iterations = 16;
+    budget.solve.lambda = 0.02;
     let lb = unwrap(&cap, &budget);
     let rt_b = round_trip(&cap, &lb, &object_masks(&cap, &lb).unwrap());
     println!(
-        "spot-36 round trip at density 0.3: least squares {:.3}, {:.2} texels per object pixel",
+        "spot-36 round trip at density 0.444, 16 steps: least squares {:.3}, {:.2} texels per object pixel",
         rt_b.rmse_srgb8, rt_b.texels_per_object_pixel
     );
     assert!(
@@ -63,8 +66,8 @@ fn spot36_round_trip_figures() {
         rt_b.texels_per_object_pixel
     );
     assert!(
-        rt_b.rmse_srgb8 <= 3.6,
-        "round trip regressed: {}",
+        rt_b.rmse_srgb8 <= 2.5,
+        "round trip above the issue's target: {}",
         rt_b.rmse_srgb8
     );
     let f = ls.observed_fraction();

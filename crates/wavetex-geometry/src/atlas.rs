@@ -20,12 +20,19 @@
 //! triangle uses apex = local vertex 0, `P` = 1, `Q` = 2, and a lone triangle's `B` half is unused
 //! (texel triangle `u32::MAX`, position and normal mirrored from `A` across the diagonal).
 //!
+//! The smallest class, `s = 1`, is one texel for two triangles: its centre `(0.5, 0.5)` lies on
+//! the diagonal, so it belongs to `A` and `B` reads it across the diagonal. A `1 x 1` patch
+//! therefore only ever holds a joined pair (its texel sits at the midpoint of the shared edge) or
+//! a triangle alone (its texel at the centroid); leftovers of that class are never paired.
+//!
 //! Texels are numbered patch by patch, row-major inside a patch, so a patch's texels are
 //! contiguous. Sizes come from a few classes so that patches of one class have one shape; a
 //! triangle's class is the smallest whose `s^2 / 2` texels reach `texels_per_pixel` times the
 //! triangle's largest visible footprint (pixels) over the views. Pairing is a deterministic greedy
 //! matching on the dual graph among triangles of the same class (preferring the neighbour with
-//! the fewest free same-class neighbours); leftovers of one class are paired with each other.
+//! the fewest free same-class neighbours). A triangle left over then joins a free neighbour of the
+//! nearest other class, and the pair takes the larger size; what is still left over is paired
+//! with the other leftovers of its class (except in class 1, where it stays alone).
 //! Patches are ordered by size, then by `A`'s index. [`AtlasLayout`] (per patch: size, `A`, `B`)
 //! rebuilds the identical atlas from the mesh with [`Atlas::from_layout`].
 
@@ -50,11 +57,14 @@ pub struct AtlasParams {
     pub patch_size: Option<u32>,
     /// Target texels per pixel of each triangle's largest projected visible footprint. Default
     /// 0.4: the sum of per-triangle maximum footprints is about 4x the mean object pixels per
-    /// view on a turntable capture, so this lands near 3 texels per object pixel overall (spot-36:
-    /// 3.2); the smallest class (2, two triangles per 2 x 2) already costs 2 texels per triangle.
+    /// view on a turntable capture, so this lands below 3 texels per object pixel overall
+    /// (spot-36: 2.56). The pipeline's own default is `wavetex_capture`'s
+    /// `DEFAULT_TEXELS_PER_PIXEL`, chosen by rate-distortion.
     pub texels_per_pixel: f64,
-    /// Allowed square sizes (each at least 2). Default `[2, 3, 4, 5, 6, 8, 12, 16]`: the odd
-    /// sizes give finer steps at the low end, where most triangles of a real capture sit.
+    /// Allowed square sizes (each at least 1). Default `[1, 2, 3, 4, 5, 6, 8, 12, 16]`: the odd
+    /// sizes give finer steps at the low end, where most triangles of a real capture sit, and
+    /// size 1 (one texel per joined pair) keeps triangles of a pixel or less from costing two
+    /// texels each (spot-36: round trip 3.20 -> 2.52 at 3 texels per object pixel).
     pub classes: Vec<u32>,
     /// Sub-samples per pixel axis used to measure footprints.
     pub footprint_samples: u32,
@@ -65,7 +75,7 @@ impl Default for AtlasParams {
         AtlasParams {
             patch_size: None,
             texels_per_pixel: 0.4,
-            classes: vec![2, 3, 4, 5, 6, 8, 12, 16],
+            classes: vec![1, 2, 3, 4, 5, 6, 8, 12, 16],
             footprint_samples: 2,
         }
     }
@@ -202,11 +212,12 @@ impl Atlas {
         let nt = mesh.triangles.len();
         let mut seen = vec![false; nt];
         let mut texels = 0usize;
+        let mut neighbors: Option<Vec<[u32; 3]>> = None;
         for (k, p) in layout.patches.iter().enumerate() {
-            if p.size < 2 || p.size > MAX_PATCH_SIZE {
+            if p.size < 1 || p.size > MAX_PATCH_SIZE {
                 return Err(layout_err(
                     format!("patches[{k}].size"),
-                    format!("{} is outside 2..={MAX_PATCH_SIZE}", p.size),
+                    format!("{} is outside 1..={MAX_PATCH_SIZE}", p.size),
                 ));
             }
             texels += (p.size * p.size) as usize;
@@ -231,6 +242,18 @@ impl Atlas {
                     return Err(layout_err(field, format!("triangle {t} appears twice")));
                 }
                 seen[t as usize] = true;
+            }
+            if p.size == 1 && p.tri_b != u32::MAX {
+                let nb = neighbors.get_or_insert_with(|| mesh.triangle_neighbors());
+                if !nb[p.tri_a as usize].contains(&p.tri_b) {
+                    return Err(layout_err(
+                        format!("patches[{k}].tri_b"),
+                        format!(
+                            "triangles {} and {} share no edge, so they cannot share a 1 x 1 patch",
+                            p.tri_a, p.tri_b
+                        ),
+                    ));
+                }
             }
         }
         if let Some(t) = seen.iter().position(|&s| !s) {
@@ -342,7 +365,11 @@ impl Atlas {
                     } else {
                         (owner, u, v)
                     };
-                    let b = uv_to_bary(&tri_slots[tri as usize], uu, vv);
+                    let b = if s == 1 && p.tris[1] == u32::MAX {
+                        [1.0 / 3.0; 3]
+                    } else {
+                        uv_to_bary(&tri_slots[tri as usize], uu, vv)
+                    };
                     texel_tri[t] = owner;
                     texel_bary[t] = b;
                     texel_pos[t] = mesh.point_at(tri as usize, b);
@@ -515,21 +542,35 @@ impl Atlas {
                     continue;
                 }
                 let role = slot.corners.iter().position(|&c| c == k).unwrap_or(0);
-                let cands = &tri_tex[tri_tex_off[nb as usize]..tri_tex_off[nb as usize + 1]];
+                // A triangle without texels of its own (`B` of a 1 x 1 patch) reads its
+                // partner's texel, on either side of the edge.
+                let nb_owner = |n: u32| -> u32 {
+                    let sl = self.tri_slots[n as usize];
+                    let pp = &self.patches[sl.patch as usize];
+                    if pp.size == 1 {
+                        pp.tris[0]
+                    } else {
+                        n
+                    }
+                };
+                let own = nb_owner(t as u32);
+                let nbo = nb_owner(nb);
+                let cands = &tri_tex[tri_tex_off[nbo as usize]..tri_tex_off[nbo as usize + 1]];
                 for j in 0..s {
                     for i in 0..s {
                         let x = p.first_texel + (j * s + i) as usize;
-                        if self.texel_tri[x] != t as u32 {
+                        if self.texel_tri[x] != own {
                             continue;
                         }
-                        let border = match (slot.slot, role) {
-                            (0, 0) => i + j == s - 1,
-                            (0, 1) => i == 0,
-                            (0, _) => j == 0,
-                            (_, 0) => i + j == s,
-                            (_, 1) => j == s - 1,
-                            (_, _) => i == s - 1,
-                        };
+                        let border = s == 1
+                            || match (slot.slot, role) {
+                                (0, 0) => i + j == s - 1,
+                                (0, 1) => i == 0,
+                                (0, _) => j == 0,
+                                (_, 0) => i + j == s,
+                                (_, 1) => j == s - 1,
+                                (_, _) => i == s - 1,
+                            };
                         if !border {
                             continue;
                         }
@@ -610,7 +651,7 @@ pub fn plan_layout(mesh: &Mesh, footprints: &[f64], params: &AtlasParams) -> Atl
         None => params
             .classes
             .iter()
-            .map(|&c| c.clamp(2, MAX_PATCH_SIZE))
+            .map(|&c| c.clamp(1, MAX_PATCH_SIZE))
             .collect(),
     };
     if classes.is_empty() {
@@ -664,6 +705,34 @@ pub fn plan_layout(mesh: &Mesh, footprints: &[f64], params: &AtlasParams) -> Atl
             mate[n as usize] = t as u32;
         }
     }
+    // A triangle left without a same-class partner joins a free neighbour of the nearest other
+    // class, and the pair takes the larger size: a joined pair is continuous across its diagonal
+    // and shares its per-patch values between neighbours, where a leftover pair would join two
+    // unrelated places of the surface.
+    let mut joint = class_of.clone();
+    for t in 0..nt {
+        if mate[t] != u32::MAX {
+            continue;
+        }
+        let mut best: Option<(usize, u32)> = None;
+        for &n in &nbrs[t] {
+            if n == u32::MAX || n as usize == t || mate[n as usize] != u32::MAX {
+                continue;
+            }
+            let key = (class_of[n as usize].abs_diff(class_of[t]), n);
+            if best.is_none_or(|b| key < b) {
+                best = Some(key);
+            }
+        }
+        if let Some((_, n)) = best {
+            mate[t] = n;
+            mate[n as usize] = t as u32;
+            let c = class_of[t].max(class_of[n as usize]);
+            joint[t] = c;
+            joint[n as usize] = c;
+        }
+    }
+    let class_of = joint;
     let mut patches: Vec<PatchLayout> = Vec::new();
     let mut pending: Vec<Option<u32>> = vec![None; classes.len()];
     for t in 0..nt {
@@ -677,6 +746,15 @@ pub fn plan_layout(mesh: &Mesh, footprints: &[f64], params: &AtlasParams) -> Atl
                     tri_b: m,
                 });
             }
+            continue;
+        }
+        if size == 1 {
+            // One texel cannot serve two triangles that do not meet: a leftover stays alone.
+            patches.push(PatchLayout {
+                size,
+                tri_a: t as u32,
+                tri_b: u32::MAX,
+            });
             continue;
         }
         match pending[class_of[t]].take() {

@@ -167,7 +167,30 @@ fn layout_round_trip_is_exact_and_validated() {
             other => panic!("expected InvalidLayout, got {other:?}"),
         }
     };
-    assert_eq!(bad(&|p| p[0].size = 1), "patches[0].size");
+    assert_eq!(bad(&|p| p[0].size = 0), "patches[0].size");
+    // A 1 x 1 patch holds one texel, so its two triangles must share an edge: swap the second
+    // triangles of two pairs so that patch `i` holds two triangles that do not meet.
+    let nbrs = mesh.triangle_neighbors();
+    let pairs: Vec<usize> = (0..layout.patches.len())
+        .filter(|&k| layout.patches[k].tri_b != u32::MAX)
+        .collect();
+    let (i, j) = pairs
+        .iter()
+        .flat_map(|&i| pairs.iter().map(move |&j| (i, j)))
+        .find(|&(i, j)| {
+            let (a, b) = (layout.patches[i].tri_a, layout.patches[j].tri_b);
+            i != j && !nbrs[a as usize].contains(&b)
+        })
+        .expect("two pairs whose triangles do not meet");
+    assert_eq!(
+        bad(&|p| {
+            let (bi, bj) = (p[i].tri_b, p[j].tri_b);
+            p[i].tri_b = bj;
+            p[j].tri_b = bi;
+            p[i].size = 1;
+        }),
+        format!("patches[{i}].tri_b")
+    );
     assert_eq!(bad(&|p| p[1].size = 100_000), "patches[1].size");
     assert_eq!(bad(&|p| p[2].tri_a = 9999), "patches[2].tri_a");
     let dup = layout.patches[0].tri_a;
@@ -443,4 +466,132 @@ fn fused_render_equals_the_sample_matrix() {
             );
         }
     }
+}
+
+/// The smallest class: one texel per joined pair (at the midpoint of the shared edge), or per
+/// lone triangle (at its centroid); the operator and the texel graph still cover every triangle.
+#[test]
+fn size_one_patches_hold_joined_pairs_or_lone_triangles() {
+    let mesh = uv_sphere(Point3::origin(), 1.0, 16, 8);
+    let cams = ring_cameras(6, 48, 50.0);
+    let atlas = Atlas::build(
+        &mesh,
+        &cams,
+        &AtlasParams {
+            classes: vec![1],
+            ..Default::default()
+        },
+    );
+    let nb = mesh.triangle_neighbors();
+    assert!(atlas.patches.iter().all(|p| p.size == 1));
+    assert_eq!(atlas.texel_count, atlas.patches.len());
+    let mut lone = 0;
+    for p in &atlas.patches {
+        let [a, b] = p.tris;
+        let t = p.first_texel;
+        assert_eq!(atlas.texel_triangle(t), a);
+        let pos = atlas.texel_position(t);
+        if b == u32::MAX {
+            lone += 1;
+            let [x, y, z] = mesh.triangle_points(a as usize);
+            let c = Point3::from((x.coords + y.coords + z.coords) / 3.0);
+            assert!((pos - c).norm() < 1e-12, "lone texel at the centroid");
+        } else {
+            assert!(nb[a as usize].contains(&b), "a 1 x 1 pair shares an edge");
+            assert!(atlas.triangle_slot(a as usize).joined);
+            let ta = mesh.triangles[a as usize];
+            let shared: Vec<u32> = ta
+                .iter()
+                .copied()
+                .filter(|v| mesh.triangles[b as usize].contains(v))
+                .collect();
+            assert_eq!(shared.len(), 2);
+            let mid = Point3::from(
+                (mesh.positions[shared[0] as usize].coords
+                    + mesh.positions[shared[1] as usize].coords)
+                    / 2.0,
+            );
+            assert!((pos - mid).norm() < 1e-12, "pair texel on the shared edge");
+        }
+    }
+    assert!(
+        lone * 10 <= atlas.patches.len(),
+        "most triangles are paired"
+    );
+    // every covered sub-sample reads a texel: rows sum to the coverage, constants stay constant
+    let raster = rasterize(
+        &mesh,
+        &cams[2],
+        &RasterParams {
+            samples_per_axis: 4,
+            ..Default::default()
+        },
+    );
+    let m = SampleMatrix::build(&atlas, &raster);
+    let ones = vec![[1.0f32, 2.0, 3.0]; atlas.texel_count];
+    let mut out = vec![[0.0f32; 3]; m.rows()];
+    m.apply(&ones, &mut out);
+    let mut covered = 0;
+    for p in 0..m.rows() {
+        let cov = m.coverage(p);
+        covered += usize::from(cov > 0.0);
+        for c in 0..3 {
+            let want = cov * (c as f32 + 1.0);
+            assert!((out[p][c] - want).abs() <= 1e-5 + 1e-5 * want);
+        }
+    }
+    assert!(covered > 100);
+    // the texel graph links every texel and is connected over the sphere
+    let g = atlas.texel_graph();
+    let mut seen = vec![false; atlas.texel_count];
+    let mut stack = vec![0usize];
+    seen[0] = true;
+    while let Some(t) = stack.pop() {
+        assert!(!g.neighbors_of(t).is_empty(), "texel {t} isolated");
+        for &n in g.neighbors_of(t) {
+            assert!(g.neighbors_of(n as usize).contains(&(t as u32)));
+            if !seen[n as usize] {
+                seen[n as usize] = true;
+                stack.push(n as usize);
+            }
+        }
+    }
+    assert!(seen.iter().all(|&s| s), "graph connected");
+    // the layout round-trips, and 1 x 1 pairs survive validation
+    let back = Atlas::from_layout(&mesh, &atlas.layout()).unwrap();
+    assert_eq!(back.texel_positions(), atlas.texel_positions());
+}
+
+/// Neighbours of different size classes still pair along their shared edge: a triangle left
+/// without a same-class partner joins a free neighbour, and the pair takes the larger size, so no
+/// triangle gets fewer texels than its class.
+#[test]
+fn leftovers_join_a_neighbour_of_another_class() {
+    let mesh = uv_sphere(Point3::origin(), 1.0, 16, 8);
+    let nt = mesh.triangles.len();
+    // Alternate a large and a tiny footprint: classes 5 (12.5 texels >= 10) and 1 (0.5 >= 0.5).
+    let footprints: Vec<f64> = (0..nt)
+        .map(|t| if t % 2 == 0 { 10.0 } else { 0.5 })
+        .collect();
+    let params = AtlasParams {
+        texels_per_pixel: 1.0,
+        ..Default::default()
+    };
+    let layout = wavetex_geometry::atlas::plan_layout(&mesh, &footprints, &params);
+    let own = |t: u32| if t % 2 == 0 { 5 } else { 1 };
+    let nb = mesh.triangle_neighbors();
+    let mut joined = 0;
+    for p in &layout.patches {
+        assert!(p.size >= own(p.tri_a), "{p:?}");
+        if p.tri_b != u32::MAX {
+            assert!(p.size >= own(p.tri_b), "{p:?}");
+            if nb[p.tri_a as usize].contains(&p.tri_b) {
+                joined += 1;
+            }
+        }
+    }
+    eprintln!("joined {joined} of {} patches", layout.patches.len());
+    assert!(joined * 10 >= layout.patches.len() * 9);
+    let atlas = Atlas::from_layout(&mesh, &layout).unwrap();
+    assert_eq!(atlas.joined_pair_count(), joined);
 }

@@ -13,6 +13,7 @@ use std::collections::BTreeMap;
 use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
+use wavetex_capture::solve::SolveParams;
 use wavetex_capture::unwrap::{unwrap, UnwrapParams, Unwrapped};
 use wavetex_capture::Capture;
 use wavetex_codec::container::Container;
@@ -55,6 +56,8 @@ pub struct BuildParams {
     pub shadow_resolution: u32,
     /// Rounds of neighbour averaging of `K_s` and `sigma` over the surface after fitting.
     pub specular_smoothing: u32,
+    /// Least-squares unwrapping settings (conjugate-gradient iterations, Tikhonov weight).
+    pub unwrap_solve: SolveParams,
 }
 
 impl Default for BuildParams {
@@ -71,6 +74,7 @@ impl Default for BuildParams {
             fit: FitParams::default(),
             shadow_resolution: 1024,
             specular_smoothing: 0,
+            unwrap_solve: SolveParams::default(),
         }
     }
 }
@@ -295,6 +299,7 @@ pub fn build(
             texels_per_pixel: params.texels_per_pixel,
             ..AtlasParams::default()
         },
+        solve: params.unwrap_solve,
         ..UnwrapParams::default()
     };
     let u = stages.run(progress, "unwrap", nv as u64, || {
