@@ -66,11 +66,15 @@ pub struct UnwrapParams {
 }
 
 /// Default atlas density (texels per pixel of each triangle's largest footprint). Chosen by the
-/// rate-distortion measurement of whole models on spot-36 (`docs/RESULTS.md`): 0.67 (4.2 texels
-/// per object pixel, round trip 1.59) gave the smallest file at RMSE 5 (53.4 KB; 0.55 and 0.6:
-/// 53.7 and 53.6 KB). 0.444 meets the foundation issue's budget (2.96 texels per object pixel,
-/// round trip 2.52, or 2.40 with 16 solver steps) but costs about 5% more bytes at RMSE 5, and
-/// more solver steps cost bytes too (sharper per-view values fit and compress worse).
+/// rate-distortion measurement of whole models (`docs/RESULTS.md`). On spot-36, 0.55, 0.6 and
+/// 0.67 give the same bytes at RMSE 5 within 1% (53.7, 53.6, 53.4 KB), but 0.67 (4.2 texels per
+/// object pixel, round trip 1.59) keeps the relit views where they were before the 1 x 1 class
+/// (6.06 at RMSE 5; 0.55: 6.18, and 0.2 worse at every keep) and lowers the floor (keep 100: 1.70,
+/// 0.55: 2.05). On the demo's synthetic capture 0.67 costs 9% more bytes than 0.55 at RMSE 4.9,
+/// for better novel and relit views. 0.444 meets the foundation issue's budget (2.96 texels per
+/// object pixel, round trip 2.52, or 2.40 with 16 solver steps) but costs about 5% more bytes at
+/// RMSE 5 on spot-36, and more solver steps cost bytes too (sharper per-view values fit and
+/// compress worse).
 pub const DEFAULT_TEXELS_PER_PIXEL: f64 = 0.67;
 
 impl Default for UnwrapParams {
