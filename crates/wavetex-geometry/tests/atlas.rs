@@ -571,14 +571,14 @@ fn leftovers_join_a_neighbour_of_another_class() {
     let nt = mesh.triangles.len();
     // Alternate a large and a tiny footprint: classes 5 (12.5 texels >= 10) and 1 (0.5 >= 0.5).
     let footprints: Vec<f64> = (0..nt)
-        .map(|t| if t % 2 == 0 { 10.0 } else { 0.5 })
+        .map(|t| if t.is_multiple_of(2) { 10.0 } else { 0.5 })
         .collect();
     let params = AtlasParams {
         texels_per_pixel: 1.0,
         ..Default::default()
     };
     let layout = wavetex_geometry::atlas::plan_layout(&mesh, &footprints, &params);
-    let own = |t: u32| if t % 2 == 0 { 5 } else { 1 };
+    let own = |t: u32| if t.is_multiple_of(2) { 5 } else { 1 };
     let nb = mesh.triangle_neighbors();
     let mut joined = 0;
     for p in &layout.patches {
