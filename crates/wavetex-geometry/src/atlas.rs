@@ -683,24 +683,21 @@ pub fn plan_layout(mesh: &Mesh, footprints: &[f64], params: &AtlasParams) -> Atl
             })
             .count()
     };
+    // The free neighbour of `t` with the smallest `(key(n), n)`; `key` returns `None` to skip.
+    let best_free = |t: usize, mate: &[u32], key: &dyn Fn(usize) -> Option<usize>| -> Option<u32> {
+        nbrs[t]
+            .iter()
+            .filter(|&&n| n != u32::MAX && n as usize != t && mate[n as usize] == u32::MAX)
+            .filter_map(|&n| key(n as usize).map(|k| (k, n)))
+            .min()
+            .map(|(_, n)| n)
+    };
     for t in 0..nt {
         if mate[t] != u32::MAX {
             continue;
         }
-        let mut best: Option<(usize, u32)> = None;
-        for &n in &nbrs[t] {
-            if n == u32::MAX || n as usize == t || mate[n as usize] != u32::MAX {
-                continue;
-            }
-            if class_of[n as usize] != class_of[t] {
-                continue;
-            }
-            let key = (free_same(n as usize, &mate), n);
-            if best.is_none_or(|b| key < b) {
-                best = Some(key);
-            }
-        }
-        if let Some((_, n)) = best {
+        let same = |n: usize| (class_of[n] == class_of[t]).then(|| free_same(n, &mate));
+        if let Some(n) = best_free(t, &mate, &same) {
             mate[t] = n;
             mate[n as usize] = t as u32;
         }
@@ -714,17 +711,8 @@ pub fn plan_layout(mesh: &Mesh, footprints: &[f64], params: &AtlasParams) -> Atl
         if mate[t] != u32::MAX {
             continue;
         }
-        let mut best: Option<(usize, u32)> = None;
-        for &n in &nbrs[t] {
-            if n == u32::MAX || n as usize == t || mate[n as usize] != u32::MAX {
-                continue;
-            }
-            let key = (class_of[n as usize].abs_diff(class_of[t]), n);
-            if best.is_none_or(|b| key < b) {
-                best = Some(key);
-            }
-        }
-        if let Some((_, n)) = best {
+        let nearest = |n: usize| Some(class_of[n].abs_diff(class_of[t]));
+        if let Some(n) = best_free(t, &mate, &nearest) {
             mate[t] = n;
             mate[n as usize] = t as u32;
             let c = class_of[t].max(class_of[n as usize]);

@@ -9,7 +9,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use wavetex_geometry::{
     atlas::texel_in_a, bilinear_gather, rasterize, visible_texels, Atlas, AtlasLayout, AtlasParams,
-    Camera, GeometryError, Mesh, PatchLayout, RasterParams, SampleMatrix,
+    Camera, GeometryError, Mesh, PatchLayout, RasterParams, SampleMatrix, TexelGraph,
 };
 
 fn ring_cameras(n: usize, size: u32, f: f64) -> Vec<Camera> {
@@ -26,6 +26,22 @@ fn ring_cameras(n: usize, size: u32, f: f64) -> Vec<Camera> {
             )
         })
         .collect()
+}
+
+/// Number of texels reached from texel 0 through the graph (depth-first).
+fn reached_from_zero(g: &TexelGraph, n: usize) -> usize {
+    let mut seen = vec![false; n];
+    let mut stack = vec![0usize];
+    seen[0] = true;
+    while let Some(t) = stack.pop() {
+        for &m in g.neighbors_of(t) {
+            if !seen[m as usize] {
+                seen[m as usize] = true;
+                stack.push(m as usize);
+            }
+        }
+    }
+    seen.iter().filter(|&&s| s).count()
 }
 
 fn sphere_atlas() -> (Mesh, Vec<Camera>, Atlas) {
@@ -278,19 +294,8 @@ fn texel_graph_is_symmetric_and_connects_across_edges() {
     }
     assert!(cross_patch > 0);
     // graph connectivity: BFS from texel 0 reaches every used texel (the sphere is connected)
-    let mut seen = vec![false; atlas.texel_count];
-    let mut stack = vec![0usize];
-    seen[0] = true;
-    while let Some(t) = stack.pop() {
-        for &n in g.neighbors_of(t) {
-            if !seen[n as usize] {
-                seen[n as usize] = true;
-                stack.push(n as usize);
-            }
-        }
-    }
     assert_eq!(
-        seen.iter().filter(|&&s| s).count(),
+        reached_from_zero(&g, atlas.texel_count),
         atlas.used_texel_count()
     );
     let _ = mesh;
@@ -543,20 +548,17 @@ fn size_one_patches_hold_joined_pairs_or_lone_triangles() {
     assert!(covered > 100);
     // the texel graph links every texel and is connected over the sphere
     let g = atlas.texel_graph();
-    let mut seen = vec![false; atlas.texel_count];
-    let mut stack = vec![0usize];
-    seen[0] = true;
-    while let Some(t) = stack.pop() {
+    for t in 0..atlas.texel_count {
         assert!(!g.neighbors_of(t).is_empty(), "texel {t} isolated");
         for &n in g.neighbors_of(t) {
             assert!(g.neighbors_of(n as usize).contains(&(t as u32)));
-            if !seen[n as usize] {
-                seen[n as usize] = true;
-                stack.push(n as usize);
-            }
         }
     }
-    assert!(seen.iter().all(|&s| s), "graph connected");
+    assert_eq!(
+        reached_from_zero(&g, atlas.texel_count),
+        atlas.texel_count,
+        "graph connected"
+    );
     // the layout round-trips, and 1 x 1 pairs survive validation
     let back = Atlas::from_layout(&mesh, &atlas.layout()).unwrap();
     assert_eq!(back.texel_positions(), atlas.texel_positions());
