@@ -23,7 +23,9 @@ pub struct SolveParams {
 
 /// 8 steps with `lambda = 0.05`: on spot-36 more steps with a weaker pull lower the round trip
 /// (2.52 -> 2.40 with 16 steps and 0.02, 2.35 with 30 and 0.005, at 2.96 texels per object pixel)
-/// but make the whole model's file 1-3% larger at the same image RMSE (`docs/RESULTS.md`).
+/// but make the whole model both larger and worse at the same keep (density 0.55, keep 1.3: 52.6
+/// KB at RMSE 5.08 with 8 steps, 53.7 KB at 5.17 with 16, 54.9 KB at 5.49 with 30;
+/// `docs/RESULTS.md`).
 impl Default for SolveParams {
     fn default() -> Self {
         SolveParams {
