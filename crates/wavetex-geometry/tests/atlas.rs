@@ -28,6 +28,37 @@ fn ring_cameras(n: usize, size: u32, f: f64) -> Vec<Camera> {
         .collect()
 }
 
+/// The view's raster at 4 x 4 sub-samples and its sample matrix.
+fn view_matrix(
+    mesh: &Mesh,
+    cam: &Camera,
+    atlas: &Atlas,
+) -> (wavetex_geometry::Raster, SampleMatrix) {
+    let raster = rasterize(
+        mesh,
+        cam,
+        &RasterParams {
+            samples_per_axis: 4,
+            ..Default::default()
+        },
+    );
+    let m = SampleMatrix::build(atlas, &raster);
+    (raster, m)
+}
+
+/// Constant texels render to coverage times the constant.
+fn assert_constant_renders_to_coverage(atlas: &Atlas, m: &SampleMatrix) {
+    let ones = vec![[1.0f32, 2.0, 3.0]; atlas.texel_count];
+    let mut out = vec![[0.0f32; 3]; m.rows()];
+    m.apply(&ones, &mut out);
+    for p in 0..m.rows() {
+        for c in 0..3 {
+            let want = m.coverage(p) * (c as f32 + 1.0);
+            assert!((out[p][c] - want).abs() <= 1e-5 + 1e-5 * want);
+        }
+    }
+}
+
 /// Number of texels reached from texel 0 through the graph (depth-first).
 fn reached_from_zero(g: &TexelGraph, n: usize) -> usize {
     let mut seen = vec![false; n];
@@ -304,15 +335,7 @@ fn texel_graph_is_symmetric_and_connects_across_edges() {
 #[test]
 fn sample_matrix_rows_sum_to_coverage_and_transpose_is_adjoint() {
     let (mesh, cams, atlas) = sphere_atlas();
-    let raster = rasterize(
-        &mesh,
-        &cams[1],
-        &RasterParams {
-            samples_per_axis: 4,
-            ..Default::default()
-        },
-    );
-    let m = SampleMatrix::build(&atlas, &raster);
+    let (raster, m) = view_matrix(&mesh, &cams[1], &atlas);
     assert_eq!(m.rows(), 48 * 48);
     let mut partial = 0;
     for p in 0..m.rows() {
@@ -326,16 +349,7 @@ fn sample_matrix_rows_sum_to_coverage_and_transpose_is_adjoint() {
         }
     }
     assert!(partial > 10, "silhouette pixels have partial coverage");
-    // constant texels render to coverage * constant
-    let ones = vec![[1.0f32, 2.0, 3.0]; atlas.texel_count];
-    let mut out = vec![[0.0f32; 3]; m.rows()];
-    m.apply(&ones, &mut out);
-    for p in 0..m.rows() {
-        for c in 0..3 {
-            let want = m.coverage(p) * (c as f32 + 1.0);
-            assert!((out[p][c] - want).abs() <= 1e-5 + 1e-5 * want);
-        }
-    }
+    assert_constant_renders_to_coverage(&atlas, &m);
     // <A x, y> = <x, A^T y>
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let x: Vec<[f32; 3]> = (0..atlas.texel_count)
@@ -524,27 +538,9 @@ fn size_one_patches_hold_joined_pairs_or_lone_triangles() {
         "most triangles are paired"
     );
     // every covered sub-sample reads a texel: rows sum to the coverage, constants stay constant
-    let raster = rasterize(
-        &mesh,
-        &cams[2],
-        &RasterParams {
-            samples_per_axis: 4,
-            ..Default::default()
-        },
-    );
-    let m = SampleMatrix::build(&atlas, &raster);
-    let ones = vec![[1.0f32, 2.0, 3.0]; atlas.texel_count];
-    let mut out = vec![[0.0f32; 3]; m.rows()];
-    m.apply(&ones, &mut out);
-    let mut covered = 0;
-    for p in 0..m.rows() {
-        let cov = m.coverage(p);
-        covered += usize::from(cov > 0.0);
-        for c in 0..3 {
-            let want = cov * (c as f32 + 1.0);
-            assert!((out[p][c] - want).abs() <= 1e-5 + 1e-5 * want);
-        }
-    }
+    let (_, m) = view_matrix(&mesh, &cams[2], &atlas);
+    assert_constant_renders_to_coverage(&atlas, &m);
+    let covered = (0..m.rows()).filter(|&p| m.coverage(p) > 0.0).count();
     assert!(covered > 100);
     // the texel graph links every texel and is connected over the sphere
     let g = atlas.texel_graph();
