@@ -29,6 +29,9 @@ pub struct EvalArgs {
     /// Residual components to code.
     #[arg(long, value_enum)]
     pub residual: Option<ResidualArg>,
+    /// Transform layout of the residual and the parameter maps.
+    #[arg(long, value_enum, default_value = "surface")]
+    pub layout: LayoutArg,
     /// Report folder.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -99,6 +102,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
         ..EvalParams::default()
     };
     p.build.wavelet = args.wavelet.clone();
+    p.build.layout = args.layout.into();
     if let Some(r) = args.residual {
         p.build.residual = match r {
             ResidualArg::Separate => wavetex::ResidualMode::Separate,

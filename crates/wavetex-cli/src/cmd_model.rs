@@ -20,6 +20,24 @@ pub enum ResidualArg {
     Unfiltered,
 }
 
+/// How the residual and the parameter maps are transformed.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum LayoutArg {
+    /// One transform over the whole surface (view-axis DWT x RAHT over texel positions).
+    Surface,
+    /// The paper's per-triangle patches: one 3-D DWT block per patch.
+    Patches,
+}
+
+impl From<LayoutArg> for wavetex::Layout {
+    fn from(a: LayoutArg) -> Self {
+        match a {
+            LayoutArg::Surface => wavetex::Layout::Surface,
+            LayoutArg::Patches => wavetex::Layout::Patches,
+        }
+    }
+}
+
 /// `wavetex build`.
 #[derive(Debug, Args)]
 pub struct BuildArgs {
@@ -40,6 +58,9 @@ pub struct BuildArgs {
     /// Residual components to code.
     #[arg(long, value_enum)]
     pub residual: Option<ResidualArg>,
+    /// Transform layout of the residual and the parameter maps.
+    #[arg(long, value_enum, default_value = "surface")]
+    pub layout: LayoutArg,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -62,6 +83,7 @@ impl BuildArgs {
             keep: self.keep,
             wavelet: self.wavelet.clone(),
             patch_size: self.patch_size,
+            layout: self.layout.into(),
             ..BuildParams::default()
         };
         if let Some(r) = self.residual {
@@ -206,8 +228,8 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     }
     let m = &model.meta;
     println!(
-        "  wavelet {}, keep {}%, residual {:?}, patch size {:?}",
-        m.wavelet, m.keep, m.residual, m.patch_size
+        "  wavelet {}, keep {}%, residual {:?}, layout {}, patch size {:?}",
+        m.wavelet, m.keep, m.residual, m.layout, m.patch_size
     );
     println!(
         "  {} views of {} x {}, {} texels, {} triangles",

@@ -7,6 +7,8 @@
 //! - [`quant::Quantizer`]: dead-zone scalar quantisation `f32 -> i32` and back.
 //! - [`coeff::CoeffCoder`]: codes many equal-shaped blocks of quantised wavelet coefficients (one
 //!   block per patch) with significance / sign / magnitude contexts driven by a band map.
+//! - [`tree::TreeCoder`]: codes a matrix of quantised coefficients whose rows and columns each form a
+//!   tree (RAHT surface coefficients x view-axis wavelet coefficients), contexts from both parents.
 //! - [`image`]: lossy coding of multi-channel `f32` block images (parameter maps): 2-D DWT,
 //!   quantisation, [`coeff::CoeffCoder`].
 //! - [`mesh`]: [`mesh::encode_mesh`] / [`mesh::decode_mesh`]: meshopt's index codec (+ zstd) for
@@ -27,5 +29,6 @@ pub mod image;
 pub mod mesh;
 pub mod quant;
 pub mod rc;
+pub mod tree;
 
 pub use error::{CodecError, Result};

@@ -14,6 +14,8 @@
 //!   ([`Plan::forward`], [`Plan::inverse`] with a reusable [`Scratch`]), or a whole batch of
 //!   equal-shaped blocks in parallel ([`Plan::forward_batch`]); [`Plan::band_map`] labels each
 //!   coefficient with its sub-band. Generic over [`Float`] (`f32`, `f64`).
+//! - Surfaces: [`Raht`] (the region-adaptive hierarchical transform over weighted 3-D points,
+//!   coarse-to-fine coefficients with parents and scales for context modelling).
 //! - Selection ([`select`]): [`keep_count`], [`select_largest`] (O(n) quickselect,
 //!   deterministic ties) and batch variants, [`keep_by_threshold`], [`zero_all_but`].
 
@@ -25,6 +27,7 @@ mod float;
 mod kernel;
 mod nd;
 mod plan;
+pub mod raht;
 pub mod select;
 mod wavelet;
 
@@ -33,6 +36,7 @@ pub use error::WaveletError;
 pub use float::Float;
 pub use nd::{wavedecn, waverecn, Coeffs, DetailLevel, Levels, NdArray};
 pub use plan::{Plan, Scratch};
+pub use raht::{Raht, RahtParams};
 pub use select::{
     keep_by_threshold, keep_count, select_largest, select_largest_per_block, select_largest_pooled,
     zero_all_but, Selection,

@@ -23,11 +23,15 @@ use wavetex_reflectance::{fit, FitInput, FitParams, FitReport, TexelGraph, ViewC
 use wavetex_render::Condition;
 
 use crate::model::{
-    lit_mask, mesh_from_decoded, model_texels, tags, Meta, Model, ResidualMode, MODEL_FORMAT,
+    lit_mask, mesh_from_decoded, model_texels, tags, Layout, Meta, Model, ResidualMode,
+    MODEL_FORMAT,
 };
 use crate::progress::{Progress, Stages};
 use crate::residual::{encode_residual, ResidualParams, ResidualStats, TexelViews};
 use crate::sections::{decode_params, encode_atlas, encode_conditions, encode_params, ParamSteps};
+use crate::surface::{
+    decode_params_surface, encode_params_surface, encode_surface, surface_weights, SurfaceParams,
+};
 use crate::Error;
 
 /// Options of [`build`]; `Default` gives the command line's defaults.
@@ -58,6 +62,10 @@ pub struct BuildParams {
     pub specular_smoothing: u32,
     /// Least-squares unwrapping settings (conjugate-gradient iterations, Tikhonov weight).
     pub unwrap_solve: SolveParams,
+    /// Transform layout of the residual and the parameter maps (`--layout`).
+    pub layout: Layout,
+    /// Grid bits per axis of the surface transform's octree ([`Layout::Surface`]).
+    pub surface_grid_bits: u32,
 }
 
 impl Default for BuildParams {
@@ -75,6 +83,8 @@ impl Default for BuildParams {
             shadow_resolution: 1024,
             specular_smoothing: 0,
             unwrap_solve: SolveParams::default(),
+            layout: Layout::Surface,
+            surface_grid_bits: SurfaceParams::default().grid_bits,
         }
     }
 }
@@ -361,11 +371,36 @@ pub fn build(
     let steps = params
         .param_steps
         .unwrap_or_else(|| ParamSteps::for_keep(params.keep));
+    // Surface-transform weights: from the camera centres as the decoder will have them.
+    let surface_w = match params.layout {
+        Layout::Surface => {
+            let centers: Vec<nalgebra::Point3<f64>> =
+                conds.iter().map(|c| c.camera_center).collect();
+            surface_weights(atlas, &centers)
+        }
+        Layout::Patches => Vec::new(),
+    };
     let (param_bytes, decoded) =
         stages.run(progress, "parameters", 1, || -> Result<_, Error> {
-            let bytes = encode_params(atlas, &fitted, &steps, &params.wavelet)?;
-            let decoded = decode_params(atlas, &bytes, &params.wavelet)?;
-            Ok((bytes, decoded))
+            match params.layout {
+                Layout::Patches => {
+                    let bytes = encode_params(atlas, &fitted, &steps, &params.wavelet)?;
+                    let decoded = decode_params(atlas, &bytes, &params.wavelet)?;
+                    Ok((bytes, decoded))
+                }
+                Layout::Surface => {
+                    let st = steps.channel_steps();
+                    let bytes = encode_params_surface(
+                        atlas,
+                        &fitted,
+                        &surface_w,
+                        &st,
+                        params.surface_grid_bits,
+                    )?;
+                    let decoded = decode_params_surface(atlas, &bytes, &surface_w)?;
+                    Ok((bytes, decoded))
+                }
+            }
         })?;
     // 6. Residual.
     let residual: Vec<TexelViews> = stages.run(progress, "residual", nv as u64, || {
@@ -418,16 +453,30 @@ pub fn build(
                 fill_unobserved(r, &weight, circular);
             }
             let refs: Vec<&TexelViews> = filled.iter().collect();
-            encode_residual(
-                atlas,
-                &refs,
-                &ResidualParams {
-                    wavelet: params.wavelet.clone(),
-                    keep_percent: params.keep,
-                    step_ratio: params.step_ratio,
-                    ..ResidualParams::default()
-                },
-            )
+            match params.layout {
+                Layout::Patches => encode_residual(
+                    atlas,
+                    &refs,
+                    &ResidualParams {
+                        wavelet: params.wavelet.clone(),
+                        keep_percent: params.keep,
+                        step_ratio: params.step_ratio,
+                        ..ResidualParams::default()
+                    },
+                ),
+                Layout::Surface => encode_surface(
+                    atlas,
+                    &refs,
+                    &surface_w,
+                    &SurfaceParams {
+                        wavelet: params.wavelet.clone(),
+                        keep_percent: params.keep,
+                        step_ratio: params.step_ratio,
+                        grid_bits: params.surface_grid_bits,
+                        ..SurfaceParams::default()
+                    },
+                ),
+            }
         })?;
     // 7. Container.
     let (w, h) = capture.image_size();
@@ -437,6 +486,7 @@ pub fn build(
         keep: params.keep,
         patch_size: params.patch_size,
         residual: params.residual,
+        layout: params.layout,
         texels: nt,
         views: nv,
         width: w,

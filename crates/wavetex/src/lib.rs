@@ -18,12 +18,14 @@ pub mod fitdump;
 pub mod io;
 pub mod model;
 pub mod progress;
+pub mod rate;
 pub mod report;
 pub mod residual;
 pub mod sections;
+pub mod surface;
 pub mod synth;
 
 pub use build::{build, BuildParams, BuildReport, Built};
 pub use error::Error;
-pub use model::{Meta, Model, RenderOptions, Rendered, ResidualMode};
+pub use model::{Layout, Meta, Model, RenderOptions, Rendered, ResidualMode};
 pub use progress::{NoProgress, Progress};

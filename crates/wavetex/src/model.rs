@@ -20,6 +20,7 @@ use wavetex_render::{residual_weights, Condition};
 
 use crate::residual::{decode_residual, TexelViews};
 use crate::sections::{decode_atlas, decode_conditions, decode_params};
+use crate::surface::{decode_params_surface, decode_surface, surface_weights};
 use crate::Error;
 
 /// Section tags of a model file.
@@ -49,6 +50,28 @@ pub enum ResidualMode {
     Unfiltered,
 }
 
+/// How the residual and the parameter maps are transformed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Layout {
+    /// The paper's per-triangle patches: one 3-D DWT block per patch (views x s x s), parameter
+    /// maps per patch. Files without a `layout` key use it.
+    #[default]
+    Patches,
+    /// One transform over the whole surface ([`crate::surface`]): a view-axis DWT per texel and a
+    /// RAHT over the texel positions, for the residual and the parameter maps.
+    Surface,
+}
+
+impl std::fmt::Display for Layout {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Layout::Patches => "patches",
+            Layout::Surface => "surface",
+        })
+    }
+}
+
 /// The `META` section: what the decoder needs besides the binary sections, and a summary.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Meta {
@@ -62,6 +85,9 @@ pub struct Meta {
     pub patch_size: Option<u32>,
     /// Residual components.
     pub residual: ResidualMode,
+    /// Transform layout of the residual and the parameter maps.
+    #[serde(default)]
+    pub layout: Layout,
     /// Texel count of the atlas.
     pub texels: usize,
     /// Captured views.
@@ -160,10 +186,17 @@ impl Model {
         let mesh = mesh_from_decoded(&m).map_err(|e| section_error("MESH", e))?;
         let atlas = decode_atlas(&mesh, c.require(&tags::ATLAS)?, meta.texels)
             .map_err(|e| section_error("ATLS", e))?;
-        let params = decode_params(&atlas, c.require(&tags::PARAMS)?, &meta.wavelet)
-            .map_err(|e| section_error("PARM", e))?;
         let conditions =
             decode_conditions(c.require(&tags::COND)?).map_err(|e| section_error("COND", e))?;
+        let weights = (meta.layout == Layout::Surface).then(|| {
+            let centers: Vec<Point3<f64>> = conditions.iter().map(|c| c.camera_center).collect();
+            surface_weights(&atlas, &centers)
+        });
+        let params = match &weights {
+            None => decode_params(&atlas, c.require(&tags::PARAMS)?, &meta.wavelet),
+            Some(w) => decode_params_surface(&atlas, c.require(&tags::PARAMS)?, w),
+        }
+        .map_err(|e| section_error("PARM", e))?;
         if conditions.len() != meta.views {
             return Err(section_error(
                 "COND",
@@ -174,12 +207,11 @@ impl Model {
                 )),
             ));
         }
-        let residual = decode_residual(
-            &atlas,
-            c.require(&tags::RESIDUAL)?,
-            &meta.wavelet,
-            conditions.len(),
-        )
+        let resd = c.require(&tags::RESIDUAL)?;
+        let residual = match &weights {
+            None => decode_residual(&atlas, resd, &meta.wavelet, conditions.len()),
+            Some(w) => decode_surface(&atlas, resd, w, &meta.wavelet, conditions.len()),
+        }
         .map_err(|e| section_error("RESD", e))?;
         let expect = match meta.residual {
             ResidualMode::Separate => 2,

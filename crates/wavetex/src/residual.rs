@@ -246,6 +246,10 @@ impl<'a> Reader<'a> {
         self.pos = end;
         Ok(s)
     }
+    /// Bytes read so far.
+    pub(crate) fn position(&self) -> usize {
+        self.pos
+    }
     pub(crate) fn u8(&mut self) -> Result<u8, CodecError> {
         Ok(self.bytes(1)?[0])
     }

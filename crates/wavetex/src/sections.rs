@@ -286,7 +286,7 @@ impl ParamSteps {
 
     /// Per coded channel: `sqrt(K_d)` luma, chroma (twice coarser: the eye and the sRGB error
     /// are less sensitive to it), `K_s` RGB, `sigma`.
-    fn channel_steps(&self) -> [f32; PARAM_CHANNELS] {
+    pub fn channel_steps(&self) -> [f32; PARAM_CHANNELS] {
         [
             self.kd,
             2.0 * self.kd,

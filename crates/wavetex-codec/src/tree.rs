@@ -1,0 +1,378 @@
+//! Context-adaptive coder for a matrix of quantised coefficients whose rows and columns each form
+//! a tree: rows are, e.g., the surface coefficients of a RAHT (coarse to fine, each with a parent
+//! row), columns the view-axis wavelet coefficients times colour channels (each with a parent
+//! column, the same position one view level coarser).
+//!
+//! Values are `q[row * cols + col]`. The stream codes column by column, in column order, and in
+//! each column row by row, so a coefficient's row parent and column parent are always decoded
+//! before it (both must have smaller indices; [`TreeCoder::new`] checks). Per column:
+//!
+//! 1. a **column flag** (any nonzero), context = column class;
+//! 2. per row, **significance** with context (column class, row class, the row parent's magnitude
+//!    capped at 2, the column parent's magnitude capped at 2, the previous row's significance);
+//! 3. for a nonzero value, its **sign** (bypass), a **greater-than-one** flag (context = column
+//!    class x row class x parent magnitude), then `|q| - 2` as up to 10 context-coded unary bins
+//!    (per column class) and an adaptive Exp-Golomb escape (per column class).
+//!
+//! The stream is the raw range-coder output with no header: the caller knows the shape (from the
+//! geometry the decoder rebuilds). The decoder checks that it consumed its input exactly and never
+//! allocates more than `rows * cols` values, which the caller bounds.
+
+use crate::error::{CodecError, Result};
+use crate::quant::MAX_INDEX;
+use crate::rc::{Context, Decoder, Encoder, ExpGolomb};
+
+/// "No parent" in [`TreeShape`]'s parent arrays.
+pub const NO_PARENT: u32 = u32::MAX;
+/// Row classes the coder distinguishes (larger classes are clamped).
+pub const ROW_CLASSES: usize = 16;
+/// Column classes the coder distinguishes (larger classes are rejected).
+pub const COL_CLASSES: usize = 64;
+const UNARY: usize = 10;
+const SIG_PER: usize = 3 * 3 * 2;
+
+/// The two trees of a coefficient matrix.
+#[derive(Debug, Clone, Copy)]
+pub struct TreeShape<'a> {
+    /// Per row: its parent row (`< row`) or [`NO_PARENT`].
+    pub row_parent: &'a [u32],
+    /// Per row: its context class (e.g. the octree scale), clamped to `ROW_CLASSES - 1`.
+    pub row_class: &'a [u8],
+    /// Per column: its parent column (`< col`) or [`NO_PARENT`].
+    pub col_parent: &'a [u32],
+    /// Per column: its context class (`< COL_CLASSES`).
+    pub col_class: &'a [u8],
+}
+
+/// The coder for one [`TreeShape`].
+#[derive(Debug, Clone)]
+pub struct TreeCoder {
+    row_parent: Vec<u32>,
+    row_class: Vec<u8>,
+    col_parent: Vec<u32>,
+    col_class: Vec<u8>,
+}
+
+struct Model {
+    col: Vec<Context>,
+    sig: Vec<Context>,
+    gt1: Vec<Context>,
+    unary: Vec<Context>,
+    mag: Vec<ExpGolomb>,
+}
+
+impl Model {
+    fn new() -> Self {
+        Model {
+            col: vec![Context::new(); COL_CLASSES],
+            sig: vec![Context::new(); COL_CLASSES * ROW_CLASSES * SIG_PER],
+            gt1: vec![Context::new(); COL_CLASSES * ROW_CLASSES * 3],
+            unary: vec![Context::new(); COL_CLASSES * UNARY],
+            mag: vec![ExpGolomb::default(); COL_CLASSES],
+        }
+    }
+}
+
+fn cap(q: i32) -> usize {
+    (q.unsigned_abs() as usize).min(2)
+}
+
+impl TreeCoder {
+    /// Checks the trees (lengths, parents before children, classes in range).
+    pub fn new(shape: &TreeShape<'_>) -> Result<Self> {
+        let rows = shape.row_parent.len();
+        let cols = shape.col_parent.len();
+        if shape.row_class.len() != rows || shape.col_class.len() != cols {
+            return Err(CodecError::invalid(format!(
+                "tree coder: {rows} row parents but {} row classes, {cols} column parents but {} \
+                 column classes",
+                shape.row_class.len(),
+                shape.col_class.len()
+            )));
+        }
+        for (i, &p) in shape.row_parent.iter().enumerate() {
+            if p != NO_PARENT && p as usize >= i {
+                return Err(CodecError::invalid(format!(
+                    "tree coder: row {i} has parent {p} (must come before it)"
+                )));
+            }
+        }
+        for (i, &p) in shape.col_parent.iter().enumerate() {
+            if p != NO_PARENT && p as usize >= i {
+                return Err(CodecError::invalid(format!(
+                    "tree coder: column {i} has parent {p} (must come before it)"
+                )));
+            }
+        }
+        if let Some(c) = shape.col_class.iter().find(|&&c| c as usize >= COL_CLASSES) {
+            return Err(CodecError::invalid(format!(
+                "tree coder: column class {c} (at most {})",
+                COL_CLASSES - 1
+            )));
+        }
+        Ok(TreeCoder {
+            row_parent: shape.row_parent.to_vec(),
+            row_class: shape
+                .row_class
+                .iter()
+                .map(|&c| c.min(ROW_CLASSES as u8 - 1))
+                .collect(),
+            col_parent: shape.col_parent.to_vec(),
+            col_class: shape.col_class.to_vec(),
+        })
+    }
+
+    /// Rows of the matrix.
+    pub fn rows(&self) -> usize {
+        self.row_parent.len()
+    }
+
+    /// Columns of the matrix.
+    pub fn cols(&self) -> usize {
+        self.col_parent.len()
+    }
+
+    #[inline]
+    fn sig_ctx(&self, q: &[i32], r: usize, c: usize, cols: usize) -> (usize, usize) {
+        let rp = self.row_parent[r];
+        let pc = if rp == NO_PARENT {
+            1
+        } else {
+            cap(q[rp as usize * cols + c])
+        };
+        let cp = self.col_parent[c];
+        let vc = if cp == NO_PARENT {
+            1
+        } else {
+            cap(q[r * cols + cp as usize])
+        };
+        let nc = usize::from(r > 0 && q[(r - 1) * cols + c] != 0);
+        let base =
+            (self.col_class[c] as usize * ROW_CLASSES + self.row_class[r] as usize) * SIG_PER;
+        (base + (pc * 3 + vc) * 2 + nc, pc)
+    }
+
+    /// Codes `q[row * cols + col]`; magnitudes must not exceed [`MAX_INDEX`].
+    pub fn encode(&self, q: &[i32]) -> Result<Vec<u8>> {
+        let (rows, cols) = (self.rows(), self.cols());
+        if rows.checked_mul(cols) != Some(q.len()) {
+            return Err(CodecError::invalid(format!(
+                "tree coder: {} values for {rows} x {cols}",
+                q.len()
+            )));
+        }
+        if let Some(v) = q.iter().find(|v| v.unsigned_abs() > MAX_INDEX as u32) {
+            return Err(CodecError::invalid(format!(
+                "tree coder: value {v} beyond the largest index {MAX_INDEX}"
+            )));
+        }
+        let mut m = Model::new();
+        let mut enc = Encoder::new();
+        for c in 0..cols {
+            let cc = self.col_class[c] as usize;
+            let any = (0..rows).any(|r| q[r * cols + c] != 0);
+            enc.bit(&mut m.col[cc], any);
+            if !any {
+                continue;
+            }
+            for r in 0..rows {
+                let v = q[r * cols + c];
+                let (ctx, pc) = self.sig_ctx(q, r, c, cols);
+                enc.bit(&mut m.sig[ctx], v != 0);
+                if v == 0 {
+                    continue;
+                }
+                enc.bypass(v < 0);
+                let a = v.unsigned_abs();
+                let g = (cc * ROW_CLASSES + self.row_class[r] as usize) * 3 + pc;
+                enc.bit(&mut m.gt1[g], a > 1);
+                if a > 1 {
+                    let rest = a - 2;
+                    let un = &mut m.unary[cc * UNARY..(cc + 1) * UNARY];
+                    let mut done = false;
+                    for (i, ctx) in un.iter_mut().enumerate() {
+                        let more = rest > i as u32;
+                        enc.bit(ctx, more);
+                        if !more {
+                            done = true;
+                            break;
+                        }
+                    }
+                    if !done {
+                        m.mag[cc].encode(&mut enc, rest - UNARY as u32);
+                    }
+                }
+            }
+        }
+        Ok(enc.finish())
+    }
+
+    /// Decodes a stream written by [`TreeCoder::encode`] for the same shape.
+    pub fn decode(&self, data: &[u8]) -> Result<Vec<i32>> {
+        let (rows, cols) = (self.rows(), self.cols());
+        let n = rows
+            .checked_mul(cols)
+            .ok_or_else(|| CodecError::limits("tree coder: rows x columns overflow"))?;
+        let mut q = vec![0i32; n];
+        let mut m = Model::new();
+        let mut dec = Decoder::new(data);
+        for c in 0..cols {
+            let cc = self.col_class[c] as usize;
+            if !dec.bit(&mut m.col[cc]) {
+                continue;
+            }
+            for r in 0..rows {
+                let (ctx, pc) = self.sig_ctx(&q, r, c, cols);
+                if !dec.bit(&mut m.sig[ctx]) {
+                    continue;
+                }
+                let neg = dec.bypass();
+                let g = (cc * ROW_CLASSES + self.row_class[r] as usize) * 3 + pc;
+                let mut a: u32 = 1;
+                if dec.bit(&mut m.gt1[g]) {
+                    let un = &mut m.unary[cc * UNARY..(cc + 1) * UNARY];
+                    let mut rest = UNARY as u32;
+                    for (i, ctx) in un.iter_mut().enumerate() {
+                        if !dec.bit(ctx) {
+                            rest = i as u32;
+                            break;
+                        }
+                    }
+                    if rest == UNARY as u32 {
+                        rest = m.mag[cc]
+                            .decode(&mut dec)
+                            .and_then(|x| x.checked_add(UNARY as u32))
+                            .ok_or_else(|| {
+                                CodecError::corrupt("tree coder stream: magnitude code too long")
+                            })?;
+                    }
+                    a = rest
+                        .checked_add(2)
+                        .filter(|&x| x <= MAX_INDEX as u32)
+                        .ok_or_else(|| {
+                            CodecError::corrupt("tree coder stream: magnitude out of range")
+                        })?;
+                }
+                q[r * cols + c] = if neg { -(a as i32) } else { a as i32 };
+            }
+            if dec.overrun() > 0 {
+                return Err(CodecError::truncated(
+                    "tree coder stream",
+                    (data.len() + dec.overrun()) as u64,
+                    data.len() as u64,
+                ));
+            }
+        }
+        if !dec.exact_end() {
+            return Err(CodecError::corrupt(format!(
+                "tree coder stream: {} of {} bytes used",
+                dec.consumed(),
+                data.len()
+            )));
+        }
+        Ok(q)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn shape(rows: usize, cols: usize) -> (Vec<u32>, Vec<u8>, Vec<u32>, Vec<u8>) {
+        let rp = (0..rows)
+            .map(|r| if r == 0 { NO_PARENT } else { (r / 2) as u32 })
+            .collect();
+        let rc = (0..rows)
+            .map(|r| (usize::BITS - r.leading_zeros()) as u8)
+            .collect();
+        let cp = (0..cols)
+            .map(|c| if c < 3 { NO_PARENT } else { (c - 3) as u32 })
+            .collect();
+        let cc = (0..cols).map(|c| (c % 12) as u8).collect();
+        (rp, rc, cp, cc)
+    }
+
+    #[test]
+    fn round_trip_sparse_and_dense() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for (rows, cols, density) in [
+            (1usize, 1usize, 1.0f64),
+            (300, 9, 0.05),
+            (1000, 24, 0.3),
+            (50, 6, 0.0),
+        ] {
+            let (rp, rc, cp, cc) = shape(rows, cols);
+            let coder = TreeCoder::new(&TreeShape {
+                row_parent: &rp,
+                row_class: &rc,
+                col_parent: &cp,
+                col_class: &cc,
+            })
+            .unwrap();
+            let q: Vec<i32> = (0..rows * cols)
+                .map(|_| {
+                    if rng.random_bool(density) {
+                        let m = if rng.random_bool(0.1) {
+                            rng.random_range(1..100_000)
+                        } else {
+                            rng.random_range(1..4)
+                        };
+                        if rng.random_bool(0.5) {
+                            -m
+                        } else {
+                            m
+                        }
+                    } else {
+                        0
+                    }
+                })
+                .collect();
+            let bytes = coder.encode(&q).unwrap();
+            assert_eq!(coder.decode(&bytes).unwrap(), q);
+            // Truncation and trailing garbage are errors, never panics.
+            if bytes.len() > 2 {
+                assert!(coder.decode(&bytes[..bytes.len() / 2]).is_err());
+            }
+            let mut long = bytes.clone();
+            long.extend_from_slice(&[0x55; 16]);
+            assert!(coder.decode(&long).is_err());
+        }
+    }
+
+    #[test]
+    fn garbage_never_panics() {
+        let (rp, rc, cp, cc) = shape(200, 6);
+        let coder = TreeCoder::new(&TreeShape {
+            row_parent: &rp,
+            row_class: &rc,
+            col_parent: &cp,
+            col_class: &cc,
+        })
+        .unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(77);
+        for len in [0usize, 1, 4, 13, 200, 4000] {
+            let junk: Vec<u8> = (0..len).map(|_| rng.random()).collect();
+            let _ = coder.decode(&junk);
+        }
+    }
+
+    #[test]
+    fn rejects_bad_shapes() {
+        let bad_parent = [NO_PARENT, 1];
+        assert!(TreeCoder::new(&TreeShape {
+            row_parent: &bad_parent,
+            row_class: &[0, 0],
+            col_parent: &[NO_PARENT],
+            col_class: &[0],
+        })
+        .is_err());
+        assert!(TreeCoder::new(&TreeShape {
+            row_parent: &[NO_PARENT],
+            row_class: &[0],
+            col_parent: &[NO_PARENT],
+            col_class: &[64],
+        })
+        .is_err());
+    }
+}

@@ -1,0 +1,116 @@
+//! Development diagnostic: rate-distortion of the transform layouts.
+//! `cargo run --release -p wavetex --example surface_diag -- CAPTURE_DIR [keep ...]`
+//!
+//! Builds the capture with each layout (`LAYOUTS=patches,surface` by default) at each keep and
+//! prints bytes per section and the RMSE (8-bit sRGB over the object masks, rendered over black)
+//! of the input views, the held-out novel and relit views, and the model alone on the input views.
+//! Environment: `PSTEPS=kd,ks,sigma` (parameter steps), `GRID` (surface grid bits), `STEP`.
+
+use rayon::prelude::*;
+use wavetex::eval::{capture_targets, heldout_targets, is_relit, Target};
+use wavetex::io::linear_to_srgb8;
+use wavetex::{build, BuildParams, Layout, Model, NoProgress, RenderOptions};
+use wavetex_capture::Capture;
+
+fn rmse_black(model: &Model, targets: &[Target], residual: bool) -> f64 {
+    if targets.is_empty() {
+        return f64::NAN;
+    }
+    let opts = RenderOptions {
+        residual,
+        ..RenderOptions::default()
+    };
+    let (se, n) = targets
+        .par_iter()
+        .map(|t| {
+            let r = model.render(&t.camera, &t.light, t.turntable_deg, &opts);
+            let mut se = 0.0f64;
+            let mut n = 0usize;
+            for (p, &m) in t.mask.iter().enumerate() {
+                if m {
+                    for c in 0..3 {
+                        let a = f64::from(linear_to_srgb8(r.rgb[p][c]));
+                        let b = f64::from(linear_to_srgb8(t.image.data[p][c]));
+                        se += (a - b) * (a - b);
+                    }
+                    n += 3;
+                }
+            }
+            (se, n)
+        })
+        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    (se / n.max(1) as f64).sqrt()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let dir = std::path::PathBuf::from(&args[1]);
+    let keeps: Vec<f64> = args[2..].iter().filter_map(|s| s.parse().ok()).collect();
+    let layouts: Vec<Layout> = std::env::var("LAYOUTS")
+        .unwrap_or_else(|_| "patches,surface".into())
+        .split(',')
+        .map(|s| match s {
+            "patches" => Layout::Patches,
+            _ => Layout::Surface,
+        })
+        .collect();
+    let cap = Capture::open(&dir).expect("open");
+    let targets = capture_targets(&cap).expect("targets");
+    let held = heldout_targets(&dir.join("heldout.json"), &cap).unwrap_or_default();
+    let (relit, novel): (Vec<_>, Vec<_>) = held.into_iter().partition(|t| is_relit(t, &cap));
+    println!("layout   keep    bytes  input  novel  relit  model | sections");
+    for layout in layouts {
+        for &keep in &keeps {
+            let mut p = BuildParams {
+                keep,
+                layout,
+                ..BuildParams::default()
+            };
+            if let Ok(v) = std::env::var("PSTEPS") {
+                let x: Vec<f32> = v.split(',').map(|s| s.parse().unwrap()).collect();
+                p.param_steps = Some(wavetex::sections::ParamSteps {
+                    kd: x[0],
+                    ks: x[1],
+                    sigma: x[2],
+                    specular_detail: false,
+                });
+            }
+            if let Ok(v) = std::env::var("PMUL") {
+                let k: f32 = v.parse().unwrap();
+                let b = wavetex::sections::ParamSteps::for_keep(keep);
+                p.param_steps = Some(wavetex::sections::ParamSteps {
+                    kd: b.kd * k,
+                    ks: b.ks * k,
+                    sigma: b.sigma * k,
+                    specular_detail: false,
+                });
+            }
+            if let Ok(v) = std::env::var("TPP") {
+                p.texels_per_pixel = v.parse().unwrap();
+            }
+            if let Ok(v) = std::env::var("GRID") {
+                p.surface_grid_bits = v.parse().unwrap();
+            }
+            if let Ok(v) = std::env::var("STEP") {
+                p.step_ratio = v.parse().unwrap();
+            }
+            let t = std::time::Instant::now();
+            let built = build(&cap, &p, &NoProgress).expect("build");
+            let secs = t.elapsed().as_secs_f64();
+            let m = &built.model;
+            println!(
+                "{layout:8} {keep:5.2} {:8} {:6.3} {:6.3} {:6.3} {:6.3} | {:?} ({secs:.2}s)",
+                built.bytes.len(),
+                rmse_black(m, &targets, true),
+                rmse_black(m, &novel, true),
+                rmse_black(m, &relit, true),
+                rmse_black(m, &targets, false),
+                m.sections
+                    .iter()
+                    .filter(|s| s.0 != "META")
+                    .map(|s| format!("{} {}", s.0, s.1))
+                    .collect::<Vec<_>>(),
+            );
+        }
+    }
+}

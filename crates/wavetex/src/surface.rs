@@ -1,0 +1,469 @@
+//! The surface residual codec: one transform over the whole surface instead of one per patch.
+//!
+//! Each texel's view sequence is transformed by a 1-D periodization DWT along the views; then, for
+//! every view coefficient and colour channel, the values of all texels form a signal on the surface,
+//! transformed by a region-adaptive hierarchical transform ([`wavetex_wavelet::Raht`]) over the
+//! texel positions. Its weights are what the decoder can compute from the file alone: per texel the
+//! sum over the captured camera centres of `max(0, n . d)` (how much of the texel the views saw,
+//! without occlusion), so texels no camera faces take no part and cost no bits, and the transform is
+//! orthonormal in the norm that weights a texel by how often and how squarely it is seen.
+//!
+//! Coefficients are thinned to the `keep`% largest over the whole model, quantized with one step and
+//! coded by [`wavetex_codec::tree::TreeCoder`], whose contexts follow both trees (surface parent,
+//! view parent).
+//!
+//! Data flow: [`TexelViews`] (as the patch codec takes them) -> [`encode_surface`] -> bytes (the
+//! `RESD` section with layout `surface`) -> [`decode_surface`] -> [`TexelViews`].
+//!
+//! Stream layout (little endian): `u32 n_views`, `u8 view_levels`, `u8 components`,
+//! `u8 grid_bits`, `f32 step`, `u32 coded_texels`, then the tree coder's stream.
+
+use nalgebra::Point3;
+use rayon::prelude::*;
+use wavetex_codec::quant::Quantizer;
+use wavetex_codec::tree::{TreeCoder, TreeShape, NO_PARENT};
+use wavetex_codec::CodecError;
+use wavetex_geometry::Atlas;
+use wavetex_wavelet::{keep_count, select_largest_pooled, Plan, Raht, RahtParams, Wavelet};
+
+use crate::residual::{
+    dyadic_levels, from_opponent, to_opponent, Reader, ResidualStats, TexelViews,
+};
+use crate::Error;
+
+/// Options of [`encode_surface`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurfaceParams {
+    /// Wavelet of the view axis (PyWavelets name).
+    pub wavelet: String,
+    /// Percentage of coefficients to keep (0..=100).
+    pub keep_percent: f64,
+    /// Quantizer step as a fraction of the selection threshold.
+    pub step_ratio: f64,
+    /// Most levels along the view axis.
+    pub max_view_levels: usize,
+    /// Smallest quantizer step (linear radiance units).
+    pub min_step: f32,
+    /// Grid bits per axis of the surface transform's octree.
+    pub grid_bits: u32,
+}
+
+impl Default for SurfaceParams {
+    fn default() -> Self {
+        SurfaceParams {
+            wavelet: "db4".into(),
+            keep_percent: 2.0,
+            step_ratio: 1.0,
+            max_view_levels: 3,
+            min_step: 1e-4,
+            grid_bits: 12,
+        }
+    }
+}
+
+fn corrupt(what: impl Into<String>) -> Error {
+    Error::Codec(CodecError::Corrupt { what: what.into() })
+}
+
+/// Per texel of `atlas`: the surface transform's weight, from the camera centres alone (rounded to
+/// `f32` as the conditions section stores them, so encoder and decoder agree bit for bit).
+pub fn surface_weights(atlas: &Atlas, camera_centers: &[Point3<f64>]) -> Vec<f32> {
+    let centers: Vec<[f64; 3]> = camera_centers
+        .iter()
+        .map(|c| [c.x, c.y, c.z].map(|x| f64::from(x as f32)))
+        .collect();
+    let pos = atlas.texel_positions();
+    let nrm = atlas.texel_normals();
+    (0..atlas.texel_count)
+        .into_par_iter()
+        .map(|t| {
+            if !atlas.is_texel_used(t) {
+                return 0.0;
+            }
+            let (p, n) = (pos[t], nrm[t]);
+            let mut w = 0.0f64;
+            for c in &centers {
+                let d = [c[0] - p.x, c[1] - p.y, c[2] - p.z];
+                let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                if len > 0.0 {
+                    let cos = (n.x * d[0] + n.y * d[1] + n.z * d[2]) / len;
+                    if cos > 0.05 {
+                        w += cos;
+                    }
+                }
+            }
+            w as f32
+        })
+        .collect()
+}
+
+/// The two trees and the transforms of one model.
+struct Layout {
+    raht: Raht,
+    plan: Option<Plan<f32>>,
+    n_comp: usize,
+    nv: usize,
+    row_class: Vec<u8>,
+    col_parent: Vec<u32>,
+    col_class: Vec<u8>,
+}
+
+impl Layout {
+    fn new(
+        atlas: &Atlas,
+        weights: &[f32],
+        wavelet: &Wavelet,
+        nv: usize,
+        view_levels: usize,
+        n_comp: usize,
+        grid_bits: u32,
+    ) -> Result<Self, Error> {
+        let pos: Vec<[f64; 3]> = atlas
+            .texel_positions()
+            .iter()
+            .map(|p| [p.x, p.y, p.z])
+            .collect();
+        let raht = Raht::new(&pos, weights, &RahtParams { bits: grid_bits })?;
+        let plan = if nv > 1 {
+            Some(Plan::<f32>::new(wavelet, &[nv], &[view_levels])?)
+        } else {
+            None
+        };
+        let row_class = raht.scales().to_vec();
+        // Columns: (component, channel, view coefficient k) with k in Mallat order.
+        let a0 = nv >> view_levels;
+        let band = |k: usize| -> usize {
+            if k < a0 {
+                0
+            } else {
+                // d_L is band 1, d_{L-1} band 2, ...
+                1 + (usize::BITS - 1 - (k / a0).leading_zeros()) as usize
+            }
+        };
+        let cols = n_comp * 3 * nv;
+        let mut col_parent = vec![NO_PARENT; cols];
+        let mut col_class = vec![0u8; cols];
+        for comp in 0..n_comp {
+            for ch in 0..3 {
+                let base = (comp * 3 + ch) * nv;
+                for k in 0..nv {
+                    let c = base + k;
+                    col_class[c] = ((comp * 3 + ch) * (view_levels + 1) + band(k)) as u8;
+                    col_parent[c] = if k < a0 {
+                        if ch > 0 {
+                            ((comp * 3) * nv + k) as u32
+                        } else {
+                            NO_PARENT
+                        }
+                    } else if k < 2 * a0 {
+                        (base + k - a0) as u32
+                    } else {
+                        (base + k / 2) as u32
+                    };
+                }
+            }
+        }
+        Ok(Layout {
+            raht,
+            plan,
+            n_comp,
+            nv,
+            row_class,
+            col_parent,
+            col_class,
+        })
+    }
+
+    fn cols(&self) -> usize {
+        self.n_comp * 3 * self.nv
+    }
+
+    fn coder(&self) -> Result<TreeCoder, Error> {
+        Ok(TreeCoder::new(&TreeShape {
+            row_parent: self.raht.parents(),
+            row_class: &self.row_class,
+            col_parent: &self.col_parent,
+            col_class: &self.col_class,
+        })?)
+    }
+}
+
+/// Encodes the residual components `comps` (1 or 2, same shape; unobserved texel-views already
+/// filled) of the texels of `atlas`, with the surface weights `weights` ([`surface_weights`]).
+pub fn encode_surface(
+    atlas: &Atlas,
+    comps: &[&TexelViews],
+    weights: &[f32],
+    params: &SurfaceParams,
+) -> Result<(Vec<u8>, ResidualStats), Error> {
+    let nv = comps[0].n_views;
+    let nt = atlas.texel_count;
+    let n_comp = comps.len();
+    let wavelet = Wavelet::from_name(&params.wavelet)?;
+    let view_levels = dyadic_levels(nv, params.max_view_levels);
+    let lay = Layout::new(
+        atlas,
+        weights,
+        &wavelet,
+        nv,
+        view_levels,
+        n_comp,
+        params.grid_bits,
+    )?;
+    let cols = lay.cols();
+    // Per texel: [comp][channel][view] in the opponent basis, then the view transform.
+    let mut rows = vec![0.0f32; nt * cols];
+    rows.par_chunks_mut(cols).enumerate().for_each(|(t, dst)| {
+        for (k, comp) in comps.iter().enumerate() {
+            for v in 0..nv {
+                let o = to_opponent(comp.data[v * nt + t]);
+                for ch in 0..3 {
+                    dst[(k * 3 + ch) * nv + v] = o[ch];
+                }
+            }
+        }
+    });
+    if let Some(plan) = &lay.plan {
+        plan.forward_batch(&mut rows)?;
+    }
+    let coeffs = lay.raht.forward(&rows, cols)?;
+    drop(rows);
+    let total = coeffs.len();
+    let k = keep_count(params.keep_percent / 100.0, total);
+    let sel = select_largest_pooled(&coeffs, k);
+    let threshold = if sel.is_empty() {
+        1.0
+    } else {
+        sel.threshold as f32
+    };
+    let step = (threshold * params.step_ratio as f32).max(params.min_step);
+    let quant = Quantizer::with_step(step);
+    let mut q = vec![0i32; total];
+    for &i in &sel.indices {
+        q[i] = quant.quantize(coeffs[i]);
+    }
+    let kept = q.iter().filter(|&&x| x != 0).count();
+    let stream = lay.coder()?.encode(&q)?;
+    let mut out = Vec::with_capacity(stream.len() + 16);
+    out.extend_from_slice(&(nv as u32).to_le_bytes());
+    out.push(view_levels as u8);
+    out.push(n_comp as u8);
+    out.push(params.grid_bits as u8);
+    out.extend_from_slice(&step.to_le_bytes());
+    out.extend_from_slice(&(lay.raht.len() as u32).to_le_bytes());
+    out.extend_from_slice(&stream);
+    let stats = ResidualStats {
+        coefficients: total,
+        kept,
+        bytes: out.len(),
+        step,
+        view_levels,
+    };
+    Ok((out, stats))
+}
+
+/// Decodes a stream written by [`encode_surface`] for the same atlas and weights; its header must
+/// declare `expected_views` views (checked before anything is allocated).
+pub fn decode_surface(
+    atlas: &Atlas,
+    data: &[u8],
+    weights: &[f32],
+    wavelet: &str,
+    expected_views: usize,
+) -> Result<Vec<TexelViews>, Error> {
+    let wavelet = Wavelet::from_name(wavelet)?;
+    let mut r = Reader::new(data, "residual section");
+    let nv = r.u32()? as usize;
+    let view_levels = r.u8()? as usize;
+    let n_comp = r.u8()? as usize;
+    let grid_bits = u32::from(r.u8()?);
+    let step = r.f32()?;
+    let coded = r.u32()? as usize;
+    if !(1..=2).contains(&n_comp) {
+        return Err(corrupt(format!(
+            "residual section: {n_comp} components (expected 1 or 2)"
+        )));
+    }
+    if !(step.is_finite() && step > 0.0) {
+        return Err(corrupt(format!("residual section: quantizer step {step}")));
+    }
+    if nv != expected_views || view_levels > dyadic_levels(nv, 16) || !(1..=21).contains(&grid_bits)
+    {
+        return Err(corrupt(format!(
+            "residual section: {nv} views, {view_levels} view levels, {grid_bits} grid bits"
+        )));
+    }
+    let lay = Layout::new(atlas, weights, &wavelet, nv, view_levels, n_comp, grid_bits)?;
+    if coded != lay.raht.len() {
+        return Err(corrupt(format!(
+            "residual section: {coded} coded texels, the model's geometry gives {}",
+            lay.raht.len()
+        )));
+    }
+    let cols = lay.cols();
+    let q = lay.coder()?.decode(&data[r.position()..])?;
+    let quant = Quantizer::with_step(step);
+    let coeffs: Vec<f32> = q.iter().map(|&x| quant.dequantize(x)).collect();
+    let mut rows = lay.raht.inverse(&coeffs, cols)?;
+    drop(coeffs);
+    if let Some(plan) = &lay.plan {
+        plan.inverse_batch(&mut rows)?;
+    }
+    let nt = atlas.texel_count;
+    let mut out: Vec<TexelViews> = (0..n_comp).map(|_| TexelViews::zeros(nv, nt)).collect();
+    for (k, comp) in out.iter_mut().enumerate() {
+        comp.data
+            .par_chunks_mut(nt)
+            .enumerate()
+            .for_each(|(v, row)| {
+                for (t, px) in row.iter_mut().enumerate() {
+                    let src = &rows[t * cols..(t + 1) * cols];
+                    *px = from_opponent(std::array::from_fn(|ch| src[(k * 3 + ch) * nv + v]));
+                }
+            });
+    }
+    Ok(out)
+}
+
+/// Channels of the parameter maps as the surface codec codes them: `sqrt(K_d)` in the opponent
+/// basis (luma, two chroma), `K_s` RGB, `sigma`.
+pub const PARAM_CHANNELS: usize = 7;
+
+/// Weight of a texel no camera faces, relative to the mean weight: such texels stay in the
+/// parameter transform (a relit or novel view may show them) but their detail costs next to
+/// nothing, so they decode close to their neighbours' weighted mean.
+const PARAM_FLOOR: f32 = 0.01;
+
+fn param_weights(atlas: &Atlas, weights: &[f32]) -> Vec<f32> {
+    let (sum, n) = weights
+        .iter()
+        .filter(|&&w| w > 0.0)
+        .fold((0.0f64, 0usize), |(s, n), &w| (s + f64::from(w), n + 1));
+    let mean = if n > 0 { (sum / n as f64) as f32 } else { 1.0 };
+    weights
+        .iter()
+        .enumerate()
+        .map(|(t, &w)| {
+            if atlas.is_texel_used(t) {
+                (w / mean).max(PARAM_FLOOR)
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+fn param_layout(
+    atlas: &Atlas,
+    weights: &[f32],
+    grid_bits: u32,
+) -> Result<(Raht, TreeCoder), Error> {
+    let pos: Vec<[f64; 3]> = atlas
+        .texel_positions()
+        .iter()
+        .map(|p| [p.x, p.y, p.z])
+        .collect();
+    let raht = Raht::new(
+        &pos,
+        &param_weights(atlas, weights),
+        &RahtParams { bits: grid_bits },
+    )?;
+    let col_parent = [NO_PARENT, 0, 0, NO_PARENT, 3, 3, 3];
+    let col_class: Vec<u8> = (0..PARAM_CHANNELS as u8).collect();
+    let coder = TreeCoder::new(&TreeShape {
+        row_parent: raht.parents(),
+        row_class: raht.scales(),
+        col_parent: &col_parent,
+        col_class: &col_class,
+    })?;
+    Ok((raht, coder))
+}
+
+/// Codes the parameter maps over the surface: per texel the [`PARAM_CHANNELS`] channels, divided
+/// by their quantizer steps `steps`, transformed by one RAHT over all texels (weights from
+/// [`surface_weights`], normalized to mean 1), rounded and tree-coded.
+/// Stream: `u8 grid_bits`, `7 x f32 steps`, then the tree coder's stream.
+pub fn encode_params_surface(
+    atlas: &Atlas,
+    params: &wavetex_reflectance::Parameters,
+    weights: &[f32],
+    steps: &[f32; PARAM_CHANNELS],
+    grid_bits: u32,
+) -> Result<Vec<u8>, Error> {
+    if let Some(s) = steps.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+        return Err(Error::Codec(CodecError::InvalidInput {
+            what: format!("parameter steps: {s} is not a positive step"),
+        }));
+    }
+    let (raht, coder) = param_layout(atlas, weights, grid_bits)?;
+    let nt = atlas.texel_count;
+    let mut values = vec![0.0f32; nt * PARAM_CHANNELS];
+    for (t, dst) in values.chunks_mut(PARAM_CHANNELS).enumerate() {
+        let q = to_opponent(params.kd[t].map(|x| x.max(0.0).sqrt()));
+        let v = [
+            q[0],
+            q[1],
+            q[2],
+            params.ks[t][0],
+            params.ks[t][1],
+            params.ks[t][2],
+            params.sigma[t],
+        ];
+        for c in 0..PARAM_CHANNELS {
+            dst[c] = v[c] / steps[c];
+        }
+    }
+    let coeffs = raht.forward(&values, PARAM_CHANNELS)?;
+    let quant = Quantizer::with_step(1.0);
+    let q: Vec<i32> = coeffs.iter().map(|&c| quant.quantize(c)).collect();
+    let stream = coder.encode(&q)?;
+    let mut out = Vec::with_capacity(stream.len() + 1 + 4 * PARAM_CHANNELS);
+    out.push(grid_bits as u8);
+    for s in steps {
+        out.extend_from_slice(&s.to_le_bytes());
+    }
+    out.extend_from_slice(&stream);
+    Ok(out)
+}
+
+/// Decodes parameter maps written by [`encode_params_surface`] for the same atlas and weights.
+pub fn decode_params_surface(
+    atlas: &Atlas,
+    data: &[u8],
+    weights: &[f32],
+) -> Result<wavetex_reflectance::Parameters, Error> {
+    let mut r = Reader::new(data, "parameter section");
+    let grid_bits = u32::from(r.u8()?);
+    if !(1..=21).contains(&grid_bits) {
+        return Err(corrupt(format!("parameter section: {grid_bits} grid bits")));
+    }
+    let mut steps = [0.0f32; PARAM_CHANNELS];
+    for s in &mut steps {
+        *s = r.f32()?;
+        if !(s.is_finite() && *s > 0.0) {
+            return Err(corrupt(format!("parameter section: quantizer step {s}")));
+        }
+    }
+    let (raht, coder) = param_layout(atlas, weights, grid_bits)?;
+    let q = coder.decode(&data[r.position()..])?;
+    let coeffs: Vec<f32> = q.iter().map(|&x| x as f32).collect();
+    let values = raht.inverse(&coeffs, PARAM_CHANNELS)?;
+    let nt = atlas.texel_count;
+    let mut p = wavetex_reflectance::Parameters {
+        kd: vec![[0.0; 3]; nt],
+        ks: vec![[0.0; 3]; nt],
+        sigma: vec![0.1; nt],
+        status: vec![wavetex_reflectance::TexelStatus::Fitted; nt],
+    };
+    for (t, v) in values.chunks(PARAM_CHANNELS).enumerate() {
+        let v: [f32; PARAM_CHANNELS] = std::array::from_fn(|c| v[c] * steps[c]);
+        let kd = from_opponent([v[0], v[1], v[2]]);
+        p.kd[t] = kd.map(|x| {
+            let x = x.max(0.0);
+            x * x
+        });
+        p.ks[t] = [v[3].max(0.0), v[4].max(0.0), v[5].max(0.0)];
+        p.sigma[t] = v[6].max(1e-3);
+    }
+    Ok(p)
+}

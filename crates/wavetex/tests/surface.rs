@@ -1,0 +1,199 @@
+//! The surface layout (view-axis DWT x RAHT over texel positions) on a synthetic capture: exact
+//! reconstruction at full rate, parameter maps within their quantizer steps, damaged streams
+//! refused, and both layouts decodable from their files.
+
+use std::sync::OnceLock;
+
+use rand::{Rng, SeedableRng};
+use wavetex::residual::TexelViews;
+use wavetex::surface::{
+    decode_params_surface, decode_surface, encode_params_surface, encode_surface, surface_weights,
+    SurfaceParams, PARAM_CHANNELS,
+};
+use wavetex::synth::{synthesize, SynthParams};
+use wavetex::{build, BuildParams, Built, Layout, Model, NoProgress};
+use wavetex_capture::Capture;
+
+fn built() -> &'static (tempfile::TempDir, Capture, Built) {
+    static C: OnceLock<(tempfile::TempDir, Capture, Built)> = OnceLock::new();
+    C.get_or_init(|| {
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let mut p = SynthParams::default();
+        p.rig.size = 64;
+        p.views = 16;
+        p.rings = 10;
+        synthesize(tmp.path(), &p).expect("synthesize");
+        let cap = Capture::open(tmp.path()).expect("open");
+        let b = build(&cap, &BuildParams::default(), &NoProgress).expect("build");
+        (tmp, cap, b)
+    })
+}
+
+fn weights(model: &Model) -> Vec<f32> {
+    let centers: Vec<_> = model.conditions.iter().map(|c| c.camera_center).collect();
+    surface_weights(&model.atlas, &centers)
+}
+
+#[test]
+fn the_default_build_uses_the_surface_layout() {
+    let (_, _, b) = built();
+    assert_eq!(b.model.meta.layout, Layout::Surface);
+}
+
+#[test]
+fn full_rate_reconstructs_every_weighted_texel_view() {
+    let (_, _, b) = built();
+    let m = &b.model;
+    let w = weights(m);
+    let nt = m.atlas.texel_count;
+    let nv = m.conditions.len();
+    assert!(w.iter().any(|&x| x == 0.0), "some texels face no camera");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+    for n_comp in [1usize, 2] {
+        let comps: Vec<TexelViews> = (0..n_comp)
+            .map(|_| {
+                let mut tv = TexelViews::zeros(nv, nt);
+                for x in &mut tv.data {
+                    *x = std::array::from_fn(|_| rng.random_range(-0.2f32..0.2));
+                }
+                tv
+            })
+            .collect();
+        let refs: Vec<&TexelViews> = comps.iter().collect();
+        let params = SurfaceParams {
+            keep_percent: 100.0,
+            ..SurfaceParams::default()
+        };
+        let (bytes, stats) = encode_surface(&m.atlas, &refs, &w, &params).expect("encode");
+        assert_eq!(
+            stats.coefficients,
+            w.iter().filter(|&&x| x > 0.0).count() * nv * 3 * n_comp
+        );
+        let dec = decode_surface(&m.atlas, &bytes, &w, &params.wavelet, nv).expect("decode");
+        assert_eq!(dec.len(), n_comp);
+        let mut worst = 0.0f32;
+        for (a, b) in comps.iter().zip(&dec) {
+            for v in 0..nv {
+                for t in 0..nt {
+                    let (x, y) = (a.get(v, t), b.get(v, t));
+                    for c in 0..3 {
+                        if w[t] > 0.0 {
+                            worst = worst.max((x[c] - y[c]).abs());
+                        } else {
+                            assert_eq!(y[c], 0.0, "texel {t} faces no camera and decodes to 0");
+                        }
+                    }
+                }
+            }
+        }
+        // Step 1e-4 per coefficient; a texel of the smallest weight sees it amplified.
+        assert!(worst < 2e-3, "{n_comp} components: worst error {worst}");
+        // A thinned stream decodes too, and is smaller.
+        let (small, _) = encode_surface(
+            &m.atlas,
+            &refs,
+            &w,
+            &SurfaceParams {
+                keep_percent: 2.0,
+                ..SurfaceParams::default()
+            },
+        )
+        .expect("encode");
+        assert!(small.len() * 4 < bytes.len());
+        decode_surface(&m.atlas, &small, &w, &params.wavelet, nv).expect("decode thinned");
+    }
+}
+
+#[test]
+fn parameter_maps_decode_within_their_steps() {
+    let (_, _, b) = built();
+    let m = &b.model;
+    let w = weights(m);
+    let f = &b.encoder.fitted;
+    let steps = [1e-3f32; PARAM_CHANNELS];
+    let bytes = encode_params_surface(&m.atlas, f, &w, &steps, 12).expect("encode");
+    let d = decode_params_surface(&m.atlas, &bytes, &w).expect("decode");
+    let mut worst_kd = 0.0f32;
+    let mut worst_ks = 0.0f32;
+    let mut worst_sigma = 0.0f32;
+    for t in 0..m.atlas.texel_count {
+        if !m.atlas.is_texel_used(t) {
+            continue;
+        }
+        for c in 0..3 {
+            worst_kd = worst_kd.max((f.kd[t][c].max(0.0).sqrt() - d.kd[t][c].sqrt()).abs());
+            worst_ks = worst_ks.max((f.ks[t][c].max(0.0) - d.ks[t][c]).abs());
+        }
+        worst_sigma = worst_sigma.max((f.sigma[t].max(1e-3) - d.sigma[t]).abs());
+    }
+    // The lightest texels carry a hundredth of the mean weight: their error is up to
+    // step * sqrt(100) per coefficient path.
+    assert!(worst_kd < 0.03, "sqrt(K_d) error {worst_kd}");
+    assert!(worst_ks < 0.03, "K_s error {worst_ks}");
+    assert!(worst_sigma < 0.03, "sigma error {worst_sigma}");
+    // Coarser steps, fewer bytes.
+    let coarse = encode_params_surface(&m.atlas, f, &w, &[0.05; PARAM_CHANNELS], 12).unwrap();
+    assert!(coarse.len() * 3 < bytes.len());
+    assert!(encode_params_surface(&m.atlas, f, &w, &[0.0; PARAM_CHANNELS], 12).is_err());
+}
+
+#[test]
+fn damaged_surface_streams_are_refused_without_panic() {
+    let (_, _, b) = built();
+    let m = &b.model;
+    let w = weights(m);
+    let nv = m.conditions.len();
+    let resd = {
+        let comps: Vec<&TexelViews> = b.encoder.residual.iter().collect();
+        encode_surface(&m.atlas, &comps, &w, &SurfaceParams::default())
+            .expect("encode")
+            .0
+    };
+    for cut in [0usize, 3, 8, 15, resd.len() / 2, resd.len() - 1] {
+        assert!(
+            decode_surface(&m.atlas, &resd[..cut], &w, "db4", nv).is_err(),
+            "truncated at {cut}"
+        );
+    }
+    assert!(decode_surface(&m.atlas, &resd, &w, "db4", nv + 1).is_err());
+    let mut bad = resd.clone();
+    bad[6] = 30; // grid bits
+    assert!(decode_surface(&m.atlas, &bad, &w, "db4", nv).is_err());
+    let mut bad = resd.clone();
+    bad[11] ^= 1; // coded texel count
+    assert!(decode_surface(&m.atlas, &bad, &w, "db4", nv).is_err());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    for _ in 0..50 {
+        let mut x = resd.clone();
+        let i = rng.random_range(15..x.len());
+        x[i] = rng.random();
+        let _ = decode_surface(&m.atlas, &x, &w, "db4", nv);
+    }
+}
+
+#[test]
+fn both_layouts_round_trip_through_their_files() {
+    let (_, cap, b) = built();
+    let patches = build(
+        cap,
+        &BuildParams {
+            layout: Layout::Patches,
+            ..BuildParams::default()
+        },
+        &NoProgress,
+    )
+    .expect("build patches");
+    for (layout, bytes) in [
+        (Layout::Surface, &b.bytes),
+        (Layout::Patches, &patches.bytes),
+    ] {
+        let m = Model::from_bytes(bytes).expect("decode");
+        assert_eq!(m.meta.layout, layout);
+        assert_eq!(m.residual[0].data.len(), b.model.residual[0].data.len());
+    }
+    assert_ne!(patches.bytes, b.bytes);
+    // The build's own model is what the file decodes to.
+    let again = Model::from_bytes(&b.bytes).expect("decode");
+    assert_eq!(again.residual, b.model.residual);
+    assert_eq!(again.params.kd, b.model.params.kd);
+}
