@@ -22,14 +22,19 @@ What it does, per capture folder (``docs/CAPTURE.md``):
 3. Encodes the views in order as one AV1 video with libaom, all frames one GOP (one key frame),
    for several CRF values, then decodes it and scores it. The exact command lines::
 
-       ffmpeg -hide_banner -loglevel error -f rawvideo -pix_fmt rgb24 -s WxH -r 25 -i - \
+       ffmpeg -hide_banner -loglevel error -y -f rawvideo -pix_fmt rgb24 -s WxH -r 25 -i - \
+           -sws_flags accurate_rnd+full_chroma_int \
            -c:v libaom-av1 -usage good -cpu-used 1 -threads 1 -row-mt 0 -crf CRF -b:v 0 \
            -g N+1 -keyint_min N+1 -lag-in-frames 35 -auto-alt-ref 1 -aq-mode 0 -tune psnr \
            -pix_fmt yuv420p -f ivf OUT.ivf
-       ffmpeg -hide_banner -loglevel error -c:v libdav1d -i OUT.ivf -f rawvideo -pix_fmt rgb24 -
+       ffmpeg -hide_banner -loglevel error -c:v libdav1d -i OUT.ivf \
+           -sws_flags accurate_rnd+full_chroma_int -f rawvideo -pix_fmt rgb24 -
 
-   RGB <-> YUV is ffmpeg's swscale default (BT.601, limited range), 4:2:0 as a video player
-   would get it. One thread: the stream is the same on every machine and run.
+   (N = number of views; the frames are piped in as raw RGB.) RGB <-> YUV: swscale, BT.601
+   limited range, 4:2:0 (Main profile, what a player decodes). ``full_chroma_int`` matters:
+   with swscale's default flags the 4:2:0 round trip alone costs RMSE 2.52 on spot-36
+   (1.65 with these flags; 4:4:4 0.62). One thread, so the stream is the same on every run.
+   ``--cpu-used``, ``--pix-fmt`` change the two settings worth trying.
 4. Bytes = the AV1 OBUs a decoder needs: the IVF container (32-byte file header and 12-byte
    frame headers) is NOT counted, nor the 2-byte temporal-delimiter OBUs (one per frame), which
    a decoder of a stored stream can do without; sequence header, frame headers and tile data
@@ -414,8 +419,8 @@ def _leb128(buf: bytes, pos: int) -> tuple[int, int]:
 
 
 def ivf_stream_bytes(path: Path) -> tuple[int, int, int, int]:
-    """(OBU bytes without temporal delimiters, frames, key frames seen as sequence headers,
-    whole file bytes) of an IVF file."""
+    """(OBU bytes without temporal delimiters and padding, frames, sequence-header OBUs, whole
+    file bytes) of an IVF file."""
     data = path.read_bytes()
     if len(data) < 32 or data[:4] != b"DKIF":
         raise CurveError(path, "ivf", "not an IVF file")
@@ -456,6 +461,7 @@ class Point:
     psnr: float
     ivf_bytes: int
     frames: int
+    sequence_headers: int  # libaom repeats it at every key frame: 1 = one GOP
 
 
 def psnr_from_rmse8(rmse: float) -> float:
@@ -491,7 +497,7 @@ def code_point(frames: np.ndarray, reference: np.ndarray, masks: np.ndarray, crf
     if nframes != n:
         raise CurveError(ivf, "ivf frames", f"{nframes} frames, expected {n}")
     rmse = pooled_rmse(got.reshape(frames.shape), reference, masks)
-    return Point(crf, coded, rmse, psnr_from_rmse8(rmse), total, nframes)
+    return Point(crf, coded, rmse, psnr_from_rmse8(rmse), total, nframes, seq)
 
 
 def auto_crfs(measure, p: Params) -> list[Point]:
@@ -523,13 +529,45 @@ def prepare(capture: Path, p: Params, work: Path) -> tuple[np.ndarray, np.ndarra
     return frames, reference, m, source
 
 
-def av1_curve(capture: Path, p: Params | None = None) -> tuple[list[Point], str]:
-    """The AV1 curve of a capture: points in ascending CRF, and where the masks came from."""
+def prepare_dump(dump: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """Frames, references and masks of a dump (``targets.json``, ``ref/``, ``mask/``), as the
+    eval_targets and texel_video examples write it: the frames are the 8-bit ``ref`` images."""
+    listing = dump / "targets.json"
+    try:
+        entries = json.loads(listing.read_text())["views"]
+        files = [(str(e["file"]), int(e["width"]), int(e["height"])) for e in entries]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise CurveError(listing, "views", f"cannot read the dump: {e}") from e
+    if not files:
+        raise CurveError(listing, "views", "empty")
+    if len({(w, h) for _, w, h in files}) != 1:
+        raise CurveError(listing, "views[].width", "frames differ in size")
+    refs, masks = [], []
+    for f, w, h in files:
+        r = read_srgb8(dump / "ref" / f, "srgb")
+        if r.shape[:2] != (h, w):
+            raise CurveError(dump / "ref" / f, "ref", f"not {w}x{h}")
+        refs.append(r)
+        masks.append(read_mask_file(dump / "mask" / f, w, h))
+    reference, m = np.stack(refs), np.stack(masks)
+    frames = np.where(m[:, :, :, None], reference, 0).astype(np.uint8)
+    return frames, reference, m, f"dump {dump}"
+
+
+def av1_curve(capture: Path | None, p: Params | None = None,
+              dump: Path | None = None) -> tuple[list[Point], str]:
+    """The AV1 curve of a capture (or of a dump's frames): points in ascending CRF, and where
+    the masks came from."""
     p = p or Params()
     require_ffmpeg()
     with tempfile.TemporaryDirectory(prefix="av1_curve_") as tmp:
         work = Path(tmp)
-        frames, reference, masks, source = prepare(capture, p, work)
+        if dump is not None:
+            frames, reference, masks, source = prepare_dump(dump)
+        elif capture is not None:
+            frames, reference, masks, source = prepare(capture, p, work)
+        else:
+            raise CurveError("av1_curve", "capture", "neither a capture nor a dump given")
 
         def measure(crf: int) -> Point:
             pt = code_point(frames, reference, masks, crf, p, work)
@@ -592,16 +630,18 @@ def points_csv(points: list[Point]) -> str:
 
     s = StringIO()
     w = csv.writer(s, lineterminator="\n")
-    w.writerow(["crf", "bytes", "ivf_bytes", "frames", "rmse8", "psnr_db"])
+    w.writerow(["crf", "bytes", "ivf_bytes", "frames", "sequence_headers", "rmse8", "psnr_db"])
     for pt in points:
-        w.writerow([pt.crf, pt.bytes, pt.ivf_bytes, pt.frames, f"{pt.rmse8:.4f}",
-                    f"{pt.psnr:.3f}"])
+        w.writerow([pt.crf, pt.bytes, pt.ivf_bytes, pt.frames, pt.sequence_headers,
+                    f"{pt.rmse8:.4f}", f"{pt.psnr:.3f}"])
     return s.getvalue()
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("capture", type=Path, help="capture folder (with capture.json)")
+    ap.add_argument("capture", type=Path, nargs="?", help="capture folder (with capture.json)")
+    ap.add_argument("--dump", type=Path, help="code the frames of a dump instead (targets.json, "
+                    "ref/, mask/: e.g. the texel_video example's atlas sheets)")
     ap.add_argument("-o", "--output", type=Path, help="reference JSON for wavetex eval")
     ap.add_argument("--csv", type=Path, help="CSV with every measurement")
     ap.add_argument("--crf", help="comma-separated CRF values (default: automatic sweep "
@@ -626,10 +666,12 @@ def main(argv: list[str] | None = None) -> int:
             at = [float(x) for x in a.at.split(",")]
         except ValueError:
             raise CurveError("--at", "value", f"{a.at!r}: expected numbers") from None
-        points, source = av1_curve(a.capture, p)
+        if (a.capture is None) == (a.dump is None):
+            raise CurveError("arguments", "capture", "give a capture folder or --dump DIR")
+        points, source = av1_curve(a.capture, p, dump=a.dump)
         nviews = points[0].frames
         label = p.label or f"AV1 (libaom, {nviews} views)"
-        print(f"capture {a.capture}: {nviews} views, masks: {source}")
+        print(f"capture {a.capture or a.dump}: {nviews} views, masks: {source}")
         print(f"{'crf':>4} {'bytes':>9} {'rmse8':>8} {'psnr':>7}")
         for pt in points:
             print(f"{pt.crf:4d} {pt.bytes:9d} {pt.rmse8:8.3f} {pt.psnr:7.2f}")

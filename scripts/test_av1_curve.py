@@ -159,6 +159,7 @@ class Curve(unittest.TestCase):
             pts = self.curve(root)
             self.assertEqual([p.crf for p in pts], self.CRFS)
             self.assertEqual({p.frames for p in pts}, {6})
+            self.assertEqual({p.sequence_headers for p in pts}, {1})  # one key frame, one GOP
             by_bytes = sorted(pts, key=lambda p: p.bytes)
             self.assertEqual([p.crf for p in by_bytes], sorted(self.CRFS, reverse=True))
             rmses = [p.rmse8 for p in by_bytes]

@@ -43,7 +43,14 @@ fn dump(capture_dir: &Path, out: &Path) -> Result<usize, Error> {
         let file = format!("{k:05}_{}.png", file_stem(&t.name));
         let (w, h) = (t.camera.width, t.camera.height);
         let mask: Vec<u16> = t.mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
-        write_png_atomic(&out.join("mask").join(&file), w, h, 1, PngDepth::Eight, &mask)?;
+        write_png_atomic(
+            &out.join("mask").join(&file),
+            w,
+            h,
+            1,
+            PngDepth::Eight,
+            &mask,
+        )?;
         let rgb: Vec<u16> = image_rgb8(&t.image)
             .data
             .iter()

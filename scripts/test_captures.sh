@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# AV1 reference curves for the captures issue #11 compares on.
+#
+#   scripts/test_captures.sh OUTDIR
+#
+# Builds the release binary and the eval_targets example, synthesizes four captures with
+# `wavetex synth` into OUTDIR (different shapes, sizes, bit depths and view counts; a few
+# seconds each), then runs scripts/av1_curve.py on them and on the shared fixtures spot-36 and
+# spot-36-coarse (../shared/fixtures, skipped with a message when absent). Curves go to
+# docs/av1/<capture>.json (the format `wavetex eval --reference` reads); CSVs and logs stay in
+# OUTDIR. The torus capture has its mask folder removed, so its curve is scored over the mesh
+# silhouette that `wavetex eval` computes (through the eval_targets example).
+set -euo pipefail
+
+if [ $# -ne 1 ]; then
+    echo "usage: $0 OUTDIR" >&2
+    exit 2
+fi
+repo="$(cd "$(dirname "$0")/.." && pwd)"
+mkdir -p "$1"
+out="$(cd "$1" && pwd)"
+shared="$repo/../shared/fixtures"
+cd "$repo"
+
+cargo build --release -q -p wavetex-cli
+cargo build --release -q -p wavetex --example eval_targets
+bin="$repo/target/release/wavetex"
+
+synth() {  # NAME ARGS...
+    local name="$1"
+    shift
+    if [ ! -f "$out/$name/capture.json" ]; then
+        echo "synth $name: $*"
+        "$bin" synth "$out/$name" "$@" > "$out/$name.synth.log"
+    fi
+}
+
+synth blob-256-60 --shape blob --size 256 --views 60
+synth torus-128-36-ggx --shape torus --size 128 --views 36 --lobe ggx --ambient 0.05
+rm -rf "$out/torus-128-36-ggx/mask" "$out/torus-128-36-ggx/heldout/mask"
+synth noisy-192-45-8bit --shape blob --size 192 --views 45 --eight-bit --noise 0.01 --seed 3
+if [ -f "$shared/spot-36-coarse/mesh.obj" ]; then
+    synth spotmesh-160-40 --mesh "$shared/spot-36-coarse/mesh.obj" --size 160 --views 40 --lobe ggx
+fi
+
+captures=()
+for f in spot-36 spot-36-coarse; do
+    if [ -f "$shared/$f/capture.json" ]; then
+        captures+=("$shared/$f")
+    else
+        echo "skipping $f: $shared/$f not found (shared fixtures absent)" >&2
+    fi
+done
+for name in blob-256-60 torus-128-36-ggx noisy-192-45-8bit spotmesh-160-40; do
+    [ -f "$out/$name/capture.json" ] && captures+=("$out/$name")
+done
+
+mkdir -p docs/av1
+for cap in "${captures[@]}"; do
+    name="$(basename "$cap")"
+    echo "== $name"
+    python3 scripts/av1_curve.py "$cap" -o "docs/av1/$name.json" --csv "$out/$name.av1.csv" \
+        2> "$out/$name.av1.log" | tee "$out/$name.av1.txt"
+done
