@@ -98,7 +98,7 @@ class Params:
     label: str | None = None
     rmse_low: float = 2.0  # the automatic sweep goes down to at most this RMSE ...
     rmse_high: float = 8.0  # ... and up to at least this one
-    crf_step: int = 4  # spacing of the automatic sweep
+    crf_step: int = 6  # spacing of the automatic sweep
     targets: Path | None = None  # a dump of the eval_targets example (masks)
     extra_args: list[str] = field(default_factory=list)  # more ffmpeg encoder options
 
@@ -645,7 +645,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-o", "--output", type=Path, help="reference JSON for wavetex eval")
     ap.add_argument("--csv", type=Path, help="CSV with every measurement")
     ap.add_argument("--crf", help="comma-separated CRF values (default: automatic sweep "
-                    "covering RMSE 2..8 in steps of 4)")
+                    "covering RMSE 2..8 from CRF 32 in steps of --crf-step)")
+    ap.add_argument("--crf-step", type=int, default=Params.crf_step,
+                    help="CRF spacing of the automatic sweep")
     ap.add_argument("--cpu-used", type=int, default=Params.cpu_used)
     ap.add_argument("--pix-fmt", default=Params.pix_fmt, help="yuv420p (default) or yuv444p")
     ap.add_argument("--label", help="curve label (default: 'AV1 (libaom, N views)')")
@@ -653,7 +655,11 @@ def main(argv: list[str] | None = None) -> int:
                     "masks from")
     ap.add_argument("--at", default="5.0,3.3", help="RMSE values to report bytes at")
     a = ap.parse_args(argv)
-    p = Params(cpu_used=a.cpu_used, pix_fmt=a.pix_fmt, label=a.label, targets=a.targets)
+    if not 1 <= a.crf_step <= 63:
+        print("error: --crf-step: must be in 1..63", file=sys.stderr)
+        return 1
+    p = Params(cpu_used=a.cpu_used, pix_fmt=a.pix_fmt, label=a.label, targets=a.targets,
+               crf_step=a.crf_step)
     try:
         if a.crf:
             try:

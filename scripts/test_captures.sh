@@ -10,7 +10,12 @@
 # docs/av1/<capture>.json (the format `wavetex eval --reference` reads); CSVs and logs stay in
 # OUTDIR. The torus capture has its mask folder removed, so its curve is scored over the mesh
 # silhouette that `wavetex eval` computes (through the eval_targets example).
+#
+# CPU_USED (default 4) is libaom's speed: 4 reproduces docs/av1-spot36.json at RMSE 5.0 and 3.3
+# and keeps the 256 x 256 x 60 capture to minutes on 2 busy cores; 1 (av1_curve.py's default)
+# saves another 7-11% of bytes on spot-36 (docs/av1/README.md).
 set -euo pipefail
+cpu_used="${CPU_USED:-4}"
 
 if [ $# -ne 1 ]; then
     echo "usage: $0 OUTDIR" >&2
@@ -59,6 +64,13 @@ mkdir -p docs/av1
 for cap in "${captures[@]}"; do
     name="$(basename "$cap")"
     echo "== $name"
-    python3 scripts/av1_curve.py "$cap" -o "docs/av1/$name.json" --csv "$out/$name.av1.csv" \
-        2> "$out/$name.av1.log" | tee "$out/$name.av1.txt"
+    targets=()
+    if [ ! -d "$cap/mask" ]; then
+        # No mask files: eval's own masks (the mesh silhouette), from the example built above.
+        "$repo/target/release/examples/eval_targets" "$cap" "$out/$name.targets" > /dev/null
+        targets=(--targets "$out/$name.targets")
+    fi
+    python3 scripts/av1_curve.py "$cap" "${targets[@]}" --cpu-used "$cpu_used" \
+        --label "AV1 (libaom cpu-used $cpu_used)" -o "docs/av1/$name.json" \
+        --csv "$out/$name.av1.csv" 2> "$out/$name.av1.log" | tee "$out/$name.av1.txt"
 done
