@@ -61,6 +61,13 @@ pub struct BuildArgs {
     /// Transform layout of the residual and the parameter maps.
     #[arg(long, value_enum, default_value = "surface")]
     pub layout: LayoutArg,
+    /// Choose the keep that gives this input-view RMSE (8-bit sRGB over the object pixels, as
+    /// `eval` scores it), within 3%; replaces --keep.
+    #[arg(long, conflicts_with = "target_bytes")]
+    pub target_rmse: Option<f64>,
+    /// Choose the keep that gives a file of this many bytes, within 3%; replaces --keep.
+    #[arg(long)]
+    pub target_bytes: Option<usize>,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -102,7 +109,38 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
     let t = std::time::Instant::now();
     let capture = Capture::open(&args.capture)?;
     eprintln!("  {:<12} {:>8.2} s", "read", t.elapsed().as_secs_f64());
-    let built = wavetex::build(&capture, &params, &bars)?;
+    let target = match (args.target_rmse, args.target_bytes) {
+        (Some(r), _) => Some(wavetex::rate::RateTarget::Rmse(r)),
+        (None, Some(b)) => Some(wavetex::rate::RateTarget::Bytes(b)),
+        (None, None) => None,
+    };
+    let (built, keep) = match target {
+        None => (wavetex::build(&capture, &params, &bars)?, params.keep),
+        Some(target) => {
+            let (built, report) = wavetex::rate::build_to_target(
+                &capture,
+                &params,
+                target,
+                &wavetex::rate::RateParams::default(),
+                &bars,
+            )?;
+            let c = report.chosen;
+            eprintln!(
+                "  rate control: keep {:.4}% after {} builds: {} bytes{}{}",
+                c.keep,
+                report.probes.len(),
+                c.bytes,
+                c.rmse
+                    .map_or(String::new(), |r| format!(", input RMSE {r:.3}")),
+                if report.within_tolerance {
+                    String::new()
+                } else {
+                    " (target not reached within 3%: closest build kept)".into()
+                }
+            );
+            (built, c.keep)
+        }
+    };
     wavetex::io::write_atomic(&args.output, &built.bytes)?;
     let r = &built.report;
     println!("model {}:", args.output.display());
@@ -115,7 +153,7 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
     );
     println!(
         "  residual: {} of {} coefficients kept ({}%), {:.2} bits per kept coefficient",
-        r.residual.kept, r.residual.coefficients, params.keep, r.bits_per_coefficient
+        r.residual.kept, r.residual.coefficients, keep, r.bits_per_coefficient
     );
     println!(
         "  texels {}: {} fitted, {} interpolated, {} unobserved",

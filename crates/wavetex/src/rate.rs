@@ -181,7 +181,8 @@ pub fn build_to_target(
         } else {
             lo = keep.ln();
         }
-        let replace = best.as_ref().is_none_or(|(_, b)| better(&probe, b));
+        // A probe within the tolerance ends the search and is the answer.
+        let replace = done || best.as_ref().is_none_or(|(_, b)| better(&probe, b));
         if replace {
             best = Some((built, probe));
         }

@@ -197,3 +197,50 @@ fn both_layouts_round_trip_through_their_files() {
     assert_eq!(again.residual, b.model.residual);
     assert_eq!(again.params.kd, b.model.params.kd);
 }
+
+#[test]
+fn rate_control_hits_byte_and_rmse_targets() {
+    use wavetex::rate::{build_to_target, RateParams, RateTarget};
+    let (_, cap, b) = built();
+    let base = BuildParams::default();
+    let want = b.bytes.len() * 7 / 10;
+    let (got, report) = build_to_target(
+        cap,
+        &base,
+        RateTarget::Bytes(want),
+        &RateParams::default(),
+        &NoProgress,
+    )
+    .expect("rate control");
+    let miss = got.bytes.len() as f64 / want as f64 - 1.0;
+    assert!(report.within_tolerance && miss.abs() <= 0.03, "{report:?}");
+    assert_eq!(report.chosen.bytes, got.bytes.len());
+    assert!(report.chosen.keep < base.keep);
+    // An RMSE target between the keep-2 build and a much coarser one.
+    let targets = wavetex::eval::capture_targets(cap).expect("targets");
+    let opts = wavetex::RenderOptions::default();
+    let at2 = wavetex::eval::score(&b.model, &targets, &opts).0.rmse8;
+    let want = at2 * 1.15;
+    let (got, report) = build_to_target(
+        cap,
+        &base,
+        RateTarget::Rmse(want),
+        &RateParams::default(),
+        &NoProgress,
+    )
+    .expect("rate control");
+    let r = wavetex::eval::score(&got.model, &targets, &opts).0.rmse8;
+    assert!(
+        (r / want - 1.0).abs() <= 0.03,
+        "rmse {r} for target {want}: {report:?}"
+    );
+    assert!(got.bytes.len() < b.bytes.len());
+    assert!(build_to_target(
+        cap,
+        &base,
+        RateTarget::Rmse(-1.0),
+        &RateParams::default(),
+        &NoProgress
+    )
+    .is_err());
+}
