@@ -1,45 +1,55 @@
-//! Mesh codec: triangles through meshopt's index-buffer codec (+ zstd), positions quantised to
-//! `bits` per axis within the bounding box and coded with parallelogram prediction and the
-//! adaptive range coder ([`crate::rc`]).
+//! Mesh codec: connectivity by a face traversal in the Edgebreaker / cut-border class, positions
+//! quantised to `position_bits` per axis within the bounding box and coded with multi-parallelogram
+//! prediction; everything through the adaptive binary range coder ([`crate::rc`]).
 //!
-//! Two orders:
-//! - `reorder = true` (default, much smaller): triangles are reordered for locality
-//!   (meshopt's vertex-cache optimiser) and vertices renumbered in first-use order; meshopt may
-//!   rotate a triangle's corners (winding kept). [`MeshEncoding`] returns the decoded mesh and the
-//!   maps back to the input, so the pipeline builds its atlas on the decoded mesh.
-//! - `reorder = false`: vertex order, triangle order and corner order are preserved exactly; the
-//!   corner rotation undoing meshopt's is coded per triangle (two adaptive contexts).
+//! **Connectivity.** Two triangles are *paired* across an edge when it is used exactly twice, in
+//! opposite directions, by distinct triangles and has distinct ends (the manifold case); every
+//! other edge (boundary, hole, non-manifold, inconsistently oriented, degenerate) is a cut. The
+//! encoder grows each connected component from a seed triangle by a depth-first traversal over
+//! paired edges. Encoder and decoder keep the same state: the triangles decoded so far and a stack
+//! of their edges. An edge popped from the stack is skipped without a bit when its reverse
+//! half-edge is already decoded; otherwise one bit says whether an undecoded triangle lies across
+//! it. For that triangle only its third corner `c` is coded, as one symbol:
+//! - *new* (`C` in Edgebreaker): the next vertex id (vertices are numbered in first-use order);
+//! - *list* (`L`, `R`, `E`): an entry of the candidate list: the vertices `z` with an open
+//!   half-edge `z -> x` or `y -> z` next to the gate `x -> y` (open: decoded, its reverse not,
+//!   not declared a boundary), in a fixed order; an `E` closes both sides and is a 1-entry list;
+//! - *explicit* (`S` and non-manifold joins): an earlier vertex id, as a distance back.
 //!
-//! Positions are visited in triangle order; the first time a vertex appears it is predicted from
-//! the triangle's other corners: parallelogram `u + w - o` across an already-seen edge, else the
-//! edge midpoint, else the one known corner, else the previous vertex. Residuals per axis are coded
-//! as zero flag, sign and adaptive Exp-Golomb magnitude, contexts per prediction kind. Vertices
-//! no triangle uses follow in index order, predicted from the previous one.
+//! Seeds code their three corners as *new* or *explicit*, so components sharing vertices,
+//! non-manifold fans and degenerate triangles need no special path. Contexts: the symbol's
+//! context depends on which of the two candidate sides exist and on the previous symbol.
 //!
-//! Stream (little-endian): `version u8 = 1 | flags u8 (bit 0: rotations present) | bits u8 |
-//! n_vertices u32 | n_triangles u32 | bbox min [f32; 3] | bbox max [f32; 3] | index length u32 |
-//! zstd(meshopt index bytes) | rotations length u32 | rotation stream | position stream (rest)`.
+//! **Positions.** Vertices are coded in id order after the whole connectivity, so every triangle
+//! is known: vertex `v` is predicted by the mean of all parallelograms `p + q - o` over its
+//! triangles `(v, p, q)` with `p, q < v` and a triangle `(q, p, o)` with `o < v`
+//! (multi-parallelogram); without one, by the mean of its earlier neighbours; without those, by
+//! the previous vertex (the box centre for the first). Residuals per axis: zero flag, sign and
+//! adaptive Exp-Golomb magnitude, with contexts by prediction kind, by the log2 of the local edge
+//! length and by the previous axis's residual.
+//!
+//! The decoded mesh (vertices renumbered, triangles reordered, corners rotated; winding kept) is
+//! authoritative: [`MeshEncoding`] returns it with the maps back to the input. Unused vertices
+//! follow the used ones in input order.
+//!
+//! Stream (little-endian): `version u8 = 2 | bits u8 | n_vertices u32 | n_triangles u32 |
+//! bbox min [f32; 3] | bbox max [f32; 3] | connectivity length u32 | connectivity stream |
+//! position stream (rest)`.
 
-use crate::container::decompress_bounded;
 use crate::error::{CodecError, Result};
 use crate::rc::{Context, Decoder, Encoder, ExpGolomb};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 /// Mesh coding parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct MeshParams {
     /// Bits per quantised coordinate (1..=16).
     pub position_bits: u8,
-    /// Reorder triangles and vertices for compression (see the module docs).
-    pub reorder: bool,
 }
 
 impl Default for MeshParams {
     fn default() -> Self {
-        MeshParams {
-            position_bits: 12,
-            reorder: true,
-        }
+        MeshParams { position_bits: 12 }
     }
 }
 
@@ -48,7 +58,7 @@ impl Default for MeshParams {
 pub struct DecodedMesh {
     /// Dequantised vertex positions.
     pub positions: Vec<[f32; 3]>,
-    /// Triangles, counter-clockwise as given to the encoder.
+    /// Triangles, with the winding the encoder was given.
     pub triangles: Vec<[u32; 3]>,
 }
 
@@ -61,15 +71,21 @@ pub struct MeshEncoding {
     pub mesh: DecodedMesh,
     /// Decoded vertex `i` is input vertex `vertex_order[i]`.
     pub vertex_order: Vec<u32>,
-    /// Decoded triangle `i` is input triangle `triangle_order[i]` (with `reorder`, its corners may
-    /// be rotated; the winding is kept).
+    /// Decoded triangle `i` is input triangle `triangle_order[i]`, its corners possibly rotated
+    /// (the winding is kept).
     pub triangle_order: Vec<u32>,
 }
 
 /// Most vertices / triangles a mesh stream may declare.
 pub const MAX_ELEMENTS: usize = 1 << 26;
-const VERSION: u8 = 1;
-const FLAG_ROTATIONS: u8 = 1;
+const VERSION: u8 = 2;
+const HEADER: usize = 2 + 4 + 4 + 24 + 4;
+/// Floor of the contexts coded once per triangle (the *new* flag) and once per vertex (the first
+/// zero flag): each costs at least `-log2(1 - 1/64)` = 0.0227 bits, so a stream of `n` bytes holds
+/// at most `8 n / 0.0227 < 353 n` triangles or vertices; the decoder checks the declared counts
+/// against that before allocating.
+const FLOOR: u16 = 512;
+const PER_BYTE: usize = 353;
 
 #[derive(Clone, Copy)]
 struct Quant {
@@ -108,29 +124,27 @@ impl Quant {
     }
 }
 
-fn rotate(t: [u32; 3], r: usize) -> [u32; 3] {
-    [t[r % 3], t[(r + 1) % 3], t[(r + 2) % 3]]
-}
-
 fn make_quant(positions: &[[f32; 3]], bits: u8) -> Result<Quant> {
     if !(1..=16).contains(&bits) {
         return Err(CodecError::invalid(format!(
             "position_bits = {bits} (must be 1..=16)"
         )));
     }
-    if positions.iter().flatten().any(|v| !v.is_finite()) {
-        return Err(CodecError::invalid("non-finite vertex position"));
+    if let Some(i) = positions
+        .iter()
+        .position(|p| p.iter().any(|v| !v.is_finite()))
+    {
+        return Err(CodecError::invalid(format!(
+            "vertex {i}: non-finite position {:?}",
+            positions[i]
+        )));
     }
-    let mut min = [0f32; 3];
-    let mut max = [0f32; 3];
-    if !positions.is_empty() {
-        min = [f32::INFINITY; 3];
-        max = [f32::NEG_INFINITY; 3];
-        for p in positions {
-            for a in 0..3 {
-                min[a] = min[a].min(p[a]);
-                max[a] = max[a].max(p[a]);
-            }
+    let mut min = [f32::INFINITY; 3];
+    let mut max = [f32::NEG_INFINITY; 3];
+    for p in positions {
+        for a in 0..3 {
+            min[a] = min[a].min(p[a]);
+            max[a] = max[a].max(p[a]);
         }
     }
     Ok(Quant {
@@ -140,7 +154,243 @@ fn make_quant(positions: &[[f32; 3]], bits: u8) -> Result<Quant> {
     })
 }
 
-/// Residual coder contexts for one prediction kind.
+/// Symbol I/O shared by encoder and decoder: the encoder writes the value it is given and returns
+/// it, the decoder ignores it and returns what it reads.
+trait Io {
+    fn bit(&mut self, ctx: &mut Context, b: bool) -> bool;
+    fn eg(&mut self, eg: &mut ExpGolomb, v: u32) -> Result<u32>;
+    /// Fails once the decoder has read past the end of its input.
+    fn check(&self, what: &str) -> Result<()>;
+}
+
+impl Io for Encoder {
+    fn bit(&mut self, ctx: &mut Context, b: bool) -> bool {
+        Encoder::bit(self, ctx, b);
+        b
+    }
+    fn eg(&mut self, eg: &mut ExpGolomb, v: u32) -> Result<u32> {
+        eg.encode(self, v);
+        Ok(v)
+    }
+    fn check(&self, _: &str) -> Result<()> {
+        Ok(())
+    }
+}
+
+struct Dec<'a> {
+    d: Decoder<'a>,
+    len: usize,
+}
+
+impl Io for Dec<'_> {
+    fn bit(&mut self, ctx: &mut Context, _: bool) -> bool {
+        self.d.bit(ctx)
+    }
+    fn eg(&mut self, eg: &mut ExpGolomb, _: u32) -> Result<u32> {
+        eg.decode(&mut self.d)
+            .ok_or_else(|| CodecError::corrupt("mesh stream: Exp-Golomb prefix too long"))
+    }
+    fn check(&self, what: &str) -> Result<()> {
+        if self.d.overrun() > 0 {
+            return Err(CodecError::truncated(
+                format!("mesh {what}"),
+                (self.len + self.d.overrun()) as u64,
+                self.len as u64,
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// How the third corner of a triangle is coded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Sym {
+    New,
+    List(usize),
+    /// An earlier vertex id.
+    Explicit(u32),
+}
+
+/// Adaptive models of the connectivity stream.
+struct ConnModels {
+    /// New flag by (left side exists, right side exists, previous symbol).
+    new: [Context; 16],
+    in_list: [Context; 4],
+    index: [[Context; 4]; 2],
+    explicit: ExpGolomb,
+    neighbour: [Context; 2],
+    prev: usize,
+    prev_nb: usize,
+}
+
+impl ConnModels {
+    fn new() -> Self {
+        ConnModels {
+            new: [Context::with_floor(FLOOR); 16],
+            in_list: [Context::new(); 4],
+            index: [[Context::new(); 4]; 2],
+            explicit: ExpGolomb::default(),
+            neighbour: [Context::new(); 2],
+            prev: 3,
+            prev_nb: 1,
+        }
+    }
+
+    /// Codes whether an undecoded triangle lies across a popped edge.
+    fn neighbour<I: Io>(&mut self, io: &mut I, b: bool) -> bool {
+        let b = io.bit(&mut self.neighbour[self.prev_nb], b);
+        self.prev_nb = b as usize;
+        b
+    }
+
+    /// Codes a corner symbol; `sides` = (left candidates exist, right candidates exist),
+    /// `list_len` candidates in all, `known` vertices so far.
+    fn sym<I: Io>(
+        &mut self,
+        io: &mut I,
+        s: Sym,
+        sides: (bool, bool),
+        list_len: usize,
+        known: u32,
+    ) -> Result<Sym> {
+        let ctx = (sides.0 as usize) * 8 + (sides.1 as usize) * 4 + self.prev;
+        let out = if io.bit(&mut self.new[ctx], s == Sym::New) {
+            Sym::New
+        } else if list_len > 0 && io.bit(&mut self.in_list[list_len.min(4) - 1], matches!(s, Sym::List(_)))
+        {
+            let want = if let Sym::List(i) = s { i } else { 0 };
+            let set = (list_len > 2) as usize;
+            let mut i = 0;
+            while i + 1 < list_len && io.bit(&mut self.index[set][i.min(3)], want > i) {
+                i += 1;
+            }
+            Sym::List(i)
+        } else {
+            let want = if let Sym::Explicit(c) = s {
+                known.wrapping_sub(1).wrapping_sub(c)
+            } else {
+                0
+            };
+            let d = io.eg(&mut self.explicit, want)?;
+            if d >= known {
+                return Err(CodecError::corrupt(format!(
+                    "mesh connectivity: vertex reference {d} back of {known} known vertices"
+                )));
+            }
+            Sym::Explicit(known - 1 - d)
+        };
+        self.prev = match out {
+            Sym::New => 0,
+            Sym::List(0) => 1,
+            Sym::List(_) => 2,
+            Sym::Explicit(_) => 3,
+        };
+        Ok(out)
+    }
+}
+
+/// Traversal state shared by encoder and decoder, in decoded vertex ids.
+struct Traversal {
+    tris: Vec<[u32; 3]>,
+    /// Decoded half-edges and how often each occurs.
+    half: HashMap<(u32, u32), u32>,
+    /// Half-edges declared to have no undecoded triangle across.
+    boundary: HashSet<(u32, u32)>,
+    /// Per vertex: ends of its decoded outgoing half-edges, starts of its incoming ones.
+    out: Vec<Vec<u32>>,
+    inc: Vec<Vec<u32>>,
+    /// (triangle, edge) pending.
+    stack: Vec<(u32, u8)>,
+    known: u32,
+}
+
+impl Traversal {
+    fn new(nt_hint: usize) -> Self {
+        Traversal {
+            tris: Vec::with_capacity(nt_hint),
+            half: HashMap::with_capacity(nt_hint * 3),
+            boundary: HashSet::new(),
+            out: Vec::new(),
+            inc: Vec::new(),
+            stack: Vec::new(),
+            known: 0,
+        }
+    }
+
+    fn new_vertex(&mut self) -> u32 {
+        self.out.push(Vec::new());
+        self.inc.push(Vec::new());
+        self.known += 1;
+        self.known - 1
+    }
+
+    fn open(&self, u: u32, v: u32) -> bool {
+        !self.half.contains_key(&(v, u)) && !self.boundary.contains(&(u, v))
+    }
+
+    /// The candidate list for the third corner across gate `x -> y` of a triangle with third
+    /// corner `w` (excluded: it is open next to the gate by construction), and which sides exist.
+    fn candidates(&self, x: u32, y: u32, w: u32) -> (Vec<u32>, (bool, bool)) {
+        let mut list: Vec<u32> = Vec::new();
+        let mut left = false;
+        for &z in &self.inc[x as usize] {
+            if z != w && self.open(z, x) && !list.contains(&z) {
+                list.push(z);
+                left = true;
+            }
+        }
+        let mut right = false;
+        for &z in &self.out[y as usize] {
+            if z != w && self.open(y, z) {
+                right = true;
+                if !list.contains(&z) {
+                    list.push(z);
+                }
+            }
+        }
+        (list, (left, right))
+    }
+
+    fn add(&mut self, t: [u32; 3]) {
+        let id = self.tris.len() as u32;
+        self.tris.push(t);
+        for k in 0..3 {
+            let (u, v) = (t[k], t[(k + 1) % 3]);
+            let n = self.half.entry((u, v)).or_insert(0);
+            *n += 1;
+            if *n == 1 {
+                self.out[u as usize].push(v);
+                self.inc[v as usize].push(u);
+            }
+        }
+        // Edge 0 is the gate for traversed triangles; edge 2 is popped first.
+        for k in 0..3u8 {
+            self.stack.push((id, k));
+        }
+    }
+
+    /// Pops the next edge that needs a neighbour bit: `Some((triangle, edge))`, or `None` when
+    /// the stack is empty.
+    fn pop(&mut self) -> Option<(u32, u8)> {
+        while let Some((t, k)) = self.stack.pop() {
+            let tr = self.tris[t as usize];
+            let (x, y) = (tr[k as usize], tr[(k as usize + 1) % 3]);
+            if !self.half.contains_key(&(y, x)) && !self.boundary.contains(&(x, y)) {
+                return Some((t, k));
+            }
+        }
+        None
+    }
+
+    /// Edge `k` of triangle `t` and the corner opposite it.
+    fn edge(&self, t: u32, k: u8) -> (u32, u32, u32) {
+        let tr = self.tris[t as usize];
+        let k = k as usize;
+        (tr[k], tr[(k + 1) % 3], tr[(k + 2) % 3])
+    }
+}
+
+/// Per-axis residual models for one (kind, scale class).
 #[derive(Clone, Default)]
 struct Residual {
     zero: [Context; 3],
@@ -148,190 +398,286 @@ struct Residual {
     mag: [ExpGolomb; 3],
 }
 
-/// The position predictor shared by encoder and decoder. `pos` holds known quantised positions.
-struct Predictor {
-    known: Vec<bool>,
-    pos: Vec<[i32; 3]>,
-    /// Directed edge (a, b) of a processed triangle -> its opposite corner.
-    opposite: HashMap<(u32, u32), u32>,
-    last: [i32; 3],
-    levels: i32,
-    /// Residual models per prediction kind.
-    models: [Residual; 4],
+const KINDS: usize = 5;
+const CLASSES: usize = 18;
+
+struct PosModels {
+    /// By kind, class, previous-axis bucket (0: zero, 1: small, 2: large).
+    m: Vec<[Residual; 3]>,
 }
 
-impl Predictor {
-    fn new(nv: usize, levels: u32) -> Self {
-        let mid = (levels / 2) as i32;
+impl PosModels {
+    fn new() -> Self {
+        let mut r = Residual::default();
+        r.zero[0] = Context::with_floor(FLOOR);
+        PosModels {
+            m: vec![[r.clone(), r.clone(), r]; KINDS * CLASSES],
+        }
+    }
+
+    fn code<I: Io>(
+        &mut self,
+        io: &mut I,
+        kind: usize,
+        class: usize,
+        r: [i32; 3],
+    ) -> Result<[i32; 3]> {
+        let set = &mut self.m[kind * CLASSES + class];
+        let mut out = [0i32; 3];
+        let mut bucket = 0usize;
+        for a in 0..3 {
+            // The first axis uses bucket 0 only (its zero flag is the floored one).
+            let m = &mut set[bucket];
+            let v = if io.bit(&mut m.zero[a], r[a] != 0) {
+                let neg = io.bit(&mut m.sign[a], r[a] < 0);
+                let mag = io.eg(&mut m.mag[a], r[a].unsigned_abs().saturating_sub(1))? as i64 + 1;
+                if mag > 1 << 17 {
+                    return Err(CodecError::corrupt("mesh position residual too large"));
+                }
+                if neg {
+                    -mag
+                } else {
+                    mag
+                }
+            } else {
+                0
+            };
+            out[a] = v as i32;
+            bucket = match v.unsigned_abs() {
+                0 => 0,
+                1..=2 => 1,
+                _ => 2,
+            };
+        }
+        Ok(out)
+    }
+}
+
+/// Multi-parallelogram predictor over a fully known triangle list (decoded ids).
+struct Predictor<'a> {
+    tris: &'a [[u32; 3]],
+    /// CSR incidence: corners (triangle * 3 + corner) per vertex.
+    start: Vec<u32>,
+    corners: Vec<u32>,
+    /// Half-edges `(u, v, opposite)` sorted.
+    halves: Vec<(u32, u32, u32)>,
+}
+
+/// What is known around a vertex: parallelograms (sum, count, summed edge length) and known
+/// neighbours (sum, count).
+#[derive(Default)]
+struct Around {
+    sum: [i64; 3],
+    n: i64,
+    scale: i64,
+    nsum: [i64; 3],
+    nn: i64,
+}
+
+impl<'a> Predictor<'a> {
+    fn new(tris: &'a [[u32; 3]], nv: usize) -> Self {
+        let mut count = vec![0u32; nv + 1];
+        for t in tris {
+            for &v in t {
+                count[v as usize + 1] += 1;
+            }
+        }
+        for i in 0..nv {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut corners = vec![0u32; tris.len() * 3];
+        for (i, t) in tris.iter().enumerate() {
+            for (k, &v) in t.iter().enumerate() {
+                corners[fill[v as usize] as usize] = (i * 3 + k) as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        let mut halves: Vec<(u32, u32, u32)> = tris
+            .iter()
+            .flat_map(|t| (0..3).map(move |k| (t[k], t[(k + 1) % 3], t[(k + 2) % 3])))
+            .collect();
+        halves.sort_unstable();
         Predictor {
-            known: vec![false; nv],
-            pos: vec![[0; 3]; nv],
-            opposite: HashMap::new(),
-            last: [mid; 3],
-            levels: levels as i32,
-            models: Default::default(),
+            tris,
+            start: count,
+            corners,
+            halves,
         }
     }
 
-    /// Prediction kind and value for corner `k` of `t`.
-    fn predict(&self, t: [u32; 3], k: usize) -> (usize, [i32; 3]) {
-        let u = t[(k + 1) % 3] as usize;
-        let w = t[(k + 2) % 3] as usize;
-        let (ku, kw) = (self.known[u], self.known[w]);
-        let clamp = |p: [i64; 3]| p.map(|v| v.clamp(0, self.levels as i64) as i32);
-        if ku && kw {
-            let o = self
-                .opposite
-                .get(&(w as u32, u as u32))
-                .or_else(|| self.opposite.get(&(u as u32, w as u32)));
-            let (pu, pw) = (self.pos[u], self.pos[w]);
-            if let Some(&o) = o {
-                let po = self.pos[o as usize];
-                return (
-                    0,
-                    clamp([0, 1, 2].map(|a| pu[a] as i64 + pw[a] as i64 - po[a] as i64)),
-                );
+    fn corners_of(&self, v: u32) -> &[u32] {
+        &self.corners[self.start[v as usize] as usize..self.start[v as usize + 1] as usize]
+    }
+
+    /// Parallelograms and known neighbours of `v`; positions only read where `known`.
+    fn around(&self, pos: &[[i32; 3]], known: &[bool], v: u32, with_sums: bool) -> Around {
+        let mut r = Around::default();
+        for &c in self.corners_of(v) {
+            let t = self.tris[(c / 3) as usize];
+            let k = (c % 3) as usize;
+            let (p, q) = (t[(k + 1) % 3], t[(k + 2) % 3]);
+            for w in [p, q] {
+                if w != v && known[w as usize] {
+                    if with_sums {
+                        for a in 0..3 {
+                            r.nsum[a] += pos[w as usize][a] as i64;
+                        }
+                    }
+                    r.nn += 1;
+                }
             }
-            return (
-                1,
-                clamp([0, 1, 2].map(|a| (pu[a] as i64 + pw[a] as i64) >> 1)),
-            );
+            if p == v || q == v || !known[p as usize] || !known[q as usize] {
+                continue;
+            }
+            let from = self.halves.partition_point(|h| (h.0, h.1) < (q, p));
+            for h in &self.halves[from..] {
+                if (h.0, h.1) != (q, p) {
+                    break;
+                }
+                let o = h.2;
+                if o == v || !known[o as usize] {
+                    continue;
+                }
+                r.n += 1;
+                if with_sums {
+                    let (pp, pq, po) = (pos[p as usize], pos[q as usize], pos[o as usize]);
+                    let mut e = 0i64;
+                    for a in 0..3 {
+                        r.sum[a] += pp[a] as i64 + pq[a] as i64 - po[a] as i64;
+                        e = e.max((pp[a] as i64 - pq[a] as i64).abs());
+                    }
+                    r.scale += e;
+                }
+            }
         }
-        if ku {
-            return (2, self.pos[u]);
-        }
-        if kw {
-            return (2, self.pos[w]);
-        }
-        (3, self.last)
+        r
     }
 
-    fn set(&mut self, v: usize, p: [i32; 3]) {
-        self.known[v] = true;
-        self.pos[v] = p;
-        self.last = p;
+    /// Prediction kind, scale class and value for vertex `v`; `prev` is the last coded vertex.
+    fn predict(
+        &self,
+        pos: &[[i32; 3]],
+        known: &[bool],
+        v: u32,
+        prev: Option<u32>,
+        levels: i32,
+    ) -> (usize, usize, [i32; 3]) {
+        let r = self.around(pos, known, v, true);
+        let clamp = |x: i64| x.clamp(0, levels as i64) as i32;
+        let class = |s: i64| (64 - (s.max(0) as u64).leading_zeros() as usize).min(CLASSES - 1);
+        if r.n > 0 {
+            let pred = r.sum.map(|s| clamp((2 * s + r.n).div_euclid(2 * r.n)));
+            return (r.n.min(3) as usize, class(r.scale / r.n), pred);
+        }
+        if r.nn > 0 {
+            let pred = r.nsum.map(|s| clamp((2 * s + r.nn).div_euclid(2 * r.nn)));
+            return (0, 0, pred);
+        }
+        let pred = match prev {
+            Some(p) => pos[p as usize],
+            None => [levels / 2; 3],
+        };
+        (4, 0, pred)
     }
 
-    fn finish_triangle(&mut self, t: [u32; 3]) {
-        for k in 0..3 {
-            self.opposite.insert((t[k], t[(k + 1) % 3]), t[(k + 2) % 3]);
+    /// Coding priority of an unknown vertex: parallelograms available, then known neighbours.
+    fn priority(&self, pos: &[[i32; 3]], known: &[bool], v: u32) -> (i64, i64) {
+        let r = self.around(pos, known, v, false);
+        (r.n.min(8), r.nn.min(1))
+    }
+
+    /// The unknown vertices whose priority may change when `v` becomes known: its 2-ring.
+    fn affected(&self, v: u32, out: &mut Vec<u32>) {
+        out.clear();
+        for &c in self.corners_of(v) {
+            let t = self.tris[(c / 3) as usize];
+            for &w in &t {
+                if w == v {
+                    continue;
+                }
+                out.push(w);
+                for &c2 in self.corners_of(w) {
+                    out.extend_from_slice(&self.tris[(c2 / 3) as usize]);
+                }
+            }
         }
+        out.sort_unstable();
+        out.dedup();
     }
 }
 
-fn encode_positions(q: &[[i32; 3]], tris: &[[u32; 3]], levels: u32) -> Vec<u8> {
-    let mut enc = Encoder::new();
-    let mut pr = Predictor::new(q.len(), levels);
-    let code = |pr: &mut Predictor, enc: &mut Encoder, v: usize, kind: usize, pred: [i32; 3]| {
-        let m = &mut pr.models[kind];
-        for a in 0..3 {
-            let r = q[v][a] - pred[a];
-            enc.bit(&mut m.zero[a], r != 0);
-            if r != 0 {
-                enc.bit(&mut m.sign[a], r < 0);
-                m.mag[a].encode(enc, r.unsigned_abs() - 1);
-            }
-        }
-        pr.set(v, q[v]);
-    };
-    for &t in tris {
-        for k in 0..3 {
-            let v = t[k] as usize;
-            if !pr.known[v] {
-                let (kind, pred) = pr.predict(t, k);
-                code(&mut pr, &mut enc, v, kind, pred);
-            }
-        }
-        pr.finish_triangle(t);
-    }
-    for v in 0..q.len() {
-        if !pr.known[v] {
-            let pred = pr.last;
-            code(&mut pr, &mut enc, v, 3, pred);
-        }
-    }
-    enc.finish()
-}
-
-fn decode_positions(
-    data: &[u8],
-    nv: usize,
+/// Codes the positions in a greedy order derived from the connectivity alone: next the vertex
+/// with the most parallelograms available (then with a known neighbour; ties by lowest id); the
+/// lowest unknown id when no vertex has any.
+fn code_positions<I: Io>(
+    io: &mut I,
     tris: &[[u32; 3]],
+    q: &mut [[i32; 3]],
     levels: u32,
-) -> Result<Vec<[i32; 3]>> {
-    let mut dec = Decoder::new(data);
-    let mut pr = Predictor::new(nv, levels);
-    let lv = levels as i64;
-    let read = |pr: &mut Predictor,
-                dec: &mut Decoder,
-                v: usize,
-                kind: usize,
-                pred: [i32; 3]|
-     -> Result<()> {
-        let m = &mut pr.models[kind];
-        let mut p = [0i32; 3];
-        for a in 0..3 {
-            let mut r = 0i64;
-            if dec.bit(&mut m.zero[a]) {
-                let neg = dec.bit(&mut m.sign[a]);
-                let mag = m.mag[a]
-                    .decode(dec)
-                    .ok_or_else(|| CodecError::corrupt("mesh position residual"))?
-                    as i64
-                    + 1;
-                r = if neg { -mag } else { mag };
+    encode: bool,
+) -> Result<()> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let nv = q.len();
+    let pr = Predictor::new(tris, nv);
+    let mut models = PosModels::new();
+    let lv = levels as i32;
+    let mut known = vec![false; nv];
+    let mut prio = vec![(-1i64, -1i64); nv];
+    let mut heap: BinaryHeap<((i64, i64), Reverse<u32>)> = BinaryHeap::new();
+    let mut next_free = 0usize;
+    let mut prev: Option<u32> = None;
+    let mut touched = Vec::new();
+    for _ in 0..nv {
+        let v = loop {
+            match heap.pop() {
+                Some((p, Reverse(v))) if !known[v as usize] && prio[v as usize] == p => break v,
+                Some(_) => continue,
+                None => {
+                    while known[next_free] {
+                        next_free += 1;
+                    }
+                    break next_free as u32;
+                }
             }
-            let x = pred[a] as i64 + r;
-            if !(0..=lv).contains(&x) {
+        };
+        let (kind, class, pred) = pr.predict(q, &known, v, prev, lv);
+        let vi = v as usize;
+        let want = if encode {
+            [0, 1, 2].map(|a| q[vi][a] - pred[a])
+        } else {
+            [0; 3]
+        };
+        let r = models.code(io, kind, class, want)?;
+        io.check("position stream")?;
+        for a in 0..3 {
+            let x = pred[a] as i64 + r[a] as i64;
+            if !(0..=lv as i64).contains(&x) {
                 return Err(CodecError::corrupt(format!(
                     "mesh vertex {v} coordinate {x} outside 0..={lv}"
                 )));
             }
-            p[a] = x as i32;
+            q[vi][a] = x as i32;
         }
-        pr.set(v, p);
-        if dec.overrun() > 0 {
-            return Err(CodecError::truncated(
-                "mesh position stream",
-                (data.len() + dec.overrun()) as u64,
-                data.len() as u64,
-            ));
-        }
-        Ok(())
-    };
-    for &t in tris {
-        for k in 0..3 {
-            let v = t[k] as usize;
-            if !pr.known[v] {
-                let (kind, pred) = pr.predict(t, k);
-                read(&mut pr, &mut dec, v, kind, pred)?;
+        known[vi] = true;
+        prev = Some(v);
+        pr.affected(v, &mut touched);
+        for &w in &touched {
+            if !known[w as usize] {
+                let p = pr.priority(q, &known, w);
+                if p != prio[w as usize] && p > (0, 0) {
+                    prio[w as usize] = p;
+                    heap.push((p, Reverse(w)));
+                }
             }
         }
-        pr.finish_triangle(t);
     }
-    for v in 0..nv {
-        if !pr.known[v] {
-            let pred = pr.last;
-            read(&mut pr, &mut dec, v, 3, pred)?;
-        }
-    }
-    if !dec.exact_end() {
-        return Err(CodecError::corrupt("mesh position stream length"));
-    }
-    Ok(pr.pos)
+    Ok(())
 }
 
-/// Worst-case size of meshopt's index encoding (from `meshopt_encodeIndexBufferBound`).
-fn index_bound(nt: usize, nv: usize) -> usize {
-    let mut bits = 1u32;
-    while bits < 32 && nv > (1usize << bits) {
-        bits += 1;
-    }
-    let groups = (bits as usize + 1).div_ceil(7);
-    2 + nt * 2 + nt * 3 * groups + 16
-}
-
-/// Encodes a triangle mesh.
+/// Encodes a triangle mesh (see the module docs). Errors: no triangles, an index out of range,
+/// non-finite positions, `position_bits` outside 1..=16, more than [`MAX_ELEMENTS`] elements.
 pub fn encode_mesh(
     positions: &[[f32; 3]],
     triangles: &[[u32; 3]],
@@ -339,6 +685,11 @@ pub fn encode_mesh(
 ) -> Result<MeshEncoding> {
     let nv = positions.len();
     let nt = triangles.len();
+    if nt == 0 {
+        return Err(CodecError::invalid(format!(
+            "mesh has no triangles ({nv} vertices)"
+        )));
+    }
     if nv > MAX_ELEMENTS || nt > MAX_ELEMENTS {
         return Err(CodecError::limits(format!(
             "{nv} vertices / {nt} triangles (max {MAX_ELEMENTS})"
@@ -354,95 +705,152 @@ pub fn encode_mesh(
         )));
     }
     let quant = make_quant(positions, params.position_bits)?;
-    let flat_in: Vec<u32> = triangles.iter().flatten().copied().collect();
-    // Triangle order (and the map back to the input).
-    let (tri_order, flat) = if params.reorder && nt > 0 {
-        let opt = meshopt::optimize_vertex_cache(&flat_in, nv);
-        let mut by_tri: HashMap<[u32; 3], Vec<u32>> = HashMap::new();
-        for (i, t) in triangles.iter().enumerate().rev() {
-            by_tri.entry(*t).or_default().push(i as u32);
-        }
-        let mut order = Vec::with_capacity(nt);
-        for t in opt.chunks_exact(3) {
-            let id = by_tri
-                .get_mut(&[t[0], t[1], t[2]])
-                .and_then(|v| v.pop())
-                .ok_or_else(|| {
-                    CodecError::invalid("meshopt vertex-cache optimiser changed a triangle")
-                })?;
-            order.push(id);
-        }
-        (order, opt)
-    } else {
-        ((0..nt as u32).collect::<Vec<_>>(), flat_in)
-    };
-    // Vertex order: first use, then unused vertices in input order.
-    let (vert_order, flat) = if params.reorder {
-        let mut map = vec![u32::MAX; nv];
-        let mut order = Vec::with_capacity(nv);
-        for &i in &flat {
-            if map[i as usize] == u32::MAX {
-                map[i as usize] = order.len() as u32;
-                order.push(i);
+    // Pairing across manifold edges: pair[t * 3 + k] = s * 3 + j.
+    let mut edges: HashMap<(u32, u32), Vec<u32>> = HashMap::with_capacity(nt * 2);
+    for (i, t) in triangles.iter().enumerate() {
+        for k in 0..3 {
+            let (u, v) = (t[k], t[(k + 1) % 3]);
+            if u != v {
+                edges
+                    .entry((u.min(v), u.max(v)))
+                    .or_default()
+                    .push((i * 3 + k) as u32);
             }
         }
-        for (i, m) in map.iter_mut().enumerate() {
-            if *m == u32::MAX {
-                *m = order.len() as u32;
-                order.push(i as u32);
-            }
-        }
-        (
-            order,
-            flat.iter().map(|&i| map[i as usize]).collect::<Vec<_>>(),
-        )
-    } else {
-        ((0..nv as u32).collect(), flat)
-    };
-    let ibytes = meshopt::encode_index_buffer(&flat, nv)
-        .map_err(|e| CodecError::invalid(format!("meshopt index codec: {e}")))?;
-    let back: Vec<u32> = meshopt::decode_index_buffer(&ibytes, flat.len())
-        .map_err(|e| CodecError::invalid(format!("meshopt index codec round trip: {e}")))?;
-    let izst = crate::container::compress(&ibytes)?;
-    let mut tris_out: Vec<[u32; 3]> = back.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
-    let mut rot = Vec::new();
-    if !params.reorder {
-        let mut enc = Encoder::new();
-        let mut ctx = [Context::new(); 2];
-        for (i, (t, d)) in triangles.iter().zip(tris_out.iter_mut()).enumerate() {
-            let r = (0..3).find(|&r| rotate(*d, r) == *t).ok_or_else(|| {
-                CodecError::invalid(format!("meshopt changed triangle {i} beyond a rotation"))
-            })?;
-            enc.bit(&mut ctx[0], r != 0);
-            if r != 0 {
-                enc.bit(&mut ctx[1], r == 2);
-            }
-            *d = *t;
-        }
-        rot = enc.finish();
     }
-    let q: Vec<[i32; 3]> = vert_order
+    let mut pair = vec![u32::MAX; nt * 3];
+    for list in edges.values() {
+        if let [a, b] = list[..] {
+            let ea = triangles[(a / 3) as usize][(a % 3) as usize];
+            let eb = triangles[(b / 3) as usize][(b % 3) as usize];
+            if a / 3 != b / 3 && ea != eb {
+                pair[a as usize] = b;
+                pair[b as usize] = a;
+            }
+        }
+    }
+    drop(edges);
+    let mut enc = Encoder::new();
+    let mut models = ConnModels::new();
+    let mut st = Traversal::new(nt);
+    let mut vid = vec![u32::MAX; nv];
+    let mut vert_order: Vec<u32> = Vec::with_capacity(nv);
+    let mut tri_order: Vec<u32> = Vec::with_capacity(nt);
+    // Input corner of decoded corner 0, per decoded triangle.
+    let mut rot: Vec<u8> = Vec::with_capacity(nt);
+    let mut visited = vec![false; nt];
+    let mut next_seed = 0usize;
+    // Codes input vertex `c` as a symbol with candidate list `list`; returns its decoded id.
+    let corner = |models: &mut ConnModels,
+                      enc: &mut Encoder,
+                      st: &mut Traversal,
+                      vid: &mut [u32],
+                      order: &mut Vec<u32>,
+                      c: u32,
+                      list: &[u32],
+                      sides: (bool, bool)|
+     -> Result<u32> {
+        let d = vid[c as usize];
+        let s = if d == u32::MAX {
+            Sym::New
+        } else if let Some(i) = list.iter().position(|&z| z == d) {
+            Sym::List(i)
+        } else {
+            Sym::Explicit(d)
+        };
+        models.sym(enc, s, sides, list.len(), st.known)?;
+        Ok(match s {
+            Sym::New => {
+                let id = st.new_vertex();
+                vid[c as usize] = id;
+                order.push(c);
+                id
+            }
+            _ => d,
+        })
+    };
+    while st.tris.len() < nt {
+        let (it, r, t) = match st.pop() {
+            Some((dt, k)) => {
+                let src = tri_order[dt as usize] as usize;
+                let ke = (rot[dt as usize] as usize + k as usize) % 3;
+                let nb = pair[src * 3 + ke];
+                let has = nb != u32::MAX && !visited[(nb / 3) as usize];
+                models.neighbour(&mut enc, has);
+                let (x, y, w) = st.edge(dt, k);
+                if !has {
+                    st.boundary.insert((x, y));
+                    continue;
+                }
+                let (n, k2) = ((nb / 3) as usize, (nb % 3) as usize);
+                let (list, sides) = st.candidates(x, y, w);
+                let c_in = triangles[n][(k2 + 2) % 3];
+                let c = corner(
+                    &mut models,
+                    &mut enc,
+                    &mut st,
+                    &mut vid,
+                    &mut vert_order,
+                    c_in,
+                    &list,
+                    sides,
+                )?;
+                (n, k2, [y, x, c])
+            }
+            None => {
+                while visited[next_seed] {
+                    next_seed += 1;
+                }
+                let n = next_seed;
+                let mut t = [0u32; 3];
+                for (k, &c_in) in triangles[n].iter().enumerate() {
+                    t[k] = corner(
+                        &mut models,
+                        &mut enc,
+                        &mut st,
+                        &mut vid,
+                        &mut vert_order,
+                        c_in,
+                        &[],
+                        (false, false),
+                    )?;
+                }
+                (n, 0, t)
+            }
+        };
+        visited[it] = true;
+        tri_order.push(it as u32);
+        rot.push(r as u8);
+        st.add(t);
+    }
+    let conn = enc.finish();
+    for (i, d) in vid.iter_mut().enumerate() {
+        if *d == u32::MAX {
+            *d = vert_order.len() as u32;
+            vert_order.push(i as u32);
+        }
+    }
+    let mut q: Vec<[i32; 3]> = vert_order
         .iter()
         .map(|&o| quant.quantize(&positions[o as usize]))
         .collect();
-    let pbytes = encode_positions(&q, &tris_out, quant.levels);
-    let mut out = Vec::with_capacity(43 + izst.len() + rot.len() + pbytes.len());
+    let mut enc = Encoder::new();
+    code_positions(&mut enc, &st.tris, &mut q, quant.levels, true)?;
+    let pbytes = enc.finish();
+    let mut out = Vec::with_capacity(HEADER + conn.len() + pbytes.len());
     out.push(VERSION);
-    out.push(if params.reorder { 0 } else { FLAG_ROTATIONS });
     out.push(params.position_bits);
     out.extend_from_slice(&(nv as u32).to_le_bytes());
     out.extend_from_slice(&(nt as u32).to_le_bytes());
     for v in quant.min.iter().chain(quant.max.iter()) {
         out.extend_from_slice(&v.to_le_bytes());
     }
-    out.extend_from_slice(&(izst.len() as u32).to_le_bytes());
-    out.extend_from_slice(&izst);
-    out.extend_from_slice(&(rot.len() as u32).to_le_bytes());
-    out.extend_from_slice(&rot);
+    out.extend_from_slice(&(conn.len() as u32).to_le_bytes());
+    out.extend_from_slice(&conn);
     out.extend_from_slice(&pbytes);
     let mesh = DecodedMesh {
         positions: q.iter().map(|p| quant.dequantize(p)).collect(),
-        triangles: tris_out,
+        triangles: st.tris,
     };
     Ok(MeshEncoding {
         bytes: out,
@@ -481,21 +889,18 @@ impl<'a> Cursor<'a> {
 }
 
 /// Decodes a mesh. Declared counts are checked against what the stream's length can hold before
-/// allocating (see `docs/FORMAT.md`), and every index against the vertex count. Never panics.
+/// allocating (see `docs/FORMAT.md`), and every reference against the vertices known so far.
+/// Never panics.
 pub fn decode_mesh(data: &[u8]) -> Result<DecodedMesh> {
     let mut c = Cursor { b: data, pos: 0 };
-    let h = c.take(3, "header")?;
+    let h = c.take(2, "header")?;
     if h[0] != VERSION {
         return Err(CodecError::corrupt(format!(
             "mesh stream version {} (expected {VERSION})",
             h[0]
         )));
     }
-    let flags = h[1];
-    if flags & !FLAG_ROTATIONS != 0 {
-        return Err(CodecError::corrupt(format!("mesh flags {flags:#04x}")));
-    }
-    let bits = h[2];
+    let bits = h[1];
     if !(1..=16).contains(&bits) {
         return Err(CodecError::corrupt(format!("mesh position_bits = {bits}")));
     }
@@ -506,6 +911,9 @@ pub fn decode_mesh(data: &[u8]) -> Result<DecodedMesh> {
             "mesh declares {nv} vertices / {nt} triangles (max {MAX_ELEMENTS})"
         )));
     }
+    if nt == 0 {
+        return Err(CodecError::corrupt("mesh declares no triangles"));
+    }
     let mut bb = [0f32; 6];
     for v in bb.iter_mut() {
         *v = f32::from_bits(c.u32("bounding box")?);
@@ -514,61 +922,90 @@ pub fn decode_mesh(data: &[u8]) -> Result<DecodedMesh> {
     if bb.iter().any(|v| !v.is_finite()) || (0..3).any(|a| min[a] > max[a]) {
         return Err(CodecError::corrupt("mesh bounding box"));
     }
-    let ilen = c.u32("index length")? as usize;
-    let izst = c.take(ilen, "index bytes")?;
-    let rlen = c.u32("rotation length")? as usize;
-    let rot = c.take(rlen, "rotation bytes")?;
+    let clen = c.u32("connectivity length")? as usize;
+    let conn = c.take(clen, "connectivity bytes")?;
     let pbytes = &data[c.pos..];
-    let ibytes = decompress_bounded(izst, index_bound(nt, nv))?;
-    // meshopt's index code spends at least 4 bits per triangle.
-    if nt > 2 * ibytes.len() {
+    if nt > PER_BYTE * conn.len() {
         return Err(CodecError::limits(format!(
-            "{nt} triangles cannot fit in {} index bytes",
-            ibytes.len()
+            "mesh declares {nt} triangles; {} connectivity bytes hold at most {}",
+            conn.len(),
+            PER_BYTE * conn.len()
         )));
     }
-    // Each vertex costs at least 3 adaptive zero flags; bound loosely by 64 vertices per byte.
-    if nv > 64 * (pbytes.len() + 8) {
+    if nv > PER_BYTE * pbytes.len() {
         return Err(CodecError::limits(format!(
-            "{nv} vertices cannot fit in {} position bytes",
-            pbytes.len()
+            "mesh declares {nv} vertices; {} position bytes hold at most {}",
+            pbytes.len(),
+            PER_BYTE * pbytes.len()
         )));
     }
-    let flat: Vec<u32> = meshopt::decode_index_buffer(&ibytes, nt * 3)
-        .map_err(|e| CodecError::corrupt(format!("mesh index bytes: {e}")))?;
-    let mut triangles = Vec::with_capacity(nt);
-    let mut dec = Decoder::new(rot);
-    let mut ctx = [Context::new(); 2];
-    for (i, t) in flat.chunks_exact(3).enumerate() {
-        let t = [t[0], t[1], t[2]];
-        if t.iter().any(|&v| v as usize >= nv) {
-            return Err(CodecError::corrupt(format!(
-                "mesh triangle {i} = {t:?} references a vertex >= {nv}"
-            )));
-        }
-        let r = if flags & FLAG_ROTATIONS != 0 && dec.bit(&mut ctx[0]) {
-            1 + dec.bit(&mut ctx[1]) as usize
-        } else {
-            0
-        };
-        triangles.push(rotate(t, r));
-    }
-    if flags & FLAG_ROTATIONS != 0 && !dec.exact_end() {
-        return Err(CodecError::corrupt("mesh rotation stream length"));
-    }
-    if flags & FLAG_ROTATIONS == 0 && !rot.is_empty() {
-        return Err(CodecError::corrupt(
-            "mesh rotation stream present without its flag",
-        ));
-    }
-    let quant = Quant {
-        min,
-        max,
-        levels: (1u32 << bits) - 1,
+    let mut io = Dec {
+        d: Decoder::new(conn),
+        len: conn.len(),
     };
-    let q = decode_positions(pbytes, nv, &triangles, quant.levels)?;
+    let mut models = ConnModels::new();
+    let mut st = Traversal::new(nt);
+    let corner = |models: &mut ConnModels,
+                  io: &mut Dec,
+                  st: &mut Traversal,
+                  list: &[u32],
+                  sides: (bool, bool)|
+     -> Result<u32> {
+        let s = models.sym(io, Sym::New, sides, list.len(), st.known)?;
+        io.check("connectivity stream")?;
+        Ok(match s {
+            Sym::New => {
+                if st.known as usize >= nv {
+                    return Err(CodecError::corrupt(format!(
+                        "mesh connectivity uses more than the declared {nv} vertices"
+                    )));
+                }
+                st.new_vertex()
+            }
+            Sym::List(i) => list[i],
+            Sym::Explicit(d) => d,
+        })
+    };
+    while st.tris.len() < nt {
+        let t = match st.pop() {
+            Some((dt, k)) => {
+                let has = models.neighbour(&mut io, false);
+                io.check("connectivity stream")?;
+                let (x, y, w) = st.edge(dt, k);
+                if !has {
+                    st.boundary.insert((x, y));
+                    continue;
+                }
+                let (list, sides) = st.candidates(x, y, w);
+                let c = corner(&mut models, &mut io, &mut st, &list, sides)?;
+                [y, x, c]
+            }
+            None => {
+                let mut t = [0u32; 3];
+                for v in t.iter_mut() {
+                    *v = corner(&mut models, &mut io, &mut st, &[], (false, false))?;
+                }
+                t
+            }
+        };
+        st.add(t);
+    }
+    if !io.d.exact_end() {
+        return Err(CodecError::corrupt("mesh connectivity stream length"));
+    }
+    let mut q = vec![[0i32; 3]; nv];
+    let mut io = Dec {
+        d: Decoder::new(pbytes),
+        len: pbytes.len(),
+    };
+    let levels = (1u32 << bits) - 1;
+    code_positions(&mut io, &st.tris, &mut q, levels, false)?;
+    if !io.d.exact_end() {
+        return Err(CodecError::corrupt("mesh position stream length"));
+    }
+    let quant = Quant { min, max, levels };
     Ok(DecodedMesh {
         positions: q.iter().map(|p| quant.dequantize(p)).collect(),
-        triangles,
+        triangles: st.tris,
     })
 }

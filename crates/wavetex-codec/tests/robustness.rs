@@ -183,7 +183,7 @@ fn sizes_not_justified_by_input_are_refused() {
     ));
     // A mesh header declaring 60 M vertices with a tiny body.
     let mut m = s.mesh.clone();
-    m[3..7].copy_from_slice(&60_000_000u32.to_le_bytes());
+    m[2..6].copy_from_slice(&60_000_000u32.to_le_bytes());
     assert!(matches!(decode_mesh(&m), Err(CodecError::Limits { .. })));
     // Section pointing past the end of the file (table CRC recomputed so the bounds check fires).
     let mut c = s.file.clone();

@@ -170,3 +170,132 @@ pub fn dwt_blocks(
         })
         .collect()
 }
+
+/// A mesh from `../shared/fixtures/NAME/mesh.obj`, if the shared fixtures are present.
+pub fn fixture_mesh(name: &str) -> Option<Mesh> {
+    let p = shared_dir()?.join("fixtures").join(name).join("mesh.obj");
+    Some(parse_obj(&std::fs::read_to_string(p).ok()?))
+}
+
+/// `wavetex synth`'s procedural shapes with its default tessellation (16 rings, 32 segments),
+/// written out here with the same formulas as `crates/wavetex/src/synth/shapes.rs` (this crate
+/// cannot depend on the facade): `"sphere"`, `"blob"` or `"torus"`.
+pub fn synth_mesh(shape: &str) -> Mesh {
+    use std::f64::consts::PI;
+    let (rings, segments) = (16u32, 32u32);
+    let mut pos: Vec<[f64; 3]> = Vec::new();
+    let mut tris = Vec::new();
+    if shape == "torus" {
+        let (major, minor) = (0.35, 0.15);
+        for i in 0..segments {
+            let u = 2.0 * PI * f64::from(i) / f64::from(segments);
+            for j in 0..rings {
+                let v = 2.0 * PI * f64::from(j) / f64::from(rings);
+                let r = major + minor * v.cos();
+                pos.push([minor * v.sin(), r * u.cos(), r * u.sin()]);
+            }
+        }
+        let idx = |i: u32, j: u32| (i % segments) * rings + (j % rings);
+        for i in 0..segments {
+            for j in 0..rings {
+                let (a, b) = (idx(i, j), idx(i + 1, j));
+                let (c, d) = (idx(i, j + 1), idx(i + 1, j + 1));
+                tris.push([a, b, d]);
+                tris.push([a, d, c]);
+            }
+        }
+    } else {
+        let blob = shape == "blob";
+        let radius = |theta: f64, phi: f64| {
+            if blob {
+                0.5 + 0.04 * (3.0 * phi).sin() * (2.0 * theta).sin()
+                    + 0.02 * (5.0 * phi + 1.0).cos() * (3.0 * theta).sin()
+            } else {
+                0.5
+            }
+        };
+        pos.push([0.0, radius(0.0, 0.0), 0.0]);
+        for r in 1..rings {
+            let theta = PI * f64::from(r) / f64::from(rings);
+            for s in 0..segments {
+                let phi = 2.0 * PI * f64::from(s) / f64::from(segments);
+                let rad = radius(theta, phi);
+                pos.push([
+                    rad * theta.sin() * phi.cos(),
+                    rad * theta.cos(),
+                    -rad * theta.sin() * phi.sin(),
+                ]);
+            }
+        }
+        let south = pos.len() as u32;
+        pos.push([0.0, -radius(PI, 0.0), 0.0]);
+        let ring = |r: u32, s: u32| 1 + (r - 1) * segments + (s % segments);
+        for s in 0..segments {
+            tris.push([0, ring(1, s), ring(1, s + 1)]);
+        }
+        for r in 1..rings - 1 {
+            for s in 0..segments {
+                let (a, b) = (ring(r, s), ring(r, s + 1));
+                let (c, d) = (ring(r + 1, s), ring(r + 1, s + 1));
+                tris.push([a, c, d]);
+                tris.push([a, d, b]);
+            }
+        }
+        for s in 0..segments {
+            tris.push([south, ring(rings - 1, s + 1), ring(rings - 1, s)]);
+        }
+    }
+    (
+        pos.iter().map(|p| p.map(|x| x as f32)).collect(),
+        tris,
+    )
+}
+
+/// The meshes the mesh-codec figures are measured on: the shared fixtures present, then the
+/// synthetic shapes.
+pub fn figure_meshes() -> Vec<(String, Mesh)> {
+    let mut out = Vec::new();
+    for name in ["spot-36", "spot-36-coarse", "spot-12-small"] {
+        if let Some(m) = fixture_mesh(name) {
+            out.push((name.to_string(), m));
+        }
+    }
+    for s in ["sphere", "torus", "blob"] {
+        out.push((format!("synth {s}"), synth_mesh(s)));
+    }
+    out
+}
+
+/// Reference: meshopt's index and vertex codecs (vertex-cache + fetch order, positions quantised
+/// to `bits` in the bounding box as `[u16; 4]`), each zstd-compressed; total bytes.
+pub fn meshopt_reference_bytes(m: &Mesh, bits: u8) -> usize {
+    let (v, f) = m;
+    let flat: Vec<u32> = f.iter().flatten().copied().collect();
+    let opt = meshopt::optimize_vertex_cache(&flat, v.len());
+    let remap = meshopt::optimize_vertex_fetch_remap(&opt, v.len());
+    let idx: Vec<u32> = opt.iter().map(|&i| remap[i as usize]).collect();
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in v {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    let levels = ((1u32 << bits) - 1) as f32;
+    let mut q = vec![[0u16; 4]; v.len()];
+    for (i, p) in v.iter().enumerate() {
+        let mut o = [0u16; 4];
+        for a in 0..3 {
+            let ext = hi[a] - lo[a];
+            if ext > 0.0 {
+                o[a] = ((p[a] - lo[a]) / ext * levels).round() as u16;
+            }
+        }
+        q[remap[i] as usize] = o;
+    }
+    let n_used = idx.iter().map(|&i| i as usize + 1).max().unwrap_or(0);
+    let ib = meshopt::encode_index_buffer(&idx, n_used).unwrap();
+    let vb = meshopt::encode_vertex_buffer(&q[..n_used]).unwrap();
+    zstd::bulk::compress(&ib, 19).unwrap().len() + zstd::bulk::compress(&vb, 19).unwrap().len()
+}
