@@ -159,6 +159,7 @@ fn make_quant(positions: &[[f32; 3]], bits: u8) -> Result<Quant> {
 trait Io {
     fn bit(&mut self, ctx: &mut Context, b: bool) -> bool;
     fn eg(&mut self, eg: &mut ExpGolomb, v: u32) -> Result<u32>;
+    fn bypass(&mut self, b: bool) -> bool;
     /// Fails once the decoder has read past the end of its input.
     fn check(&self, what: &str) -> Result<()>;
 }
@@ -171,6 +172,10 @@ impl Io for Encoder {
     fn eg(&mut self, eg: &mut ExpGolomb, v: u32) -> Result<u32> {
         eg.encode(self, v);
         Ok(v)
+    }
+    fn bypass(&mut self, b: bool) -> bool {
+        Encoder::bypass(self, b);
+        b
     }
     fn check(&self, _: &str) -> Result<()> {
         Ok(())
@@ -189,6 +194,9 @@ impl Io for Dec<'_> {
     fn eg(&mut self, eg: &mut ExpGolomb, _: u32) -> Result<u32> {
         eg.decode(&mut self.d)
             .ok_or_else(|| CodecError::corrupt("mesh stream: Exp-Golomb prefix too long"))
+    }
+    fn bypass(&mut self, _: bool) -> bool {
+        self.d.bypass()
     }
     fn check(&self, what: &str) -> Result<()> {
         if self.d.overrun() > 0 {
@@ -390,20 +398,66 @@ impl Traversal {
     }
 }
 
-/// Per-axis residual models for one (kind, scale class).
+/// Per-axis residual models.
 #[derive(Clone, Default)]
 struct Residual {
     zero: [Context; 3],
-    sign: [Context; 3],
-    mag: [ExpGolomb; 3],
+    mag: [Mag; 3],
 }
 
-const KINDS: usize = 5;
-const CLASSES: usize = 18;
+/// Longest magnitude prefix: residuals stay below `2^16`.
+const MAG_PREFIX: usize = 17;
 
+/// An Exp-Golomb code whose prefix and two leading suffix bits are context-coded (the rest
+/// bypass): residual magnitudes are far from uniform within an octave.
+#[derive(Clone, Default)]
+struct Mag {
+    prefix: [Context; MAG_PREFIX],
+    first: [Context; MAG_PREFIX],
+    second: [[Context; 2]; MAG_PREFIX],
+}
+
+impl Mag {
+    fn code<I: Io>(&mut self, io: &mut I, v: u32) -> Result<u32> {
+        let x = v as u64 + 1;
+        let want = 64 - x.leading_zeros() as usize;
+        let mut k = 1usize;
+        while io.bit(&mut self.prefix[k - 1], want > k) {
+            k += 1;
+            if k > MAG_PREFIX {
+                return Err(CodecError::corrupt("mesh position residual prefix too long"));
+            }
+        }
+        let n = k - 1;
+        let mut r = 1u64;
+        for i in (0..n).rev() {
+            let b = (x >> i) & 1 == 1;
+            let got = if i + 1 == n {
+                io.bit(&mut self.first[k - 1], b)
+            } else if i + 2 == n {
+                io.bit(&mut self.second[k - 1][(r & 1) as usize], b)
+            } else {
+                io.bypass(b)
+            };
+            r = (r << 1) | got as u64;
+        }
+        Ok((r - 1) as u32)
+    }
+}
+
+/// Prediction kinds: 0 = mean of earlier neighbours, 1..=3 = one, two, three or more
+/// parallelograms, 4 = the previous vertex.
+const KINDS: usize = 5;
+
+/// Residual models. Measured on the fixture and synthetic meshes (a few thousand vertices), more
+/// contexts (by edge-length class, by the previous axis's residual, per parallelogram count) cost
+/// more in learning than they gain.
 struct PosModels {
-    /// By kind, class, previous-axis bucket (0: zero, 1: small, 2: large).
-    m: Vec<[Residual; 3]>,
+    /// Magnitudes: 0 for neighbour means, 1 for everything else.
+    m: [Residual; 2],
+    /// Signs by kind, axis and the sign of the neighbours' normal on that axis (a parallelogram
+    /// lies in its neighbour's plane; the surface curves away from it).
+    sign: Vec<Context>,
 }
 
 impl PosModels {
@@ -411,7 +465,8 @@ impl PosModels {
         let mut r = Residual::default();
         r.zero[0] = Context::with_floor(FLOOR);
         PosModels {
-            m: vec![[r.clone(), r.clone(), r]; KINDS * CLASSES],
+            m: [r.clone(), r],
+            sign: vec![Context::new(); KINDS * 9],
         }
     }
 
@@ -419,21 +474,15 @@ impl PosModels {
         &mut self,
         io: &mut I,
         kind: usize,
-        class: usize,
+        normal: [usize; 3],
         r: [i32; 3],
     ) -> Result<[i32; 3]> {
-        let set = &mut self.m[kind * CLASSES + class];
+        let m = &mut self.m[kind.min(1)];
         let mut out = [0i32; 3];
-        let mut bucket = 0usize;
         for a in 0..3 {
-            // The first axis uses bucket 0 only (its zero flag is the floored one).
-            let m = &mut set[bucket];
-            let v = if io.bit(&mut m.zero[a], r[a] != 0) {
-                let neg = io.bit(&mut m.sign[a], r[a] < 0);
-                let mag = io.eg(&mut m.mag[a], r[a].unsigned_abs().saturating_sub(1))? as i64 + 1;
-                if mag > 1 << 17 {
-                    return Err(CodecError::corrupt("mesh position residual too large"));
-                }
+            out[a] = if io.bit(&mut m.zero[a], r[a] != 0) {
+                let neg = io.bit(&mut self.sign[kind * 9 + a * 3 + normal[a]], r[a] < 0);
+                let mag = m.mag[a].code(io, r[a].unsigned_abs().saturating_sub(1))? as i32 + 1;
                 if neg {
                     -mag
                 } else {
@@ -442,15 +491,15 @@ impl PosModels {
             } else {
                 0
             };
-            out[a] = v as i32;
-            bucket = match v.unsigned_abs() {
-                0 => 0,
-                1..=2 => 1,
-                _ => 2,
-            };
         }
         Ok(out)
     }
+}
+
+/// Weight of a parallelogram across an edge of length `e` (max-norm, grid units): long shared
+/// edges (a quad's diagonal) predict better.
+fn weight(e: i64) -> i64 {
+    1 + e
 }
 
 /// Multi-parallelogram predictor over a fully known triangle list (decoded ids).
@@ -463,13 +512,16 @@ struct Predictor<'a> {
     halves: Vec<(u32, u32, u32)>,
 }
 
-/// What is known around a vertex: parallelograms (sum, count, summed edge length) and known
-/// neighbours (sum, count).
+/// What is known around a vertex: parallelograms (weighted sum, count) and known neighbours
+/// (sum, count).
 #[derive(Default)]
 struct Around {
     sum: [i64; 3],
     n: i64,
-    scale: i64,
+    /// Total weight of the parallelograms in `sum`.
+    wsum: i64,
+    /// Summed normals of the triangles across (twice their areas).
+    normal: [i64; 3],
     nsum: [i64; 3],
     nn: i64,
 }
@@ -542,19 +594,28 @@ impl<'a> Predictor<'a> {
                 r.n += 1;
                 if with_sums {
                     let (pp, pq, po) = (pos[p as usize], pos[q as usize], pos[o as usize]);
-                    let mut e = 0i64;
+                    let e = (0..3)
+                        .map(|a| (pp[a] as i64 - pq[a] as i64).abs())
+                        .max()
+                        .unwrap_or(0);
+                    let w = weight(e);
                     for a in 0..3 {
-                        r.sum[a] += pp[a] as i64 + pq[a] as i64 - po[a] as i64;
-                        e = e.max((pp[a] as i64 - pq[a] as i64).abs());
+                        r.sum[a] += w * (pp[a] as i64 + pq[a] as i64 - po[a] as i64);
                     }
-                    r.scale += e;
+                    r.wsum += w;
+                    let d1 = [0, 1, 2].map(|a| pp[a] as i64 - pq[a] as i64);
+                    let d2 = [0, 1, 2].map(|a| po[a] as i64 - pq[a] as i64);
+                    for a in 0..3 {
+                        let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+                        r.normal[a] += d1[b] * d2[c] - d1[c] * d2[b];
+                    }
                 }
             }
         }
         r
     }
 
-    /// Prediction kind, scale class and value for vertex `v`; `prev` is the last coded vertex.
+    /// Prediction kind, normal signs and value for vertex `v`; `prev` is the last coded vertex.
     fn predict(
         &self,
         pos: &[[i32; 3]],
@@ -562,23 +623,32 @@ impl<'a> Predictor<'a> {
         v: u32,
         prev: Option<u32>,
         levels: i32,
-    ) -> (usize, usize, [i32; 3]) {
+    ) -> (usize, [usize; 3], [i32; 3]) {
         let r = self.around(pos, known, v, true);
+        let big = r.normal.iter().map(|x| x.abs()).max().unwrap_or(0);
+        let normal = r.normal.map(|x| {
+            if 3 * x.abs() <= big || big == 0 {
+                0
+            } else if x > 0 {
+                1
+            } else {
+                2
+            }
+        });
         let clamp = |x: i64| x.clamp(0, levels as i64) as i32;
-        let class = |s: i64| (64 - (s.max(0) as u64).leading_zeros() as usize).min(CLASSES - 1);
         if r.n > 0 {
-            let pred = r.sum.map(|s| clamp((2 * s + r.n).div_euclid(2 * r.n)));
-            return (r.n.min(3) as usize, class(r.scale / r.n), pred);
+            let pred = r.sum.map(|s| clamp((2 * s + r.wsum).div_euclid(2 * r.wsum)));
+            return (r.n.min(3) as usize, normal, pred);
         }
         if r.nn > 0 {
             let pred = r.nsum.map(|s| clamp((2 * s + r.nn).div_euclid(2 * r.nn)));
-            return (0, 0, pred);
+            return (0, [0; 3], pred);
         }
         let pred = match prev {
             Some(p) => pos[p as usize],
             None => [levels / 2; 3],
         };
-        (4, 0, pred)
+        (4, [0; 3], pred)
     }
 
     /// Coding priority of an unknown vertex: parallelograms available, then known neighbours.
@@ -642,14 +712,14 @@ fn code_positions<I: Io>(
                 }
             }
         };
-        let (kind, class, pred) = pr.predict(q, &known, v, prev, lv);
+        let (kind, normal, pred) = pr.predict(q, &known, v, prev, lv);
         let vi = v as usize;
         let want = if encode {
             [0, 1, 2].map(|a| q[vi][a] - pred[a])
         } else {
             [0; 3]
         };
-        let r = models.code(io, kind, class, want)?;
+        let r = models.code(io, kind, normal, want)?;
         io.check("position stream")?;
         for a in 0..3 {
             let x = pred[a] as i64 + r[a] as i64;
