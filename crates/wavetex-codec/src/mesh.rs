@@ -371,8 +371,9 @@ impl Traversal {
                 self.inc[v as usize].push(u);
             }
         }
-        // Edge 0 is the gate for traversed triangles; edge 2 is popped first.
-        for k in 0..3u8 {
+        // Edge 0 is the gate for traversed triangles; edge 1 is popped first (measured smaller
+        // than edge 2 first on every figure mesh).
+        for k in [0u8, 2, 1] {
             self.stack.push((id, k));
         }
     }
