@@ -9,9 +9,10 @@
 //!   block per patch) with significance / sign / magnitude contexts driven by a band map.
 //! - [`image`]: lossy coding of multi-channel `f32` block images (parameter maps): 2-D DWT,
 //!   quantisation, [`coeff::CoeffCoder`].
-//! - [`mesh`]: [`mesh::encode_mesh`] / [`mesh::decode_mesh`]: meshopt's index codec (+ zstd) for
-//!   triangles, parallelogram-predicted range-coded quantised positions; by default reordered for
-//!   compression, returning the decoded mesh and the maps back to the input (or order-preserving).
+//! - [`mesh`]: [`mesh::encode_mesh`] / [`mesh::decode_mesh`]: a traversal connectivity coder
+//!   (Edgebreaker class, any topology) and multi-parallelogram-predicted quantised positions, all
+//!   range-coded; vertices and triangles are reordered, and the encoder returns the decoded mesh
+//!   with the maps back to the input.
 //! - [`container::Container`]: the `.wtex` file: magic, version, a CRC-32-protected section table
 //!   and sections, the first being JSON metadata; atomic writes.
 //!

@@ -264,7 +264,11 @@ impl ConnModels {
         let ctx = (sides.0 as usize) * 8 + (sides.1 as usize) * 4 + self.prev;
         let out = if io.bit(&mut self.new[ctx], s == Sym::New) {
             Sym::New
-        } else if list_len > 0 && io.bit(&mut self.in_list[list_len.min(4) - 1], matches!(s, Sym::List(_)))
+        } else if list_len > 0
+            && io.bit(
+                &mut self.in_list[list_len.min(4) - 1],
+                matches!(s, Sym::List(_)),
+            )
         {
             let want = if let Sym::List(i) = s { i } else { 0 };
             let set = (list_len > 2) as usize;
@@ -426,7 +430,9 @@ impl Mag {
         while io.bit(&mut self.prefix[k - 1], want > k) {
             k += 1;
             if k > MAG_PREFIX {
-                return Err(CodecError::corrupt("mesh position residual prefix too long"));
+                return Err(CodecError::corrupt(
+                    "mesh position residual prefix too long",
+                ));
             }
         }
         let n = k - 1;
@@ -573,8 +579,8 @@ impl<'a> Predictor<'a> {
             for w in [p, q] {
                 if w != v && known[w as usize] {
                     if with_sums {
-                        for a in 0..3 {
-                            r.nsum[a] += pos[w as usize][a] as i64;
+                        for (s, &x) in r.nsum.iter_mut().zip(&pos[w as usize]) {
+                            *s += x as i64;
                         }
                     }
                     r.nn += 1;
@@ -638,7 +644,9 @@ impl<'a> Predictor<'a> {
         });
         let clamp = |x: i64| x.clamp(0, levels as i64) as i32;
         if r.n > 0 {
-            let pred = r.sum.map(|s| clamp((2 * s + r.wsum).div_euclid(2 * r.wsum)));
+            let pred = r
+                .sum
+                .map(|s| clamp((2 * s + r.wsum).div_euclid(2 * r.wsum)));
             return (r.n.min(3) as usize, normal, pred);
         }
         if r.nn > 0 {
@@ -813,13 +821,13 @@ pub fn encode_mesh(
     let mut next_seed = 0usize;
     // Codes input vertex `c` as a symbol with candidate list `list`; returns its decoded id.
     let corner = |models: &mut ConnModels,
-                      enc: &mut Encoder,
-                      st: &mut Traversal,
-                      vid: &mut [u32],
-                      order: &mut Vec<u32>,
-                      c: u32,
-                      list: &[u32],
-                      sides: (bool, bool)|
+                  enc: &mut Encoder,
+                  st: &mut Traversal,
+                  vid: &mut [u32],
+                  order: &mut Vec<u32>,
+                  c: u32,
+                  list: &[u32],
+                  sides: (bool, bool)|
      -> Result<u32> {
         let d = vid[c as usize];
         let s = if d == u32::MAX {

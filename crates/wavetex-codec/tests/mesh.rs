@@ -97,7 +97,8 @@ fn grid_with_holes() {
         .enumerate()
         .filter(|(i, _)| {
             let (q, r) = ((i / 2) / n, (i / 2) % n);
-            !((4..7).contains(&q) && (4..7).contains(&r) || (12..15).contains(&q) && (10..13).contains(&r))
+            !((4..7).contains(&q) && (4..7).contains(&r)
+                || (12..15).contains(&q) && (10..13).contains(&r))
         })
         .map(|(_, t)| t)
         .collect();
@@ -180,7 +181,10 @@ fn bad_input_gives_clear_errors() {
     nan[3][1] = f32::NAN;
     let err = encode_mesh(&nan, &f, &MeshParams::default()).unwrap_err();
     assert!(err.to_string().contains("vertex 3"), "{err}");
-    assert!(matches!(decode_mesh(&[]), Err(CodecError::Truncated { .. })));
+    assert!(matches!(
+        decode_mesh(&[]),
+        Err(CodecError::Truncated { .. })
+    ));
 }
 
 #[test]
@@ -190,7 +194,11 @@ fn truncated_and_corrupt_streams_fail_cleanly() {
     let b = &e.bytes;
     // Every strict prefix is an error.
     for n in 0..b.len() {
-        assert!(decode_mesh(&b[..n]).is_err(), "prefix {n} of {} decoded", b.len());
+        assert!(
+            decode_mesh(&b[..n]).is_err(),
+            "prefix {n} of {} decoded",
+            b.len()
+        );
     }
     // Trailing garbage is an error.
     let mut long = b.clone();
@@ -204,14 +212,26 @@ fn truncated_and_corrupt_streams_fail_cleanly() {
         d[bit / 8] ^= 1 << (bit % 8);
         if let Ok(m) = decode_mesh(&d) {
             assert!(m.triangles.len() <= f.len() * 2);
-            assert!(m.triangles.iter().flatten().all(|&i| (i as usize) < m.positions.len()));
+            assert!(m
+                .triangles
+                .iter()
+                .flatten()
+                .all(|&i| (i as usize) < m.positions.len()));
         }
     }
     // Huge declared counts with a small body are refused before any allocation.
-    for (at, n) in [(2usize, 60_000_000u32), (6, 60_000_000), (2, 1_000_000), (6, 1_000_000)] {
+    for (at, n) in [
+        (2usize, 60_000_000u32),
+        (6, 60_000_000),
+        (2, 1_000_000),
+        (6, 1_000_000),
+    ] {
         let mut d = b.clone();
         d[at..at + 4].copy_from_slice(&n.to_le_bytes());
-        assert!(matches!(decode_mesh(&d), Err(CodecError::Limits { .. })), "offset {at} = {n}");
+        assert!(
+            matches!(decode_mesh(&d), Err(CodecError::Limits { .. })),
+            "offset {at} = {n}"
+        );
     }
     // Random bytes after a valid header.
     for seed in 0..200u64 {
@@ -235,22 +255,17 @@ fn soup() -> impl Strategy<Value = Mesh> {
 
 /// A grid with random triangles removed and random ones flipped, plus a random soup.
 fn damaged_grid() -> impl Strategy<Value = Mesh> {
-    (
-        3usize..12,
-        prop::collection::vec(0u8..10, 242),
-        soup(),
-    )
-        .prop_map(|(n, ops, extra)| {
-            let (v, f) = common::grid_mesh(n);
-            let f: Vec<[u32; 3]> = f
-                .into_iter()
-                .zip(ops.iter().cycle())
-                .filter(|(_, &o)| o != 0)
-                .map(|(t, &o)| if o == 1 { [t[0], t[2], t[1]] } else { t })
-                .collect();
-            let f = if f.is_empty() { vec![[0, 1, 2]] } else { f };
-            join(&(v, f), &extra, 0.5)
-        })
+    (3usize..12, prop::collection::vec(0u8..10, 242), soup()).prop_map(|(n, ops, extra)| {
+        let (v, f) = common::grid_mesh(n);
+        let f: Vec<[u32; 3]> = f
+            .into_iter()
+            .zip(ops.iter().cycle())
+            .filter(|(_, &o)| o != 0)
+            .map(|(t, &o)| if o == 1 { [t[0], t[2], t[1]] } else { t })
+            .collect();
+        let f = if f.is_empty() { vec![[0, 1, 2]] } else { f };
+        join(&(v, f), &extra, 0.5)
+    })
 }
 
 proptest! {
@@ -279,13 +294,20 @@ fn mesh_figures() {
     for (name, m) in common::figure_meshes() {
         let mut line = format!("{name:16} {:5} v {:5} t", m.0.len(), m.1.len());
         for bits in [10u8, 11, 12] {
-            let params = MeshParams {
-                position_bits: bits,
-                ..MeshParams::default()
-            };
+            let params = params(bits);
             let e = encode_mesh(&m.0, &m.1, &params).unwrap();
             assert_eq!(decode_mesh(&e.bytes).unwrap(), e.mesh);
             let r = common::meshopt_reference_bytes(&m, bits);
+            assert!(
+                e.bytes.len() < r,
+                "{name} at {bits} bits: {} >= meshopt {r}",
+                e.bytes.len()
+            );
+            if name == "spot-36" && bits == 10 {
+                // The previous codec (meshopt index codec + zstd) took 9,753 bytes here; the
+                // target is at least 40% less.
+                assert!(e.bytes.len() * 10 <= 9_753 * 6, "{} bytes", e.bytes.len());
+            }
             // Connectivity length: the u32 after the 34-byte header (docs/FORMAT.md).
             let conn = u32::from_le_bytes(e.bytes[34..38].try_into().unwrap());
             line += &format!(

@@ -284,7 +284,6 @@ pub fn build(
             &capture.mesh.triangles,
             &MeshParams {
                 position_bits: mesh_bits,
-                ..MeshParams::default()
             },
         )?;
         let mesh = mesh_from_decoded(&enc.mesh)?;

@@ -245,10 +245,7 @@ pub fn synth_mesh(shape: &str) -> Mesh {
             tris.push([south, ring(rings - 1, s + 1), ring(rings - 1, s)]);
         }
     }
-    (
-        pos.iter().map(|p| p.map(|x| x as f32)).collect(),
-        tris,
-    )
+    (pos.iter().map(|p| p.map(|x| x as f32)).collect(), tris)
 }
 
 /// The meshes the mesh-codec figures are measured on: the shared fixtures present, then the
