@@ -517,6 +517,9 @@ struct Predictor<'a> {
     corners: Vec<u32>,
     /// Half-edges `(u, v, opposite)` sorted.
     halves: Vec<(u32, u32, u32)>,
+    /// Per corner (triangle * 3 + k): where the half-edges reversing the edge opposite it start
+    /// in `halves`.
+    across: Vec<u32>,
 }
 
 /// What is known around a vertex: parallelograms (weighted sum, count) and known neighbours
@@ -557,11 +560,17 @@ impl<'a> Predictor<'a> {
             .flat_map(|t| (0..3).map(move |k| (t[k], t[(k + 1) % 3], t[(k + 2) % 3])))
             .collect();
         halves.sort_unstable();
+        let across = tris
+            .iter()
+            .flat_map(|t| (0..3).map(move |k| (t[(k + 1) % 3], t[(k + 2) % 3])))
+            .map(|(p, q)| halves.partition_point(|h| (h.0, h.1) < (q, p)) as u32)
+            .collect();
         Predictor {
             tris,
             start: count,
             corners,
             halves,
+            across,
         }
     }
 
@@ -589,7 +598,7 @@ impl<'a> Predictor<'a> {
             if p == v || q == v || !known[p as usize] || !known[q as usize] {
                 continue;
             }
-            let from = self.halves.partition_point(|h| (h.0, h.1) < (q, p));
+            let from = self.across[c as usize] as usize;
             for h in &self.halves[from..] {
                 if (h.0, h.1) != (q, p) {
                     break;
@@ -666,19 +675,22 @@ impl<'a> Predictor<'a> {
         (r.n.min(8), r.nn.min(1))
     }
 
-    /// The unknown vertices whose priority may change when `v` becomes known: its 2-ring.
+    /// The vertices whose priority may change when `v` becomes known: its neighbours and the
+    /// corners opposite it across its triangles' far edges.
     fn affected(&self, v: u32, out: &mut Vec<u32>) {
         out.clear();
         for &c in self.corners_of(v) {
             let t = self.tris[(c / 3) as usize];
-            for &w in &t {
-                if w == v {
-                    continue;
+            let k = (c % 3) as usize;
+            let (p, q) = (t[(k + 1) % 3], t[(k + 2) % 3]);
+            out.push(p);
+            out.push(q);
+            let from = self.across[c as usize] as usize;
+            for h in &self.halves[from..] {
+                if (h.0, h.1) != (q, p) {
+                    break;
                 }
-                out.push(w);
-                for &c2 in self.corners_of(w) {
-                    out.extend_from_slice(&self.tris[(c2 / 3) as usize]);
-                }
+                out.push(h.2);
             }
         }
         out.sort_unstable();
