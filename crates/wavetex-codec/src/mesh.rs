@@ -81,11 +81,11 @@ pub const MAX_ELEMENTS: usize = 1 << 26;
 const VERSION: u8 = 2;
 const HEADER: usize = 2 + 4 + 4 + 24 + 4;
 /// Floor of the contexts coded once per triangle (the *new* flag) and once per vertex (the first
-/// zero flag): each costs at least `-log2(1 - 1/64)` = 0.0227 bits, so a stream of `n` bytes holds
-/// at most `8 n / 0.0227 < 353 n` triangles or vertices; the decoder checks the declared counts
-/// against that before allocating.
-const FLOOR: u16 = 512;
-const PER_BYTE: usize = 353;
+/// zero flag): each costs at least `-log2(1 - 1/8)` = 0.193 bits, so a stream of `n` bytes holds
+/// at most `8 n / 0.193 < 42 n` triangles or vertices; the decoder checks the declared counts
+/// against that before allocating (real meshes: about 7 triangles per connectivity byte).
+const FLOOR: u16 = 4096;
+const PER_BYTE: usize = 42;
 
 #[derive(Clone, Copy)]
 struct Quant {
@@ -1035,7 +1035,8 @@ pub fn decode_mesh(data: &[u8]) -> Result<DecodedMesh> {
         len: conn.len(),
     };
     let mut models = ConnModels::new();
-    let mut st = Traversal::new(nt);
+    // Grown as triangles actually decode; the reservation is what a real mesh of this length holds.
+    let mut st = Traversal::new(nt.min(8 * conn.len()));
     let corner = |models: &mut ConnModels,
                   io: &mut Dec,
                   st: &mut Traversal,
