@@ -5,7 +5,8 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use wavetex_capture::roundtrip::{object_masks, round_trip};
+use wavetex_capture::mask::object_masks;
+use wavetex_capture::roundtrip::round_trip;
 use wavetex_capture::unwrap::unwrap_with_atlas;
 use wavetex_capture::{Capture, Silhouette, UnwrapMethod, UnwrapParams};
 use wavetex_geometry::Atlas;
@@ -62,7 +63,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let t = Instant::now();
         let u = unwrap_with_atlas(&cap, atlas, &p);
         let dt = t.elapsed().as_secs_f64();
-        let masks = object_masks(&cap, &u)?;
+        let masks = object_masks(&cap)?;
         let rt = round_trip(&cap, &u, &masks);
         let worst = rt.views.iter().map(|v| v.rmse_srgb8).fold(0.0, f64::max);
         println!(

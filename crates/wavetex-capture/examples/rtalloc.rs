@@ -5,7 +5,8 @@
 //! `STATS=max,mean TARGET=3 [CLASSES=1,2,3] [ITERS=16 LAMBDA=0.02] cargo run --release -p
 //! wavetex-capture --example rtalloc [-- DIR]`
 use std::path::PathBuf;
-use wavetex_capture::roundtrip::{read_mask, round_trip};
+use wavetex_capture::mask::object_masks;
+use wavetex_capture::roundtrip::round_trip;
 use wavetex_capture::unwrap::unwrap_with_atlas;
 use wavetex_capture::{Capture, UnwrapParams};
 use wavetex_geometry::atlas::plan_layout;
@@ -18,17 +19,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from("../shared/fixtures/spot-36"));
     let cap = Capture::open(&dir)?;
-    let masks: Vec<Vec<bool>> = cap
-        .views
-        .iter()
-        .map(|v| {
-            read_mask(
-                &dir.join("mask").join(format!("{}.png", v.name)),
-                v.camera.width,
-                v.camera.height,
-            )
-        })
-        .collect::<Result<_, _>>()?;
+    let masks = object_masks(&cap)?;
     let mean_px = masks
         .iter()
         .map(|m| m.iter().filter(|&&b| b).count() as f64)

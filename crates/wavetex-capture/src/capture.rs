@@ -26,6 +26,9 @@ pub struct View {
     pub unfiltered: ImageRgb,
     /// Filtered image (diffuse, scaled by the filters), linear RGB.
     pub filtered: ImageRgb,
+    /// Path of the unfiltered image file (its object mask is found beside it, [`crate::mask`]);
+    /// empty for a capture made in memory.
+    pub unfiltered_path: PathBuf,
 }
 
 /// A capture, read and validated.
@@ -41,6 +44,8 @@ pub struct Capture {
     pub gain: [f64; 3],
     /// Where the gain came from.
     pub gain_source: GainSource,
+    /// Linear RGB behind the object (`capture.json`'s optional `background`, else black).
+    pub background: [f32; 3],
     /// Views in capture order.
     pub views: Vec<View>,
 }
@@ -112,6 +117,7 @@ impl Capture {
                 turntable_deg: v.turntable_deg,
                 unfiltered,
                 filtered,
+                unfiltered_path: v.unfiltered.clone(),
             });
         }
         let gain = match &spec.gain {
@@ -133,6 +139,7 @@ impl Capture {
             mesh,
             gain,
             gain_source: spec.gain,
+            background: spec.background.map(|b| b as f32),
             views,
         })
     }

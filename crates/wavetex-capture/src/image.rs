@@ -242,35 +242,14 @@ impl ImageRgb {
         let buf = image::RgbImage::from_raw(self.width, self.height, bytes).ok_or_else(|| {
             CaptureError::invalid(path, "", "image buffer does not match its size")
         })?;
-        write_atomic(path, |tmp| {
-            buf.save_with_format(tmp, image::ImageFormat::Png)
-                .map_err(|e| std::io::Error::other(e.to_string()))
+        let mut png = std::io::Cursor::new(Vec::new());
+        buf.write_to(&mut png, image::ImageFormat::Png)
+            .map_err(|e| CaptureError::invalid(path, "", format!("cannot encode PNG: {e}")))?;
+        wavetex_codec::atomic::write_atomic(path, png.get_ref()).map_err(|cause| CaptureError::Io {
+            path: path.to_path_buf(),
+            cause,
         })
     }
-}
-
-/// Writes a file through `write` into a temporary sibling, then renames it into place.
-pub fn write_atomic(
-    path: &Path,
-    write: impl FnOnce(&Path) -> std::io::Result<()>,
-) -> Result<(), CaptureError> {
-    let io = |source| CaptureError::Io {
-        path: path.to_path_buf(),
-        cause: source,
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
-    if let Err(e) = write(&tmp) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io(e));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io(e)
-    })
 }
 
 #[cfg(test)]

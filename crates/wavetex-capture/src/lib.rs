@@ -13,7 +13,7 @@
 //! 3. [`unwrap::unwrap`] builds the atlas and, per view, solves texel values (least squares through
 //!    the sample matrix, [`solve`]) for the diffuse (`gain * filtered`) and unfiltered images; the
 //!    result [`Unwrapped`] holds per-patch [`PatchSequences`] `[view][texel][rgb]` and weights.
-//! 4. [`roundtrip`] renders the unwrapped atlas back and measures the RMSE; [`summary`] and
+//! 4. [`mask`] finds each view's object pixels; [`roundtrip`] renders the unwrapped atlas back and measures the RMSE; [`summary`] and
 //!    [`dump`] serve `wavetex capture check`.
 
 // Per-channel loops over `[f32; 3]` read more clearly with an index.
@@ -23,6 +23,7 @@ pub mod capture;
 pub mod dump;
 pub mod error;
 pub mod image;
+pub mod mask;
 pub mod roundtrip;
 pub mod separate;
 pub mod solve;

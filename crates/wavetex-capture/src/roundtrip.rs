@@ -1,16 +1,14 @@
 //! Round-trip measurement: render each view's unwrapped unfiltered texels back through the
-//! [`SampleMatrix`] (plus the true input background for uncovered parts of pixels) and compare with
+//! [`SampleMatrix`] (plus the true input background for uncovered parts of pixels: a resampling
+//! diagnostic, not a model score) and compare with
 //! the input over object pixels, as RMSE in 8-bit sRGB units (unrounded). This is the resampling
 //! floor that later compression sits on.
-
-use std::path::Path;
 
 use rayon::prelude::*;
 
 use crate::capture::Capture;
 use crate::image::{linear_to_srgb, ImageRgb};
 use crate::unwrap::{view_operator, Unwrapped};
-use crate::CaptureError;
 
 /// Round-trip error of one view.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,43 +32,6 @@ pub struct RoundTrip {
     pub mean_object_pixels: f64,
     /// Atlas texels divided by the mean object pixels per view.
     pub texels_per_object_pixel: f64,
-}
-
-/// Reads an object mask (any image; a pixel is object when its first channel is >= half scale).
-pub fn read_mask(path: &Path, width: u32, height: u32) -> Result<Vec<bool>, CaptureError> {
-    let img = ImageRgb::read(path, crate::spec::Encoding::Linear)?;
-    if img.width != width || img.height != height {
-        return Err(CaptureError::invalid(
-            path,
-            "",
-            format!(
-                "mask is {}x{}, expected {width}x{height}",
-                img.width, img.height
-            ),
-        ));
-    }
-    Ok(img.data.iter().map(|p| p[0] >= 0.5).collect())
-}
-
-/// Object masks of every view: `mask/NAME.png` in the capture folder when present (fixtures),
-/// else pixels whose rasterized coverage (4 x 4 samples) is at least one half.
-pub fn object_masks(
-    capture: &Capture,
-    unwrapped: &Unwrapped,
-) -> Result<Vec<Vec<bool>>, CaptureError> {
-    capture
-        .views
-        .par_iter()
-        .map(|v| {
-            let path = capture.source.join("mask").join(format!("{}.png", v.name));
-            if path.is_file() {
-                read_mask(&path, v.camera.width, v.camera.height)
-            } else {
-                let (_, a) = view_operator(&capture.mesh, &unwrapped.atlas, &v.camera, 4);
-                Ok((0..a.rows()).map(|p| a.coverage(p) >= 0.5).collect())
-            }
-        })
-        .collect()
 }
 
 /// Renders view `view` of the unwrapped unfiltered atlas back into its camera, with the input

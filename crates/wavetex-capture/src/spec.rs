@@ -1,5 +1,6 @@
 //! The `capture.json` document (`wavetex-capture/1`) and the `heldout.json` view list: a serde
-//! model of the raw JSON, and validation into typed, checked values ([`CaptureSpec`], [`ViewSpec`]).
+//! model of the JSON ([`CaptureDoc`], [`ViewsDoc`]: read here, written by `wavetex synth`), and
+//! validation into typed, checked values ([`CaptureSpec`], [`ViewSpec`]).
 //!
 //! Shape errors (missing field, wrong type) come from serde with the JSON path of the field;
 //! semantic errors (non-rigid pose, non-positive focal length, unknown light type, ...) are found
@@ -10,7 +11,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{
     Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
 };
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use wavetex_geometry::{Camera, Light};
 
 use crate::CaptureError;
@@ -74,78 +75,162 @@ pub struct CaptureSpec {
     pub encoding: Encoding,
     /// Gain source.
     pub gain: GainSource,
+    /// Linear RGB radiance behind the object (`background`; black when not given): what a
+    /// rendering is composited over where it does not cover a pixel fully, when scored.
+    pub background: [f64; 3],
     /// Views in capture order (never empty).
     pub views: Vec<ViewSpec>,
 }
 
-#[derive(Deserialize)]
+/// The `capture.json` document as written on disk: the one serde model that both reads
+/// ([`parse_capture`] validates it into a [`CaptureSpec`]) and writes (`wavetex synth`) captures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct RawCapture {
-    format: String,
-    mesh: String,
-    #[serde(default)]
-    encoding: Option<String>,
-    #[serde(default)]
-    white_reference: Option<RawWhite>,
-    #[serde(default)]
-    filtered_gain: Option<Vec<f64>>,
-    views: Vec<RawView>,
+pub struct CaptureDoc {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// Mesh path, relative to the document's folder.
+    pub mesh: String,
+    /// `"srgb"` (default) or `"linear"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub encoding: Option<String>,
+    /// White-reference images.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub white_reference: Option<WhiteDoc>,
+    /// Diffuse gain given directly (instead of a white reference).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filtered_gain: Option<Vec<f64>>,
+    /// Linear RGB behind the object (default black).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub background: Option<Vec<f64>>,
+    /// The views.
+    pub views: Vec<ViewDoc>,
 }
 
-#[derive(Deserialize)]
+/// `white_reference` of a [`CaptureDoc`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct RawWhite {
-    unfiltered: String,
-    filtered: String,
+pub struct WhiteDoc {
+    /// Unfiltered white image path.
+    pub unfiltered: String,
+    /// Filtered white image path.
+    pub filtered: String,
 }
 
-#[derive(Deserialize)]
-struct RawViews {
-    views: Vec<RawView>,
+/// A document holding only `views[]` (`heldout.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ViewsDoc {
+    /// The views.
+    pub views: Vec<ViewDoc>,
 }
 
-#[derive(Deserialize)]
+/// One view of a [`CaptureDoc`] or [`ViewsDoc`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct RawView {
-    name: String,
-    camera: RawCamera,
-    light: RawLight,
-    unfiltered: String,
-    filtered: String,
-    #[serde(default)]
-    turntable_deg: Option<f64>,
+pub struct ViewDoc {
+    /// View name.
+    pub name: String,
+    /// Camera.
+    pub camera: CameraDoc,
+    /// Light.
+    pub light: LightDoc,
+    /// Unfiltered image path.
+    pub unfiltered: String,
+    /// Filtered image path.
+    pub filtered: String,
+    /// Turntable angle in degrees.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turntable_deg: Option<f64>,
 }
 
-#[derive(Deserialize)]
+/// A camera as written in a view.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct RawCamera {
-    width: u32,
-    height: u32,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    world_to_camera: Vec<Vec<f64>>,
+pub struct CameraDoc {
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Focal length x (pixels).
+    pub fx: f64,
+    /// Focal length y (pixels).
+    pub fy: f64,
+    /// Principal point x.
+    pub cx: f64,
+    /// Principal point y.
+    pub cy: f64,
+    /// 4 x 4 row-major rigid transform.
+    pub world_to_camera: Vec<Vec<f64>>,
 }
 
-#[derive(Deserialize)]
+/// A light intensity: one number for all channels, or one per channel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
-enum RawIntensity {
+pub enum IntensityDoc {
+    /// The same for R, G and B.
     Scalar(f64),
+    /// Per channel.
     Rgb(Vec<f64>),
 }
 
-#[derive(Deserialize)]
+/// A light as written in a view.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct RawLight {
+pub struct LightDoc {
+    /// `"point"` or `"directional"`.
     #[serde(rename = "type")]
-    kind: String,
-    #[serde(default)]
-    position: Option<Vec<f64>>,
-    #[serde(default)]
-    direction: Option<Vec<f64>>,
-    #[serde(default)]
-    intensity: Option<RawIntensity>,
+    pub kind: String,
+    /// Point light position.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position: Option<Vec<f64>>,
+    /// Directional light direction (toward the light).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub direction: Option<Vec<f64>>,
+    /// Intensity (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub intensity: Option<IntensityDoc>,
+}
+
+impl From<&Camera> for CameraDoc {
+    fn from(c: &Camera) -> Self {
+        let m = c.world_to_camera.to_homogeneous();
+        CameraDoc {
+            width: c.width,
+            height: c.height,
+            fx: c.fx,
+            fy: c.fy,
+            cx: c.cx,
+            cy: c.cy,
+            world_to_camera: (0..4)
+                .map(|r| (0..4).map(|col| m[(r, col)]).collect())
+                .collect(),
+        }
+    }
+}
+
+impl From<&Light> for LightDoc {
+    fn from(l: &Light) -> Self {
+        match *l {
+            Light::Point {
+                position,
+                intensity,
+            } => LightDoc {
+                kind: "point".into(),
+                position: Some(vec![position.x, position.y, position.z]),
+                direction: None,
+                intensity: Some(IntensityDoc::Rgb(intensity.to_vec())),
+            },
+            Light::Directional {
+                direction,
+                intensity,
+            } => LightDoc {
+                kind: "directional".into(),
+                position: None,
+                direction: Some(vec![direction.x, direction.y, direction.z]),
+                intensity: Some(IntensityDoc::Rgb(intensity.to_vec())),
+            },
+        }
+    }
 }
 
 fn read_json(file: &Path) -> Result<serde_json::Value, CaptureError> {
@@ -261,7 +346,7 @@ pub fn parse_capture(file: &Path) -> Result<CaptureSpec, CaptureError> {
         }
         None => return Err(CaptureError::invalid(file, "format", "missing field")),
     }
-    let raw: RawCapture = from_value(file, value)?;
+    let raw: CaptureDoc = from_value(file, value)?;
     debug_assert_eq!(raw.format, FORMAT);
     let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
     let encoding = match raw.encoding.as_deref() {
@@ -292,6 +377,10 @@ pub fn parse_capture(file: &Path) -> Result<CaptureSpec, CaptureError> {
     if raw.mesh.is_empty() {
         return Err(CaptureError::invalid(file, "mesh", "empty mesh path"));
     }
+    let background = match &raw.background {
+        Some(b) => non_negative3(file, "background", b)?,
+        None => [0.0; 3],
+    };
     let views = validate_views(file, &dir, raw.views)?;
     Ok(CaptureSpec {
         file: file.to_path_buf(),
@@ -299,6 +388,7 @@ pub fn parse_capture(file: &Path) -> Result<CaptureSpec, CaptureError> {
         dir,
         encoding,
         gain,
+        background,
         views,
     })
 }
@@ -307,7 +397,7 @@ pub fn parse_capture(file: &Path) -> Result<CaptureSpec, CaptureError> {
 /// Image paths are resolved against the document's folder.
 pub fn load_views(file: &Path) -> Result<Vec<ViewSpec>, CaptureError> {
     let value = read_json(file)?;
-    let raw: RawViews = from_value(file, value)?;
+    let raw: ViewsDoc = from_value(file, value)?;
     let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
     validate_views(file, &dir, raw.views)
 }
@@ -315,7 +405,7 @@ pub fn load_views(file: &Path) -> Result<Vec<ViewSpec>, CaptureError> {
 fn validate_views(
     file: &Path,
     dir: &Path,
-    raw: Vec<RawView>,
+    raw: Vec<ViewDoc>,
 ) -> Result<Vec<ViewSpec>, CaptureError> {
     if raw.is_empty() {
         return Err(CaptureError::invalid(file, "views", "no views"));
@@ -402,10 +492,24 @@ fn positive3(file: &Path, path: &str, v: &[f64]) -> Result<[f64; 3], CaptureErro
     Ok(o)
 }
 
+fn non_negative3(file: &Path, path: &str, v: &[f64]) -> Result<[f64; 3], CaptureError> {
+    let o = vec3(file, path, v)?;
+    for (k, &x) in o.iter().enumerate() {
+        if x < 0.0 {
+            return Err(CaptureError::invalid(
+                file,
+                format!("{path}[{k}]"),
+                format!("must not be negative, got {x}"),
+            ));
+        }
+    }
+    Ok(o)
+}
+
 /// Tolerance on `R^T R = I` and on the last row of `world_to_camera`.
 const RIGID_TOL: f64 = 1e-4;
 
-fn validate_camera(file: &Path, p: &str, c: &RawCamera) -> Result<Camera, CaptureError> {
+fn validate_camera(file: &Path, p: &str, c: &CameraDoc) -> Result<Camera, CaptureError> {
     for (name, v) in [("width", c.width), ("height", c.height)] {
         if v == 0 || v > MAX_IMAGE_SIDE {
             return Err(CaptureError::invalid(
@@ -477,14 +581,14 @@ fn validate_camera(file: &Path, p: &str, c: &RawCamera) -> Result<Camera, Captur
     })
 }
 
-fn validate_light(file: &Path, p: &str, l: &RawLight) -> Result<Light, CaptureError> {
+fn validate_light(file: &Path, p: &str, l: &LightDoc) -> Result<Light, CaptureError> {
     let intensity = match &l.intensity {
         None => [1.0; 3],
-        Some(RawIntensity::Scalar(x)) => {
+        Some(IntensityDoc::Scalar(x)) => {
             let x = finite(file, &format!("{p}.intensity"), *x)?;
             [x; 3]
         }
-        Some(RawIntensity::Rgb(v)) => vec3(file, &format!("{p}.intensity"), v)?,
+        Some(IntensityDoc::Rgb(v)) => vec3(file, &format!("{p}.intensity"), v)?,
     };
     if intensity.iter().any(|&x| x < 0.0) {
         return Err(CaptureError::invalid(

@@ -65,17 +65,9 @@ pub struct UnwrapParams {
     pub atlas: AtlasParams,
 }
 
-/// Default atlas density (texels per pixel of each triangle's largest footprint). Chosen by the
-/// rate-distortion measurement of whole models (`docs/RESULTS.md`). On spot-36, 0.55, 0.6 and
-/// 0.67 give the same bytes at RMSE 5 within 1% (53.7, 53.6, 53.4 KB), but 0.67 (4.2 texels per
-/// object pixel, round trip 1.59) keeps the relit views where they were before the 1 x 1 class
-/// (6.06 at RMSE 5; 0.55: 6.18, and 0.2 worse at every keep) and lowers the floor (keep 100: 1.70,
-/// 0.55: 2.05). On the demo's synthetic capture 0.67 costs 9% more bytes than 0.55 at RMSE 4.9,
-/// for better novel and relit views. 0.444 meets the foundation issue's budget (2.96 texels per
-/// object pixel, round trip 2.52, or 2.40 with 16 solver steps) but costs about 5% more bytes at
-/// RMSE 5 on spot-36, and more solver steps cost bytes too (sharper per-view values fit and
-/// compress worse).
-pub const DEFAULT_TEXELS_PER_PIXEL: f64 = 0.67;
+/// The pipeline's atlas density: [`wavetex_geometry::atlas::DEFAULT_TEXELS_PER_PIXEL`] (one
+/// constant, also `AtlasParams::default()`'s).
+pub use wavetex_geometry::atlas::DEFAULT_TEXELS_PER_PIXEL;
 
 impl Default for UnwrapParams {
     fn default() -> Self {
@@ -84,10 +76,7 @@ impl Default for UnwrapParams {
             method: UnwrapMethod::LeastSquares,
             solve: SolveParams::default(),
             silhouette: Silhouette::Exclude,
-            atlas: AtlasParams {
-                texels_per_pixel: DEFAULT_TEXELS_PER_PIXEL,
-                ..AtlasParams::default()
-            },
+            atlas: AtlasParams::default(),
         }
     }
 }
@@ -405,12 +394,39 @@ pub fn unwrap(capture: &Capture, params: &UnwrapParams) -> Unwrapped {
 
 /// Unwraps every view onto a given atlas (built for `capture.mesh`).
 pub fn unwrap_with_atlas(capture: &Capture, atlas: Atlas, params: &UnwrapParams) -> Unwrapped {
+    unwrap_views(capture, &capture.mesh, atlas, params, &|| {})
+}
+
+/// Builds the atlas for `mesh` (in place of `capture.mesh`, e.g. the mesh as its decoder will
+/// see it, without copying the capture's images) and unwraps every view, calling `on_view`
+/// once as each view is done (from the worker threads).
+pub fn unwrap_mesh(
+    capture: &Capture,
+    mesh: &wavetex_geometry::Mesh,
+    params: &UnwrapParams,
+    on_view: &(dyn Fn() + Sync),
+) -> Unwrapped {
+    let atlas = Atlas::build(mesh, &capture.cameras(), &params.atlas);
+    unwrap_views(capture, mesh, atlas, params, on_view)
+}
+
+fn unwrap_views(
+    capture: &Capture,
+    mesh: &wavetex_geometry::Mesh,
+    atlas: Atlas,
+    params: &UnwrapParams,
+    on_view: &(dyn Fn() + Sync),
+) -> Unwrapped {
     let gain = capture.gain_f32();
     let n_views = capture.views.len();
     let results: Vec<ViewResult> = capture
         .views
         .par_iter()
-        .map(|v| unwrap_view(&capture.mesh, &atlas, v, gain, params))
+        .map(|v| {
+            let r = unwrap_view(mesh, &atlas, v, gain, params);
+            on_view();
+            r
+        })
         .collect();
     let mut diffuse = PatchSequences::zeros(&atlas, n_views);
     let mut unfiltered = diffuse.clone();

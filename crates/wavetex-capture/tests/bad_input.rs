@@ -79,6 +79,20 @@ struct Case {
 fn cases() -> Vec<Case> {
     vec![
         Case {
+            name: "negative background",
+            mutate: |_, v| v["background"] = json!([0.1, -0.2, 0.0]),
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "background[1]", "negative"],
+        },
+        Case {
+            name: "background of two channels",
+            mutate: |_, v| v["background"] = json!([0.1, 0.2]),
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "background", "3 numbers"],
+        },
+        Case {
             name: "unknown format",
             mutate: |_, v| v["format"] = json!("wavetex-capture/9"),
             raw: None,
@@ -285,6 +299,8 @@ fn valid_synthetic_capture_opens() {
     assert_eq!(c.views.len(), 2);
     assert_eq!(c.mesh.triangles.len(), 12);
     assert_eq!(c.image_size(), (W, H));
+    assert_eq!(c.background, [0.0; 3], "black when not declared");
+    assert!(c.views[1].unfiltered_path.ends_with("unfiltered/001.png"));
     // gain = mean(white unfiltered) / mean(white filtered), in linear units.
     let lin = |v: f64| wavetex_capture::image::srgb_to_linear(v / 255.0);
     let want = [
@@ -299,6 +315,16 @@ fn valid_synthetic_capture_opens() {
             c.gain
         );
     }
+}
+
+#[test]
+fn a_declared_background_is_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut v = write_valid(dir.path());
+    v["background"] = json!([0.25, 0.5, 0.0]);
+    write_json(dir.path(), &v);
+    let c = Capture::open(dir.path()).unwrap();
+    assert_eq!(c.background, [0.25, 0.5, 0.0]);
 }
 
 #[test]

@@ -8,7 +8,8 @@
 
 use std::path::PathBuf;
 
-use wavetex_capture::roundtrip::{object_masks, round_trip};
+use wavetex_capture::mask::object_masks;
+use wavetex_capture::roundtrip::round_trip;
 use wavetex_capture::{unwrap, Capture, UnwrapMethod, UnwrapParams};
 
 #[test]
@@ -23,7 +24,7 @@ fn spot36_round_trip_figures() {
     }
     let cap = Capture::open(&dir).unwrap();
     let ls = unwrap(&cap, &UnwrapParams::default());
-    let masks = object_masks(&cap, &ls).unwrap();
+    let masks = object_masks(&cap).unwrap();
     assert!(dir.join("mask/000.png").is_file());
     let rt_ls = round_trip(&cap, &ls, &masks);
     let bl = unwrap(
@@ -55,7 +56,7 @@ fn spot36_round_trip_figures() {
     budget.solve.iterations = 16;
     budget.solve.lambda = 0.02;
     let lb = unwrap(&cap, &budget);
-    let rt_b = round_trip(&cap, &lb, &object_masks(&cap, &lb).unwrap());
+    let rt_b = round_trip(&cap, &lb, &object_masks(&cap).unwrap());
     println!(
         "spot-36 round trip at density 0.444, 16 steps: least squares {:.3}, {:.2} texels per object pixel",
         rt_b.rmse_srgb8, rt_b.texels_per_object_pixel

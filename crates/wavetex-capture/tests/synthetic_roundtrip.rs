@@ -5,7 +5,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use nalgebra::{Point3, Vector3};
-use wavetex_capture::roundtrip::{object_masks, round_trip};
+use wavetex_capture::mask::object_masks;
+use wavetex_capture::roundtrip::round_trip;
 use wavetex_capture::spec::{Encoding, GainSource};
 use wavetex_capture::{unwrap, Capture, ImageRgb, UnwrapMethod, UnwrapParams, View};
 use wavetex_geometry::{
@@ -110,6 +111,7 @@ fn synthetic_capture() -> Capture {
                 turntable_deg: None,
                 unfiltered: img,
                 filtered,
+                unfiltered_path: std::path::PathBuf::new(),
             }
         })
         .collect();
@@ -119,6 +121,7 @@ fn synthetic_capture() -> Capture {
         mesh,
         gain: [2.0; 3],
         gain_source: GainSource::Given([2.0; 3]),
+        background: [0.0; 3],
         views,
     }
 }
@@ -127,7 +130,7 @@ fn synthetic_capture() -> Capture {
 fn sphere_round_trip_is_tight_and_least_squares_beats_bilinear() {
     let cap = synthetic_capture();
     let ls = unwrap(&cap, &UnwrapParams::default());
-    let masks = object_masks(&cap, &ls).unwrap();
+    let masks = object_masks(&cap).unwrap();
     let rt_ls = round_trip(&cap, &ls, &masks);
     let bl = unwrap(
         &cap,

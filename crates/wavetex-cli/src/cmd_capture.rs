@@ -6,7 +6,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Subcommand;
-use wavetex_capture::roundtrip::{object_masks, round_trip};
+use wavetex_capture::mask::object_masks;
+use wavetex_capture::roundtrip::round_trip;
 use wavetex_capture::{dump, summary, unwrap, Capture, UnwrapParams};
 
 /// Views written by `--dump`.
@@ -42,7 +43,7 @@ pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
             let mut params = UnwrapParams::default();
             params.atlas.patch_size = patch_size;
             let unwrapped = unwrap(&capture, &params);
-            let masks = object_masks(&capture, &unwrapped)?;
+            let masks = object_masks(&capture)?;
             let rt = round_trip(&capture, &unwrapped, &masks);
             let s = summary::summarize(&capture, &unwrapped, rt.mean_object_pixels);
             if json {

@@ -36,7 +36,7 @@ pub struct EvalArgs {
     /// `[{"label": "AV1", "bytes": 18500, "rmse8": 5.03}, ...]`.
     #[arg(long)]
     pub reference: Option<PathBuf>,
-    /// No progress bars.
+    /// Print nothing but errors (no progress bars, no summary).
     #[arg(long)]
     pub quiet: bool,
 }
@@ -117,8 +117,10 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     }
     let bars = Bars::new(args.quiet);
     let (report, files) = eval(&args.capture, &p, &args.output, &bars)?;
-    print_report(&report);
-    println!("report: {}", files.index.display());
+    if !args.quiet {
+        print_report(&report);
+        println!("report: {}", files.index.display());
+    }
     Ok(())
 }
 
@@ -216,7 +218,7 @@ pub struct DemoArgs {
     /// A reduced, faster demo (smaller images, fewer views).
     #[arg(long)]
     pub reduced: bool,
-    /// No progress bars.
+    /// Print nothing but errors (no progress bars, no summary).
     #[arg(long)]
     pub quiet: bool,
 }
@@ -230,9 +232,11 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
     };
     let bars = Bars::new(a.quiet);
     let out = demo(&a.out, &params, &bars)?;
-    print_report(&out.report);
-    println!("synthetic capture: {}", out.capture.display());
-    println!("report:            {}", out.files.index.display());
-    println!("demo finished in {:.1} s", t.elapsed().as_secs_f64());
+    if !a.quiet {
+        print_report(&out.report);
+        println!("synthetic capture: {}", out.capture.display());
+        println!("report:            {}", out.files.index.display());
+        println!("demo finished in {:.1} s", t.elapsed().as_secs_f64());
+    }
     Ok(())
 }

@@ -40,7 +40,7 @@ pub struct BuildArgs {
     /// Residual components to code.
     #[arg(long, value_enum)]
     pub residual: Option<ResidualArg>,
-    /// No progress bars.
+    /// Print nothing but errors (no progress bars, no summary).
     #[arg(long)]
     pub quiet: bool,
 }
@@ -79,9 +79,14 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
     let bars = Bars::new(args.quiet);
     let t = std::time::Instant::now();
     let capture = Capture::open(&args.capture)?;
-    eprintln!("  {:<12} {:>8.2} s", "read", t.elapsed().as_secs_f64());
+    if !args.quiet {
+        eprintln!("  {:<12} {:>8.2} s", "read", t.elapsed().as_secs_f64());
+    }
     let built = wavetex::build(&capture, &params, &bars)?;
     wavetex::io::write_atomic(&args.output, &built.bytes)?;
+    if args.quiet {
+        return Ok(());
+    }
     let r = &built.report;
     println!("model {}:", args.output.display());
     for (tag, n) in &r.sections {

@@ -15,8 +15,9 @@
 //! The first section is `META`, UTF-8 JSON. Other payloads are opaque bytes to the container;
 //! [`compress`] / [`decompress_bounded`] offer zstd for generic sections.
 
+use crate::bytes::ByteReader;
 use crate::error::{CodecError, Result};
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::Path;
 
 /// File magic.
@@ -52,18 +53,6 @@ pub fn tag_str(tag: &[u8; 4]) -> String {
         .flat_map(|&b| std::ascii::escape_default(b))
         .map(char::from)
         .collect()
-}
-
-fn u16_at(b: &[u8], o: usize) -> u16 {
-    u16::from_le_bytes([b[o], b[o + 1]])
-}
-fn u32_at(b: &[u8], o: usize) -> u32 {
-    u32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]])
-}
-fn u64_at(b: &[u8], o: usize) -> u64 {
-    let mut a = [0u8; 8];
-    a.copy_from_slice(&b[o..o + 8]);
-    u64::from_le_bytes(a)
 }
 
 impl Container {
@@ -171,20 +160,21 @@ impl Container {
         if magic != MAGIC {
             return Err(CodecError::BadMagic { found: magic });
         }
-        let version = u16_at(b, 4);
+        let mut header = ByteReader::new(&b[4..HEADER_LEN], "container header");
+        let version = header.u16("version")?;
         if version != VERSION {
             return Err(CodecError::UnsupportedVersion {
                 found: version,
                 supported: VERSION,
             });
         }
-        let flags = u16_at(b, 6);
+        let flags = header.u16("flags")?;
         if flags != 0 {
             return Err(CodecError::corrupt(format!(
                 "header flags = {flags:#06x} (no flags are defined)"
             )));
         }
-        let n = u32_at(b, 8) as usize;
+        let n = header.u32("section count")? as usize;
         if n > MAX_SECTIONS {
             return Err(CodecError::limits(format!(
                 "section count {n} > {MAX_SECTIONS}"
@@ -198,7 +188,7 @@ impl Container {
                 avail,
             ));
         }
-        let stored = u32_at(b, table_end - 4);
+        let stored = ByteReader::new(&b[table_end - 4..table_end], "section table").u32("crc")?;
         let computed = crc32fast::hash(&b[..table_end - 4]);
         if stored != computed {
             return Err(CodecError::Crc {
@@ -208,12 +198,13 @@ impl Container {
             });
         }
         let mut entries: Vec<([u8; 4], u64, u64, u32)> = Vec::with_capacity(n);
-        for i in 0..n {
-            let o = HEADER_LEN + ENTRY_LEN * i;
-            let tag = [b[o], b[o + 1], b[o + 2], b[o + 3]];
-            let off = u64_at(b, o + 4);
-            let len = u64_at(b, o + 12);
-            let crc = u32_at(b, o + 20);
+        let mut table = ByteReader::new(&b[HEADER_LEN..table_end - 4], "section table");
+        for _ in 0..n {
+            let t = table.take(4, "tag")?;
+            let tag = [t[0], t[1], t[2], t[3]];
+            let off = table.u64("offset")?;
+            let len = table.u64("length")?;
+            let crc = table.u32("crc")?;
             let end = off.checked_add(len).ok_or_else(|| {
                 CodecError::corrupt(format!("section {} offset+length overflows", tag_str(&tag)))
             })?;
@@ -266,38 +257,20 @@ impl Container {
         Ok(Container { sections })
     }
 
-    /// Writes the container atomically: a temporary file in the same directory, fsync, rename.
+    /// Writes the container atomically ([`crate::atomic::write_atomic`]).
     pub fn write_atomic(&self, path: &Path) -> Result<()> {
         let bytes = self.to_bytes()?;
-        let io = |source| CodecError::Io {
+        crate::atomic::write_atomic(path, &bytes).map_err(|cause| CodecError::Io {
             path: path.to_path_buf(),
-            source,
-        };
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => Path::new("."),
-        };
-        let mut tmp = tempfile::Builder::new()
-            .prefix(".wtex-")
-            .suffix(".tmp")
-            .tempfile_in(dir)
-            .map_err(io)?;
-        tmp.write_all(&bytes).map_err(io)?;
-        tmp.as_file().sync_all().map_err(io)?;
-        tmp.persist(path).map_err(|e| io(e.error))?;
-        #[cfg(unix)]
-        if let Ok(d) = std::fs::File::open(dir) {
-            // Best effort: make the rename durable.
-            let _ = d.sync_all();
-        }
-        Ok(())
+            cause,
+        })
     }
 
     /// Reads and verifies a container file.
     pub fn read(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|source| CodecError::Io {
+        let bytes = std::fs::read(path).map_err(|cause| CodecError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         Self::from_bytes(&bytes)
     }

@@ -149,11 +149,10 @@ impl ImageCodec {
         }
         let mut parts = Vec::with_capacity(ch);
         let mut off = head;
+        let mut header = crate::bytes::ByteReader::new(&data[1..head], "block image header");
         for c in 0..ch {
-            let o = 1 + 8 * c;
-            let step = f32::from_le_bytes([data[o], data[o + 1], data[o + 2], data[o + 3]]);
-            let len =
-                u32::from_le_bytes([data[o + 4], data[o + 5], data[o + 6], data[o + 7]]) as usize;
+            let step = header.f32("step")?;
+            let len = header.u32("length")? as usize;
             if !(step.is_finite() && step > 0.0) {
                 return Err(CodecError::corrupt(format!(
                     "block image channel {c} step {step}"

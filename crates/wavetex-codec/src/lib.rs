@@ -20,6 +20,8 @@
 //! Every decoder here treats its input as untrusted: it never panics, and it allocates only what the
 //! input length justifies. Errors are [`CodecError`]. The byte layouts are in `docs/FORMAT.md`.
 
+pub mod atomic;
+pub mod bytes;
 pub mod coeff;
 pub mod container;
 mod error;

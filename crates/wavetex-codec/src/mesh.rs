@@ -20,6 +20,7 @@
 //! n_vertices u32 | n_triangles u32 | bbox min [f32; 3] | bbox max [f32; 3] | index length u32 |
 //! zstd(meshopt index bytes) | rotations length u32 | rotation stream | position stream (rest)`.
 
+use crate::bytes::ByteReader;
 use crate::container::decompress_bounded;
 use crate::error::{CodecError, Result};
 use crate::rc::{Context, Decoder, Encoder, ExpGolomb};
@@ -452,38 +453,10 @@ pub fn encode_mesh(
     })
 }
 
-struct Cursor<'a> {
-    b: &'a [u8],
-    pos: usize,
-}
-
-impl<'a> Cursor<'a> {
-    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8]> {
-        let end = self
-            .pos
-            .checked_add(n)
-            .filter(|&e| e <= self.b.len())
-            .ok_or_else(|| {
-                CodecError::truncated(
-                    format!("mesh {what}"),
-                    (self.pos as u64).saturating_add(n as u64),
-                    self.b.len() as u64,
-                )
-            })?;
-        let s = &self.b[self.pos..end];
-        self.pos = end;
-        Ok(s)
-    }
-    fn u32(&mut self, what: &str) -> Result<u32> {
-        let s = self.take(4, what)?;
-        Ok(u32::from_le_bytes([s[0], s[1], s[2], s[3]]))
-    }
-}
-
 /// Decodes a mesh. Declared counts are checked against what the stream's length can hold before
 /// allocating (see `docs/FORMAT.md`), and every index against the vertex count. Never panics.
 pub fn decode_mesh(data: &[u8]) -> Result<DecodedMesh> {
-    let mut c = Cursor { b: data, pos: 0 };
+    let mut c = ByteReader::new(data, "mesh");
     let h = c.take(3, "header")?;
     if h[0] != VERSION {
         return Err(CodecError::corrupt(format!(
@@ -518,7 +491,7 @@ pub fn decode_mesh(data: &[u8]) -> Result<DecodedMesh> {
     let izst = c.take(ilen, "index bytes")?;
     let rlen = c.u32("rotation length")? as usize;
     let rot = c.take(rlen, "rotation bytes")?;
-    let pbytes = &data[c.pos..];
+    let pbytes = &data[c.position()..];
     let ibytes = decompress_bounded(izst, index_bound(nt, nv))?;
     // meshopt's index code spends at least 4 bits per triangle.
     if nt > 2 * ibytes.len() {

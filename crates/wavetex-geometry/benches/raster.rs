@@ -90,10 +90,15 @@ fn benches(c: &mut Criterion) {
     c.bench_function("rasterize spot 512x512 2x2 (1 thread)", |b| {
         b.iter(|| one.install(|| rasterize(&mesh, &big, &p2)))
     });
+    // The density these figures were first measured at (the default is now the pipeline's 0.67).
+    let tpp04 = AtlasParams {
+        texels_per_pixel: 0.4,
+        ..AtlasParams::default()
+    };
     c.bench_function("atlas build spot-36 (36 views)", |b| {
-        b.iter(|| Atlas::build(&mesh, &cams, &AtlasParams::default()))
+        b.iter(|| Atlas::build(&mesh, &cams, &tpp04))
     });
-    let atlas = Atlas::build(&mesh, &cams, &AtlasParams::default());
+    let atlas = Atlas::build(&mesh, &cams, &tpp04);
     let r4 = rasterize(&mesh, &cam, &p4);
     c.bench_function("sample matrix spot 128x128 4x4", |b| {
         b.iter(|| SampleMatrix::build(&atlas, &r4))

@@ -56,10 +56,9 @@ pub struct AtlasParams {
     /// Force one patch size for all triangles (`--patch-size`); at least 2.
     pub patch_size: Option<u32>,
     /// Target texels per pixel of each triangle's largest projected visible footprint. Default
-    /// 0.4: the sum of per-triangle maximum footprints is about 4x the mean object pixels per
-    /// view on a turntable capture, so this lands below 3 texels per object pixel overall
-    /// (spot-36: 2.56). The pipeline's own default is `wavetex_capture`'s
-    /// `DEFAULT_TEXELS_PER_PIXEL`, chosen by rate-distortion.
+    /// [`DEFAULT_TEXELS_PER_PIXEL`] (the pipeline's, chosen by rate-distortion). The sum of
+    /// per-triangle maximum footprints is about 4x the mean object pixels per view on a
+    /// turntable capture, so 0.4 lands below 3 texels per object pixel overall (spot-36: 2.56).
     pub texels_per_pixel: f64,
     /// Allowed square sizes (each at least 1). Default `[1, 2, 3, 4, 5, 6, 8, 12, 16]`: the odd
     /// sizes give finer steps at the low end, where most triangles of a real capture sit, and
@@ -70,11 +69,23 @@ pub struct AtlasParams {
     pub footprint_samples: u32,
 }
 
+/// Default atlas density (texels per pixel of each triangle's largest footprint). Chosen by the
+/// rate-distortion measurement of whole models (`docs/RESULTS.md`). On spot-36, 0.55, 0.6 and
+/// 0.67 give the same bytes at RMSE 5 within 1% (53.7, 53.6, 53.4 KB), but 0.67 (4.2 texels per
+/// object pixel, round trip 1.59) keeps the relit views where they were before the 1 x 1 class
+/// (6.06 at RMSE 5; 0.55: 6.18, and 0.2 worse at every keep) and lowers the floor (keep 100: 1.70,
+/// 0.55: 2.05). On the demo's synthetic capture 0.67 costs 9% more bytes than 0.55 at RMSE 4.9,
+/// for better novel and relit views. 0.444 meets the foundation issue's budget (2.96 texels per
+/// object pixel, round trip 2.52, or 2.40 with 16 solver steps) but costs about 5% more bytes at
+/// RMSE 5 on spot-36, and more solver steps cost bytes too (sharper per-view values fit and
+/// compress worse).
+pub const DEFAULT_TEXELS_PER_PIXEL: f64 = 0.67;
+
 impl Default for AtlasParams {
     fn default() -> Self {
         AtlasParams {
             patch_size: None,
-            texels_per_pixel: 0.4,
+            texels_per_pixel: DEFAULT_TEXELS_PER_PIXEL,
             classes: vec![1, 2, 3, 4, 5, 6, 8, 12, 16],
             footprint_samples: 2,
         }

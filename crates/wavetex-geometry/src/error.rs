@@ -6,13 +6,12 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum GeometryError {
     /// The mesh file could not be opened or read.
-    #[error("{}: cannot read mesh: {source}", path.display())]
+    #[error("{}: cannot read mesh: {cause}", path.display())]
     Io {
         /// File that failed.
         path: PathBuf,
-        /// Underlying I/O error.
-        #[source]
-        source: std::io::Error,
+        /// Underlying I/O error (shown in the message, so not chained as a `source`).
+        cause: std::io::Error,
     },
     /// The file was read but its contents could not be decoded.
     #[error("{}: cannot decode mesh: {message}", path.display())]

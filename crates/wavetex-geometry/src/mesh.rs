@@ -242,9 +242,9 @@ impl Mesh {
 type RawMesh = (Vec<Point3<f64>>, Vec<Vec<u32>>);
 
 fn read_obj(path: &Path) -> Result<RawMesh, GeometryError> {
-    let file = File::open(path).map_err(|source| GeometryError::Io {
+    let file = File::open(path).map_err(|cause| GeometryError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     })?;
     let mut reader = BufReader::new(file);
     let opts = tobj::LoadOptions {
@@ -348,9 +348,9 @@ fn prop_index_list(p: &ply_rs_bw::ply::Property) -> Option<Vec<i64>> {
 fn read_ply(path: &Path) -> Result<RawMesh, GeometryError> {
     use ply_rs_bw::parser::Parser;
     use ply_rs_bw::ply::{DefaultElement, Encoding};
-    let io = |source| GeometryError::Io {
+    let io = |cause| GeometryError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     };
     let dec = |message: String| GeometryError::Decode {
         path: path.to_path_buf(),

@@ -119,7 +119,13 @@ fn round_trip_rmse_on_spot() {
     };
     let rasters: Vec<_> = cams.iter().map(|c| rasterize(&mesh, c, &p4)).collect();
     let configs: [(&str, AtlasParams); 3] = [
-        ("default", AtlasParams::default()),
+        (
+            "tpp 0.4",
+            AtlasParams {
+                texels_per_pixel: 0.4,
+                ..Default::default()
+            },
+        ),
         (
             "tpp 0.6",
             AtlasParams {
@@ -181,7 +187,7 @@ fn round_trip_rmse_on_spot() {
             atlas.texels_per_object_pixel(mean_px)
         );
         assert!(rl < rp, "least squares must beat plain bilinear");
-        if name == "default" {
+        if name == "tpp 0.4" {
             // measured 2.59 at 3.20 texels per object pixel (issue target: 2.5 at <= 3)
             assert!(rl <= 2.75, "default density round trip {rl:.2}");
             assert!(atlas.texels_per_object_pixel(mean_px) <= 3.3);

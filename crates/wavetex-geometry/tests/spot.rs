@@ -46,7 +46,16 @@ fn atlas_statistics_on_spot() {
     let dir = shared.join("fixtures/spot-36");
     let (mesh, views) = common::load_fixture(&dir);
     let cams: Vec<_> = views.iter().map(|v| v.camera).collect();
-    let atlas = Atlas::build(&mesh, &cams, &AtlasParams::default());
+    // 0.4 texels per footprint pixel: the density this test's budget (< 3 texels per object
+    // pixel) was set for; the pipeline's default is denser.
+    let atlas = Atlas::build(
+        &mesh,
+        &cams,
+        &AtlasParams {
+            texels_per_pixel: 0.4,
+            ..AtlasParams::default()
+        },
+    );
     let mut object_pixels = 0usize;
     let mut visible = 0usize;
     for v in &views {

@@ -31,7 +31,7 @@
 //!    inverse-distance interpolation over the graph ([`interpolate`]);
 //!
 //! → [`Parameters`] (`kd`, `ks`, `sigma`, [`TexelStatus`]) and a [`FitReport`].
-//! [`render_texels`] predicts diffuse and specular per texel for any view; [`model_rmse`] and
+//! [`shade_texels`] predicts diffuse and specular per texel for any view; [`model_rmse`] and
 //! [`rmse`] compare predictions with observations.
 
 mod diffuse;
@@ -52,6 +52,6 @@ pub use model::{
     ShadingGeometry, MIN_COS_R,
 };
 pub use params::{FitParams, LmParams, NoiseLevel, Parameters, TexelStatus};
-pub use render::{model_rmse, render_texels, rmse, ModelRmse};
+pub use render::{model_rmse, rmse, shade_texels, ModelRmse};
 pub use report::{FitReport, LmSummary, ResidualStats};
 pub use specular::StopReason;

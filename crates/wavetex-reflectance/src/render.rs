@@ -27,7 +27,7 @@ fn widen(x: &[f32; 3]) -> [f64; 3] {
 /// Predicted diffuse and specular radiance of every texel under `view`. `lit[t] = false` (cast
 /// shadow) or a back-facing light gives zero for both; a texel facing away from the camera gets
 /// zero specular. Outputs are always finite. Errors when the array lengths disagree.
-pub fn render_texels(
+pub fn shade_texels(
     positions: &[Point3<f64>],
     normals: &[Vector3<f64>],
     params: &Parameters,
@@ -144,7 +144,7 @@ pub fn model_rmse(input: &FitInput, params: &Parameters) -> Result<ModelRmse, Fi
     let mut ps = vec![[0.0f32; 3]; m];
     for (v, view) in input.views.iter().enumerate() {
         let r = v * n..(v + 1) * n;
-        render_texels(
+        shade_texels(
             input.positions,
             input.normals,
             params,
@@ -196,7 +196,7 @@ mod tests {
         };
         let mut d = [[9.0f32; 3]; 3];
         let mut s = [[9.0f32; 3]; 3];
-        render_texels(
+        shade_texels(
             &positions,
             &normals,
             &params,
@@ -210,7 +210,7 @@ mod tests {
         assert!((d[0][0] - 0.5).abs() < 1e-6 && (s[0][0] - 0.2).abs() < 1e-6);
         assert_eq!((d[1], s[1]), ([0.0; 3], [0.0; 3]));
         assert_eq!((d[2], s[2]), ([0.0; 3], [0.0; 3]));
-        assert!(render_texels(
+        assert!(shade_texels(
             &positions,
             &normals,
             &params,

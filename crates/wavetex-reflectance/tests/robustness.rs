@@ -6,7 +6,7 @@ use nalgebra::{Point3, Unit, Vector3};
 use proptest::prelude::*;
 use wavetex_geometry::Light;
 use wavetex_reflectance::{
-    fit, render_texels, FitError, FitInput, FitParams, TexelGraph, TexelStatus, ViewCondition,
+    fit, shade_texels, FitError, FitInput, FitParams, TexelGraph, TexelStatus, ViewCondition,
 };
 
 fn wild() -> impl Strategy<Value = f64> {
@@ -149,7 +149,7 @@ proptest! {
         for (v, view) in c.views.iter().enumerate() {
             let mut d = vec![[0f32; 3]; n];
             let mut s = vec![[0f32; 3]; n];
-            render_texels(&c.positions, &c.normals, &p, view, &c.lit[v * n..(v + 1) * n], &mut d, &mut s).unwrap();
+            shade_texels(&c.positions, &c.normals, &p, view, &c.lit[v * n..(v + 1) * n], &mut d, &mut s).unwrap();
             prop_assert!(d.iter().chain(&s).all(|x| x.iter().all(|y| y.is_finite())));
         }
     }

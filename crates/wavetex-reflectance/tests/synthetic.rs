@@ -3,7 +3,7 @@
 mod common;
 
 use wavetex_reflectance::{
-    fit, model_rmse, render_texels, rmse, FitParams, Parameters, TexelStatus,
+    fit, model_rmse, rmse, shade_texels, FitParams, Parameters, TexelStatus,
 };
 
 struct Errors {
@@ -90,7 +90,7 @@ fn exact_data_recovers_parameters() {
     let mut w = syn.weight.clone();
     for (v, view) in syn.views.iter().enumerate() {
         let r = v * n..(v + 1) * n;
-        render_texels(
+        shade_texels(
             &syn.positions,
             &syn.normals,
             &p,

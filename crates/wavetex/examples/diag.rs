@@ -63,7 +63,7 @@ fn main() {
         let t = std::time::Instant::now();
         let built = build(&cap, &p, &NoProgress).expect("build");
         let bt = t.elapsed().as_secs_f64();
-        let (s, _) = score(&built.model, &targets, &RenderOptions::default());
+        let (s, _) = score(&built.model, &targets, &RenderOptions::default()).expect("score");
         let (m, _) = score(
             &built.model,
             &targets,
@@ -71,7 +71,8 @@ fn main() {
                 residual: false,
                 ..RenderOptions::default()
             },
-        );
+        )
+        .expect("score");
         let rmse = |t: &[wavetex::eval::Target], residual: bool| {
             if t.is_empty() {
                 return f64::NAN;
@@ -84,6 +85,7 @@ fn main() {
                     ..RenderOptions::default()
                 },
             )
+            .expect("score")
             .0
             .rmse8
         };

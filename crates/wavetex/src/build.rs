@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
 use wavetex_capture::solve::SolveParams;
-use wavetex_capture::unwrap::{unwrap, UnwrapParams, Unwrapped};
+use wavetex_capture::unwrap::{unwrap_mesh, UnwrapParams, Unwrapped};
 use wavetex_capture::Capture;
 use wavetex_codec::container::Container;
 use wavetex_codec::mesh::{encode_mesh, MeshParams};
@@ -115,6 +115,10 @@ pub struct EncoderSide {
     pub residual: Vec<TexelViews>,
     /// The fitted parameters, before they were coded.
     pub fitted: wavetex_reflectance::Parameters,
+    /// The captured conditions, as the encoder used them (full precision).
+    pub conditions: Vec<Condition>,
+    /// Cast-shadow test per texel-view `[view * n_texels + texel]` (true = lit).
+    pub lit: Vec<bool>,
 }
 
 /// The result of [`build`].
@@ -240,7 +244,7 @@ pub fn smooth_specular(
 /// Whether the views form a full turntable turn: every view has an angle and no gap between
 /// neighbouring angles (around the circle) exceeds twice the typical step. Then a texel's
 /// sequence is periodic and unobserved views are filled across the wrap.
-fn is_full_turn(capture: &Capture) -> bool {
+pub(crate) fn is_full_turn(capture: &Capture) -> bool {
     let mut a: Vec<f64> = match capture
         .views
         .iter()
@@ -262,6 +266,103 @@ fn is_full_turn(capture: &Capture) -> bool {
     typical > 0.0 && gaps.iter().all(|&g| g <= 2.0 * typical + 1e-9)
 }
 
+/// Stage 1: codes the mesh with `position_bits` and returns the bytes and the mesh as the
+/// decoder will see it (everything downstream uses that one).
+pub fn code_mesh(
+    mesh: &wavetex_geometry::Mesh,
+    position_bits: u8,
+) -> Result<(Vec<u8>, wavetex_geometry::Mesh), Error> {
+    let pos: Vec<[f32; 3]> = mesh
+        .positions
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+        .collect();
+    let enc = encode_mesh(
+        &pos,
+        &mesh.triangles,
+        &MeshParams {
+            position_bits,
+            ..MeshParams::default()
+        },
+    )?;
+    Ok((enc.bytes, mesh_from_decoded(&enc.mesh)?))
+}
+
+/// The residual of both components per texel-view: the unwrapped diffuse and specular
+/// observations minus the model's shading under the decoded parameters `decoded` (per view
+/// `conds[v]`, cast shadows `lit`), zero where a texel-view is unobserved. `progress` advances
+/// once per view.
+#[allow(clippy::too_many_arguments)]
+pub fn residual_components(
+    atlas: &wavetex_geometry::Atlas,
+    decoded: &wavetex_reflectance::Parameters,
+    conds: &[Condition],
+    lit: &[bool],
+    diffuse: &TexelViews,
+    specular: &TexelViews,
+    weight: &[f32],
+    progress: &dyn Progress,
+) -> (TexelViews, TexelViews) {
+    let (nv, nt) = (diffuse.n_views, atlas.texel_count);
+    type Pair = (Vec<[f32; 3]>, Vec<[f32; 3]>);
+    let per_view: Vec<Pair> = (0..nv)
+        .into_par_iter()
+        .map(|v| {
+            let (md, ms) = model_texels(atlas, decoded, &conds[v], &lit[v * nt..(v + 1) * nt]);
+            let (d, s) = (diffuse.view(v), specular.view(v));
+            let rd = (0..nt)
+                .map(|t| std::array::from_fn(|c| d[t][c] - md[t][c]))
+                .collect();
+            let rs = (0..nt)
+                .map(|t| std::array::from_fn(|c| s[t][c] - ms[t][c]))
+                .collect();
+            progress.advance(1);
+            (rd, rs)
+        })
+        .collect();
+    let mut rd = TexelViews::zeros(nv, nt);
+    let mut rs = TexelViews::zeros(nv, nt);
+    for (v, (a, b)) in per_view.into_iter().enumerate() {
+        rd.data[v * nt..(v + 1) * nt].copy_from_slice(&a);
+        rs.data[v * nt..(v + 1) * nt].copy_from_slice(&b);
+    }
+    // Unobserved texel-views carry no residual.
+    for (i, &w) in weight.iter().enumerate() {
+        if w <= 0.0 {
+            rd.data[i] = [0.0; 3];
+            rs.data[i] = [0.0; 3];
+        }
+    }
+    (rd, rs)
+}
+
+/// Codes residual components: unobserved texel-views filled along the view axis
+/// ([`fill_unobserved`]; `circular` for a full turntable turn), then the wavelet coder at
+/// `params`' keep, wavelet and step ratio.
+pub fn code_residual(
+    atlas: &wavetex_geometry::Atlas,
+    components: &[TexelViews],
+    weight: &[f32],
+    circular: bool,
+    params: &BuildParams,
+) -> Result<(Vec<u8>, ResidualStats), Error> {
+    let mut filled = components.to_vec();
+    for r in &mut filled {
+        fill_unobserved(r, weight, circular);
+    }
+    let refs: Vec<&TexelViews> = filled.iter().collect();
+    encode_residual(
+        atlas,
+        &refs,
+        &ResidualParams {
+            wavelet: params.wavelet.clone(),
+            keep_percent: params.keep,
+            step_ratio: params.step_ratio,
+            ..ResidualParams::default()
+        },
+    )
+}
+
 /// Builds a model of `capture`.
 pub fn build(
     capture: &Capture,
@@ -272,26 +373,8 @@ pub fn build(
     let nv = capture.views.len();
     // 1. Mesh: code it, and continue with exactly what the decoder will see.
     let mesh_bits = params.mesh_bits.unwrap_or_else(|| auto_mesh_bits(capture));
-    let (mesh_bytes, mesh) = stages.run(progress, "mesh", 1, || -> Result<_, Error> {
-        let pos: Vec<[f32; 3]> = capture
-            .mesh
-            .positions
-            .iter()
-            .map(|p| [p.x as f32, p.y as f32, p.z as f32])
-            .collect();
-        let enc = encode_mesh(
-            &pos,
-            &capture.mesh.triangles,
-            &MeshParams {
-                position_bits: mesh_bits,
-                ..MeshParams::default()
-            },
-        )?;
-        let mesh = mesh_from_decoded(&enc.mesh)?;
-        Ok((enc.bytes, mesh))
-    })?;
-    let mut cap = capture.clone();
-    cap.mesh = mesh.clone();
+    let (mesh_bytes, mesh) =
+        stages.run(progress, "mesh", 1, || code_mesh(&capture.mesh, mesh_bits))?;
     // 2. Unwrap.
     let unwrap_params = UnwrapParams {
         atlas: AtlasParams {
@@ -303,7 +386,7 @@ pub fn build(
         ..UnwrapParams::default()
     };
     let u = stages.run(progress, "unwrap", nv as u64, || {
-        unwrap(&cap, &unwrap_params)
+        unwrap_mesh(capture, &mesh, &unwrap_params, &|| progress.advance(1))
     });
     let atlas = &u.atlas;
     let nt = atlas.texel_count;
@@ -323,7 +406,11 @@ pub fn build(
     let lit: Vec<bool> = stages.run(progress, "shadows", nv as u64, || {
         let per_view: Vec<Vec<bool>> = conds
             .par_iter()
-            .map(|c| lit_mask(&mesh, atlas, &c.light, params.shadow_resolution))
+            .map(|c| {
+                let m = lit_mask(&mesh, atlas, &c.light, params.shadow_resolution);
+                progress.advance(1);
+                m
+            })
             .collect();
         per_view.concat()
     });
@@ -369,34 +456,9 @@ pub fn build(
         })?;
     // 6. Residual.
     let residual: Vec<TexelViews> = stages.run(progress, "residual", nv as u64, || {
-        type Pair = (Vec<[f32; 3]>, Vec<[f32; 3]>);
-        let per_view: Vec<Pair> = (0..nv)
-            .into_par_iter()
-            .map(|v| {
-                let (md, ms) = model_texels(atlas, &decoded, &conds[v], &lit[v * nt..(v + 1) * nt]);
-                let (d, s) = (diffuse.view(v), specular.view(v));
-                let rd = (0..nt)
-                    .map(|t| std::array::from_fn(|c| d[t][c] - md[t][c]))
-                    .collect();
-                let rs = (0..nt)
-                    .map(|t| std::array::from_fn(|c| s[t][c] - ms[t][c]))
-                    .collect();
-                (rd, rs)
-            })
-            .collect();
-        let mut rd = TexelViews::zeros(nv, nt);
-        let mut rs = TexelViews::zeros(nv, nt);
-        for (v, (a, b)) in per_view.into_iter().enumerate() {
-            rd.data[v * nt..(v + 1) * nt].copy_from_slice(&a);
-            rs.data[v * nt..(v + 1) * nt].copy_from_slice(&b);
-        }
-        // Unobserved texel-views carry no residual.
-        for (i, &w) in weight.iter().enumerate() {
-            if w <= 0.0 {
-                rd.data[i] = [0.0; 3];
-                rs.data[i] = [0.0; 3];
-            }
-        }
+        let (rd, rs) = residual_components(
+            atlas, &decoded, &conds, &lit, &diffuse, &specular, &weight, progress,
+        );
         match params.residual {
             ResidualMode::Separate => vec![rd, rs],
             ResidualMode::Unfiltered => {
@@ -411,24 +473,9 @@ pub fn build(
         }
     });
     let circular = is_full_turn(capture);
-    let (resid_bytes, resid_stats) =
-        stages.run(progress, "wavelet", 1, || -> Result<_, Error> {
-            let mut filled = residual.clone();
-            for r in &mut filled {
-                fill_unobserved(r, &weight, circular);
-            }
-            let refs: Vec<&TexelViews> = filled.iter().collect();
-            encode_residual(
-                atlas,
-                &refs,
-                &ResidualParams {
-                    wavelet: params.wavelet.clone(),
-                    keep_percent: params.keep,
-                    step_ratio: params.step_ratio,
-                    ..ResidualParams::default()
-                },
-            )
-        })?;
+    let (resid_bytes, resid_stats) = stages.run(progress, "wavelet", 1, || {
+        code_residual(atlas, &residual, &weight, circular, params)
+    })?;
     // 7. Container.
     let (w, h) = capture.image_size();
     let meta = Meta {
@@ -497,6 +544,8 @@ pub fn build(
             weight,
             residual,
             fitted: fitted_out,
+            conditions: conds,
+            lit,
         },
     })
 }

@@ -25,12 +25,12 @@ pub enum Error {
     #[error(transparent)]
     Report(#[from] crate::report::ReportError),
     /// File-system error on a file the pipeline writes or reads itself.
-    #[error("{path}: {source}")]
+    #[error("{}: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
+        /// The cause (shown in the message, so not chained as a `source`).
+        cause: std::io::Error,
     },
     /// Encoding an output file failed.
     #[error("{path}: cannot encode: {message}")]
@@ -40,24 +40,41 @@ pub enum Error {
         /// What went wrong.
         message: String,
     },
-    /// An input file or option is invalid.
-    #[error("{path}: {field}: {message}")]
+    /// A field of an input file is invalid.
+    #[error("{}: {field}: {message}", path.display())]
     Invalid {
-        /// The file (or the option's name for command-line options).
+        /// The file.
         path: PathBuf,
         /// The field or option.
         field: String,
         /// What is wrong.
         message: String,
     },
+    /// An option (a field of a `Params` struct, a command-line option) is invalid.
+    #[error("option {name}: {message}")]
+    BadOption {
+        /// The option's name.
+        name: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A model file's section could not be decoded: the section's tag, and why.
+    #[error("{tag} section")]
+    Section {
+        /// The section's four-character tag, e.g. `PARM`.
+        tag: String,
+        /// The cause, from the crate that decoded the section.
+        #[source]
+        source: Box<Error>,
+    },
 }
 
 impl Error {
     /// An I/O error on `path`.
-    pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
+    pub fn io(path: impl AsRef<Path>, cause: std::io::Error) -> Self {
         Error::Io {
             path: path.as_ref().to_path_buf(),
-            source,
+            cause,
         }
     }
     /// An encoding error on `path`.
@@ -66,6 +83,17 @@ impl Error {
             path: path.as_ref().to_path_buf(),
             message: message.into(),
         }
+    }
+    /// An invalid option.
+    pub fn option(name: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::BadOption {
+            name: name.into(),
+            message: message.into(),
+        }
+    }
+    /// A corrupt model file: `what` is not as the format requires.
+    pub fn corrupt(what: impl Into<String>) -> Self {
+        Error::Codec(wavetex_codec::CodecError::Corrupt { what: what.into() })
     }
     /// An invalid field of `path`.
     pub fn invalid(

@@ -3,29 +3,26 @@
 //! RMSE / PSNR of the renderings against the input views and any held-out views (8-bit sRGB over
 //! object pixels). Writes `report.json`, plots, figure grids and `index.html` ([`crate::report`]).
 //!
-//! Object pixels: the capture's `mask/NAME.png` beside each view's image folder when present
-//! (255 = the ray through the pixel centre hits the object), otherwise the centre-sample
-//! silhouette of the capture's mesh. Silhouette pixels that the model covers only partly are
-//! composited over the reference image's own background (the model describes the object only).
+//! Object pixels: [`wavetex_capture::mask`] (the mask file beside each view's image folder, else
+//! the mesh's centre-ray silhouette). Pixels that the model covers only partly are composited over
+//! black, or over the `background` colour the capture declares: never over the reference photo,
+//! which would lend the score the answer at the silhouette.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
-use serde_json::json;
 use wavetex_capture::image::ImageRgb;
+use wavetex_capture::mask::{object_mask, object_masks};
 use wavetex_capture::spec::load_views;
 use wavetex_capture::Capture;
-use wavetex_geometry::{rasterize, Camera, Light, Mesh, RasterParams};
+use wavetex_geometry::{Camera, Light};
 
-use crate::build::{build, BuildParams, Built};
+use crate::build::{code_residual, is_full_turn, residual_components, BuildParams, Built};
 use crate::io::linear_to_srgb8;
 use crate::model::{Model, RenderOptions, Rendered, ResidualMode};
-use crate::progress::Progress;
-use crate::report::{
-    write_report, ComponentRmse, EvalPoint, EvalReport, ImageScore, ReportFiles, ReportImages,
-    Rgb8Image, ViewImages,
-};
+use crate::progress::NoProgress;
+use crate::report::{masked_squared_error, ComponentRmse, ImageScore, Rgb8Image};
+use crate::residual::{decode_residual, TexelViews};
 use crate::Error;
 
 /// Options of [`eval`].
@@ -70,88 +67,28 @@ pub struct Target {
     pub image: ImageRgb,
     /// Object pixels.
     pub mask: Vec<bool>,
+    /// Linear RGB a rendering is composited over where it does not cover a pixel fully (the
+    /// capture's declared background, else black; never the reference image).
+    pub background: [f32; 3],
 }
 
-fn mask_path(image: &Path) -> Option<PathBuf> {
-    let name = image.file_name()?;
-    let dir = image.parent()?.parent()?;
-    Some(dir.join("mask").join(name))
-}
-
-/// The object mask of a view: the mask file beside its image folder, or the mesh silhouette.
-pub fn object_mask(image_path: &Path, camera: &Camera, mesh: &Mesh) -> Result<Vec<bool>, Error> {
-    if let Some(p) = mask_path(image_path).filter(|p| p.is_file()) {
-        let img = image::open(&p)
-            .map_err(|e| Error::invalid(&p, "mask", format!("cannot decode: {e}")))?
-            .to_luma8();
-        if img.width() != camera.width || img.height() != camera.height {
-            return Err(Error::invalid(
-                &p,
-                "mask",
-                format!(
-                    "{}x{} but the camera is {}x{}",
-                    img.width(),
-                    img.height(),
-                    camera.width,
-                    camera.height
-                ),
-            ));
-        }
-        return Ok(img.pixels().map(|px| px.0[0] > 127).collect());
-    }
-    let r = rasterize(
-        mesh,
-        camera,
-        &RasterParams {
-            samples_per_axis: 1,
-            ..RasterParams::default()
-        },
-    );
-    Ok((0..camera.height)
-        .flat_map(|y| (0..camera.width).map(move |x| (x, y)))
-        .map(|(x, y)| r.hit_center(x, y))
-        .collect())
-}
-
-/// The capture's own views as targets.
-pub fn input_targets(
-    capture: &Capture,
-    unfiltered_paths: &[PathBuf],
-) -> Result<Vec<Target>, Error> {
-    capture
+/// The capture's own views as targets, with their object masks ([`wavetex_capture::mask`]).
+pub fn capture_targets(capture: &Capture) -> Result<Vec<Target>, Error> {
+    let masks = object_masks(capture)?;
+    Ok(capture
         .views
         .iter()
-        .zip(unfiltered_paths)
-        .map(|(v, path)| {
-            Ok(Target {
-                name: v.name.clone(),
-                camera: v.camera,
-                light: v.light,
-                turntable_deg: v.turntable_deg,
-                image: v.unfiltered.clone(),
-                mask: object_mask(path, &v.camera, &capture.mesh)?,
-            })
+        .zip(masks)
+        .map(|(v, mask)| Target {
+            name: v.name.clone(),
+            camera: v.camera,
+            light: v.light,
+            turntable_deg: v.turntable_deg,
+            image: v.unfiltered.clone(),
+            mask,
+            background: capture.background,
         })
-        .collect()
-}
-
-/// The capture's own views as targets, with the object masks found beside their images
-/// (`capture.json` is read again for the image paths; without it, the mesh silhouette).
-pub fn capture_targets(capture: &Capture) -> Result<Vec<Target>, Error> {
-    input_targets(capture, &unfiltered_paths(capture)?)
-}
-
-/// Unfiltered image paths of the capture's views (for the object masks beside them), or empty
-/// paths (mesh silhouette) when the capture has no readable `capture.json`.
-fn unfiltered_paths(capture: &Capture) -> Result<Vec<PathBuf>, Error> {
-    let file = capture.source.join("capture.json");
-    if file.is_file() {
-        let spec = wavetex_capture::spec::parse_capture(&file)?;
-        if spec.views.len() == capture.views.len() {
-            return Ok(spec.views.into_iter().map(|v| v.unfiltered).collect());
-        }
-    }
-    Ok(vec![PathBuf::new(); capture.views.len()])
+        .collect())
 }
 
 /// Held-out views of `file` as targets (images decoded with the capture's encoding).
@@ -175,6 +112,7 @@ pub fn heldout_targets(file: &Path, capture: &Capture) -> Result<Vec<Target>, Er
                 turntable_deg: s.turntable_deg,
                 image,
                 mask: object_mask(&s.unfiltered, &s.camera, &capture.mesh)?,
+                background: capture.background,
             })
         })
         .collect()
@@ -191,11 +129,11 @@ pub fn is_relit(target: &Target, capture: &Capture) -> bool {
         .any(|v| (v.camera.center() - c).norm() <= 1e-6 * r.max(1.0))
 }
 
-/// Composites a rendering over the reference's background and converts both to 8-bit sRGB.
-pub fn to_rgb8(img: &Rendered, background: &ImageRgb) -> Rgb8Image {
+/// Composites a rendering (premultiplied by its coverage) over a uniform linear `background`
+/// and converts it to 8-bit sRGB. Over black this is exactly what `wavetex render --black` writes.
+pub fn to_rgb8(img: &Rendered, bg: [f32; 3]) -> Rgb8Image {
     let mut data = Vec::with_capacity(img.rgb.len() * 3);
-    for (p, (rgb, a)) in img.rgb.iter().zip(&img.alpha).enumerate() {
-        let bg = background.data.get(p).copied().unwrap_or([0.0; 3]);
+    for (rgb, a) in img.rgb.iter().zip(&img.alpha) {
         for c in 0..3 {
             data.push(linear_to_srgb8(rgb[c] + (1.0 - a) * bg[c]));
         }
@@ -221,21 +159,53 @@ pub fn image_rgb8(img: &ImageRgb) -> Rgb8Image {
 }
 
 /// Sum of squared 8-bit differences between `img` and the target's image over its object
-/// pixels, and the number of values summed.
-fn masked_squared_error(img: &Rgb8Image, t: &Target) -> (f64, usize) {
-    let reference = image_rgb8(&t.image);
-    let mut se = 0.0;
-    let mut n = 0usize;
-    for (p, &m) in t.mask.iter().enumerate() {
-        if m {
-            for c in 0..3 {
-                let d = f64::from(img.data[p * 3 + c]) - f64::from(reference.data[p * 3 + c]);
-                se += d * d;
-            }
-            n += 3;
-        }
+/// pixels, and the number of values summed ([`masked_squared_error`]).
+fn target_error(img: &Rgb8Image, t: &Target) -> Result<(f64, usize), Error> {
+    Ok(masked_squared_error(
+        img,
+        &image_rgb8(&t.image),
+        Some(&t.mask),
+    )?)
+}
+
+fn pooled_rmse(se: f64, n: usize) -> f64 {
+    if n > 0 {
+        (se / n as f64).sqrt()
+    } else {
+        0.0
     }
-    (se, n)
+}
+
+/// One target rendered and scored: its squared 8-bit error over its object pixels, the number
+/// of values summed, and the rendering.
+pub struct ViewScore {
+    /// Sum of squared 8-bit differences.
+    pub squared_error: f64,
+    /// Values summed (3 per object pixel).
+    pub values: usize,
+    /// The rendering, composited over the target's background, 8-bit sRGB.
+    pub image: Rgb8Image,
+}
+
+/// Renders every target once and scores each ([`ViewScore`]), in target order.
+pub fn render_scored(
+    model: &Model,
+    targets: &[Target],
+    opts: &RenderOptions,
+) -> Result<Vec<ViewScore>, Error> {
+    targets
+        .par_iter()
+        .map(|t| {
+            let r = model.render(&t.camera, &t.light, t.turntable_deg, opts);
+            let image = to_rgb8(&r, t.background);
+            let (squared_error, values) = target_error(&image, t)?;
+            Ok(ViewScore {
+                squared_error,
+                values,
+                image,
+            })
+        })
+        .collect()
 }
 
 /// Renders every target and returns the RMSE over all their object pixels, plus the renderings.
@@ -243,30 +213,25 @@ pub fn score(
     model: &Model,
     targets: &[Target],
     opts: &RenderOptions,
-) -> (ImageScore, Vec<Rgb8Image>) {
-    let results: Vec<(f64, usize, Rgb8Image)> = targets
-        .par_iter()
-        .map(|t| {
-            let r = model.render(&t.camera, &t.light, t.turntable_deg, opts);
-            let img = to_rgb8(&r, &t.image);
-            let (se, n) = masked_squared_error(&img, t);
-            (se, n, img)
-        })
-        .collect();
-    let (se, n) = results
-        .iter()
-        .fold((0.0, 0usize), |(s, k), r| (s + r.0, k + r.1));
-    let rmse = if n > 0 { (se / n as f64).sqrt() } else { 0.0 };
-    (
-        ImageScore::from_rmse8(rmse),
-        results.into_iter().map(|r| r.2).collect(),
-    )
+) -> Result<(ImageScore, Vec<Rgb8Image>), Error> {
+    let per_view = render_scored(model, targets, opts)?;
+    let (se, n) = per_view.iter().fold((0.0, 0usize), |(s, k), v| {
+        (s + v.squared_error, k + v.values)
+    });
+    Ok((
+        ImageScore::from_rmse8(pooled_rmse(se, n)),
+        per_view.into_iter().map(|v| v.image).collect(),
+    ))
 }
 
 /// The resampling floor: the unwrapped observations themselves (diffuse + specular per texel;
 /// the decoded model where a texel has no observation in that view) rendered back into each
 /// captured view and scored like a model. Compression sits on top of it.
-pub fn resampling_floor(capture: &Capture, built: &Built, targets: &[Target]) -> f64 {
+pub fn resampling_floor(
+    capture: &Capture,
+    built: &Built,
+    targets: &[Target],
+) -> Result<f64, Error> {
     let enc = &built.encoder;
     let nt = built.model.atlas.texel_count;
     let model_only = RenderOptions {
@@ -298,39 +263,34 @@ pub fn resampling_floor(capture: &Capture, built: &Built, targets: &[Target]) ->
                 &values,
                 4,
             );
-            masked_squared_error(&to_rgb8(&r, &t.image), t)
+            target_error(&to_rgb8(&r, t.background), t)
         })
-        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-    if n > 0 {
-        (se / n as f64).sqrt()
-    } else {
-        0.0
+        .try_reduce(|| (0.0, 0), |a, b| Ok((a.0 + b.0, a.1 + b.1)))?;
+    Ok(pooled_rmse(se, n))
+}
+
+/// RMSE (8-bit linear units, x255) between a decoded and an encoded residual over the observed
+/// texel-views (`weight > 0`).
+fn component_rmse(dec: &TexelViews, enc: &TexelViews, weight: &[f32]) -> f64 {
+    let (mut se, mut n) = (0.0f64, 0usize);
+    for (i, &wt) in weight.iter().enumerate() {
+        if wt > 0.0 {
+            for c in 0..3 {
+                let d = f64::from(dec.data[i][c] - enc.data[i][c]) * 255.0;
+                se += d * d;
+            }
+            n += 3;
+        }
     }
+    pooled_rmse(se, n)
 }
 
 /// Patch-space RMSE (8-bit linear units, x255) of the decoded residual against the encoder's,
 /// over observed texel-views. For [`ResidualMode::Unfiltered`] both fields hold the RMSE of the
-/// coded sum ([`eval`] then measures the components with a separate build).
+/// coded sum ([`eval`] then measures the components with [`separate_residual_rmse`]).
 pub fn residual_rmse(built: &Built) -> ComponentRmse {
     let w = &built.encoder.weight;
-    let one = |k: usize| -> f64 {
-        let (dec, enc) = (&built.model.residual[k], &built.encoder.residual[k]);
-        let (mut se, mut n) = (0.0f64, 0usize);
-        for (i, &wt) in w.iter().enumerate() {
-            if wt > 0.0 {
-                for c in 0..3 {
-                    let d = f64::from(dec.data[i][c] - enc.data[i][c]) * 255.0;
-                    se += d * d;
-                }
-                n += 3;
-            }
-        }
-        if n > 0 {
-            (se / n as f64).sqrt()
-        } else {
-            0.0
-        }
-    };
+    let one = |k: usize| component_rmse(&built.model.residual[k], &built.encoder.residual[k], w);
     match built.model.meta.residual {
         ResidualMode::Separate => ComponentRmse {
             diffuse: one(0),
@@ -346,189 +306,310 @@ pub fn residual_rmse(built: &Built) -> ComponentRmse {
     }
 }
 
-fn pick(n: usize, k: usize) -> Vec<usize> {
-    if n == 0 || k == 0 {
-        return Vec::new();
-    }
-    let k = k.min(n);
-    (0..k).map(|i| i * n / k).collect()
+/// RMSE per component of the residual coded with the two components separately (as
+/// [`ResidualMode::Separate`] would at `keep`), from `built`'s own residual: what a second build
+/// in that mode would report, at the cost of its wavelet stage alone.
+pub fn separate_residual_rmse(
+    capture: &Capture,
+    built: &Built,
+    keep: f64,
+    build: &BuildParams,
+) -> Result<ComponentRmse, Error> {
+    let enc = &built.encoder;
+    let atlas = &built.model.atlas;
+    let (rd, rs) = residual_components(
+        atlas,
+        &built.model.params,
+        &enc.conditions,
+        &enc.lit,
+        &enc.diffuse,
+        &enc.specular,
+        &enc.weight,
+        &NoProgress,
+    );
+    let comps = [rd, rs];
+    let params = BuildParams {
+        keep,
+        ..build.clone()
+    };
+    let (bytes, _) = code_residual(atlas, &comps, &enc.weight, is_full_turn(capture), &params)?;
+    let decoded = decode_residual(atlas, &bytes, &params.wavelet, enc.diffuse.n_views)?;
+    Ok(ComponentRmse {
+        diffuse: component_rmse(&decoded[0], &comps[0], &enc.weight),
+        specular: component_rmse(&decoded[1], &comps[1], &enc.weight),
+    })
 }
 
-/// Runs the evaluation of the capture in `dir` and writes the report into `out`.
-pub fn eval(
-    dir: &Path,
-    params: &EvalParams,
-    out: &Path,
-    progress: &dyn Progress,
-) -> Result<(EvalReport, ReportFiles), Error> {
-    let capture = Capture::open(dir)?;
-    let inputs = capture_targets(&capture)?;
-    let heldout_file = params
-        .heldout
-        .clone()
-        .or_else(|| Some(dir.join("heldout.json")).filter(|p| p.is_file()));
-    let held = match &heldout_file {
-        Some(f) => heldout_targets(f, &capture)?,
-        None => Vec::new(),
+#[cfg(feature = "report")]
+pub use run::eval;
+
+/// [`eval`]: builds, scores and writes the report (feature `report`, which brings the plot and
+/// figure writers).
+#[cfg(feature = "report")]
+mod run {
+    use std::collections::BTreeMap;
+
+    use serde_json::json;
+
+    use super::*;
+    use crate::build::build;
+    use crate::progress::Progress;
+    use crate::report::{
+        write_report, EvalPoint, EvalReport, ReportFiles, ReportImages, ViewImages,
     };
-    let mut keeps = params.keeps.clone();
-    keeps.sort_by(f64::total_cmp);
-    keeps.dedup();
-    let opts = RenderOptions::default();
-    let relit: Vec<bool> = held.iter().map(|t| is_relit(t, &capture)).collect();
-    let novel_t: Vec<Target> = held
-        .iter()
-        .zip(&relit)
-        .filter(|(_, &r)| !r)
-        .map(|(t, _)| t.clone())
-        .collect();
-    let relit_t: Vec<Target> = held
-        .iter()
-        .zip(&relit)
-        .filter(|(_, &r)| r)
-        .map(|(t, _)| t.clone())
-        .collect();
-    let score_opt =
-        |m: &Model, t: &[Target], o: &RenderOptions| (!t.is_empty()).then(|| score(m, t, o).0);
-    let grid_in = pick(inputs.len(), params.grid_views);
-    let grid_held = pick(held.len(), params.grid_views);
-    let mut points = Vec::new();
-    let mut per_keep_imgs: Vec<(f64, Vec<Rgb8Image>, Vec<Rgb8Image>)> = Vec::new();
-    let mut model_only = None;
-    let mut model_only_novel = None;
-    let mut model_only_relit = None;
-    let mut model_only_imgs: (Vec<Rgb8Image>, Vec<Rgb8Image>) = (Vec::new(), Vec::new());
-    let mut summary = json!({});
-    for &keep in &keeps {
-        let t = std::time::Instant::now();
-        let built = build(
-            &capture,
-            &BuildParams {
-                keep,
-                ..params.build.clone()
-            },
-            progress,
-        )?;
-        let build_s = t.elapsed().as_secs_f64();
-        let t = std::time::Instant::now();
-        let (input, imgs) = score(&built.model, &inputs, &opts);
-        let (heldout, himgs) = if held.is_empty() {
-            (None, Vec::new())
-        } else {
-            let (s, i) = score(&built.model, &held, &opts);
-            (Some(s), i)
-        };
-        let heldout_novel = score_opt(&built.model, &novel_t, &opts);
-        let heldout_relit = score_opt(&built.model, &relit_t, &opts);
-        let render_s = t.elapsed().as_secs_f64();
-        if model_only.is_none() {
-            let no = RenderOptions {
-                residual: false,
-                ..opts.clone()
-            };
-            let (s, i) = score(&built.model, &inputs, &no);
-            let (_, hi) = score(&built.model, &held, &no);
-            model_only = Some(s);
-            model_only_novel = score_opt(&built.model, &novel_t, &no);
-            model_only_relit = score_opt(&built.model, &relit_t, &no);
-            model_only_imgs = (i, hi);
-            summary = json!({
-                "views": capture.views.len(),
-                "width": capture.image_size().0,
-                "height": capture.image_size().1,
-                "triangles": built.model.mesh.triangles.len(),
-                "texels": built.report.texels,
-                "heldout_views": held.len(),
-                "heldout_novel_views": novel_t.len(),
-                "heldout_relit_views": relit_t.len(),
-                "residual_mode": built.model.meta.residual,
-                "wavelet": built.model.meta.wavelet,
-                "fit": built.report.fit,
-            });
+
+    /// The views a model is scored on: the capture's own and the held-out ones (with which of
+    /// those are relit views).
+    struct Targets {
+        inputs: Vec<Target>,
+        held: Vec<Target>,
+        relit: Vec<bool>,
+    }
+
+    /// Scores of one rendering pass over every target (each view rendered once).
+    struct Pass {
+        input: ImageScore,
+        heldout: Option<ImageScore>,
+        novel: Option<ImageScore>,
+        relit: Option<ImageScore>,
+        input_images: Vec<Rgb8Image>,
+        held_images: Vec<Rgb8Image>,
+    }
+
+    fn pick(n: usize, k: usize) -> Vec<usize> {
+        if n == 0 || k == 0 {
+            return Vec::new();
         }
-        // Figure 11 is per component: when the model codes the unfiltered sum, a build that codes
-        // the components separately (same keep) provides the per-component figures.
-        let (residual_rmse, coded) = match built.model.meta.residual {
-            ResidualMode::Separate => (residual_rmse(&built), None),
-            ResidualMode::Unfiltered => {
-                let sep = BuildParams {
-                    keep,
-                    residual: ResidualMode::Separate,
-                    ..params.build.clone()
-                };
-                let sep = build(&capture, &sep, progress)?;
-                (residual_rmse(&sep), Some(residual_rmse(&built).diffuse))
-            }
+        let k = k.min(n);
+        (0..k).map(|i| i * n / k).collect()
+    }
+
+    /// Stage 1: the capture's views and the held-out views (`params.heldout`, else
+    /// `heldout.json` beside the capture, if any).
+    fn load_targets(dir: &Path, capture: &Capture, params: &EvalParams) -> Result<Targets, Error> {
+        let inputs = capture_targets(capture)?;
+        let heldout_file = params
+            .heldout
+            .clone()
+            .or_else(|| Some(dir.join("heldout.json")).filter(|p| p.is_file()));
+        let held = match &heldout_file {
+            Some(f) => heldout_targets(f, capture)?,
+            None => Vec::new(),
         };
-        let mut seconds: BTreeMap<String, f64> = built.report.seconds.clone();
-        seconds.insert("build_total".into(), build_s);
-        seconds.insert("render_and_score".into(), render_s);
-        points.push(EvalPoint {
+        let relit = held.iter().map(|t| is_relit(t, capture)).collect();
+        Ok(Targets {
+            inputs,
+            held,
+            relit,
+        })
+    }
+
+    /// Pools the per-view errors of the views `which` selects; `None` when it selects none.
+    fn pool(per_view: &[ViewScore], which: impl Fn(usize) -> bool) -> Option<ImageScore> {
+        let mut any = false;
+        let (mut se, mut n) = (0.0, 0usize);
+        for (_, v) in per_view.iter().enumerate().filter(|(i, _)| which(*i)) {
+            any = true;
+            se += v.squared_error;
+            n += v.values;
+        }
+        any.then(|| ImageScore::from_rmse8(pooled_rmse(se, n)))
+    }
+
+    /// Stage 2 (per keep, and once for the reflection model alone): renders every target once
+    /// and scores the input views, all held-out views and their novel and relit subsets.
+    fn render_pass(model: &Model, t: &Targets, opts: &RenderOptions) -> Result<Pass, Error> {
+        let inputs = render_scored(model, &t.inputs, opts)?;
+        let held = render_scored(model, &t.held, opts)?;
+        Ok(Pass {
+            input: pool(&inputs, |_| true).unwrap_or(ImageScore::from_rmse8(0.0)),
+            heldout: pool(&held, |_| true),
+            novel: pool(&held, |i| !t.relit[i]),
+            relit: pool(&held, |i| t.relit[i]),
+            input_images: inputs.into_iter().map(|v| v.image).collect(),
+            held_images: held.into_iter().map(|v| v.image).collect(),
+        })
+    }
+
+    /// The report's capture summary, from the first build.
+    fn summary(capture: &Capture, built: &Built, t: &Targets) -> serde_json::Value {
+        let relit = t.relit.iter().filter(|&&r| r).count();
+        json!({
+            "views": capture.views.len(),
+            "width": capture.image_size().0,
+            "height": capture.image_size().1,
+            "triangles": built.model.mesh.triangles.len(),
+            "texels": built.report.texels,
+            "heldout_views": t.held.len(),
+            "heldout_novel_views": t.held.len() - relit,
+            "heldout_relit_views": relit,
+            "residual_mode": built.model.meta.residual,
+            "wavelet": built.model.meta.wavelet,
+            "fit": built.report.fit,
+        })
+    }
+
+    /// Stage 3 (per keep): the point of the curve, with the per-component residual figures
+    /// (Figure 11): when the model codes the unfiltered sum, the two components of this build's
+    /// residual are coded separately at the same keep (its wavelet stage only).
+    fn curve_point(
+        capture: &Capture,
+        built: &Built,
+        keep: f64,
+        build_params: &BuildParams,
+        pass: &Pass,
+        seconds: [f64; 2],
+    ) -> Result<EvalPoint, Error> {
+        let (residual_rmse, coded) = match built.model.meta.residual {
+            ResidualMode::Separate => (residual_rmse(built), None),
+            ResidualMode::Unfiltered => (
+                separate_residual_rmse(capture, built, keep, build_params)?,
+                Some(residual_rmse(built).diffuse),
+            ),
+        };
+        let mut s: BTreeMap<String, f64> = built.report.seconds.clone();
+        s.insert("build_total".into(), seconds[0]);
+        s.insert("render_and_score".into(), seconds[1]);
+        Ok(EvalPoint {
             keep,
             bytes: built.report.bytes as u64,
             ratio: built.report.ratio,
             bits_per_coefficient: built.report.bits_per_coefficient,
             residual_rmse,
-            input,
-            heldout,
-            heldout_novel,
-            heldout_relit,
+            input: pass.input,
+            heldout: pass.heldout,
+            heldout_novel: pass.novel,
+            heldout_relit: pass.relit,
             residual_rmse_coded: coded,
-            seconds,
+            seconds: s,
             sections: built
                 .report
                 .sections
                 .iter()
                 .map(|(t, n)| (t.clone(), *n as u64))
                 .collect(),
-        });
-        per_keep_imgs.push((
-            keep,
-            grid_in.iter().map(|&i| imgs[i].clone()).collect(),
-            grid_held.iter().map(|&i| himgs[i].clone()).collect(),
-        ));
+        })
     }
-    // Figure grids: the headline keep is 2% when evaluated (the paper's figure), else the median.
-    let headline = keeps
-        .iter()
-        .position(|&k| (k - 2.0).abs() < 1e-9)
-        .unwrap_or(keeps.len() / 2);
-    let mut views = Vec::new();
-    for (slot, &i) in grid_in.iter().enumerate() {
-        views.push(ViewImages {
-            name: inputs[i].name.clone(),
-            input: image_rgb8(&inputs[i].image),
-            model_only: model_only_imgs.0[i].clone(),
-            wavelet_texture: per_keep_imgs[headline].1[slot].clone(),
-            per_keep: per_keep_imgs
-                .iter()
-                .map(|(k, a, _)| (*k, a[slot].clone()))
-                .collect(),
-        });
+
+    /// The renderings of the grid views at one keep (input views, held-out views).
+    type GridImages = (f64, Vec<Rgb8Image>, Vec<Rgb8Image>);
+
+    /// Stage 4: the figure grids. The headline keep is 2% when evaluated (the paper's figure),
+    /// else the median.
+    fn figure_views(
+        t: &Targets,
+        grid: (&[usize], &[usize]),
+        model_only: &Pass,
+        per_keep: &[GridImages],
+    ) -> Vec<ViewImages> {
+        let headline = per_keep
+            .iter()
+            .position(|k| (k.0 - 2.0).abs() < 1e-9)
+            .unwrap_or(per_keep.len() / 2);
+        let mut views = Vec::new();
+        for (slot, &i) in grid.0.iter().enumerate() {
+            views.push(ViewImages {
+                name: t.inputs[i].name.clone(),
+                input: image_rgb8(&t.inputs[i].image),
+                model_only: model_only.input_images[i].clone(),
+                wavelet_texture: per_keep[headline].1[slot].clone(),
+                per_keep: per_keep
+                    .iter()
+                    .map(|(k, a, _)| (*k, a[slot].clone()))
+                    .collect(),
+            });
+        }
+        for (slot, &i) in grid.1.iter().enumerate() {
+            views.push(ViewImages {
+                name: t.held[i].name.clone(),
+                input: image_rgb8(&t.held[i].image),
+                model_only: model_only.held_images[i].clone(),
+                wavelet_texture: per_keep[headline].2[slot].clone(),
+                per_keep: per_keep
+                    .iter()
+                    .map(|(k, _, b)| (*k, b[slot].clone()))
+                    .collect(),
+            });
+        }
+        views
     }
-    for (slot, &i) in grid_held.iter().enumerate() {
-        views.push(ViewImages {
-            name: held[i].name.clone(),
-            input: image_rgb8(&held[i].image),
-            model_only: model_only_imgs.1[i].clone(),
-            wavelet_texture: per_keep_imgs[headline].2[slot].clone(),
-            per_keep: per_keep_imgs
-                .iter()
-                .map(|(k, _, b)| (*k, b[slot].clone()))
-                .collect(),
-        });
+
+    /// Runs the evaluation of the capture in `dir` and writes the report into `out`: per keep
+    /// (ascending) a build, one rendering pass over every view, and its curve point; the
+    /// reflection model alone once; then the figure grids and the report files.
+    pub fn eval(
+        dir: &Path,
+        params: &EvalParams,
+        out: &Path,
+        progress: &dyn Progress,
+    ) -> Result<(EvalReport, ReportFiles), Error> {
+        let capture = Capture::open(dir)?;
+        let targets = load_targets(dir, &capture, params)?;
+        let mut keeps = params.keeps.clone();
+        keeps.sort_by(f64::total_cmp);
+        keeps.dedup();
+        let opts = RenderOptions::default();
+        let grid_in = pick(targets.inputs.len(), params.grid_views);
+        let grid_held = pick(targets.held.len(), params.grid_views);
+        let mut points = Vec::new();
+        let mut per_keep: Vec<GridImages> = Vec::new();
+        let mut model_only: Option<Pass> = None;
+        let mut summary_json = json!({});
+        for &keep in &keeps {
+            let t = std::time::Instant::now();
+            let build_params = BuildParams {
+                keep,
+                ..params.build.clone()
+            };
+            let built = build(&capture, &build_params, progress)?;
+            let build_s = t.elapsed().as_secs_f64();
+            let t = std::time::Instant::now();
+            let pass = render_pass(&built.model, &targets, &opts)?;
+            let render_s = t.elapsed().as_secs_f64();
+            if model_only.is_none() {
+                let no = RenderOptions {
+                    residual: false,
+                    ..opts.clone()
+                };
+                model_only = Some(render_pass(&built.model, &targets, &no)?);
+                summary_json = summary(&capture, &built, &targets);
+            }
+            points.push(curve_point(
+                &capture,
+                &built,
+                keep,
+                &params.build,
+                &pass,
+                [build_s, render_s],
+            )?);
+            per_keep.push((
+                keep,
+                grid_in
+                    .iter()
+                    .map(|&i| pass.input_images[i].clone())
+                    .collect(),
+                grid_held
+                    .iter()
+                    .map(|&i| pass.held_images[i].clone())
+                    .collect(),
+            ));
+        }
+        let views = match &model_only {
+            Some(m) => figure_views(&targets, (&grid_in, &grid_held), m, &per_keep),
+            None => Vec::new(),
+        };
+        let report = EvalReport {
+            capture: dir.display().to_string(),
+            summary: summary_json,
+            model_only: model_only.as_ref().map(|m| m.input),
+            model_only_novel: model_only.as_ref().and_then(|m| m.novel),
+            model_only_relit: model_only.as_ref().and_then(|m| m.relit),
+            points,
+            reference: params.reference.clone(),
+        };
+        let files = write_report(out, &report, &ReportImages { views })?;
+        Ok((report, files))
     }
-    let report = EvalReport {
-        capture: dir.display().to_string(),
-        summary,
-        model_only,
-        model_only_novel,
-        model_only_relit,
-        points,
-        reference: params.reference.clone(),
-    };
-    let files = write_report(out, &report, &ReportImages { views })?;
-    Ok((report, files))
 }
 
 /// `capture.json` of a capture folder (or the file itself when given one).

@@ -374,7 +374,7 @@ pub fn fit_dump(
     params: &FitDumpParams,
 ) -> Result<FitSummary, Error> {
     if params.scale == 0 {
-        return Err(Error::invalid("scale", "scale", "must be at least 1"));
+        return Err(Error::option("scale", "must be at least 1"));
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let built = build(capture, &params.build, &NoProgress)?;
@@ -441,7 +441,7 @@ pub fn fit_dump(
         residual: false,
         ..RenderOptions::default()
     };
-    let (image_model_only, _) = score(m, &targets, &model_only);
+    let (image_model_only, _) = score(m, &targets, &model_only)?;
     files.push("summary.json".into());
     let summary = FitSummary {
         capture: capture.source.display().to_string(),

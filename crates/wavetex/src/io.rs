@@ -1,7 +1,6 @@
 //! Output helpers shared by the pipeline: sRGB encoding, atomic writes of PNG, EXR, OBJ and JSON
-//! files (a temporary file in the same folder, then a rename, so no half-written output remains).
+//! files (through the workspace's one atomic writer, [`wavetex_codec::atomic`]).
 
-use std::io::Write;
 use std::path::Path;
 
 use wavetex_geometry::Mesh;
@@ -21,25 +20,10 @@ pub enum PngDepth {
     Sixteen,
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file beside it, flushed, then renamed.
+/// Writes `bytes` to `path` atomically ([`wavetex_codec::atomic::write_atomic`]: a
+/// `.wavetex-tmp*` file beside it, fsync, rename).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| Error::io(path, e))?;
-    tmp.write_all(bytes).map_err(|e| Error::io(path, e))?;
-    tmp.as_file().sync_all().map_err(|e| Error::io(path, e))?;
-    // Temporary files are created private (0600); outputs get the usual permissions.
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        tmp.as_file()
-            .set_permissions(std::fs::Permissions::from_mode(0o644))
-            .map_err(|e| Error::io(path, e))?;
-    }
-    tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
-    Ok(())
+    wavetex_codec::atomic::write_atomic(path, bytes).map_err(|e| Error::io(path, e))
 }
 
 /// Writes a PNG of `channels` (1, 3 or 4) interleaved code values per pixel.

@@ -5,12 +5,18 @@
 //! - [`Model`]: a decoded model; [`Model::render`] draws it for any camera and light.
 //! - [`eval`]: builds at several keep ratios and measures bytes against image error, writing the
 //!   report of [`report`].
-//! - [`synth`]: synthetic captures with known ground truth; [`demo`]: the whole method on one.
+//! - `synth` (feature `synth`): synthetic captures with known ground truth; `demo` (features
+//!   `report` and `synth`): the whole method on one.
+//!
+//! Cargo features (off by default for a library user; `wavetex-cli` turns them on): `report`
+//! (the plot, figure and HTML writers of [`report`] and [`eval::eval`]: plotters and an
+//! embedded font) and `synth` (synthetic captures and the demo).
 //!
 //! Sections of the file: [`sections`] (mesh, atlas, conditions, parameters) and [`residual`]
 //! (the wavelet-coded residual).
 
 pub mod build;
+#[cfg(all(feature = "report", feature = "synth"))]
 pub mod demo;
 mod error;
 pub mod eval;
@@ -21,6 +27,7 @@ pub mod progress;
 pub mod report;
 pub mod residual;
 pub mod sections;
+#[cfg(feature = "synth")]
 pub mod synth;
 
 pub use build::{build, BuildParams, BuildReport, Built};

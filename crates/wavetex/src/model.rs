@@ -15,7 +15,7 @@ use wavetex_codec::mesh::decode_mesh;
 use wavetex_geometry::{
     rasterize, Atlas, Camera, Light, Mesh, RasterParams, ShadowMap, ShadowParams,
 };
-use wavetex_reflectance::{render_texels, Parameters, ViewCondition};
+use wavetex_reflectance::{shade_texels, Parameters, ViewCondition};
 use wavetex_render::{residual_weights, Condition};
 
 use crate::residual::{decode_residual, TexelViews};
@@ -167,7 +167,7 @@ impl Model {
         if conditions.len() != meta.views {
             return Err(section_error(
                 "COND",
-                corrupt_error(format!(
+                Error::corrupt(format!(
                     "{} views, the metadata says {}",
                     conditions.len(),
                     meta.views
@@ -188,7 +188,7 @@ impl Model {
         if residual.len() != expect {
             return Err(section_error(
                 "RESD",
-                corrupt_error(format!(
+                Error::corrupt(format!(
                     "{} components, the metadata says {:?}",
                     residual.len(),
                     meta.residual
@@ -318,32 +318,11 @@ fn same_light_geometry(a: &Condition, b: &Condition, center: &Point3<f64>) -> bo
     same_kind && (rel(a) - rel(b)).abs() < 0.5f64.to_radians()
 }
 
-fn corrupt_error(what: String) -> Error {
-    Error::Codec(wavetex_codec::CodecError::Corrupt { what })
-}
-
-/// Prefixes a section decoder's error with the section's tag, so a user learns which part of
-/// the file is damaged.
+/// Names the section whose decoder failed, so a user learns which part of the file is damaged.
 fn section_error(tag: &str, e: Error) -> Error {
-    use wavetex_codec::CodecError as C;
-    match e {
-        Error::Codec(C::Corrupt { what }) => corrupt_error(format!("{tag} section: {what}")),
-        Error::Codec(C::Truncated {
-            what,
-            needed,
-            available,
-        }) => Error::Codec(C::Truncated {
-            what: format!("{tag} section: {what}"),
-            needed,
-            available,
-        }),
-        Error::Codec(C::Limits { what }) => Error::Codec(C::Limits {
-            what: format!("{tag} section: {what}"),
-        }),
-        Error::Codec(C::InvalidInput { what }) => corrupt_error(format!("{tag} section: {what}")),
-        Error::Geometry(g) => corrupt_error(format!("{tag} section: {g}")),
-        Error::Wavelet(w) => corrupt_error(format!("{tag} section: {w}")),
-        other => other,
+    Error::Section {
+        tag: tag.to_string(),
+        source: Box::new(e),
     }
 }
 
@@ -387,7 +366,7 @@ pub fn model_texels(
         light: cond.light,
     };
     // Lengths agree by construction (all arrays are per texel of `atlas`).
-    if render_texels(
+    if shade_texels(
         atlas.texel_positions(),
         atlas.texel_normals(),
         params,

@@ -18,9 +18,9 @@
 //! patches by size, so class `k` is the `k`-th run of equal sizes.
 
 use rayon::prelude::*;
+use wavetex_codec::bytes::{ByteReader, ByteWriter};
 use wavetex_codec::coeff::CoeffCoder;
 use wavetex_codec::quant::Quantizer;
-use wavetex_codec::CodecError;
 use wavetex_geometry::Atlas;
 use wavetex_wavelet::{keep_count, select_largest_pooled, Plan, Wavelet};
 
@@ -125,15 +125,19 @@ pub fn dyadic_levels(n: usize, max: usize) -> usize {
     (n.trailing_zeros() as usize).min(max)
 }
 
-/// A size class: consecutive patches of one size.
+/// A size class: consecutive patches of one size (the unit of the `PARM` and `RESD` streams).
 #[derive(Debug, Clone, PartialEq)]
-struct Class {
-    size: usize,
-    first_patch: usize,
-    n_patches: usize,
+pub(crate) struct Class {
+    /// Patch side.
+    pub(crate) size: usize,
+    /// Index of its first patch in the atlas.
+    pub(crate) first_patch: usize,
+    /// Number of patches.
+    pub(crate) n_patches: usize,
 }
 
-fn classes(atlas: &Atlas) -> Vec<Class> {
+/// The size classes of `atlas`: its runs of consecutive patches of equal size, in atlas order.
+pub(crate) fn classes(atlas: &Atlas) -> Vec<Class> {
     let mut out: Vec<Class> = Vec::new();
     for (p, patch) in atlas.patches.iter().enumerate() {
         let s = patch.size as usize;
@@ -208,60 +212,6 @@ fn plan_for(
     )?)
 }
 
-struct Writer(Vec<u8>);
-impl Writer {
-    fn u8(&mut self, v: u8) {
-        self.0.push(v);
-    }
-    fn u32(&mut self, v: u32) {
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn f32(&mut self, v: f32) {
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-}
-
-/// A bounds-checked little-endian reader over a section's bytes.
-pub(crate) struct Reader<'a> {
-    data: &'a [u8],
-    pos: usize,
-    what: &'static str,
-}
-
-impl<'a> Reader<'a> {
-    pub(crate) fn new(data: &'a [u8], what: &'static str) -> Self {
-        Self { data, pos: 0, what }
-    }
-    pub(crate) fn bytes(&mut self, n: usize) -> Result<&'a [u8], CodecError> {
-        let end = self
-            .pos
-            .checked_add(n)
-            .filter(|&e| e <= self.data.len())
-            .ok_or(CodecError::Truncated {
-                what: self.what.to_string(),
-                needed: n as u64,
-                available: (self.data.len() - self.pos) as u64,
-            })?;
-        let s = &self.data[self.pos..end];
-        self.pos = end;
-        Ok(s)
-    }
-    pub(crate) fn u8(&mut self) -> Result<u8, CodecError> {
-        Ok(self.bytes(1)?[0])
-    }
-    pub(crate) fn u32(&mut self) -> Result<u32, CodecError> {
-        let b = self.bytes(4)?;
-        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-    }
-    pub(crate) fn f32(&mut self) -> Result<f32, CodecError> {
-        Ok(f32::from_bits(self.u32()?))
-    }
-}
-
-fn corrupt(what: impl Into<String>) -> Error {
-    Error::Codec(CodecError::Corrupt { what: what.into() })
-}
-
 /// Encodes the residual components `comps` (1 or 2, same shape) of the texels of `atlas`.
 pub fn encode_residual(
     atlas: &Atlas,
@@ -300,7 +250,7 @@ pub fn encode_residual(
     for &i in &sel.indices {
         keep[i] = true;
     }
-    let mut w = Writer(Vec::new());
+    let mut w = ByteWriter::default();
     w.u32(nv as u32);
     w.u8(view_levels as u8);
     w.u8(comps.len() as u8);
@@ -348,40 +298,42 @@ pub fn decode_residual(
     expected_views: usize,
 ) -> Result<Vec<TexelViews>, Error> {
     let wavelet = Wavelet::from_name(wavelet)?;
-    let mut r = Reader::new(data, "residual section");
-    let nv = r.u32()? as usize;
-    let view_levels = r.u8()? as usize;
-    let n_comp = r.u8()? as usize;
-    let step = r.f32()?;
-    let n_classes = r.u32()? as usize;
+    let mut r = ByteReader::new(data, "residual section");
+    let nv = r.u32("")? as usize;
+    let view_levels = r.u8("")? as usize;
+    let n_comp = r.u8("")? as usize;
+    let step = r.f32("")?;
+    let n_classes = r.u32("")? as usize;
     if !(1..=2).contains(&n_comp) {
-        return Err(corrupt(format!(
+        return Err(Error::corrupt(format!(
             "residual section: {n_comp} components (expected 1 or 2)"
         )));
     }
     if !(step.is_finite() && step > 0.0) {
-        return Err(corrupt(format!("residual section: quantizer step {step}")));
+        return Err(Error::corrupt(format!(
+            "residual section: quantizer step {step}"
+        )));
     }
     if nv != expected_views || view_levels > 16 {
-        return Err(corrupt(format!(
+        return Err(Error::corrupt(format!(
             "residual section: {nv} views, {view_levels} levels"
         )));
     }
     let classes = classes(atlas);
     if n_classes != classes.len() {
-        return Err(corrupt(format!(
+        return Err(Error::corrupt(format!(
             "residual section: {n_classes} size classes, the atlas has {}",
             classes.len()
         )));
     }
     let mut heads = Vec::with_capacity(n_classes);
     for c in &classes {
-        let size = r.u32()? as usize;
-        let spatial = r.u8()? as usize;
-        let n_patches = r.u32()? as usize;
-        let len = r.u32()? as usize;
+        let size = r.u32("")? as usize;
+        let spatial = r.u8("")? as usize;
+        let n_patches = r.u32("")? as usize;
+        let len = r.u32("")? as usize;
         if size != c.size || n_patches != c.n_patches {
-            return Err(corrupt(format!(
+            return Err(Error::corrupt(format!(
                 "residual section: class of size {size} x {n_patches} patches, atlas has {} x {}",
                 c.size, c.n_patches
             )));
@@ -395,7 +347,7 @@ pub fn decode_residual(
     for (c, (spatial, len)) in classes.iter().zip(heads) {
         let plan = plan_for(&wavelet, nv, c.size, view_levels, spatial)?;
         let coder = CoeffCoder::new(plan.shape(), &plan.band_map()?)?;
-        let bytes = r.bytes(len)?;
+        let bytes = r.take(len, "")?;
         let n_blocks = c.n_patches * n_comp * 3;
         let q = coder.decode(bytes, n_blocks)?;
         let mut blocks: Vec<f32> = q.iter().map(|&x| quant.dequantize(x)).collect();

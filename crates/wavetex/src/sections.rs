@@ -8,17 +8,13 @@
 use nalgebra::{Point3, Unit, Vector3};
 use wavetex_codec::container::{compress, decompress_bounded};
 use wavetex_codec::image::{ImageCodec, ImageParams};
-use wavetex_codec::CodecError;
 use wavetex_geometry::{Atlas, AtlasLayout, Light, Mesh, PatchLayout};
 use wavetex_reflectance::{Parameters, TexelStatus};
 use wavetex_render::Condition;
 
-use crate::residual::{dyadic_levels, Reader};
+use crate::residual::{classes, dyadic_levels};
 use crate::Error;
-
-fn corrupt(what: impl Into<String>) -> Error {
-    Error::Codec(CodecError::Corrupt { what: what.into() })
-}
+use wavetex_codec::bytes::ByteReader;
 
 fn put_varint(out: &mut Vec<u8>, mut v: u64) {
     loop {
@@ -32,16 +28,16 @@ fn put_varint(out: &mut Vec<u8>, mut v: u64) {
     }
 }
 
-fn get_varint(r: &mut Reader<'_>) -> Result<u64, Error> {
+fn get_varint(r: &mut ByteReader<'_>) -> Result<u64, Error> {
     let mut v = 0u64;
     for shift in (0..64).step_by(7) {
-        let b = r.u8()?;
+        let b = r.u8("")?;
         v |= u64::from(b & 0x7f) << shift;
         if b & 0x80 == 0 {
             return Ok(v);
         }
     }
-    Err(corrupt("atlas section: varint longer than 64 bits"))
+    Err(Error::corrupt("atlas section: varint longer than 64 bits"))
 }
 
 /// Codes the atlas layout: per run of equal patch sizes `(size, count)`, then per patch the
@@ -100,10 +96,10 @@ pub fn decode_atlas(mesh: &Mesh, data: &[u8], expected_texels: usize) -> Result<
     // Each patch costs at least two bytes raw; a mesh has at most `nt` patches.
     let raw = decompress_bounded(data, 16 + nt.saturating_mul(24))?;
     let nbrs = mesh.triangle_neighbors();
-    let mut r = Reader::new(&raw, "atlas section");
+    let mut r = ByteReader::new(&raw, "atlas section");
     let n_runs = get_varint(&mut r)? as usize;
     if n_runs > nt {
-        return Err(corrupt(format!(
+        return Err(Error::corrupt(format!(
             "atlas section: {n_runs} size runs for {nt} triangles"
         )));
     }
@@ -114,7 +110,7 @@ pub fn decode_atlas(mesh: &Mesh, data: &[u8], expected_texels: usize) -> Result<
         let n = get_varint(&mut r)? as usize;
         total = total.saturating_add(n);
         if s > u64::from(wavetex_geometry::atlas::MAX_PATCH_SIZE) || total > nt {
-            return Err(corrupt(format!(
+            return Err(Error::corrupt(format!(
                 "atlas section: run of {n} patches of size {s}"
             )));
         }
@@ -128,7 +124,9 @@ pub fn decode_atlas(mesh: &Mesh, data: &[u8], expected_texels: usize) -> Result<
             let gap = ((z >> 1) as i64) ^ -((z & 1) as i64);
             let a = prev + 1 + gap;
             if a < 0 || a as usize >= nt {
-                return Err(corrupt(format!("atlas section: triangle {a} of {nt}")));
+                return Err(Error::corrupt(format!(
+                    "atlas section: triangle {a} of {nt}"
+                )));
             }
             prev = a;
             let tri_a = a as u32;
@@ -136,7 +134,7 @@ pub fn decode_atlas(mesh: &Mesh, data: &[u8], expected_texels: usize) -> Result<
                 k @ 0..=2 => nbrs[tri_a as usize][k as usize],
                 3 => u32::MAX,
                 4 => get_varint(&mut r)? as u32,
-                k => return Err(corrupt(format!("atlas section: partner code {k}"))),
+                k => return Err(Error::corrupt(format!("atlas section: partner code {k}"))),
             };
             patches.push(PatchLayout { size, tri_a, tri_b });
         }
@@ -146,7 +144,7 @@ pub fn decode_atlas(mesh: &Mesh, data: &[u8], expected_texels: usize) -> Result<
         .map(|p| u64::from(p.size) * u64::from(p.size))
         .sum();
     if texels != expected_texels as u64 {
-        return Err(corrupt(format!(
+        return Err(Error::corrupt(format!(
             "atlas section: {texels} texels, the metadata says {expected_texels}"
         )));
     }
@@ -196,36 +194,36 @@ fn encode_conditions_raw(conds: &[Condition]) -> Vec<u8> {
 pub fn decode_conditions(data: &[u8]) -> Result<Vec<Condition>, Error> {
     let raw = decompress_bounded(data, 4 + MAX_VIEWS * 41)?;
     let data = &raw[..];
-    let mut r = Reader::new(data, "conditions section");
-    let n = r.u32()? as usize;
+    let mut r = ByteReader::new(data, "conditions section");
+    let n = r.u32("")? as usize;
     const PER_VIEW: usize = 12 + 1 + 12 + 12 + 4;
     if n.saturating_mul(PER_VIEW) != data.len() - 4 {
-        return Err(corrupt(format!(
+        return Err(Error::corrupt(format!(
             "conditions section: {n} views in {} bytes",
             data.len()
         )));
     }
     let mut out = Vec::with_capacity(n);
     for k in 0..n {
-        let v3 = |r: &mut Reader<'_>| -> Result<Vector3<f64>, Error> {
+        let v3 = |r: &mut ByteReader<'_>| -> Result<Vector3<f64>, Error> {
             Ok(Vector3::new(
-                f64::from(r.f32()?),
-                f64::from(r.f32()?),
-                f64::from(r.f32()?),
+                f64::from(r.f32("")?),
+                f64::from(r.f32("")?),
+                f64::from(r.f32("")?),
             ))
         };
         let c = v3(&mut r)?;
-        let kind = r.u8()?;
+        let kind = r.u8("")?;
         let v = v3(&mut r)?;
         let i = v3(&mut r)?;
-        let deg = r.f32()?;
+        let deg = r.f32("")?;
         if !(c
             .iter()
             .chain(v.iter())
             .chain(i.iter())
             .all(|x| x.is_finite()))
         {
-            return Err(corrupt(format!(
+            return Err(Error::corrupt(format!(
                 "conditions section: view {k} is not finite"
             )));
         }
@@ -237,14 +235,14 @@ pub fn decode_conditions(data: &[u8]) -> Result<Vec<Condition>, Error> {
             },
             1 => Light::Directional {
                 direction: Unit::try_new(v, 1e-12).ok_or_else(|| {
-                    corrupt(format!(
+                    Error::corrupt(format!(
                         "conditions section: view {k}: zero light direction"
                     ))
                 })?,
                 intensity,
             },
             other => {
-                return Err(corrupt(format!(
+                return Err(Error::corrupt(format!(
                     "conditions section: view {k}: light type {other}"
                 )))
             }
@@ -312,19 +310,6 @@ fn param_codec(wavelet: &str, shape: Vec<usize>, levels: Vec<usize>) -> Result<I
     })?)
 }
 
-fn size_runs(atlas: &Atlas) -> Vec<(usize, usize, usize)> {
-    // (size, first patch, count)
-    let mut out: Vec<(usize, usize, usize)> = Vec::new();
-    for (p, patch) in atlas.patches.iter().enumerate() {
-        let s = patch.size as usize;
-        match out.last_mut() {
-            Some(r) if r.0 == s => r.2 += 1,
-            _ => out.push((s, p, 1)),
-        }
-    }
-    out
-}
-
 /// The 7 coded channels of a texel: `sqrt(K_d)` in the opponent basis of the residual codec
 /// (luma, two chroma), `K_s` RGB, `sigma`.
 fn param_channels(p: &Parameters, g: usize) -> [f32; PARAM_CHANNELS] {
@@ -356,9 +341,10 @@ pub fn encode_params(
 ) -> Result<Vec<u8>, Error> {
     let mut heads = Vec::new();
     let mut body = Vec::new();
-    let runs = size_runs(atlas);
+    let runs = classes(atlas);
     let st = steps.channel_steps();
-    for &(size, first, count) in &runs {
+    for class in &runs {
+        let (size, first, count) = (class.size, class.first_patch, class.n_patches);
         let s2 = size * size;
         let l = dyadic_levels(size, 3);
         let blocks_codec = param_codec(wavelet, vec![size, size], vec![l, l])?;
@@ -417,18 +403,18 @@ pub fn encode_params(
 
 /// Decodes the parameter maps. `sigma` is kept positive (the model needs it).
 pub fn decode_params(atlas: &Atlas, data: &[u8], wavelet: &str) -> Result<Parameters, Error> {
-    let runs = size_runs(atlas);
-    let mut r = Reader::new(data, "parameter section");
-    let n = r.u32()? as usize;
+    let runs = classes(atlas);
+    let mut r = ByteReader::new(data, "parameter section");
+    let n = r.u32("")? as usize;
     if n != runs.len() {
-        return Err(corrupt(format!(
+        return Err(Error::corrupt(format!(
             "parameter section: {n} classes, the atlas has {}",
             runs.len()
         )));
     }
     let mut lens = Vec::with_capacity(n);
     for _ in 0..n {
-        lens.push((r.u32()? as usize, r.u32()? as usize));
+        lens.push((r.u32("")? as usize, r.u32("")? as usize));
     }
     let nt = atlas.texel_count;
     let mut p = Parameters {
@@ -437,13 +423,14 @@ pub fn decode_params(atlas: &Atlas, data: &[u8], wavelet: &str) -> Result<Parame
         sigma: vec![0.1; nt],
         status: vec![TexelStatus::Fitted; nt],
     };
-    for (&(size, first, count), (mean_len, block_len)) in runs.iter().zip(lens) {
+    for (class, (mean_len, block_len)) in runs.iter().zip(lens) {
+        let (size, first, count) = (class.size, class.first_patch, class.n_patches);
         let l = dyadic_levels(size, 3);
         let blocks_codec = param_codec(wavelet, vec![size, size], vec![l, l])?;
         let n_pad = count.div_ceil(1 << DC_LEVELS) << DC_LEVELS;
         let means_codec = param_codec("db1", vec![n_pad], vec![DC_LEVELS])?;
-        let means = means_codec.decode(r.bytes(mean_len)?, 1)?;
-        let values = blocks_codec.decode(r.bytes(block_len)?, count)?;
+        let means = means_codec.decode(r.take(mean_len, "")?, 1)?;
+        let values = blocks_codec.decode(r.take(block_len, "")?, count)?;
         let s2 = size * size;
         for i in 0..count {
             let patch = &atlas.patches[first + i];

@@ -149,8 +149,8 @@ fn keep_100_reproduces_the_unwrapped_views() {
     // Rendering the input views reproduces them to the resampling floor: the floor is what the
     // unwrapped texels themselves render to (model + exact residual = unwrapped observation).
     let targets = capture_targets(cap).expect("targets");
-    let (s, _) = score(&built.model, &targets, &RenderOptions::default());
-    let floor = wavetex::eval::resampling_floor(cap, &built, &targets);
+    let (s, _) = score(&built.model, &targets, &RenderOptions::default()).expect("score");
+    let floor = wavetex::eval::resampling_floor(cap, &built, &targets).expect("floor");
     eprintln!(
         "keep 100: rendered RMSE {:.3}, resampling floor {floor:.3}",
         s.rmse8

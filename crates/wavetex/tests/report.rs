@@ -159,7 +159,7 @@ fn writes_every_file_and_json_round_trips() {
     for entry in std::fs::read_dir(&out).unwrap() {
         let name = entry.unwrap().file_name();
         assert!(
-            !name.to_string_lossy().ends_with(".tmp"),
+            !name.to_string_lossy().starts_with(".wavetex-tmp"),
             "{name:?} left behind"
         );
     }

@@ -1,28 +1,15 @@
 //! Atomic file writes and PNG encoding.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use super::{ReportError, Rgb8Image};
 
-/// Writes `bytes` to `dir/name` atomically: `dir/name.tmp` first, then a rename over the target.
+/// Writes `bytes` to `dir/name` atomically ([`wavetex_codec::atomic::write_atomic`]).
 pub(crate) fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf, ReportError> {
     let path = dir.join(name);
-    let tmp = dir.join(format!("{name}.tmp"));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        drop(f);
-        std::fs::rename(&tmp, &path)
-    })();
-    match result {
+    match wavetex_codec::atomic::write_atomic(&path, bytes) {
         Ok(()) => Ok(path),
-        Err(source) => {
-            // Best effort: leave no half-written temporary behind.
-            let _ = std::fs::remove_file(&tmp);
-            Err(ReportError::Io { path, source })
-        }
+        Err(cause) => Err(ReportError::Io { path, cause }),
     }
 }
 

@@ -55,12 +55,17 @@ impl Rgb8Image {
     }
 }
 
-/// RMSE between two images over RGB channels in 8-bit units, restricted to pixels where
-/// `mask` is true (`mask.len() == width * height`, row-major) when given.
+/// The workspace's one masked image error: the sum of squared 8-bit differences between two
+/// images over the RGB channels of the pixels where `mask` is true (every pixel without a
+/// mask; `mask.len() == width * height`, row-major), and the number of values summed. Pooling
+/// several views is adding their sums and counts; [`try_rmse8`] is the square root of the ratio.
 ///
-/// Errors when the images differ in size, a buffer length is wrong, the mask length is wrong,
-/// or no pixel is selected.
-pub fn try_rmse8(a: &Rgb8Image, b: &Rgb8Image, mask: Option<&[bool]>) -> Result<f64, ReportError> {
+/// Errors when the images differ in size, a buffer length is wrong or the mask length is wrong.
+pub fn masked_squared_error(
+    a: &Rgb8Image,
+    b: &Rgb8Image,
+    mask: Option<&[bool]>,
+) -> Result<(f64, usize), ReportError> {
     a.validate("rmse8 image a")?;
     b.validate("rmse8 image b")?;
     if a.width != b.width || a.height != b.height {
@@ -81,7 +86,7 @@ pub fn try_rmse8(a: &Rgb8Image, b: &Rgb8Image, mask: Option<&[bool]>) -> Result<
         }
     }
     let mut sum = 0u64;
-    let mut count = 0u64;
+    let mut count = 0usize;
     for (i, (pa, pb)) in a
         .data
         .chunks_exact(3)
@@ -97,13 +102,23 @@ pub fn try_rmse8(a: &Rgb8Image, b: &Rgb8Image, mask: Option<&[bool]>) -> Result<
         }
         count += 3;
     }
+    Ok((sum as f64, count))
+}
+
+/// RMSE between two images over RGB channels in 8-bit units, restricted to pixels where
+/// `mask` is true when given ([`masked_squared_error`]).
+///
+/// Errors when the images differ in size, a buffer length is wrong, the mask length is wrong,
+/// or no pixel is selected.
+pub fn try_rmse8(a: &Rgb8Image, b: &Rgb8Image, mask: Option<&[bool]>) -> Result<f64, ReportError> {
+    let (sum, count) = masked_squared_error(a, b, mask)?;
     if count == 0 {
         return Err(ReportError::InvalidInput {
             what: "rmse8 mask".into(),
             message: "no pixel selected".into(),
         });
     }
-    Ok((sum as f64 / count as f64).sqrt())
+    Ok((sum / count as f64).sqrt())
 }
 
 /// RMSE between two images in 8-bit units (see [`try_rmse8`]); returns `f64::NAN` where

@@ -16,21 +16,28 @@
 //! - `index.html`: one self-contained page with the headline figures, every plot and grid, and a
 //!   table of all points with every field.
 //!
-//! Every file is written atomically (`NAME.tmp` in the same folder, then renamed). Text in the
+//! Every file is written atomically (`wavetex_codec::atomic`: a `.wavetex-tmp*` file in the same
+//! folder, fsync, rename). Text in the
 //! PNGs is drawn with DejaVu Sans embedded from the `dejavu` crate (see `font.rs`), so no
 //! system fonts are needed.
 //!
 //! Image metrics used by the pipeline live here too: [`rmse8`] / [`try_rmse8`] (8-bit RGB RMSE,
 //! optionally over a mask of object pixels) and [`psnr_from_rmse8`].
 //!
-//! Modules: `metrics` (images and scores), `font` (embedded font), `plots` (charts),
-//! `grids` (figure image grids), `html` (index page), `files` (atomic writes, PNG encoding).
+//! Modules: `metrics` (images and scores), and with the `report` feature `font` (embedded
+//! font), `plots` (charts), `grids` (figure image grids), `html` (index page), `files` (atomic
+//! writes, PNG encoding). Without the feature the report's types and metrics remain.
 
+#[cfg(feature = "report")]
 mod files;
+#[cfg(feature = "report")]
 mod font;
+#[cfg(feature = "report")]
 mod grids;
+#[cfg(feature = "report")]
 mod html;
 mod metrics;
+#[cfg(feature = "report")]
 mod plots;
 
 use std::collections::BTreeMap;
@@ -38,7 +45,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-pub use metrics::{psnr_from_rmse8, rmse8, try_rmse8, Rgb8Image, PSNR_CAP_DB};
+pub use metrics::{
+    masked_squared_error, psnr_from_rmse8, rmse8, try_rmse8, Rgb8Image, PSNR_CAP_DB,
+};
 
 /// Everything measured on one capture: the content of `report.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -186,13 +195,12 @@ impl ReportFiles {
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
     /// Creating, writing or renaming a file failed.
-    #[error("I/O error on {path}: {source}")]
+    #[error("I/O error on {}: {cause}", path.display())]
     Io {
         /// The file or folder concerned.
         path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
+        /// The underlying error (shown in the message, so not chained as a `source`).
+        cause: std::io::Error,
     },
     /// Drawing a plot or figure failed.
     #[error("plotting failed ({what})")]
@@ -232,14 +240,16 @@ pub enum ReportError {
 /// SVG, the Figure 10 and 12 grids of every view in `images`, and `index.html`.
 ///
 /// Existing files of the same names are replaced atomically; other files in `dir` are left alone.
+/// (Feature `report`.)
+#[cfg(feature = "report")]
 pub fn write_report(
     dir: &Path,
     report: &EvalReport,
     images: &ReportImages,
 ) -> Result<ReportFiles, ReportError> {
-    std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
+    std::fs::create_dir_all(dir).map_err(|cause| ReportError::Io {
         path: dir.to_path_buf(),
-        source,
+        cause,
     })?;
     let mut files = ReportFiles::default();
 

@@ -20,6 +20,7 @@ use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
+use wavetex_capture::spec::{CameraDoc, CaptureDoc, LightDoc, ViewDoc, ViewsDoc, WhiteDoc, FORMAT};
 use wavetex_geometry::{Camera, Light, Mesh, ShadowMap, ShadowParams};
 use wavetex_reflectance::model::{lambert, torrance_sparrow};
 use wavetex_render::{render_surface, RenderParams, SurfaceHit};
@@ -354,57 +355,42 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
     // Mesh, JSON documents.
     let mesh_path = dir.join("mesh.obj");
     crate::io::write_obj_atomic(&mesh_path, &mesh)?;
-    let view_json = |c: &Condition, prefix: &str| {
-        let m = c.camera.world_to_camera.to_homogeneous();
-        let rows: Vec<Vec<f64>> = (0..4)
-            .map(|r| (0..4).map(|col| m[(r, col)]).collect())
-            .collect();
-        let light = match c.light {
-            Light::Point {
-                position,
-                intensity,
-            } => {
-                json!({"type": "point", "position": [position.x, position.y, position.z], "intensity": intensity})
-            }
-            Light::Directional {
-                direction,
-                intensity,
-            } => {
-                json!({"type": "directional", "direction": [direction.x, direction.y, direction.z], "intensity": intensity})
-            }
-        };
-        json!({
-            "name": c.name,
-            "camera": {"width": c.camera.width, "height": c.camera.height, "fx": c.camera.fx,
-                       "fy": c.camera.fy, "cx": c.camera.cx, "cy": c.camera.cy, "world_to_camera": rows},
-            "light": light,
-            "unfiltered": format!("{prefix}unfiltered/{}.png", c.name),
-            "filtered": format!("{prefix}filtered/{}.png", c.name),
-            "turntable_deg": c.deg,
-        })
+    let view_doc = |c: &Condition, prefix: &str| ViewDoc {
+        name: c.name.clone(),
+        camera: CameraDoc::from(&c.camera),
+        light: LightDoc::from(&c.light),
+        unfiltered: format!("{prefix}unfiltered/{}.png", c.name),
+        filtered: format!("{prefix}filtered/{}.png", c.name),
+        turntable_deg: Some(c.deg),
     };
-    let captured: Vec<_> = conds
-        .iter()
-        .filter(|c| !c.heldout)
-        .map(|c| view_json(c, ""))
-        .collect();
-    let capture = json!({
-        "format": "wavetex-capture/1",
-        "mesh": "mesh.obj",
-        "encoding": "srgb",
-        "white_reference": {"unfiltered": "white/unfiltered.png", "filtered": "white/filtered.png"},
-        "views": captured,
-    });
+    let capture = CaptureDoc {
+        format: FORMAT.into(),
+        mesh: "mesh.obj".into(),
+        encoding: Some("srgb".into()),
+        white_reference: Some(WhiteDoc {
+            unfiltered: "white/unfiltered.png".into(),
+            filtered: "white/filtered.png".into(),
+        }),
+        filtered_gain: None,
+        background: None,
+        views: conds
+            .iter()
+            .filter(|c| !c.heldout)
+            .map(|c| view_doc(c, ""))
+            .collect(),
+    };
     let capture_json = dir.join("capture.json");
     crate::io::write_json_atomic(&capture_json, &capture)?;
     let heldout_json = if params.heldout {
-        let views: Vec<_> = conds
-            .iter()
-            .filter(|c| c.heldout)
-            .map(|c| view_json(c, "heldout/"))
-            .collect();
+        let views = ViewsDoc {
+            views: conds
+                .iter()
+                .filter(|c| c.heldout)
+                .map(|c| view_doc(c, "heldout/"))
+                .collect(),
+        };
         let p = dir.join("heldout.json");
-        crate::io::write_json_atomic(&p, &json!({ "views": views }))?;
+        crate::io::write_json_atomic(&p, &views)?;
         Some(p)
     } else {
         None

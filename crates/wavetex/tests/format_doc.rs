@@ -1,0 +1,144 @@
+//! `docs/FORMAT.md` is true of a real file: a model built from a synthetic capture and written
+//! to disk is parsed here by hand, with nothing but the byte layout the document gives
+//! (container header and table, `COND`, the `PARM` and `RESD` headers, the block-image headers
+//! inside `PARM`), and every length is checked to add up.
+
+use wavetex::synth::{synthesize, SynthParams};
+use wavetex::{build, BuildParams, Model, NoProgress};
+use wavetex_capture::Capture;
+
+fn u16_at(b: &[u8], o: usize) -> u16 {
+    u16::from_le_bytes([b[o], b[o + 1]])
+}
+fn u32_at(b: &[u8], o: usize) -> u32 {
+    u32::from_le_bytes(b[o..o + 4].try_into().unwrap())
+}
+fn u64_at(b: &[u8], o: usize) -> u64 {
+    u64::from_le_bytes(b[o..o + 8].try_into().unwrap())
+}
+fn f32_at(b: &[u8], o: usize) -> f32 {
+    f32::from_le_bytes(b[o..o + 4].try_into().unwrap())
+}
+
+/// Section 5: `channels u8`, per channel `step f32, length u32`, then the streams. Returns the
+/// channel count after checking that the lengths add up to the stream.
+fn block_image_channels(s: &[u8]) -> usize {
+    let ch = s[0] as usize;
+    let mut total = 1 + 8 * ch;
+    for c in 0..ch {
+        let step = f32_at(s, 1 + 8 * c);
+        assert!(step.is_finite() && step > 0.0, "channel {c} step {step}");
+        total += u32_at(s, 1 + 8 * c + 4) as usize;
+    }
+    assert_eq!(total, s.len(), "block image lengths add up");
+    ch
+}
+
+fn trailing_zeros_min(n: usize, max: u32) -> u8 {
+    n.trailing_zeros().min(max) as u8
+}
+
+#[test]
+fn a_built_file_decodes_by_the_documented_layout() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut p = SynthParams::default();
+    p.rig.size = 40;
+    p.views = 12;
+    p.rings = 8;
+    synthesize(&tmp.path().join("cap"), &p).unwrap();
+    let cap = Capture::open(&tmp.path().join("cap")).unwrap();
+    let built = build(&cap, &BuildParams::default(), &NoProgress).unwrap();
+    let path = tmp.path().join("m.wtex");
+    wavetex::io::write_atomic(&path, &built.bytes).unwrap();
+    let b = std::fs::read(&path).unwrap();
+    let model = Model::from_bytes(&b).unwrap();
+
+    // 1. Container.
+    assert_eq!(&b[0..4], b"WTEX");
+    assert_eq!(u16_at(&b, 4), 1, "version");
+    assert_eq!(u16_at(&b, 6), 0, "flags");
+    let n = u32_at(&b, 8) as usize;
+    let table_end = 12 + 24 * n;
+    assert_eq!(
+        u32_at(&b, table_end),
+        crc32fast::hash(&b[..table_end]),
+        "header CRC"
+    );
+    let mut sections = Vec::new();
+    let mut next = table_end + 4;
+    for i in 0..n {
+        let o = 12 + 24 * i;
+        let tag = std::str::from_utf8(&b[o..o + 4]).unwrap().to_string();
+        let (off, len) = (u64_at(&b, o + 4) as usize, u64_at(&b, o + 12) as usize);
+        assert_eq!(off, next, "payloads contiguous in table order");
+        let payload = &b[off..off + len];
+        assert_eq!(u32_at(&b, o + 20), crc32fast::hash(payload), "{tag} CRC");
+        next = off + len;
+        sections.push((tag, payload));
+    }
+    assert_eq!(next, b.len());
+    let tags: Vec<&str> = sections.iter().map(|s| s.0.as_str()).collect();
+    assert_eq!(tags, ["META", "MESH", "ATLS", "COND", "PARM", "RESD"]);
+    let get = |t: &str| sections.iter().find(|s| s.0 == t).unwrap().1;
+
+    // META is JSON with the documented keys.
+    let meta: serde_json::Value = serde_json::from_slice(get("META")).unwrap();
+    assert_eq!(meta["format"], "wavetex-model/1");
+    let views = meta["views"].as_u64().unwrap() as usize;
+    assert_eq!(views, cap.views.len());
+
+    // COND: u32 count, then 41 bytes per view.
+    let cond = get("COND");
+    assert_eq!(u32_at(cond, 0) as usize, views);
+    assert_eq!(cond.len(), 4 + 41 * views);
+
+    // The size classes: runs of consecutive patches of one size, in atlas order.
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for patch in &model.atlas.patches {
+        let s = patch.size as usize;
+        match runs.last_mut() {
+            Some(r) if r.0 == s => r.1 += 1,
+            _ => runs.push((s, 1)),
+        }
+    }
+
+    // PARM: u32 C, C pairs (means length, blocks length), then per class means + blocks.
+    let parm = get("PARM");
+    let c = u32_at(parm, 0) as usize;
+    assert_eq!(c, runs.len(), "PARM class count");
+    let mut o = 4 + 8 * c;
+    for k in 0..c {
+        let (ml, bl) = (
+            u32_at(parm, 4 + 8 * k) as usize,
+            u32_at(parm, 8 + 8 * k) as usize,
+        );
+        assert_eq!(block_image_channels(&parm[o..o + ml]), 7, "means channels");
+        o += ml;
+        assert_eq!(block_image_channels(&parm[o..o + bl]), 7, "blocks channels");
+        o += bl;
+    }
+    assert_eq!(o, parm.len(), "PARM lengths add up");
+
+    // RESD: u32 views, u8 view_levels, u8 components, f32 step, u32 class_count, per class
+    // u32 size, u8 spatial_levels, u32 patches, u32 byte_length, then the streams.
+    let resd = get("RESD");
+    assert_eq!(u32_at(resd, 0) as usize, views);
+    assert_eq!(resd[4], trailing_zeros_min(views, 3), "view levels");
+    assert_eq!(
+        resd[5], 1,
+        "the unfiltered residual by default: one component"
+    );
+    assert!(f32_at(resd, 6) > 0.0, "step");
+    let classes = u32_at(resd, 10) as usize;
+    assert_eq!(classes, runs.len(), "RESD class count");
+    let mut o = 14;
+    let mut streams = 0usize;
+    for &(size, count) in &runs {
+        assert_eq!(u32_at(resd, o) as usize, size);
+        assert_eq!(resd[o + 4], trailing_zeros_min(size, 2), "spatial levels");
+        assert_eq!(u32_at(resd, o + 5) as usize, count);
+        streams += u32_at(resd, o + 9) as usize;
+        o += 13;
+    }
+    assert_eq!(o + streams, resd.len(), "RESD lengths add up");
+}
