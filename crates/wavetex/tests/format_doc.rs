@@ -87,8 +87,9 @@ fn a_built_file_decodes_by_the_documented_layout() {
     let views = meta["views"].as_u64().unwrap() as usize;
     assert_eq!(views, cap.views.len());
 
-    // COND: u32 count, then 41 bytes per view.
-    let cond = get("COND");
+    // COND: zstd; raw u32 count, then 41 bytes per view.
+    let cond = wavetex_codec::container::decompress_bounded(get("COND"), 1 << 20).unwrap();
+    let cond = cond.as_slice();
     assert_eq!(u32_at(cond, 0) as usize, views);
     assert_eq!(cond.len(), 4 + 41 * views);
 
