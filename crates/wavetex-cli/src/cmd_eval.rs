@@ -9,7 +9,7 @@ use wavetex::eval::{eval, EvalParams};
 use wavetex::report::EvalReport;
 use wavetex::synth::{synthesize, Lobe, Shape, SynthParams};
 
-use crate::cmd_model::ResidualArg;
+use crate::cmd_model::{LayoutArg, ResidualArg};
 use crate::progress::Bars;
 
 /// `wavetex eval`.
@@ -39,7 +39,7 @@ pub struct EvalArgs {
     /// `[{"label": "AV1", "bytes": 18500, "rmse8": 5.03}, ...]`.
     #[arg(long)]
     pub reference: Option<PathBuf>,
-    /// No progress bars.
+    /// Print nothing but errors (no progress bars, no summary).
     #[arg(long)]
     pub quiet: bool,
 }
@@ -121,8 +121,10 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     }
     let bars = Bars::new(args.quiet);
     let (report, files) = eval(&args.capture, &p, &args.output, &bars)?;
-    print_report(&report);
-    println!("report: {}", files.index.display());
+    if !args.quiet {
+        print_report(&report);
+        println!("report: {}", files.index.display());
+    }
     Ok(())
 }
 
@@ -220,7 +222,7 @@ pub struct DemoArgs {
     /// A reduced, faster demo (smaller images, fewer views).
     #[arg(long)]
     pub reduced: bool,
-    /// No progress bars.
+    /// Print nothing but errors (no progress bars, no summary).
     #[arg(long)]
     pub quiet: bool,
 }
@@ -234,9 +236,11 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
     };
     let bars = Bars::new(a.quiet);
     let out = demo(&a.out, &params, &bars)?;
-    print_report(&out.report);
-    println!("synthetic capture: {}", out.capture.display());
-    println!("report:            {}", out.files.index.display());
-    println!("demo finished in {:.1} s", t.elapsed().as_secs_f64());
+    if !a.quiet {
+        print_report(&out.report);
+        println!("synthetic capture: {}", out.capture.display());
+        println!("report:            {}", out.files.index.display());
+        println!("demo finished in {:.1} s", t.elapsed().as_secs_f64());
+    }
     Ok(())
 }

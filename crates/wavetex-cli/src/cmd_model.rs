@@ -68,7 +68,7 @@ pub struct BuildArgs {
     /// Choose the keep that gives a file of this many bytes, within 3%; replaces --keep.
     #[arg(long)]
     pub target_bytes: Option<usize>,
-    /// No progress bars.
+    /// Print nothing but errors (no progress bars, no summary).
     #[arg(long)]
     pub quiet: bool,
 }
@@ -108,7 +108,9 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
     let bars = Bars::new(args.quiet);
     let t = std::time::Instant::now();
     let capture = Capture::open(&args.capture)?;
-    eprintln!("  {:<12} {:>8.2} s", "read", t.elapsed().as_secs_f64());
+    if !args.quiet {
+        eprintln!("  {:<12} {:>8.2} s", "read", t.elapsed().as_secs_f64());
+    }
     let target = match (args.target_rmse, args.target_bytes) {
         (Some(r), _) => Some(wavetex::rate::RateTarget::Rmse(r)),
         (None, Some(b)) => Some(wavetex::rate::RateTarget::Bytes(b)),
@@ -125,23 +127,28 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
                 &bars,
             )?;
             let c = report.chosen;
-            eprintln!(
-                "  rate control: keep {:.4}% after {} builds: {} bytes{}{}",
-                c.keep,
-                report.probes.len(),
-                c.bytes,
-                c.rmse
-                    .map_or(String::new(), |r| format!(", input RMSE {r:.3}")),
-                if report.within_tolerance {
-                    String::new()
-                } else {
-                    " (target not reached within 3%: closest build kept)".into()
-                }
-            );
+            if !args.quiet {
+                eprintln!(
+                    "  rate control: keep {:.4}% after {} builds: {} bytes{}{}",
+                    c.keep,
+                    report.probes.len(),
+                    c.bytes,
+                    c.rmse
+                        .map_or(String::new(), |r| format!(", input RMSE {r:.3}")),
+                    if report.within_tolerance {
+                        String::new()
+                    } else {
+                        " (target not reached within 3%: closest build kept)".into()
+                    }
+                );
+            }
             (built, c.keep)
         }
     };
     wavetex::io::write_atomic(&args.output, &built.bytes)?;
+    if args.quiet {
+        return Ok(());
+    }
     let r = &built.report;
     println!("model {}:", args.output.display());
     for (tag, n) in &r.sections {

@@ -92,7 +92,7 @@ fn measure(
     )?;
     let rmse = match target {
         RateTarget::Rmse(_) => Some(
-            score(&built.model, targets, &RenderOptions::default())
+            score(&built.model, targets, &RenderOptions::default())?
                 .0
                 .rmse8,
         ),

@@ -20,15 +20,14 @@
 
 use nalgebra::Point3;
 use rayon::prelude::*;
+use wavetex_codec::bytes::ByteReader;
 use wavetex_codec::quant::Quantizer;
 use wavetex_codec::tree::{TreeCoder, TreeShape, NO_PARENT};
 use wavetex_codec::CodecError;
 use wavetex_geometry::Atlas;
 use wavetex_wavelet::{keep_count, select_largest_pooled, Plan, Raht, RahtParams, Wavelet};
 
-use crate::residual::{
-    dyadic_levels, from_opponent, to_opponent, Reader, ResidualStats, TexelViews,
-};
+use crate::residual::{dyadic_levels, from_opponent, to_opponent, ResidualStats, TexelViews};
 use crate::Error;
 
 /// Options of [`encode_surface`].
@@ -62,7 +61,7 @@ impl Default for SurfaceParams {
 }
 
 fn corrupt(what: impl Into<String>) -> Error {
-    Error::Codec(CodecError::Corrupt { what: what.into() })
+    Error::corrupt(what)
 }
 
 /// Per texel of `atlas`: the surface transform's weight, from the camera centres alone (rounded to
@@ -272,13 +271,13 @@ pub fn decode_surface(
     expected_views: usize,
 ) -> Result<Vec<TexelViews>, Error> {
     let wavelet = Wavelet::from_name(wavelet)?;
-    let mut r = Reader::new(data, "residual section");
-    let nv = r.u32()? as usize;
-    let view_levels = r.u8()? as usize;
-    let n_comp = r.u8()? as usize;
-    let grid_bits = u32::from(r.u8()?);
-    let step = r.f32()?;
-    let coded = r.u32()? as usize;
+    let mut r = ByteReader::new(data, "residual section");
+    let nv = r.u32("views")? as usize;
+    let view_levels = r.u8("view levels")? as usize;
+    let n_comp = r.u8("components")? as usize;
+    let grid_bits = u32::from(r.u8("grid bits")?);
+    let step = r.f32("step")?;
+    let coded = r.u32("coded texels")? as usize;
     if !(1..=2).contains(&n_comp) {
         return Err(corrupt(format!(
             "residual section: {n_comp} components (expected 1 or 2)"
@@ -432,14 +431,14 @@ pub fn decode_params_surface(
     data: &[u8],
     weights: &[f32],
 ) -> Result<wavetex_reflectance::Parameters, Error> {
-    let mut r = Reader::new(data, "parameter section");
-    let grid_bits = u32::from(r.u8()?);
+    let mut r = ByteReader::new(data, "parameter section");
+    let grid_bits = u32::from(r.u8("grid bits")?);
     if !(1..=21).contains(&grid_bits) {
         return Err(corrupt(format!("parameter section: {grid_bits} grid bits")));
     }
     let mut steps = [0.0f32; PARAM_CHANNELS];
     for s in &mut steps {
-        *s = r.f32()?;
+        *s = r.f32("steps")?;
         if !(s.is_finite() && *s > 0.0) {
             return Err(corrupt(format!("parameter section: quantizer step {s}")));
         }

@@ -219,7 +219,10 @@ fn rate_control_hits_byte_and_rmse_targets() {
     // An RMSE target between the keep-2 build and a much coarser one.
     let targets = wavetex::eval::capture_targets(cap).expect("targets");
     let opts = wavetex::RenderOptions::default();
-    let at2 = wavetex::eval::score(&b.model, &targets, &opts).0.rmse8;
+    let at2 = wavetex::eval::score(&b.model, &targets, &opts)
+        .expect("score")
+        .0
+        .rmse8;
     let want = at2 * 1.15;
     let (got, report) = build_to_target(
         cap,
@@ -229,7 +232,10 @@ fn rate_control_hits_byte_and_rmse_targets() {
         &NoProgress,
     )
     .expect("rate control");
-    let r = wavetex::eval::score(&got.model, &targets, &opts).0.rmse8;
+    let r = wavetex::eval::score(&got.model, &targets, &opts)
+        .expect("score")
+        .0
+        .rmse8;
     assert!(
         (r / want - 1.0).abs() <= 0.03,
         "rmse {r} for target {want}: {report:?}"
