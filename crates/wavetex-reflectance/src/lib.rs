@@ -31,6 +31,8 @@
 //!    inverse-distance interpolation over the graph ([`interpolate`]);
 //!
 //! → [`Parameters`] (`kd`, `ks`, `sigma`, [`TexelStatus`]) and a [`FitReport`].
+//! [`estimate_normals`] ([`normals`]) refines the per-texel normals jointly with `K_d` by
+//! photometric stereo, for the fit to use instead of the mesh normals.
 //! [`render_texels`] predicts diffuse and specular per texel for any view; [`model_rmse`] and
 //! [`rmse`] compare predictions with observations.
 
@@ -39,6 +41,7 @@ mod driver;
 pub mod input;
 pub mod interpolate;
 pub mod model;
+pub mod normals;
 mod observe;
 pub mod params;
 pub mod render;
@@ -50,6 +53,10 @@ pub use input::{FitError, FitInput, TexelGraph, ViewCondition};
 pub use model::{
     irradiance, lambert, specular_lobe, torrance_sparrow, torrance_sparrow_geom, unit,
     ShadingGeometry, MIN_COS_R,
+};
+pub use normals::{
+    estimate_normals, Layout, NormalEstimate, NormalInput, NormalParams, NormalReport,
+    NormalStatus, NormalStop,
 };
 pub use params::{FitParams, LmParams, NoiseLevel, Parameters, TexelStatus};
 pub use render::{model_rmse, render_texels, rmse, ModelRmse};
