@@ -142,6 +142,10 @@ pub struct SynthArgs {
     /// Mesh file (OBJ/PLY) instead of a procedural shape.
     #[arg(long)]
     pub mesh: Option<PathBuf>,
+    /// Write a mesh of about N triangles, simplified from a finer rendered surface (try
+    /// --shape bumpy); truth.json then holds the fine normals.
+    #[arg(long, value_name = "N")]
+    pub mesh_faces: Option<u32>,
     /// Views over one turn.
     #[arg(long, default_value_t = 24)]
     pub views: u32,
@@ -182,6 +186,7 @@ pub fn synth_cmd(a: SynthArgs) -> anyhow::Result<()> {
         shape: a.shape,
         mesh_file: a.mesh.clone(),
         views: a.views,
+        mesh_faces: a.mesh_faces,
         seed: a.seed,
         ..SynthParams::default()
     };

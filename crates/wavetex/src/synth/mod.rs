@@ -39,6 +39,11 @@ pub struct SynthParams {
     pub mesh_file: Option<PathBuf>,
     /// Tessellation of procedural shapes: rings (latitude steps); segments = 2 x rings.
     pub rings: u32,
+    /// Write a mesh of about this many triangles (the rendered surface simplified) as the
+    /// capture's mesh, and render the images from a surface at least 8 times finer
+    /// ([`shapes::render_rings`], [`shapes::capture_mesh`]); `truth.json` then records the fine
+    /// normal at every written vertex. `None`: the rendered mesh is written.
+    pub mesh_faces: Option<u32>,
     /// Number of turntable views, evenly spaced over 360 degrees.
     pub views: u32,
     /// Camera and light rig.
@@ -63,6 +68,7 @@ impl Default for SynthParams {
             shape: Shape::Blob,
             mesh_file: None,
             rings: 16,
+            mesh_faces: None,
             views: 24,
             rig: Rig::default(),
             materials: Materials::default(),
@@ -105,7 +111,8 @@ fn build_mesh(params: &SynthParams) -> Result<Mesh, Error> {
     match &params.mesh_file {
         Some(path) => Ok(Mesh::load(path)?),
         None => {
-            let (pos, tris) = shapes::generate(params.shape, params.rings, params.rings * 2);
+            let rings = shapes::render_rings(params.rings, params.mesh_faces);
+            let (pos, tris) = shapes::generate(params.shape, rings, rings * 2);
             Ok(Mesh::from_triangles(pos, tris)?)
         }
     }
@@ -352,8 +359,9 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
         &to_codes(&w_fil, &clean, &mut rng),
     )?;
     // Mesh, JSON documents.
+    let written = shapes::capture_mesh(&mesh, params.mesh_faces)?;
     let mesh_path = dir.join("mesh.obj");
-    crate::io::write_obj_atomic(&mesh_path, &mesh)?;
+    crate::io::write_obj_atomic(&mesh_path, &written.mesh)?;
     let view_json = |c: &Condition, prefix: &str| {
         let m = c.camera.world_to_camera.to_homogeneous();
         let rows: Vec<Vec<f64>> = (0..4)
@@ -412,9 +420,9 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
     // The true parameter maps, sampled at the mesh vertices (`mesh.obj` order); `K_s` is
     // constant; the albedo and sigma functions are `Materials::kd` and `Materials::sigma`.
     let mats = &params.materials;
-    let kd_vertices: Vec<[f64; 3]> = mesh.positions.iter().map(|p| mats.kd(p)).collect();
-    let sigma_vertices: Vec<f64> = mesh.positions.iter().map(|p| mats.sigma(p)).collect();
-    let truth = json!({
+    let kd_vertices: Vec<[f64; 3]> = written.mesh.positions.iter().map(|p| mats.kd(p)).collect();
+    let sigma_vertices: Vec<f64> = written.mesh.positions.iter().map(|p| mats.sigma(p)).collect();
+    let mut truth = json!({
         "renderer": "wavetex synth",
         "params": params,
         "filtered_gain": t.map(|x| 1.0 / x),
@@ -422,6 +430,13 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
         "kd_vertices": kd_vertices,
         "sigma_vertices": sigma_vertices,
     });
+    if let Some(fine) = &written.fine_normals {
+        // The normal of the rendered (fine) surface at every vertex of `mesh.obj`.
+        let fine: Vec<[f64; 3]> = fine.iter().map(|n| [n.x, n.y, n.z]).collect();
+        truth["rendered_faces"] = json!(written.fine_faces);
+        truth["mesh_faces"] = json!(written.mesh.triangles.len());
+        truth["fine_normal_vertices"] = json!(fine);
+    }
     crate::io::write_json_atomic(&dir.join("truth.json"), &truth)?;
     Ok(SynthOutput {
         dir: dir.to_path_buf(),
