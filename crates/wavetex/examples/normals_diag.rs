@@ -11,7 +11,8 @@
 //! fits the even views and scores the odd ones (the model must predict views it did not see).
 //! Also: the angle between estimated and mesh normals, the fraction refined and the times.
 //! With a `wavetex synth --mesh-faces` capture, the estimated normals are also compared with the
-//! rendered surface's normals (`truth.json`), interpolated per texel from the vertices.
+//! fine normals of `truth.json` interpolated per texel over the coarse triangles (a smooth proxy:
+//! the fine surface between the kept vertices is not in the truth file).
 
 use std::path::Path;
 use std::time::Instant;
@@ -50,7 +51,7 @@ fn diffuse_rmse(
             for t in 0..nt {
                 let i = v * nt + t;
                 let w = weight[i] as f64;
-                if !(w > 0.0) {
+                if w.is_nan() || w <= 0.0 {
                     continue;
                 }
                 let pred = match ShadingGeometry::at(
@@ -59,9 +60,7 @@ fn diffuse_rmse(
                     &conds[v].camera_center,
                     &conds[v].light,
                 ) {
-                    Some((g, e)) if lit[i] => {
-                        lambert(kd[t].map(f64::from), e, g.cos_i)
-                    }
+                    Some((g, e)) if lit[i] => lambert(kd[t].map(f64::from), e, g.cos_i),
                     _ => [0.0; 3],
                 };
                 for c in 0..3 {
@@ -83,7 +82,11 @@ fn diffuse_rmse(
 }
 
 fn angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
-    a.normalize().dot(&b.normalize()).clamp(-1.0, 1.0).acos().to_degrees()
+    a.normalize()
+        .dot(&b.normalize())
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
 }
 
 fn pct(mut v: Vec<f64>, q: f64) -> f64 {
@@ -181,8 +184,12 @@ fn run(dir: &Path) {
     let atlas = &u.atlas;
     let nt = atlas.texel_count;
     let nv = cap.views.len();
-    let diffuse: Vec<[f32; 3]> = (0..nv * nt).map(|i| u.diffuse.get(i / nt, i % nt)).collect();
-    let specular: Vec<[f32; 3]> = (0..nv * nt).map(|i| u.specular.get(i / nt, i % nt)).collect();
+    let diffuse: Vec<[f32; 3]> = (0..nv * nt)
+        .map(|i| u.diffuse.get(i / nt, i % nt))
+        .collect();
+    let specular: Vec<[f32; 3]> = (0..nv * nt)
+        .map(|i| u.specular.get(i / nt, i % nt))
+        .collect();
     let weight: Vec<f32> = (0..nv * nt).map(|i| u.weight_at(i / nt, i % nt)).collect();
     let conds: Vec<ViewCondition> = cap
         .views
@@ -221,7 +228,9 @@ fn run(dir: &Path) {
         let mut w_fit = weight.clone();
         for v in 0..nv {
             if !fit_views.contains(&v) {
-                w_fit[v * nt..(v + 1) * nt].iter_mut().for_each(|w| *w = 0.0);
+                w_fit[v * nt..(v + 1) * nt]
+                    .iter_mut()
+                    .for_each(|w| *w = 0.0);
             }
         }
         let input = FitInput {
@@ -281,10 +290,16 @@ fn run(dir: &Path) {
             let refined: Vec<usize> = (0..nt)
                 .filter(|&t| est.status[t] == wavetex_reflectance::NormalStatus::Refined)
                 .collect();
-            let e_est: Vec<f64> = refined.iter().map(|&t| angle_deg(&est.normals[t], &tn[t])).collect();
-            let e_mesh: Vec<f64> = refined.iter().map(|&t| angle_deg(&mesh_n[t], &tn[t])).collect();
+            let e_est: Vec<f64> = refined
+                .iter()
+                .map(|&t| angle_deg(&est.normals[t], &tn[t]))
+                .collect();
+            let e_mesh: Vec<f64> = refined
+                .iter()
+                .map(|&t| angle_deg(&mesh_n[t], &tn[t]))
+                .collect();
             println!(
-                "   vs rendered surface (refined texels): estimated median {:.2} p90 {:.2} deg | mesh median {:.2} p90 {:.2} deg",
+                "   vs fine vertex normals interpolated over the coarse triangles (smooth: misses the bumps between kept vertices; refined texels): estimated median {:.2} p90 {:.2} deg | mesh median {:.2} p90 {:.2} deg",
                 pct(e_est.clone(), 0.5),
                 pct(e_est, 0.9),
                 pct(e_mesh.clone(), 0.5),

@@ -421,7 +421,12 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
     // constant; the albedo and sigma functions are `Materials::kd` and `Materials::sigma`.
     let mats = &params.materials;
     let kd_vertices: Vec<[f64; 3]> = written.mesh.positions.iter().map(|p| mats.kd(p)).collect();
-    let sigma_vertices: Vec<f64> = written.mesh.positions.iter().map(|p| mats.sigma(p)).collect();
+    let sigma_vertices: Vec<f64> = written
+        .mesh
+        .positions
+        .iter()
+        .map(|p| mats.sigma(p))
+        .collect();
     let mut truth = json!({
         "renderer": "wavetex synth",
         "params": params,

@@ -112,12 +112,11 @@ pub fn capture_mesh(fine: &Mesh, faces: Option<u32>) -> Result<CaptureMesh, Geom
         .iter()
         .flat_map(|v| v.iter().flat_map(|c| c.to_le_bytes()))
         .collect();
-    let adapter = meshopt::VertexDataAdapter::new(&bytes, 12, 0).map_err(|e| {
-        GeometryError::InvalidMesh {
+    let adapter =
+        meshopt::VertexDataAdapter::new(&bytes, 12, 0).map_err(|e| GeometryError::InvalidMesh {
             path: "<synthetic mesh>".into(),
             message: format!("meshopt vertex adapter: {e}"),
-        }
-    })?;
+        })?;
     let simplified = meshopt::simplify(
         &flat,
         &adapter,
