@@ -8,6 +8,7 @@ mod cmd_capture;
 mod cmd_eval;
 mod cmd_fit;
 mod cmd_model;
+mod cmd_scan;
 mod progress;
 
 /// Photographs of a real object in, a small renderable appearance model out.
@@ -37,6 +38,11 @@ enum Command {
     Synth(cmd_eval::SynthArgs),
     /// Run the whole method on an embedded synthetic capture and write a report.
     Demo(cmd_eval::DemoArgs),
+    /// Range scans: align them into one frame, merge them into one mesh.
+    #[command(subcommand)]
+    Scan(cmd_scan::ScanCommand),
+    /// Calibrate a camera from checkerboard photographs.
+    Calibrate(cmd_scan::CalibrateArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -50,6 +56,8 @@ fn main() -> std::process::ExitCode {
         Command::Eval(a) => cmd_eval::eval_cmd(a),
         Command::Synth(a) => cmd_eval::synth_cmd(a),
         Command::Demo(a) => cmd_eval::demo_cmd(a),
+        Command::Scan(c) => cmd_scan::run(c),
+        Command::Calibrate(a) => cmd_scan::calibrate_cmd(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -223,17 +223,30 @@ struct PairTerms {
 
 /// Correspondences of `src` samples in `dst` (indices into the pose slice), with Gauss-Newton
 /// blocks: index 0 = dst (i), 1 = src (j).
-fn pair_terms(
-    dst: &Prepared,
-    src: &Prepared,
-    pose_dst: &Isometry3<f64>,
-    pose_src: &Isometry3<f64>,
+/// How correspondences are gated and weighted.
+#[derive(Debug, Clone, Copy)]
+struct Gating {
     gate: f64,
     huber: f64,
     normal_cos: f64,
     with_blocks: bool,
     stride: usize,
+}
+
+fn pair_terms(
+    dst: &Prepared,
+    src: &Prepared,
+    pose_dst: &Isometry3<f64>,
+    pose_src: &Isometry3<f64>,
+    gating: Gating,
 ) -> PairTerms {
+    let Gating {
+        gate,
+        huber,
+        normal_cos,
+        with_blocks,
+        stride,
+    } = gating;
     let rel = pose_dst.inverse() * pose_src;
     let mut t = PairTerms {
         inliers: vec![false; src.samples.len()],
@@ -290,6 +303,9 @@ fn apply_twist(pose: &Isometry3<f64>, x: &[f64]) -> Isometry3<f64> {
     delta * pose
 }
 
+/// Poses, constrained pairs and iterations of one solve.
+type Solved = (Vec<Isometry3<f64>>, Vec<(usize, usize)>, usize);
+
 /// Aligns scans given their prepared data and guesses; `active[k] = false` leaves scan `k` out.
 fn solve(
     prepared: &[Prepared],
@@ -298,7 +314,7 @@ fn solve(
     spacing: f64,
     params: &AlignParams,
     paths: &[std::path::PathBuf],
-) -> Result<(Vec<Isometry3<f64>>, Vec<(usize, usize)>, usize)> {
+) -> Result<Solved> {
     let n = prepared.len();
     let gate0 = params.gate_start * spacing;
     // Overlap at the guesses.
@@ -314,11 +330,13 @@ fn solve(
                 &prepared[j],
                 &guesses[i],
                 &guesses[j],
-                gate0,
-                0.0,
-                params.normal_cos,
-                false,
-                4,
+                Gating {
+                    gate: gate0,
+                    huber: 0.0,
+                    normal_cos: params.normal_cos,
+                    with_blocks: false,
+                    stride: 4,
+                },
             );
             t.count as f64 / prepared[j].samples.len().div_ceil(4) as f64
         })
@@ -397,11 +415,13 @@ fn solve(
                     &prepared[j],
                     &poses[i],
                     &poses[j],
-                    gate,
-                    huber,
-                    params.normal_cos,
-                    true,
-                    if at_end { 1 } else { params.coarse_stride },
+                    Gating {
+                        gate,
+                        huber,
+                        normal_cos: params.normal_cos,
+                        with_blocks: true,
+                        stride: if at_end { 1 } else { params.coarse_stride },
+                    },
                 )
             })
             .collect();
@@ -416,11 +436,11 @@ fn solve(
                 let ra = 6 * idx[a];
                 let mut gs = g.rows_mut(ra, 6);
                 gs += t.g[a];
-                for b in 0..2 {
-                    if idx[b] == usize::MAX {
+                for (b, &ib) in idx.iter().enumerate() {
+                    if ib == usize::MAX {
                         continue;
                     }
-                    let rb = 6 * idx[b];
+                    let rb = 6 * ib;
                     let mut blk = h.view_mut((ra, rb), (6, 6));
                     blk += t.h[a][b];
                 }
@@ -470,24 +490,9 @@ fn solve(
     }
     // Gauge: the one rigid motion that brings the set closest to all guesses.
     let act: Vec<usize> = (0..n).filter(|&k| active[k]).collect();
-    let mut rsum = Matrix3::zeros();
-    for &k in &act {
-        rsum += (guesses[k].rotation * poses[k].rotation.inverse())
-            .to_rotation_matrix()
-            .into_inner();
-    }
-    let svd = rsum.svd(true, true);
-    let (u, vt) = (svd.u.unwrap_or_default(), svd.v_t.unwrap_or_default());
-    let mut d = Matrix3::identity();
-    if (u * vt).determinant() < 0.0 {
-        d[(2, 2)] = -1.0;
-    }
-    let rg = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(u * d * vt));
-    let mut tsum = Vector3::zeros();
-    for &k in &act {
-        tsum += guesses[k].translation.vector - rg * poses[k].translation.vector;
-    }
-    let gauge = Isometry3::from_parts(Translation3::from(tsum / act.len() as f64), rg);
+    let est: Vec<Isometry3<f64>> = act.iter().map(|&k| poses[k]).collect();
+    let gs: Vec<Isometry3<f64>> = act.iter().map(|&k| guesses[k]).collect();
+    let gauge = best_fit_gauge(&est, &gs);
     for &k in &act {
         poses[k] = gauge * poses[k];
     }
@@ -503,12 +508,9 @@ pub fn pose_difference(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
     )
 }
 
-/// Per-pose errors against `truth` after the one rigid motion of the whole set that fits it best
-/// (the frame of aligned scans is only defined up to that motion): `(degrees, distance)` per scan.
-pub fn pose_errors_gauge_free(
-    poses: &[Isometry3<f64>],
-    truth: &[Isometry3<f64>],
-) -> Vec<(f64, f64)> {
+/// The rigid motion `G` of the whole set that brings `poses` closest to `truth` (chordal mean of
+/// the rotation differences, then the mean translation difference).
+pub fn best_fit_gauge(poses: &[Isometry3<f64>], truth: &[Isometry3<f64>]) -> Isometry3<f64> {
     let n = poses.len().min(truth.len());
     let mut rsum = Matrix3::zeros();
     for k in 0..n {
@@ -527,9 +529,20 @@ pub fn pose_errors_gauge_free(
     for k in 0..n {
         tsum += truth[k].translation.vector - rg * poses[k].translation.vector;
     }
-    let g = Isometry3::from_parts(Translation3::from(tsum / n.max(1) as f64), rg);
-    (0..n)
-        .map(|k| pose_difference(&(g * poses[k]), &truth[k]))
+    Isometry3::from_parts(Translation3::from(tsum / n.max(1) as f64), rg)
+}
+
+/// Per-pose errors against `truth` after the one rigid motion of the whole set that fits it best
+/// (the frame of aligned scans is only defined up to that motion): `(degrees, distance)` per scan.
+pub fn pose_errors_gauge_free(
+    poses: &[Isometry3<f64>],
+    truth: &[Isometry3<f64>],
+) -> Vec<(f64, f64)> {
+    let g = best_fit_gauge(poses, truth);
+    poses
+        .iter()
+        .zip(truth)
+        .map(|(p, t)| pose_difference(&(g * p), t))
         .collect()
 }
 
@@ -583,11 +596,13 @@ pub fn align_prepared(
                     &prepared[k],
                     &poses[o],
                     &poses[k],
-                    gate,
-                    0.0,
-                    params.normal_cos,
-                    false,
-                    1,
+                    Gating {
+                        gate,
+                        huber: 0.0,
+                        normal_cos: params.normal_cos,
+                        with_blocks: false,
+                        stride: 1,
+                    },
                 );
                 s2 += t.sum_r2;
                 cnt += t.count;
@@ -628,7 +643,7 @@ pub fn align_prepared(
                     100.0 * s.inlier_fraction
                 ));
             }
-            if !(s.rms <= params.max_rms_ratio * median) {
+            if s.rms.is_nan() || s.rms > params.max_rms_ratio * median {
                 why.push(format!(
                     "residual {:.4} is {:.1}x the median {:.4}",
                     s.rms,
@@ -675,4 +690,23 @@ pub fn align_prepared(
             active[k] = false;
         }
     }
+}
+
+/// `file` with `sensor_to_world`, the per-scan residuals and the warnings of `result` filled in
+/// (the schema of `scans.json`).
+pub fn aligned_file(file: &crate::io::ScansFile, result: &Alignment) -> crate::io::ScansFile {
+    let mut out = file.clone();
+    for (entry, s) in out.scans.iter_mut().zip(&result.scans) {
+        entry.sensor_to_world = Some(crate::io::isometry_to_matrix(&s.pose));
+        entry.residual = Some(crate::io::ScanResidual {
+            rms: s.rms,
+            inlier_fraction: s.inlier_fraction,
+            neighbours: s.neighbours.clone(),
+            moved_deg: s.moved_deg,
+            moved: s.moved,
+            converged: s.converged,
+        });
+    }
+    out.warnings = result.warnings.clone();
+    out
 }

@@ -11,6 +11,8 @@ pub mod calibrate;
 pub mod error;
 pub mod io;
 pub mod kdtree;
+pub mod merge;
+pub mod relate;
 pub mod synth;
 pub mod truth;
 

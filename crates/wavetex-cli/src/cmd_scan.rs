@@ -1,0 +1,219 @@
+//! Geometry acquisition commands (all work in `wavetex_scan`; this module parses and prints):
+//! `wavetex scan align SCANS_DIR -o aligned.json`, `wavetex scan merge SCANS_DIR --poses
+//! aligned.json -o mesh.ply` and `wavetex calibrate calib.json -o camera.json`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use wavetex_scan::align::{aligned_file, AlignParams};
+use wavetex_scan::calibrate::{calibrate, undistort_image, CalibParams};
+use wavetex_scan::io::{write_atomic, ScansFile};
+
+/// `wavetex scan ...`.
+#[derive(Debug, Subcommand)]
+pub enum ScanCommand {
+    /// Align range scans (ICP from each scan's guess, then all overlapping pairs jointly) and
+    /// write scans.json's schema with `sensor_to_world` and per-scan residuals.
+    Align(AlignArgs),
+    /// Fuse aligned scans into one watertight mesh (TSDF + marching tetrahedra), written as PLY.
+    Merge(MergeArgs),
+}
+
+/// `wavetex scan merge`.
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// Scan folder (holding scans.json) or the scans.json file.
+    pub scans: PathBuf,
+    /// Aligned poses (the output of `wavetex scan align`).
+    #[arg(long)]
+    pub poses: PathBuf,
+    /// Output mesh (binary PLY).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Voxel size in scene units (default: the sensor's pixel footprint at the median depth).
+    #[arg(long)]
+    pub voxel: Option<f64>,
+}
+
+/// `wavetex scan align`.
+#[derive(Debug, Args)]
+pub struct AlignArgs {
+    /// Scan folder (holding scans.json) or the scans.json file.
+    pub scans: PathBuf,
+    /// Output JSON (scans.json's schema).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Points sampled per scan as correspondence sources.
+    #[arg(long, default_value_t = AlignParams::default().samples_per_scan)]
+    pub samples: usize,
+    /// Exit with an error when a scan did not converge (default: warn and keep its guess).
+    #[arg(long)]
+    pub strict: bool,
+}
+
+/// `wavetex calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// Calibration set (calib.json: checkerboard and image list).
+    pub calib: PathBuf,
+    /// Output camera JSON (intrinsics, distortion, RMSE, per-image results).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Also write each calibration image undistorted (same fx, fy, cx, cy) into this folder.
+    #[arg(long)]
+    pub undistort: Option<PathBuf>,
+}
+
+fn scans_json(p: &Path) -> PathBuf {
+    if p.is_dir() {
+        p.join("scans.json")
+    } else {
+        p.to_path_buf()
+    }
+}
+
+pub fn run(cmd: ScanCommand) -> anyhow::Result<()> {
+    match cmd {
+        ScanCommand::Align(a) => align_cmd(a),
+        ScanCommand::Merge(a) => merge_cmd(a),
+    }
+}
+
+fn align_cmd(a: AlignArgs) -> anyhow::Result<()> {
+    let path = scans_json(&a.scans);
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let file = ScansFile::load(&path)?;
+    let scans = file.load_scans(&dir)?;
+    let params = AlignParams {
+        samples_per_scan: a.samples,
+        ..AlignParams::default()
+    };
+    let result = wavetex_scan::align(&scans, &params)?;
+    for (k, s) in result.scans.iter().enumerate() {
+        println!(
+            "scan {k:3} {}: rms {:.5}, inliers {:.0}%, moved {:.3} deg / {:.4}, {}",
+            file.scans[k].file,
+            s.rms,
+            100.0 * s.inlier_fraction,
+            s.moved_deg,
+            s.moved,
+            if s.converged { "ok" } else { "NOT CONVERGED" }
+        );
+    }
+    for w in &result.warnings {
+        eprintln!("warning: {w}");
+    }
+    let out = aligned_file(&file, &result);
+    let bytes = serde_json::to_vec_pretty(&out)?;
+    write_atomic(&a.output, &bytes)?;
+    println!(
+        "{} scans aligned in {} iterations -> {}",
+        result.scans.iter().filter(|s| s.converged).count(),
+        result.iterations,
+        a.output.display()
+    );
+    if a.strict && !result.warnings.is_empty() {
+        anyhow::bail!("{} scan(s) did not converge", result.warnings.len());
+    }
+    Ok(())
+}
+
+fn merge_cmd(a: MergeArgs) -> anyhow::Result<()> {
+    use wavetex_scan::merge::{merge, pixel_footprint, MergeParams};
+    let path = scans_json(&a.scans);
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let file = ScansFile::load(&path)?;
+    let scans = file.load_scans(&dir)?;
+    let aligned = ScansFile::load(&a.poses)?;
+    if aligned.scans.len() != scans.len() {
+        anyhow::bail!(
+            "{}: {} scans, but {} lists {}",
+            a.poses.display(),
+            aligned.scans.len(),
+            path.display(),
+            scans.len()
+        );
+    }
+    let mut poses = Vec::with_capacity(scans.len());
+    for (k, e) in aligned.scans.iter().enumerate() {
+        let m = e.sensor_to_world.with_context(|| {
+            format!(
+                "{}: scans[{k}].sensor_to_world missing (run `wavetex scan align`)",
+                a.poses.display()
+            )
+        })?;
+        let p = wavetex_scan::io::matrix_to_isometry(&m).map_err(|msg| {
+            anyhow::anyhow!("{}: scans[{k}].sensor_to_world: {msg}", a.poses.display())
+        })?;
+        if e.residual.as_ref().is_some_and(|r| !r.converged) {
+            eprintln!(
+                "warning: scan {k} ({}) did not converge in the alignment; merged at its guess",
+                e.file
+            );
+        }
+        poses.push(p);
+    }
+    let params = MergeParams {
+        voxel: a.voxel.unwrap_or(0.0),
+        ..MergeParams::default()
+    };
+    let mesh = merge(
+        &scans,
+        &poses,
+        &file.sensor,
+        pixel_footprint(&scans, &file.sensor),
+        &params,
+    )?;
+    wavetex_scan::io::write_ply_mesh(&a.output, &mesh.positions, &mesh.triangles)?;
+    println!(
+        "{} vertices, {} triangles ({} open edges) -> {}",
+        mesh.positions.len(),
+        mesh.triangles.len(),
+        mesh.open_edges(),
+        a.output.display()
+    );
+    Ok(())
+}
+
+pub fn calibrate_cmd(a: CalibrateArgs) -> anyhow::Result<()> {
+    let cal = calibrate(&a.calib, &CalibParams::default())?;
+    for w in &cal.warnings {
+        eprintln!("warning: {w}");
+    }
+    let c = &cal.camera;
+    println!(
+        "fx {:.3} fy {:.3} cx {:.3} cy {:.3} k1 {:.5} k2 {:.5} p1 {:.6} p2 {:.6}",
+        c.fx, c.fy, c.cx, c.cy, c.k1, c.k2, c.p1, c.p2
+    );
+    println!(
+        "reprojection RMSE {:.4} px over {} of {} images",
+        cal.rmse_px,
+        cal.images.iter().filter(|i| i.found).count(),
+        cal.images.len()
+    );
+    write_atomic(&a.output, &serde_json::to_vec_pretty(&cal)?)?;
+    if let Some(out) = &a.undistort {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        let dir = a.calib.parent().map(Path::to_path_buf).unwrap_or_default();
+        for im in &cal.images {
+            let src = dir.join(&im.file);
+            let img = image::open(&src).with_context(|| format!("reading {}", src.display()))?;
+            let name = Path::new(&im.file)
+                .file_name()
+                .context("image path has no file name")?;
+            let dst = out.join(name);
+            let mut bytes = Vec::new();
+            undistort_image(&img, c)
+                .write_to(
+                    &mut std::io::Cursor::new(&mut bytes),
+                    image::ImageFormat::Png,
+                )
+                .with_context(|| format!("encoding {}", dst.display()))?;
+            write_atomic(&dst, &bytes)?;
+        }
+        println!("undistorted images -> {}", out.display());
+    }
+    println!("camera -> {}", a.output.display());
+    Ok(())
+}
