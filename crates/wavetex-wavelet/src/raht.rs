@@ -113,7 +113,7 @@ impl Raht {
         let mut hi = [f64::NEG_INFINITY; 3];
         let mut used = Vec::new();
         for (i, (p, &w)) in positions.iter().zip(weights).enumerate() {
-            if !(w.is_finite() && w >= 0.0) || !p.iter().all(|x| x.is_finite()) {
+            if !(w.is_finite() && w >= 0.0 && p.iter().all(|x| x.is_finite())) {
                 return Err(WaveletError::InvalidInput(format!(
                     "raht: point {i} has weight {w} or a non-finite position"
                 )));

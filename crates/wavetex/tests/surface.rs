@@ -47,7 +47,7 @@ fn full_rate_reconstructs_every_weighted_texel_view() {
     let w = weights(m);
     let nt = m.atlas.texel_count;
     let nv = m.conditions.len();
-    assert!(w.iter().any(|&x| x == 0.0), "some texels face no camera");
+    assert!(w.contains(&0.0), "some texels face no camera");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
     for n_comp in [1usize, 2] {
         let comps: Vec<TexelViews> = (0..n_comp)
@@ -74,10 +74,10 @@ fn full_rate_reconstructs_every_weighted_texel_view() {
         let mut worst = 0.0f32;
         for (a, b) in comps.iter().zip(&dec) {
             for v in 0..nv {
-                for t in 0..nt {
+                for (t, &wt) in w.iter().enumerate().take(nt) {
                     let (x, y) = (a.get(v, t), b.get(v, t));
                     for c in 0..3 {
-                        if w[t] > 0.0 {
+                        if wt > 0.0 {
                             worst = worst.max((x[c] - y[c]).abs());
                         } else {
                             assert_eq!(y[c], 0.0, "texel {t} faces no camera and decodes to 0");
