@@ -134,18 +134,41 @@ fn keep_100_reproduces_the_unwrapped_views() {
     // Decoded residual equals the encoder's within the quantization step (filled entries aside).
     let step = built.report.residual.step;
     let (dec, enc) = (&built.model.residual[0], &built.encoder.residual[0]);
+    // The surface layout's transform is orthonormal in the norm that weights a texel by its
+    // surface weight `ws` (how squarely the cameras see it): a texel's error is the
+    // coefficients' quantization noise divided by sqrt(ws). Texels no camera faces (ws = 0)
+    // carry no residual at all; the unwrap may still see a few of them at grazing angles.
+    let m = &built.model;
+    let centers: Vec<_> = m.conditions.iter().map(|c| c.camera_center).collect();
+    let ws = wavetex::surface::surface_weights(&m.atlas, &centers);
+    let nt = m.atlas.texel_count;
     let mut worst = 0.0f32;
+    let (mut observed, mut dropped) = (0usize, 0usize);
     for (i, &w) in built.encoder.weight.iter().enumerate() {
         if w > 0.0 {
+            observed += 1;
+            let wt = ws[i % nt];
+            if wt == 0.0 {
+                dropped += 1;
+                continue;
+            }
             for c in 0..3 {
-                worst = worst.max((dec.data[i][c] - enc.data[i][c]).abs());
+                let e = (dec.data[i][c] - enc.data[i][c]).abs();
+                worst = worst.max(e * wt.min(1.0).sqrt());
             }
         }
     }
-    eprintln!("keep 100: worst residual error {worst:.2e}, step {step:.2e}");
+    eprintln!(
+        "keep 100: worst weighted residual error {worst:.2e}, step {step:.2e}, {dropped} of \
+         {observed} observed texel-views face no camera centre"
+    );
     // Orthonormal colour basis and transform: the error of a value is bounded by the
     // quantization noise of the coefficients it depends on, a few steps at most.
     assert!(worst <= 4.0 * step, "worst {worst} vs step {step}");
+    assert!(
+        dropped * 100 <= observed,
+        "{dropped} of {observed} texel-views dropped"
+    );
     // Rendering the input views reproduces them to the resampling floor: the floor is what the
     // unwrapped texels themselves render to (model + exact residual = unwrapped observation).
     let targets = capture_targets(cap).expect("targets");
