@@ -4,7 +4,7 @@
 //! inside `PARM`), and every length is checked to add up.
 
 use wavetex::synth::{synthesize, SynthParams};
-use wavetex::{build, BuildParams, Model, NoProgress};
+use wavetex::{build, BuildParams, Layout, Model, NoProgress};
 use wavetex_capture::Capture;
 
 fn u16_at(b: &[u8], o: usize) -> u16 {
@@ -47,7 +47,16 @@ fn a_built_file_decodes_by_the_documented_layout() {
     p.rings = 8;
     synthesize(&tmp.path().join("cap"), &p).unwrap();
     let cap = Capture::open(&tmp.path().join("cap")).unwrap();
-    let built = build(&cap, &BuildParams::default(), &NoProgress).unwrap();
+    // Sections 8 (the `patches` layout) are checked here, section 9 (`surface`) below.
+    let built = build(
+        &cap,
+        &BuildParams {
+            layout: Layout::Patches,
+            ..BuildParams::default()
+        },
+        &NoProgress,
+    )
+    .unwrap();
     let path = tmp.path().join("m.wtex");
     wavetex::io::write_atomic(&path, &built.bytes).unwrap();
     let b = std::fs::read(&path).unwrap();
@@ -83,7 +92,8 @@ fn a_built_file_decodes_by_the_documented_layout() {
 
     // META is JSON with the documented keys.
     let meta: serde_json::Value = serde_json::from_slice(get("META")).unwrap();
-    assert_eq!(meta["format"], "wavetex-model/1");
+    assert_eq!(meta["format"], "wavetex-model/2");
+    assert_eq!(meta["layout"], "patches");
     let views = meta["views"].as_u64().unwrap() as usize;
     assert_eq!(views, cap.views.len());
 
@@ -142,4 +152,58 @@ fn a_built_file_decodes_by_the_documented_layout() {
         o += 13;
     }
     assert_eq!(o + streams, resd.len(), "RESD lengths add up");
+}
+
+/// Section 9: the headers of `PARM` and `RESD` in the default `surface` layout, and the coded
+/// texel count against the weights the document defines (texels some camera centre faces with
+/// cosine > 0.05), recomputed here from the decoded atlas and `COND`.
+#[test]
+fn the_surface_layout_headers_are_as_documented() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut p = SynthParams::default();
+    p.rig.size = 40;
+    p.views = 12;
+    p.rings = 8;
+    synthesize(&tmp.path().join("cap"), &p).unwrap();
+    let cap = Capture::open(&tmp.path().join("cap")).unwrap();
+    let built = build(&cap, &BuildParams::default(), &NoProgress).unwrap();
+    let model = Model::from_bytes(&built.bytes).unwrap();
+    assert_eq!(model.meta.layout, Layout::Surface);
+    let get = |t: &str| {
+        let c = wavetex_codec::container::Container::from_bytes(&built.bytes).unwrap();
+        c.sections
+            .iter()
+            .find(|s| wavetex_codec::container::tag_str(&s.tag) == t)
+            .unwrap()
+            .data
+            .clone()
+    };
+    let views = cap.views.len();
+    // Weights by the document's rule.
+    let atlas = &model.atlas;
+    let (pos, nrm) = (atlas.texel_positions(), atlas.texel_normals());
+    let coded = (0..atlas.texel_count)
+        .filter(|&t| {
+            atlas.is_texel_used(t)
+                && model.conditions.iter().any(|c| {
+                    let d = c.camera_center - pos[t];
+                    nrm[t].dot(&d) / d.norm() > 0.05
+                })
+        })
+        .count();
+    // RESD: u32 views, u8 view_levels, u8 components, u8 grid_bits, f32 step, u32 coded_texels.
+    let resd = get("RESD");
+    assert_eq!(u32_at(&resd, 0) as usize, views);
+    assert_eq!(resd[4], trailing_zeros_min(views, 3), "view levels");
+    assert_eq!(resd[5], 1, "one component");
+    assert!((1..=21).contains(&resd[6]), "grid bits");
+    assert!(f32_at(&resd, 7) > 0.0, "step");
+    assert_eq!(u32_at(&resd, 11) as usize, coded, "coded texels");
+    // PARM: u8 grid_bits, 7 f32 steps, then the tree stream.
+    let parm = get("PARM");
+    assert!((1..=21).contains(&parm[0]), "grid bits");
+    for k in 0..7 {
+        assert!(f32_at(&parm, 1 + 4 * k) > 0.0, "step {k}");
+    }
+    assert!(parm.len() > 29);
 }
