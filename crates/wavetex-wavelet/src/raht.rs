@@ -74,6 +74,18 @@ pub struct Raht {
     node_count: Vec<u32>,
 }
 
+/// Rows `a` and `b` (distinct) of a row-major `[row][cols]` buffer, mutably.
+fn row_pair(work: &mut [f32], a: usize, b: usize, cols: usize) -> (&mut [f32], &mut [f32]) {
+    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+    let (head, tail) = work.split_at_mut(hi * cols);
+    let (rl, rh) = (&mut head[lo * cols..(lo + 1) * cols], &mut tail[..cols]);
+    if a < b {
+        (rl, rh)
+    } else {
+        (rh, rl)
+    }
+}
+
 fn spread(v: u64) -> u64 {
     // Spreads the low 21 bits of `v` to every third bit.
     let mut x = v & 0x1f_ffff;
@@ -320,11 +332,7 @@ impl Raht {
             }
         }
         for m in &self.merges {
-            let (a, b) = (m.a as usize, m.b as usize);
-            let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-            let (head, tail) = work.split_at_mut(hi * cols);
-            let (ra, rb) = (&mut head[lo * cols..(lo + 1) * cols], &mut tail[..cols]);
-            let (ra, rb) = if a < b { (ra, rb) } else { (rb, ra) };
+            let (ra, rb) = row_pair(&mut work, m.a as usize, m.b as usize, cols);
             for (x, y) in ra.iter_mut().zip(rb.iter_mut()) {
                 let (u, v) = (*x, *y);
                 *x = m.ca * u + m.cb * v;
@@ -363,11 +371,7 @@ impl Raht {
             }
         }
         for m in self.merges.iter().rev() {
-            let (a, b) = (m.a as usize, m.b as usize);
-            let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-            let (head, tail) = work.split_at_mut(hi * cols);
-            let (ra, rb) = (&mut head[lo * cols..(lo + 1) * cols], &mut tail[..cols]);
-            let (ra, rb) = if a < b { (ra, rb) } else { (rb, ra) };
+            let (ra, rb) = row_pair(&mut work, m.a as usize, m.b as usize, cols);
             for (x, y) in ra.iter_mut().zip(rb.iter_mut()) {
                 let (l, h) = (*x, *y);
                 *x = m.ca * l - m.cb * h;
