@@ -288,6 +288,22 @@ pub fn encode_residual(
     Ok((w.0, stats))
 }
 
+/// Checks the fields both residual layouts' headers share: 1 or 2 components and a finite,
+/// positive quantizer step.
+pub(crate) fn check_header(n_comp: usize, step: f32) -> Result<(), Error> {
+    if !(1..=2).contains(&n_comp) {
+        return Err(Error::corrupt(format!(
+            "residual section: {n_comp} components (expected 1 or 2)"
+        )));
+    }
+    if !(step.is_finite() && step > 0.0) {
+        return Err(Error::corrupt(format!(
+            "residual section: quantizer step {step}"
+        )));
+    }
+    Ok(())
+}
+
 /// Decodes a residual stream written by [`encode_residual`] for the same atlas, whose header
 /// must declare `expected_views` views (the decoder knows them from the conditions section;
 /// checked before anything is allocated).
@@ -299,21 +315,12 @@ pub fn decode_residual(
 ) -> Result<Vec<TexelViews>, Error> {
     let wavelet = Wavelet::from_name(wavelet)?;
     let mut r = ByteReader::new(data, "residual section");
-    let nv = r.u32("")? as usize;
-    let view_levels = r.u8("")? as usize;
-    let n_comp = r.u8("")? as usize;
-    let step = r.f32("")?;
-    let n_classes = r.u32("")? as usize;
-    if !(1..=2).contains(&n_comp) {
-        return Err(Error::corrupt(format!(
-            "residual section: {n_comp} components (expected 1 or 2)"
-        )));
-    }
-    if !(step.is_finite() && step > 0.0) {
-        return Err(Error::corrupt(format!(
-            "residual section: quantizer step {step}"
-        )));
-    }
+    let nv = r.u32("views")? as usize;
+    let view_levels = r.u8("view levels")? as usize;
+    let n_comp = r.u8("components")? as usize;
+    let step = r.f32("step")?;
+    let n_classes = r.u32("class count")? as usize;
+    check_header(n_comp, step)?;
     if nv != expected_views || view_levels > 16 {
         return Err(Error::corrupt(format!(
             "residual section: {nv} views, {view_levels} levels"

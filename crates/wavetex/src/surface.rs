@@ -27,7 +27,9 @@ use wavetex_codec::CodecError;
 use wavetex_geometry::Atlas;
 use wavetex_wavelet::{keep_count, select_largest_pooled, Plan, Raht, RahtParams, Wavelet};
 
-use crate::residual::{dyadic_levels, from_opponent, to_opponent, ResidualStats, TexelViews};
+use crate::residual::{
+    check_header, dyadic_levels, from_opponent, to_opponent, ResidualStats, TexelViews,
+};
 use crate::Error;
 
 /// Options of [`encode_surface`].
@@ -60,8 +62,13 @@ impl Default for SurfaceParams {
     }
 }
 
-fn corrupt(what: impl Into<String>) -> Error {
-    Error::corrupt(what)
+/// Texel positions as the surface transform takes them.
+fn texel_points(atlas: &Atlas) -> Vec<[f64; 3]> {
+    atlas
+        .texel_positions()
+        .iter()
+        .map(|p| [p.x, p.y, p.z])
+        .collect()
 }
 
 /// Per texel of `atlas`: the surface transform's weight, from the camera centres alone (rounded to
@@ -117,12 +124,11 @@ impl Layout {
         n_comp: usize,
         grid_bits: u32,
     ) -> Result<Self, Error> {
-        let pos: Vec<[f64; 3]> = atlas
-            .texel_positions()
-            .iter()
-            .map(|p| [p.x, p.y, p.z])
-            .collect();
-        let raht = Raht::new(&pos, weights, &RahtParams { bits: grid_bits })?;
+        let raht = Raht::new(
+            &texel_points(atlas),
+            weights,
+            &RahtParams { bits: grid_bits },
+        )?;
         let plan = if nv > 1 {
             Some(Plan::<f32>::new(wavelet, &[nv], &[view_levels])?)
         } else {
@@ -278,23 +284,16 @@ pub fn decode_surface(
     let grid_bits = u32::from(r.u8("grid bits")?);
     let step = r.f32("step")?;
     let coded = r.u32("coded texels")? as usize;
-    if !(1..=2).contains(&n_comp) {
-        return Err(corrupt(format!(
-            "residual section: {n_comp} components (expected 1 or 2)"
-        )));
-    }
-    if !(step.is_finite() && step > 0.0) {
-        return Err(corrupt(format!("residual section: quantizer step {step}")));
-    }
+    check_header(n_comp, step)?;
     if nv != expected_views || view_levels > dyadic_levels(nv, 16) || !(1..=21).contains(&grid_bits)
     {
-        return Err(corrupt(format!(
+        return Err(Error::corrupt(format!(
             "residual section: {nv} views, {view_levels} view levels, {grid_bits} grid bits"
         )));
     }
     let lay = Layout::new(atlas, weights, &wavelet, nv, view_levels, n_comp, grid_bits)?;
     if coded != lay.raht.len() {
-        return Err(corrupt(format!(
+        return Err(Error::corrupt(format!(
             "residual section: {coded} coded texels, the model's geometry gives {}",
             lay.raht.len()
         )));
@@ -357,13 +356,8 @@ fn param_layout(
     weights: &[f32],
     grid_bits: u32,
 ) -> Result<(Raht, TreeCoder), Error> {
-    let pos: Vec<[f64; 3]> = atlas
-        .texel_positions()
-        .iter()
-        .map(|p| [p.x, p.y, p.z])
-        .collect();
     let raht = Raht::new(
-        &pos,
+        &texel_points(atlas),
         &param_weights(atlas, weights),
         &RahtParams { bits: grid_bits },
     )?;
@@ -434,13 +428,17 @@ pub fn decode_params_surface(
     let mut r = ByteReader::new(data, "parameter section");
     let grid_bits = u32::from(r.u8("grid bits")?);
     if !(1..=21).contains(&grid_bits) {
-        return Err(corrupt(format!("parameter section: {grid_bits} grid bits")));
+        return Err(Error::corrupt(format!(
+            "parameter section: {grid_bits} grid bits"
+        )));
     }
     let mut steps = [0.0f32; PARAM_CHANNELS];
     for s in &mut steps {
         *s = r.f32("steps")?;
         if !(s.is_finite() && *s > 0.0) {
-            return Err(corrupt(format!("parameter section: quantizer step {s}")));
+            return Err(Error::corrupt(format!(
+                "parameter section: quantizer step {s}"
+            )));
         }
     }
     let (raht, coder) = param_layout(atlas, weights, grid_bits)?;

@@ -38,8 +38,8 @@ fn trailing_zeros_min(n: usize, max: u32) -> u8 {
     n.trailing_zeros().min(max) as u8
 }
 
-#[test]
-fn a_built_file_decodes_by_the_documented_layout() {
+/// A small synthetic capture (40 x 40, 12 views) in a temporary folder.
+fn small_capture() -> (tempfile::TempDir, Capture) {
     let tmp = tempfile::tempdir().unwrap();
     let mut p = SynthParams::default();
     p.rig.size = 40;
@@ -47,6 +47,12 @@ fn a_built_file_decodes_by_the_documented_layout() {
     p.rings = 8;
     synthesize(&tmp.path().join("cap"), &p).unwrap();
     let cap = Capture::open(&tmp.path().join("cap")).unwrap();
+    (tmp, cap)
+}
+
+#[test]
+fn a_built_file_decodes_by_the_documented_layout() {
+    let (tmp, cap) = small_capture();
     // Sections 8 (the `patches` layout) are checked here, section 9 (`surface`) below.
     let built = build(
         &cap,
@@ -159,13 +165,7 @@ fn a_built_file_decodes_by_the_documented_layout() {
 /// cosine > 0.05), recomputed here from the decoded atlas and `COND`.
 #[test]
 fn the_surface_layout_headers_are_as_documented() {
-    let tmp = tempfile::tempdir().unwrap();
-    let mut p = SynthParams::default();
-    p.rig.size = 40;
-    p.views = 12;
-    p.rings = 8;
-    synthesize(&tmp.path().join("cap"), &p).unwrap();
-    let cap = Capture::open(&tmp.path().join("cap")).unwrap();
+    let (_tmp, cap) = small_capture();
     let built = build(&cap, &BuildParams::default(), &NoProgress).unwrap();
     let model = Model::from_bytes(&built.bytes).unwrap();
     assert_eq!(model.meta.layout, Layout::Surface);
