@@ -256,6 +256,8 @@ fn estimate_background(img: &ImageRgb, a: &SampleMatrix) -> Vec<Option<Rgb>> {
 
 /// Solves one image of one view; `values` is the linear image (already scaled by the gain when
 /// it is the diffuse one), `valid` its validity.
+/// With `prior`, the least-squares fit starts from and is pulled toward `prior` instead of the
+/// bilinear samples (see [`solve_with_prior`]).
 fn solve_image(
     atlas: &Atlas,
     camera: &Camera,
@@ -263,9 +265,13 @@ fn solve_image(
     img: &ImageRgb,
     visible: &[bool],
     params: &UnwrapParams,
+    prior: Option<&[Rgb]>,
 ) -> Vec<Rgb> {
-    let gathered = bilinear_gather(atlas, camera, &img.data, img.width, img.height);
-    if params.method == UnwrapMethod::Bilinear {
+    let gathered = match prior {
+        Some(p) => p.to_vec(),
+        None => bilinear_gather(atlas, camera, &img.data, img.width, img.height),
+    };
+    if params.method == UnwrapMethod::Bilinear && prior.is_none() {
         return gathered
             .into_iter()
             .zip(visible)
@@ -317,7 +323,7 @@ fn solve_image(
     let x0: Vec<Rgb> = gathered
         .into_iter()
         .zip(&free)
-        .map(|(v, &ok)| if ok { v } else { [0.0; 3] })
+        .map(|(v, &ok)| if ok || prior.is_some() { v } else { [0.0; 3] })
         .collect();
     solve_tikhonov(
         |x, out| a.apply(x, out),
@@ -376,14 +382,66 @@ fn unwrap_view(
         *p = crate::separate::diffuse(gain, *p);
     }
     let (diffuse, unfiltered) = rayon::join(
-        || solve_image(atlas, cam, &a, &diffuse_img, &observed, params),
-        || solve_image(atlas, cam, &a, &view.unfiltered, &observed, params),
+        || solve_image(atlas, cam, &a, &diffuse_img, &observed, params, None),
+        || solve_image(atlas, cam, &a, &view.unfiltered, &observed, params, None),
     );
     ViewResult {
         diffuse,
         unfiltered,
         weight,
     }
+}
+
+/// Model priors of one view for [`solve_with_prior`], per atlas texel: the model's diffuse
+/// radiance (for the diffuse image, when asked) and its total radiance (for the unfiltered image).
+#[derive(Debug, Clone, Copy)]
+pub struct ViewPrior<'a> {
+    /// Prior of the diffuse image (`None`: do not solve it).
+    pub diffuse: Option<&'a [Rgb]>,
+    /// Prior of the unfiltered image.
+    pub unfiltered: &'a [Rgb],
+}
+
+/// Re-solves view `view` of `capture` on `atlas` (built for `mesh`) with the least squares of
+/// the module doc, but started from and pulled toward a prior (the reflection model's texel
+/// values for that view) instead of the bilinear samples:
+///
+/// `min_x  sum_p m_p |(A x)_p - b_p|^2 + lambda |x - prior|^2`.
+///
+/// `x - prior` is then the residual with the least energy that reproduces the view: the atlas
+/// has several texels per pixel, so `A` has a null space, and a residual taken against the
+/// plain unwrapping carries that null space's part of `x0 - prior`, which costs bits and renders
+/// to nothing (or, once lossily coded, to noise). Returns `(diffuse, unfiltered)` per texel.
+pub fn solve_with_prior(
+    capture: &Capture,
+    mesh: &wavetex_geometry::Mesh,
+    atlas: &Atlas,
+    view: usize,
+    prior: ViewPrior<'_>,
+    params: &UnwrapParams,
+) -> (Option<Vec<Rgb>>, Vec<Rgb>) {
+    let v = &capture.views[view];
+    let cam = &v.camera;
+    let (raster, a) = view_operator(mesh, atlas, cam, params.samples_per_axis);
+    let visible = visible_texels(atlas, cam, &raster);
+    let gain = capture.gain_f32();
+    let diffuse = prior.diffuse.map(|pd| {
+        let mut img = v.filtered.clone();
+        for p in &mut img.data {
+            *p = crate::separate::diffuse(gain, *p);
+        }
+        solve_image(atlas, cam, &a, &img, &visible, params, Some(pd))
+    });
+    let unfiltered = solve_image(
+        atlas,
+        cam,
+        &a,
+        &v.unfiltered,
+        &visible,
+        params,
+        Some(prior.unfiltered),
+    );
+    (diffuse, unfiltered)
 }
 
 /// Builds the atlas for the capture's cameras and unwraps every view.

@@ -61,6 +61,10 @@ pub struct BuildArgs {
     /// Transform layout of the residual and the parameter maps.
     #[arg(long, value_enum, default_value = "surface")]
     pub layout: LayoutArg,
+    /// Take the residual against the plain unwrapping of each view instead of against a re-solve
+    /// pulled toward the decoded reflection model (the default, smaller at equal quality).
+    #[arg(long)]
+    pub plain_residual: bool,
     /// Choose the keep that gives this input-view RMSE (8-bit sRGB over the object pixels, as
     /// `eval` scores it), within 3%; replaces --keep.
     #[arg(long, conflicts_with = "target_bytes")]
@@ -91,6 +95,7 @@ impl BuildArgs {
             wavelet: self.wavelet.clone(),
             patch_size: self.patch_size,
             layout: self.layout.into(),
+            residual_prior: !self.plain_residual,
             ..BuildParams::default()
         };
         if let Some(r) = self.residual {

@@ -4,7 +4,10 @@
 //! Builds the capture with each layout (`LAYOUTS=patches,surface` by default) at each keep and
 //! prints bytes per section and the RMSE (8-bit sRGB over the object masks, rendered over black)
 //! of the input views, the held-out novel and relit views, and the model alone on the input views.
-//! Environment: `PSTEPS=kd,ks,sigma` (parameter steps), `GRID` (surface grid bits), `STEP`.
+//! Environment: `PSTEPS=kd,ks,sigma` (parameter steps), `PMUL` (factor on the default steps),
+//! `TPP` (atlas density), `GRID` (surface grid bits), `STEP` (step ratio), `RDZ` (residual
+//! quantizer rounding), `MB` (mesh bits), `SOLVE=iterations,lambda` (unwrapping solver),
+//! `NOPRIOR` (residual against the plain unwrapping), `RSOLVE=iterations,lambda` (its re-solve).
 
 use rayon::prelude::*;
 use wavetex::eval::{capture_targets, heldout_targets, is_relit, Target};
@@ -58,6 +61,7 @@ fn main() {
     let targets = capture_targets(&cap).expect("targets");
     let held = heldout_targets(&dir.join("heldout.json"), &cap).unwrap_or_default();
     let (relit, novel): (Vec<_>, Vec<_>) = held.into_iter().partition(|t| is_relit(t, &cap));
+    eprintln!("auto mesh bits {}", wavetex::build::auto_mesh_bits(&cap));
     println!("layout   keep    bytes  input  novel  relit  model | sections");
     for layout in layouts {
         for &keep in &keeps {
@@ -91,6 +95,25 @@ fn main() {
             if let Ok(v) = std::env::var("GRID") {
                 p.surface_grid_bits = v.parse().unwrap();
             }
+            if let Ok(v) = std::env::var("SOLVE") {
+                let x: Vec<f32> = v.split(',').map(|s| s.parse().unwrap()).collect();
+                p.unwrap_solve.iterations = x[0] as usize;
+                p.unwrap_solve.lambda = x[1];
+            }
+            if let Ok(v) = std::env::var("RDZ") {
+                p.residual_rounding = v.parse().unwrap();
+            }
+            if let Ok(v) = std::env::var("RSOLVE") {
+                let x: Vec<f32> = v.split(',').map(|s| s.parse().unwrap()).collect();
+                p.residual_solve.iterations = x[0] as usize;
+                p.residual_solve.lambda = x[1];
+            }
+            if std::env::var("NOPRIOR").is_ok() {
+                p.residual_prior = false;
+            }
+            if let Ok(v) = std::env::var("MB") {
+                p.mesh_bits = Some(v.parse().unwrap());
+            }
             if let Ok(v) = std::env::var("STEP") {
                 p.step_ratio = v.parse().unwrap();
             }
@@ -99,7 +122,7 @@ fn main() {
             let secs = t.elapsed().as_secs_f64();
             let m = &built.model;
             println!(
-                "{layout:8} {keep:5.2} {:8} {:6.3} {:6.3} {:6.3} {:6.3} | {:?} ({secs:.2}s)",
+                "{layout:8} {keep:5.2} {:8} {:6.3} {:6.3} {:6.3} {:6.3} | {:?} ({secs:.2}s) kept {} ({:.2} bits each)",
                 built.bytes.len(),
                 rmse_black(m, &targets, true),
                 rmse_black(m, &novel, true),
@@ -110,6 +133,8 @@ fn main() {
                     .filter(|s| s.0 != "META")
                     .map(|s| format!("{} {}", s.0, s.1))
                     .collect::<Vec<_>>(),
+                built.report.residual.kept,
+                8.0 * built.report.residual.bytes as f64 / built.report.residual.kept.max(1) as f64,
             );
         }
     }

@@ -66,6 +66,14 @@ pub struct BuildParams {
     pub layout: Layout,
     /// Grid bits per axis of the surface transform's octree ([`Layout::Surface`]).
     pub surface_grid_bits: u32,
+    /// Take the residual against a re-solve of each view pulled toward the decoded model
+    /// ([`model_prior_residual`]) instead of against the plain unwrapping.
+    pub residual_prior: bool,
+    /// Solver of that re-solve (its pull `lambda` is toward the model).
+    pub residual_solve: SolveParams,
+    /// Rounding offset of the residual quantizer in the surface layout
+    /// ([`SurfaceParams::rounding`]).
+    pub residual_rounding: f32,
 }
 
 impl Default for BuildParams {
@@ -85,6 +93,9 @@ impl Default for BuildParams {
             unwrap_solve: SolveParams::default(),
             layout: Layout::Surface,
             surface_grid_bits: SurfaceParams::default().grid_bits,
+            residual_prior: true,
+            residual_solve: SolveParams::default(),
+            residual_rounding: SurfaceParams::default().rounding,
         }
     }
 }
@@ -339,6 +350,111 @@ pub fn residual_components(
     (rd, rs)
 }
 
+/// What [`model_prior_residual`] needs: the capture, the decoder's mesh, atlas and parameter
+/// maps, the captured conditions with their cast-shadow masks, the texel-view weights and the
+/// unwrapping settings.
+pub struct ModelPrior<'a> {
+    /// The capture.
+    pub capture: &'a Capture,
+    /// The mesh as the decoder sees it.
+    pub mesh: &'a wavetex_geometry::Mesh,
+    /// The atlas.
+    pub atlas: &'a wavetex_geometry::Atlas,
+    /// Decoded parameter maps.
+    pub decoded: &'a wavetex_reflectance::Parameters,
+    /// Per view its condition.
+    pub conds: &'a [Condition],
+    /// Cast-shadow test per texel-view `[view * n_texels + texel]`.
+    pub lit: &'a [bool],
+    /// Weight per texel-view (0: unobserved).
+    pub weight: &'a [f32],
+    /// Unwrapping settings (the solver's iterations and pull).
+    pub unwrap: &'a UnwrapParams,
+}
+
+/// The residual per view as the least-energy correction of the decoded model that reproduces
+/// the view ([`wavetex_capture::unwrap::solve_with_prior`]): components as `mode` asks (the
+/// unfiltered residual, or diffuse and specular), zero where a texel-view is unobserved.
+/// `progress` advances once per view.
+pub fn model_prior_residual(
+    m: &ModelPrior<'_>,
+    mode: ResidualMode,
+    progress: &dyn Progress,
+) -> Vec<TexelViews> {
+    let nt = m.atlas.texel_count;
+    let nv = m.conds.len();
+    let separate = mode == ResidualMode::Separate;
+    type Pair = (Vec<[f32; 3]>, Vec<[f32; 3]>);
+    let per_view: Vec<Pair> = (0..nv)
+        .into_par_iter()
+        .map(|v| {
+            let (md, ms) = model_texels(
+                m.atlas,
+                m.decoded,
+                &m.conds[v],
+                &m.lit[v * nt..(v + 1) * nt],
+            );
+            let mu: Vec<[f32; 3]> = md
+                .iter()
+                .zip(&ms)
+                .map(|(a, b)| std::array::from_fn(|c| a[c] + b[c]))
+                .collect();
+            let (xd, xu) = wavetex_capture::unwrap::solve_with_prior(
+                m.capture,
+                m.mesh,
+                m.atlas,
+                v,
+                wavetex_capture::unwrap::ViewPrior {
+                    diffuse: separate.then_some(md.as_slice()),
+                    unfiltered: &mu,
+                },
+                m.unwrap,
+            );
+            let w = &m.weight[v * nt..(v + 1) * nt];
+            let sub = |x: &[[f32; 3]], p: &[[f32; 3]]| -> Vec<[f32; 3]> {
+                (0..nt)
+                    .map(|t| {
+                        if w[t] > 0.0 {
+                            std::array::from_fn(|c| x[t][c] - p[t][c])
+                        } else {
+                            [0.0; 3]
+                        }
+                    })
+                    .collect()
+            };
+            let out = match xd {
+                // Diffuse residual, and the specular one: (xu - xd) - ms = (xu - mu) - (xd - md).
+                Some(xd) => {
+                    let rd = sub(&xd, &md);
+                    let ru = sub(&xu, &mu);
+                    let rs = ru
+                        .iter()
+                        .zip(&rd)
+                        .map(|(a, b)| std::array::from_fn(|c| a[c] - b[c]))
+                        .collect();
+                    (rd, rs)
+                }
+                None => (sub(&xu, &mu), Vec::new()),
+            };
+            progress.advance(1);
+            out
+        })
+        .collect();
+    let mut first = TexelViews::zeros(nv, nt);
+    let mut second = TexelViews::zeros(nv, nt);
+    for (v, (a, b)) in per_view.into_iter().enumerate() {
+        first.data[v * nt..(v + 1) * nt].copy_from_slice(&a);
+        if separate {
+            second.data[v * nt..(v + 1) * nt].copy_from_slice(&b);
+        }
+    }
+    if separate {
+        vec![first, second]
+    } else {
+        vec![first]
+    }
+}
+
 /// Codes residual components: unobserved texel-views filled along the view axis
 /// ([`fill_unobserved`]; `circular` for a full turntable turn), then the wavelet coder at
 /// `params`' keep, wavelet and step ratio.
@@ -375,9 +491,31 @@ pub fn code_residual(
                 keep_percent: params.keep,
                 step_ratio: params.step_ratio,
                 grid_bits: params.surface_grid_bits,
+                rounding: params.residual_rounding,
                 ..SurfaceParams::default()
             },
         ),
+    }
+}
+
+/// The unwrapping settings a build with `params` uses.
+pub fn unwrap_params(params: &BuildParams) -> UnwrapParams {
+    UnwrapParams {
+        atlas: AtlasParams {
+            patch_size: params.patch_size,
+            texels_per_pixel: params.texels_per_pixel,
+            ..AtlasParams::default()
+        },
+        solve: params.unwrap_solve,
+        ..UnwrapParams::default()
+    }
+}
+
+/// The settings of the residual's re-solve toward the model ([`model_prior_residual`]).
+pub fn residual_unwrap_params(params: &BuildParams) -> UnwrapParams {
+    UnwrapParams {
+        solve: params.residual_solve,
+        ..unwrap_params(params)
     }
 }
 
@@ -394,15 +532,7 @@ pub fn build(
     let (mesh_bytes, mesh) =
         stages.run(progress, "mesh", 1, || code_mesh(&capture.mesh, mesh_bits))?;
     // 2. Unwrap.
-    let unwrap_params = UnwrapParams {
-        atlas: AtlasParams {
-            patch_size: params.patch_size,
-            texels_per_pixel: params.texels_per_pixel,
-            ..AtlasParams::default()
-        },
-        solve: params.unwrap_solve,
-        ..UnwrapParams::default()
-    };
+    let unwrap_params = unwrap_params(params);
     let u = stages.run(progress, "unwrap", nv as u64, || {
         unwrap_mesh(capture, &mesh, &unwrap_params, &|| progress.advance(1))
     });
@@ -484,7 +614,7 @@ pub fn build(
                     Ok((bytes, decoded))
                 }
                 Layout::Surface => {
-                    let st = steps.channel_steps();
+                    let st = steps.surface_channel_steps();
                     let bytes = encode_params_surface(
                         atlas,
                         &fitted,
@@ -499,6 +629,22 @@ pub fn build(
         })?;
     // 6. Residual.
     let residual: Vec<TexelViews> = stages.run(progress, "residual", nv as u64, || {
+        if params.residual_prior {
+            return model_prior_residual(
+                &ModelPrior {
+                    capture,
+                    mesh: &mesh,
+                    atlas,
+                    decoded: &decoded,
+                    conds: &conds,
+                    lit: &lit,
+                    weight: &weight,
+                    unwrap: &residual_unwrap_params(params),
+                },
+                params.residual,
+                progress,
+            );
+        }
         let (rd, rs) = residual_components(
             atlas, &decoded, &conds, &lit, &diffuse, &specular, &weight, progress,
         );

@@ -226,7 +226,9 @@ pub fn score(
 
 /// The resampling floor: the unwrapped observations themselves (diffuse + specular per texel;
 /// the decoded model where a texel has no observation in that view) rendered back into each
-/// captured view and scored like a model. Compression sits on top of it.
+/// captured view and scored like a model: the floor of a residual taken against the plain
+/// unwrapping (`BuildParams::residual_prior` off). The default residual, against a re-solve of
+/// each view pulled toward the model, can render below it where the model is good.
 pub fn resampling_floor(
     capture: &Capture,
     built: &Built,
@@ -317,17 +319,34 @@ pub fn separate_residual_rmse(
 ) -> Result<ComponentRmse, Error> {
     let enc = &built.encoder;
     let atlas = &built.model.atlas;
-    let (rd, rs) = residual_components(
-        atlas,
-        &built.model.params,
-        &enc.conditions,
-        &enc.lit,
-        &enc.diffuse,
-        &enc.specular,
-        &enc.weight,
-        &NoProgress,
-    );
-    let comps = [rd, rs];
+    let comps: Vec<TexelViews> = if build.residual_prior {
+        crate::build::model_prior_residual(
+            &crate::build::ModelPrior {
+                capture,
+                mesh: &built.model.mesh,
+                atlas,
+                decoded: &built.model.params,
+                conds: &enc.conditions,
+                lit: &enc.lit,
+                weight: &enc.weight,
+                unwrap: &crate::build::residual_unwrap_params(build),
+            },
+            ResidualMode::Separate,
+            &NoProgress,
+        )
+    } else {
+        let (rd, rs) = residual_components(
+            atlas,
+            &built.model.params,
+            &enc.conditions,
+            &enc.lit,
+            &enc.diffuse,
+            &enc.specular,
+            &enc.weight,
+            &NoProgress,
+        );
+        vec![rd, rs]
+    };
     let params = BuildParams {
         keep,
         ..build.clone()

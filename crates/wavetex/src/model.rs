@@ -38,7 +38,7 @@ pub mod tags {
 }
 
 /// Value of the `format` key of the metadata.
-pub const MODEL_FORMAT: &str = "wavetex-model/2";
+pub const MODEL_FORMAT: &str = "wavetex-model/3";
 
 /// Which residual the file codes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -295,6 +295,24 @@ impl ParamSteps {
             self.sigma,
         ]
     }
+
+    /// Per channel of the surface codec ([`crate::surface::PARAM_CHANNELS`]): `sqrt(K_d)` luma and
+    /// chroma as [`Self::channel_steps`], then `K_s` in the same opponent basis (luma at the `K_s`
+    /// step, chroma twice coarser), `sigma`. A dielectric's highlight has the light's colour, so
+    /// the chroma of `K_s` is mostly fitting noise: coded in RGB the three channels cost three times
+    /// the luma. Measured on spot-36 (`surface_diag`, keep 0.35): PARM 23,086 -> 19,193 bytes
+    /// with the input views at 4.94 -> 4.84 RMSE.
+    pub fn surface_channel_steps(&self) -> [f32; PARAM_CHANNELS] {
+        [
+            self.kd,
+            2.0 * self.kd,
+            2.0 * self.kd,
+            self.ks,
+            2.0 * self.ks,
+            2.0 * self.ks,
+            self.sigma,
+        ]
+    }
 }
 
 const PARAM_CHANNELS: usize = 7;

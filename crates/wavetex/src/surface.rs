@@ -47,6 +47,9 @@ pub struct SurfaceParams {
     pub min_step: f32,
     /// Grid bits per axis of the surface transform's octree.
     pub grid_bits: u32,
+    /// Rounding offset of the quantizer (`0.5`: round to nearest; smaller widens the dead zone
+    /// of every bin, as video encoders' rounding offsets do).
+    pub rounding: f32,
 }
 
 impl Default for SurfaceParams {
@@ -58,6 +61,7 @@ impl Default for SurfaceParams {
             max_view_levels: 3,
             min_step: 1e-4,
             grid_bits: 12,
+            rounding: 0.5,
         }
     }
 }
@@ -242,7 +246,10 @@ pub fn encode_surface(
         sel.threshold as f32
     };
     let step = (threshold * params.step_ratio as f32).max(params.min_step);
-    let quant = Quantizer::with_step(step);
+    let quant = Quantizer {
+        rounding: params.rounding.clamp(0.0, 0.5),
+        ..Quantizer::with_step(step)
+    };
     let mut q = vec![0i32; total];
     for &i in &sel.indices {
         q[i] = quant.quantize(coeffs[i]);
@@ -324,7 +331,7 @@ pub fn decode_surface(
 }
 
 /// Channels of the parameter maps as the surface codec codes them: `sqrt(K_d)` in the opponent
-/// basis (luma, two chroma), `K_s` RGB, `sigma`.
+/// basis (luma, two chroma), `K_s` in the same basis, `sigma`.
 pub const PARAM_CHANNELS: usize = 7;
 
 /// Weight of a texel no camera faces, relative to the mean weight: such texels stay in the
@@ -373,7 +380,8 @@ fn param_layout(
 }
 
 /// Codes the parameter maps over the surface: per texel the [`PARAM_CHANNELS`] channels, divided
-/// by their quantizer steps `steps`, transformed by one RAHT over all texels (weights from
+/// by their quantizer steps `steps` (the pipeline's:
+/// [`crate::sections::ParamSteps::surface_channel_steps`]), transformed by one RAHT over all texels (weights from
 /// [`surface_weights`], normalized to mean 1), rounded and tree-coded.
 /// Stream: `u8 grid_bits`, `7 x f32 steps`, then the tree coder's stream.
 pub fn encode_params_surface(
@@ -393,15 +401,8 @@ pub fn encode_params_surface(
     let mut values = vec![0.0f32; nt * PARAM_CHANNELS];
     for (t, dst) in values.chunks_mut(PARAM_CHANNELS).enumerate() {
         let q = to_opponent(params.kd[t].map(|x| x.max(0.0).sqrt()));
-        let v = [
-            q[0],
-            q[1],
-            q[2],
-            params.ks[t][0],
-            params.ks[t][1],
-            params.ks[t][2],
-            params.sigma[t],
-        ];
+        let s = to_opponent(params.ks[t]);
+        let v = [q[0], q[1], q[2], s[0], s[1], s[2], params.sigma[t]];
         for c in 0..PARAM_CHANNELS {
             dst[c] = v[c] / steps[c];
         }
@@ -459,7 +460,7 @@ pub fn decode_params_surface(
             let x = x.max(0.0);
             x * x
         });
-        p.ks[t] = [v[3].max(0.0), v[4].max(0.0), v[5].max(0.0)];
+        p.ks[t] = from_opponent([v[3], v[4], v[5]]).map(|x| x.max(0.0));
         p.sigma[t] = v[6].max(1e-3);
     }
     Ok(p)

@@ -169,8 +169,10 @@ fn keep_100_reproduces_the_unwrapped_views() {
         dropped * 100 <= observed,
         "{dropped} of {observed} texel-views dropped"
     );
-    // Rendering the input views reproduces them to the resampling floor: the floor is what the
-    // unwrapped texels themselves render to (model + exact residual = unwrapped observation).
+    // Rendering the input views reproduces them at least to the resampling floor (what the plain
+    // unwrapped texels render to). The default residual is taken against a re-solve of each view
+    // pulled toward the model, which fits the photo better than the plain unwrapping where the
+    // model is good: measured 0.60 against a floor of 1.36 here.
     let targets = capture_targets(cap).expect("targets");
     let (s, _) = score(&built.model, &targets, &RenderOptions::default()).expect("score");
     let floor = wavetex::eval::resampling_floor(cap, &built, &targets).expect("floor");
@@ -179,7 +181,7 @@ fn keep_100_reproduces_the_unwrapped_views() {
         s.rmse8
     );
     assert!(
-        (s.rmse8 - floor).abs() <= 0.1,
+        s.rmse8 <= floor + 0.1,
         "rendered {} vs floor {floor}",
         s.rmse8
     );

@@ -98,7 +98,7 @@ fn a_built_file_decodes_by_the_documented_layout() {
 
     // META is JSON with the documented keys.
     let meta: serde_json::Value = serde_json::from_slice(get("META")).unwrap();
-    assert_eq!(meta["format"], "wavetex-model/2");
+    assert_eq!(meta["format"], "wavetex-model/3");
     assert_eq!(meta["layout"], "patches");
     let views = meta["views"].as_u64().unwrap() as usize;
     assert_eq!(views, cap.views.len());

@@ -250,3 +250,48 @@ fn rate_control_hits_byte_and_rmse_targets() {
     )
     .is_err());
 }
+
+/// Sum of squared residual values over the observed texel-views.
+fn residual_energy(b: &Built) -> f64 {
+    let w = &b.encoder.weight;
+    b.encoder
+        .residual
+        .iter()
+        .flat_map(|r| r.data.iter().zip(w))
+        .filter(|(_, &wt)| wt > 0.0)
+        .map(|(x, _)| x.iter().map(|&c| f64::from(c) * f64::from(c)).sum::<f64>())
+        .sum()
+}
+
+#[test]
+fn the_model_prior_residual_has_less_energy_and_renders_the_input_views_better() {
+    let (_, cap, _) = built();
+    let targets = wavetex::eval::capture_targets(cap).expect("targets");
+    let run = |prior: bool| {
+        let b = build(
+            cap,
+            &BuildParams {
+                keep: 0.35,
+                residual_prior: prior,
+                ..BuildParams::default()
+            },
+            &NoProgress,
+        )
+        .expect("build");
+        let (s, _) = wavetex::eval::score(&b.model, &targets, &wavetex::RenderOptions::default())
+            .expect("score");
+        (residual_energy(&b), s.rmse8, b)
+    };
+    let (e_plain, rmse_plain, plain) = run(false);
+    let (e_prior, rmse_prior, prior) = run(true);
+    // Same model, same parameter maps: only the residual's definition differs.
+    assert_eq!(plain.model.params.kd, prior.model.params.kd);
+    assert!(
+        e_prior < 0.9 * e_plain,
+        "residual energy: prior {e_prior} vs plain {e_plain}"
+    );
+    assert!(
+        rmse_prior < rmse_plain,
+        "input RMSE at keep 0.35: prior {rmse_prior} vs plain {rmse_plain}"
+    );
+}
