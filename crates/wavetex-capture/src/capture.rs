@@ -1,14 +1,19 @@
 //! [`Capture::open`]: parse and validate `capture.json`, load the mesh, decode every image (in
 //! parallel) to linear RGB with validity, check image sizes against the cameras and compute the gain.
+//! Every file is read through [`Root::resolve`] (confined to the capture folder unless
+//! [`ReadParams::allow_outside_paths`]) under the caps of [`ReadParams`]; the whole-capture
+//! checks of [`crate::checks`] run last, so `capture check` refuses what `build` would.
 
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use wavetex_geometry::{Camera, Light, Mesh};
 
+use crate::checks::{check_capture, Warning};
 use crate::image::ImageRgb;
 use crate::separate::white_gain;
-use crate::spec::{parse_capture, Encoding, GainSource, ViewSpec};
+use crate::source::{ReadParams, Root};
+use crate::spec::{parse_capture_with, Encoding, GainSource, ViewSpec};
 use crate::CaptureError;
 
 /// One view of a capture with its decoded images.
@@ -48,9 +53,47 @@ pub struct Capture {
     pub background: [f32; 3],
     /// Views in capture order.
     pub views: Vec<View>,
+    /// What looked wrong but did not stop the capture ([`crate::checks`]), in a fixed order.
+    pub warnings: Vec<Warning>,
+    /// The folder every file of the capture was confined to (resolved), `None` when outside
+    /// paths were allowed or the capture was made in memory. Object masks are confined to it too.
+    pub root: Option<PathBuf>,
 }
 
-/// Reads both images of a view and checks their sizes against the camera.
+/// Reads one image named by field `json_path` of `file`: confined by `root`, capped by
+/// `params`; an error about the file also names the field.
+pub fn read_image(
+    file: &Path,
+    json_path: &str,
+    path: &Path,
+    encoding: Encoding,
+    params: &ReadParams,
+    root: &Root,
+) -> Result<ImageRgb, CaptureError> {
+    let real = root.resolve(file, json_path, path)?;
+    ImageRgb::read_capped(&real, encoding, params.max_image_bytes).map_err(|e| {
+        // Messages name the path as the document gives it.
+        let e = match e {
+            CaptureError::Io { cause, .. } => CaptureError::Io {
+                path: path.to_path_buf(),
+                cause,
+            },
+            CaptureError::Decode { message, .. } => CaptureError::Decode {
+                path: path.to_path_buf(),
+                message,
+            },
+            CaptureError::Limit { message, .. } => CaptureError::Limit {
+                path: path.to_path_buf(),
+                message,
+            },
+            other => other,
+        };
+        CaptureError::in_field(file, json_path, e)
+    })
+}
+
+/// Reads both images of a view with the default [`ReadParams`], unconfined (a caller that
+/// confines uses [`read_view_images_with`]), and checks their sizes against the camera.
 /// `index` is the view's position in `views[]` of `file` (for error paths).
 pub fn read_view_images(
     file: &Path,
@@ -58,13 +101,34 @@ pub fn read_view_images(
     spec: &ViewSpec,
     encoding: Encoding,
 ) -> Result<(ImageRgb, ImageRgb), CaptureError> {
+    read_view_images_with(
+        file,
+        index,
+        spec,
+        encoding,
+        &ReadParams::default(),
+        &Root::unconfined(),
+    )
+}
+
+/// Reads both images of a view (confined by `root`, capped by `params`) and checks their sizes
+/// against the camera. `index` is the view's position in `views[]` of `file` (for error paths).
+pub fn read_view_images_with(
+    file: &Path,
+    index: usize,
+    spec: &ViewSpec,
+    encoding: Encoding,
+    params: &ReadParams,
+    root: &Root,
+) -> Result<(ImageRgb, ImageRgb), CaptureError> {
     let read = |path: &Path, field: &str| -> Result<ImageRgb, CaptureError> {
-        let img = ImageRgb::read(path, encoding)?;
+        let json_path = format!("views[{index}].{field}");
+        let img = read_image(file, &json_path, path, encoding, params, root)?;
         let (w, h) = (spec.camera.width, spec.camera.height);
         if img.width != w || img.height != h {
             return Err(CaptureError::invalid(
                 path,
-                format!("views[{index}].{field}"),
+                json_path,
                 format!(
                     "image is {}x{} but views[{index}].camera is {w}x{h} (in {})",
                     img.width,
@@ -82,30 +146,55 @@ pub fn read_view_images(
 }
 
 impl Capture {
-    /// Opens the capture in folder `dir` (reading `dir/capture.json`).
+    /// Opens the capture in folder `dir` (reading `dir/capture.json`) with the default
+    /// [`ReadParams`] (files confined to the folder).
     pub fn open(dir: &Path) -> Result<Capture, CaptureError> {
         Self::open_file(&dir.join("capture.json"))
     }
 
-    /// Opens a capture from the path of its `capture.json`.
+    /// Opens a capture from the path of its `capture.json` with the default [`ReadParams`].
     pub fn open_file(file: &Path) -> Result<Capture, CaptureError> {
-        let spec = parse_capture(file)?;
-        let mesh = Mesh::load(&spec.mesh).map_err(|e| CaptureError::Mesh {
-            path: spec.mesh.clone(),
-            message: e.to_string(),
+        Self::open_with(file, &ReadParams::default())
+    }
+
+    /// Opens a capture from its folder or the path of its `capture.json`, within `params`.
+    pub fn open_with(path: &Path, params: &ReadParams) -> Result<Capture, CaptureError> {
+        let file = if path.is_dir() {
+            path.join("capture.json")
+        } else {
+            path.to_path_buf()
+        };
+        let file = file.as_path();
+        let spec = parse_capture_with(file, params)?;
+        let root = Root::new(file, &spec.dir, params.allow_outside_paths)?;
+        let mesh_error = |message: String| {
+            CaptureError::in_field(
+                file,
+                "mesh",
+                CaptureError::Mesh {
+                    path: spec.mesh.clone(),
+                    message,
+                },
+            )
+        };
+        let mesh_real = root.resolve(file, "mesh", &spec.mesh).map_err(|e| match e {
+            CaptureError::InField { inner, .. } => match *inner {
+                CaptureError::Io { cause, .. } => mesh_error(format!("cannot read mesh: {cause}")),
+                other => other,
+            },
+            other => other,
         })?;
+        let mesh = Mesh::load_with(&mesh_real, &params.mesh)
+            .map_err(|e| mesh_error(e.to_string()))?;
         if mesh.triangles.is_empty() {
-            return Err(CaptureError::Mesh {
-                path: spec.mesh.clone(),
-                message: "mesh has no valid triangle".into(),
-            });
+            return Err(mesh_error("mesh has no valid triangle".into()));
         }
         // Decode in parallel; collecting in order keeps the first error deterministic.
         let images: Vec<Result<(ImageRgb, ImageRgb), CaptureError>> = spec
             .views
             .par_iter()
             .enumerate()
-            .map(|(i, v)| read_view_images(file, i, v, spec.encoding))
+            .map(|(i, v)| read_view_images_with(file, i, v, spec.encoding, params, &root))
             .collect();
         let mut views = Vec::with_capacity(spec.views.len());
         for (v, imgs) in spec.views.iter().zip(images) {
@@ -120,19 +209,33 @@ impl Capture {
                 unfiltered_path: v.unfiltered.clone(),
             });
         }
+        let mut white = None;
         let gain = match &spec.gain {
             GainSource::Given(g) => *g,
             GainSource::WhiteReference {
                 unfiltered,
                 filtered,
             } => {
+                let read = |field: &str, p: &Path| {
+                    read_image(file, field, p, spec.encoding, params, &root)
+                };
                 let (u, f) = rayon::join(
-                    || ImageRgb::read(unfiltered, spec.encoding),
-                    || ImageRgb::read(filtered, spec.encoding),
+                    || read("white_reference.unfiltered", unfiltered),
+                    || read("white_reference.filtered", filtered),
                 );
-                white_gain(&u?, unfiltered, &f?, filtered)?
+                let (u, f) = (u?, f?);
+                let g = white_gain(&u, unfiltered, &f, filtered)?;
+                white = Some((u, f));
+                g
             }
         };
+        let mut warnings = spec.warnings.clone();
+        warnings.extend(check_capture(
+            file,
+            &mesh,
+            &views,
+            white.as_ref().map(|(u, f)| (u, f)),
+        )?);
         Ok(Capture {
             source: spec.dir.clone(),
             encoding: spec.encoding,
@@ -141,6 +244,8 @@ impl Capture {
             gain_source: spec.gain,
             background: spec.background.map(|b| b as f32),
             views,
+            warnings,
+            root: root.dir().map(Path::to_path_buf),
         })
     }
 

@@ -50,6 +50,35 @@ pub enum CaptureError {
         /// Which limit.
         message: String,
     },
+    /// A file named by a JSON field lies outside the capture folder (after resolving symlinks)
+    /// and outside paths are not allowed.
+    #[error(
+        "{}: {json_path}: {} lies outside the capture folder {} (it resolves to {}); \
+         pass --allow-outside-paths (ReadParams::allow_outside_paths) to read it",
+        file.display(), path.display(), root.display(), resolved.display()
+    )]
+    Outside {
+        /// The JSON document.
+        file: PathBuf,
+        /// JSON path of the field naming the file, e.g. `views[3].filtered`.
+        json_path: String,
+        /// The path as the document gives it (joined to its folder).
+        path: PathBuf,
+        /// Where it resolves to.
+        resolved: PathBuf,
+        /// The capture folder, resolved.
+        root: PathBuf,
+    },
+    /// An error about a file, with the JSON field of the document that named the file.
+    #[error("{}: {json_path}: {inner}", file.display())]
+    InField {
+        /// The JSON document.
+        file: PathBuf,
+        /// JSON path of the field, e.g. `views[3].unfiltered`.
+        json_path: String,
+        /// The error about the file itself (shown in the message, so not chained).
+        inner: Box<CaptureError>,
+    },
     /// The mesh could not be loaded or has no usable triangle.
     #[error("{}: mesh: {message}", path.display())]
     Mesh {
@@ -74,6 +103,26 @@ impl CaptureError {
         }
     }
 
+    /// `inner`, with the JSON field of `file` that named the file it is about.
+    pub fn in_field(file: &std::path::Path, json_path: impl Into<String>, inner: Self) -> Self {
+        CaptureError::InField {
+            file: file.to_path_buf(),
+            json_path: json_path.into(),
+            inner: Box::new(inner),
+        }
+    }
+
+    /// The JSON path of the field the error is about, when it names one.
+    pub fn json_path(&self) -> Option<&str> {
+        match self {
+            CaptureError::Invalid { json_path, .. }
+            | CaptureError::Unsupported { json_path, .. }
+            | CaptureError::Outside { json_path, .. }
+            | CaptureError::InField { json_path, .. } => Some(json_path),
+            _ => None,
+        }
+    }
+
     /// Shorthand for [`CaptureError::Unsupported`].
     pub(crate) fn unsupported(
         file: &std::path::Path,
@@ -95,6 +144,8 @@ impl CaptureError {
             CaptureError::Invalid { .. } => "invalid",
             CaptureError::Unsupported { .. } => "unsupported",
             CaptureError::Limit { .. } => "limit",
+            CaptureError::Outside { .. } => "outside",
+            CaptureError::InField { inner, .. } => inner.kind(),
             CaptureError::Mesh { .. } => "mesh",
         }
     }

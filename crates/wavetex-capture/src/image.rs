@@ -109,13 +109,23 @@ impl ImageRgb {
         }
     }
 
-    /// Reads an image file, decoding integer code values with `encoding` (EXR is always linear).
+    /// Reads an image file, decoding integer code values with `encoding` (EXR is always linear),
+    /// with the default file size cap ([`crate::source::DEFAULT_MAX_IMAGE_BYTES`]).
     pub fn read(path: &Path, encoding: Encoding) -> Result<Self, CaptureError> {
-        let reader = image::ImageReader::open(path)
-            .map_err(|source| CaptureError::Io {
-                path: path.to_path_buf(),
-                cause: source,
-            })?
+        Self::read_capped(path, encoding, crate::source::DEFAULT_MAX_IMAGE_BYTES)
+    }
+
+    /// [`ImageRgb::read`] of a regular file of at most `max_bytes` (a FIFO, a device or a
+    /// folder is refused before anything is read).
+    pub fn read_capped(path: &Path, encoding: Encoding, max_bytes: u64) -> Result<Self, CaptureError> {
+        let file = wavetex_geometry::mesh::open_regular(path, max_bytes)
+            .map_err(|e| open_error(path, e))?;
+        let mut reader = image::ImageReader::new(std::io::BufReader::new(file));
+        // As `ImageReader::open` does: the extension's format unless the content says otherwise.
+        if let Ok(f) = image::ImageFormat::from_path(path) {
+            reader.set_format(f);
+        }
+        let reader = reader
             .with_guessed_format()
             .map_err(|source| CaptureError::Io {
                 path: path.to_path_buf(),
@@ -249,6 +259,25 @@ impl ImageRgb {
             path: path.to_path_buf(),
             cause,
         })
+    }
+}
+
+/// The capture error of a file that [`wavetex_geometry::mesh::open_regular`] refused.
+pub(crate) fn open_error(path: &Path, e: wavetex_geometry::mesh::OpenError) -> CaptureError {
+    use wavetex_geometry::mesh::OpenError;
+    match e {
+        OpenError::Io(cause) => CaptureError::Io {
+            path: path.to_path_buf(),
+            cause,
+        },
+        OpenError::NotRegular(_) => CaptureError::Io {
+            path: path.to_path_buf(),
+            cause: std::io::Error::new(std::io::ErrorKind::InvalidInput, e.to_string()),
+        },
+        OpenError::TooLarge { .. } => CaptureError::Limit {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        },
     }
 }
 

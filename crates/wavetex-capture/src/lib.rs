@@ -7,9 +7,11 @@
 //! 1. [`spec`]: `capture.json` (or `heldout.json`) is parsed and validated into a
 //!    [`spec::CaptureSpec`] / [`spec::ViewSpec`]s; every error names the file and JSON path
 //!    ([`CaptureError`]).
-//! 2. [`Capture::open`] loads the mesh, decodes all images in parallel to linear [`ImageRgb`]
+//! 2. [`Capture::open`] (or [`Capture::open_with`] and its [`ReadParams`]: confinement to the
+//!    capture folder, size caps, [`source`]) loads the mesh, decodes all images in parallel to linear [`ImageRgb`]
 //!    with per-pixel validity ([`image`]), checks sizes against cameras and computes the gain
-//!    ([`separate::white_gain`]).
+//!    ([`separate::white_gain`]); [`checks`] then refuses what the build would refuse and lists
+//!    [`Warning`]s.
 //! 3. [`unwrap::unwrap`] builds the atlas and, per view, solves texel values (least squares through
 //!    the sample matrix, [`solve`]) for the diffuse (`gain * filtered`) and unfiltered images; the
 //!    result [`Unwrapped`] holds per-patch [`PatchSequences`] `[view][texel][rgb]` and weights.
@@ -20,6 +22,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod capture;
+pub mod checks;
 pub mod dump;
 pub mod error;
 pub mod image;
@@ -27,11 +30,14 @@ pub mod mask;
 pub mod roundtrip;
 pub mod separate;
 pub mod solve;
+pub mod source;
 pub mod spec;
 pub mod summary;
 pub mod unwrap;
 
 pub use capture::{Capture, View};
+pub use checks::Warning;
+pub use source::ReadParams;
 pub use error::CaptureError;
 pub use image::ImageRgb;
 pub use unwrap::{unwrap, PatchSequences, Silhouette, UnwrapMethod, UnwrapParams, Unwrapped};

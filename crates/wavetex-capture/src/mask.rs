@@ -60,10 +60,38 @@ pub fn silhouette(mesh: &Mesh, camera: &Camera) -> Vec<bool> {
 }
 
 /// The object mask of the view whose image is `image` (see the module doc): its mask file when
-/// present, otherwise the mesh silhouette.
+/// present, otherwise the mesh silhouette. Unconfined: see [`object_mask_in`].
 pub fn object_mask(image: &Path, camera: &Camera, mesh: &Mesh) -> Result<Vec<bool>, CaptureError> {
+    object_mask_in(image, camera, mesh, None)
+}
+
+/// [`object_mask`] with the mask file confined to the folder `root` (resolved; `None`: no
+/// confinement): a mask that resolves outside it is refused, as every file a capture reads.
+pub fn object_mask_in(
+    image: &Path,
+    camera: &Camera,
+    mesh: &Mesh,
+    root: Option<&Path>,
+) -> Result<Vec<bool>, CaptureError> {
     match mask_path(image).filter(|p| p.is_file()) {
-        Some(p) => read_mask(&p, camera.width, camera.height),
+        Some(p) => {
+            if let Some(root) = root {
+                let resolved = p.canonicalize().map_err(|cause| CaptureError::Io {
+                    path: p.clone(),
+                    cause,
+                })?;
+                if !resolved.starts_with(root) {
+                    return Err(CaptureError::Outside {
+                        file: image.to_path_buf(),
+                        json_path: "mask".into(),
+                        path: p,
+                        resolved,
+                        root: root.to_path_buf(),
+                    });
+                }
+            }
+            read_mask(&p, camera.width, camera.height)
+        }
         None => Ok(silhouette(mesh, camera)),
     }
 }
@@ -73,7 +101,7 @@ pub fn object_masks(capture: &Capture) -> Result<Vec<Vec<bool>>, CaptureError> {
     capture
         .views
         .par_iter()
-        .map(|v| object_mask(&v.unfiltered_path, &v.camera, &capture.mesh))
+        .map(|v| object_mask_in(&v.unfiltered_path, &v.camera, &capture.mesh, capture.root.as_deref()))
         .collect()
 }
 

@@ -14,6 +14,8 @@ use nalgebra::{
 use serde::{Deserialize, Serialize};
 use wavetex_geometry::{Camera, Light};
 
+use crate::checks::Warning;
+use crate::source::{check_file_name, ReadParams};
 use crate::CaptureError;
 
 /// The only format string this reader accepts.
@@ -80,6 +82,8 @@ pub struct CaptureSpec {
     pub background: [f64; 3],
     /// Views in capture order (never empty).
     pub views: Vec<ViewSpec>,
+    /// What looked wrong in the document but did not stop it (duplicate keys, a single view).
+    pub warnings: Vec<Warning>,
 }
 
 /// The `capture.json` document as written on disk: the one serde model that both reads
@@ -233,15 +237,112 @@ impl From<&Light> for LightDoc {
     }
 }
 
-fn read_json(file: &Path) -> Result<serde_json::Value, CaptureError> {
-    let text = std::fs::read_to_string(file).map_err(|source| CaptureError::Io {
-        path: file.to_path_buf(),
-        cause: source,
-    })?;
-    serde_json::from_str(&mark_non_finite(&text)).map_err(|e| CaptureError::Decode {
+/// Reads a JSON document (a regular file of at most `max_bytes`) and lists its duplicate keys
+/// (as warnings: serde_json keeps the last value of a repeated key, silently).
+fn read_json(
+    file: &Path,
+    max_bytes: u64,
+) -> Result<(serde_json::Value, Vec<Warning>), CaptureError> {
+    use std::io::Read;
+    let mut f = wavetex_geometry::mesh::open_regular(file, max_bytes)
+        .map_err(|e| crate::image::open_error(file, e))?;
+    let mut text = String::new();
+    f.read_to_string(&mut text)
+        .map_err(|source| CaptureError::Io {
+            path: file.to_path_buf(),
+            cause: source,
+        })?;
+    let text = mark_non_finite(&text);
+    let value = serde_json::from_str(&text).map_err(|e| CaptureError::Decode {
         path: file.to_path_buf(),
         message: format!("invalid JSON: {e}"),
-    })
+    })?;
+    let mut dups = Vec::new();
+    // The text parsed as a value above, so this second pass cannot fail on syntax.
+    let _ = serde::de::DeserializeSeed::deserialize(
+        DupScan {
+            path: String::new(),
+            out: &mut dups,
+        },
+        &mut serde_json::Deserializer::from_str(&text),
+    );
+    let warnings = dups
+        .into_iter()
+        .map(|path| Warning {
+            field: path,
+            message: "duplicate key: only its last value is used".into(),
+        })
+        .collect();
+    Ok((value, warnings))
+}
+
+/// A pass over a JSON text that records the JSON path of every key repeated in its object.
+struct DupScan<'a> {
+    path: String,
+    out: &'a mut Vec<String>,
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for DupScan<'_> {
+    type Value = ();
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
+impl<'de> serde::de::Visitor<'de> for DupScan<'_> {
+    type Value = ();
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("any JSON value")
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+        let mut seen = std::collections::HashSet::new();
+        while let Some(key) = map.next_key::<String>()? {
+            let path = if self.path.is_empty() {
+                key.clone()
+            } else {
+                format!("{}.{key}", self.path)
+            };
+            if !seen.insert(key) {
+                self.out.push(path.clone());
+            }
+            map.next_value_seed(DupScan {
+                path,
+                out: &mut *self.out,
+            })?;
+        }
+        Ok(())
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+        let mut i = 0usize;
+        loop {
+            let seed = DupScan {
+                path: format!("{}[{i}]", self.path),
+                out: &mut *self.out,
+            };
+            if seq.next_element_seed(seed)?.is_none() {
+                return Ok(());
+            }
+            i += 1;
+        }
+    }
+    fn visit_bool<E>(self, _: bool) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_i64<E>(self, _: i64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_u64<E>(self, _: u64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_f64<E>(self, _: f64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_str<E>(self, _: &str) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_unit<E>(self) -> Result<(), E> {
+        Ok(())
+    }
 }
 
 /// Prefix of the string that replaces a non-finite number token in the JSON text.
@@ -324,9 +425,15 @@ fn from_value<T: serde::de::DeserializeOwned>(
     })
 }
 
-/// Reads and validates a `capture.json`.
+/// Reads and validates a `capture.json` with the default [`ReadParams`].
 pub fn parse_capture(file: &Path) -> Result<CaptureSpec, CaptureError> {
-    let value = read_json(file)?;
+    parse_capture_with(file, &ReadParams::default())
+}
+
+/// Reads and validates a `capture.json` within the limits of `params` (the number of views and
+/// their pixel counts are checked here, before any image is read).
+pub fn parse_capture_with(file: &Path, params: &ReadParams) -> Result<CaptureSpec, CaptureError> {
+    let (value, mut warnings) = read_json(file, params.max_json_bytes)?;
     // The format is checked before the schema, so a future format is reported as such.
     match value.get("format") {
         Some(serde_json::Value::String(s)) if s == FORMAT => {}
@@ -346,6 +453,7 @@ pub fn parse_capture(file: &Path) -> Result<CaptureSpec, CaptureError> {
         }
         None => return Err(CaptureError::invalid(file, "format", "missing field")),
     }
+    check_view_count(file, &value, params)?;
     let raw: CaptureDoc = from_value(file, value)?;
     debug_assert_eq!(raw.format, FORMAT);
     let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
@@ -362,8 +470,12 @@ pub fn parse_capture(file: &Path) -> Result<CaptureSpec, CaptureError> {
     };
     let gain = match (&raw.white_reference, &raw.filtered_gain) {
         (Some(w), _) => GainSource::WhiteReference {
-            unfiltered: dir.join(&w.unfiltered),
-            filtered: dir.join(&w.filtered),
+            unfiltered: dir.join(non_empty_path(
+                file,
+                "white_reference.unfiltered",
+                &w.unfiltered,
+            )?),
+            filtered: dir.join(non_empty_path(file, "white_reference.filtered", &w.filtered)?),
         },
         (None, Some(g)) => GainSource::Given(positive3(file, "filtered_gain", g)?),
         (None, None) => {
@@ -381,7 +493,15 @@ pub fn parse_capture(file: &Path) -> Result<CaptureSpec, CaptureError> {
         Some(b) => non_negative3(file, "background", b)?,
         None => [0.0; 3],
     };
-    let views = validate_views(file, &dir, raw.views)?;
+    let views = validate_views(file, &dir, raw.views, params)?;
+    if views.len() == 1 {
+        warnings.push(Warning {
+            field: "views".into(),
+            message: "a single view: every texel is observed in one view at most, so the \
+                      specular fit has one sample per texel"
+                .into(),
+        });
+    }
     Ok(CaptureSpec {
         file: file.to_path_buf(),
         mesh: dir.join(&raw.mesh),
@@ -390,36 +510,96 @@ pub fn parse_capture(file: &Path) -> Result<CaptureSpec, CaptureError> {
         gain,
         background,
         views,
+        warnings,
     })
 }
 
-/// Reads and validates the `views[]` of a document with the capture view schema (`heldout.json`).
-/// Image paths are resolved against the document's folder.
+/// Reads and validates the `views[]` of a document with the capture view schema (`heldout.json`)
+/// with the default [`ReadParams`]. Image paths are resolved against the document's folder.
 pub fn load_views(file: &Path) -> Result<Vec<ViewSpec>, CaptureError> {
-    let value = read_json(file)?;
+    load_views_with(file, &ReadParams::default())
+}
+
+/// [`load_views`] within the limits of `params`.
+pub fn load_views_with(file: &Path, params: &ReadParams) -> Result<Vec<ViewSpec>, CaptureError> {
+    let (value, _) = read_json(file, params.max_json_bytes)?;
+    check_view_count(file, &value, params)?;
     let raw: ViewsDoc = from_value(file, value)?;
     let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
-    validate_views(file, &dir, raw.views)
+    validate_views(file, &dir, raw.views, params)
+}
+
+/// Refuses more than `params.max_views` (at most [`crate::source::MAX_VIEWS`]) views before the
+/// document is converted.
+fn check_view_count(
+    file: &Path,
+    value: &serde_json::Value,
+    params: &ReadParams,
+) -> Result<(), CaptureError> {
+    let max = params.max_views.min(crate::source::MAX_VIEWS);
+    match value.get("views").and_then(|v| v.as_array()) {
+        Some(v) if v.len() > max => Err(CaptureError::Limit {
+            path: file.to_path_buf(),
+            message: format!(
+                "views: {} views, over the limit of {max} (a model holds at most {})",
+                v.len(),
+                crate::source::MAX_VIEWS
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
+fn non_empty_path<'a>(file: &Path, json_path: &str, p: &'a str) -> Result<&'a str, CaptureError> {
+    if p.is_empty() {
+        Err(CaptureError::invalid(file, json_path, "empty path"))
+    } else if p.contains('\0') {
+        Err(CaptureError::invalid(file, json_path, "path holds a NUL byte"))
+    } else {
+        Ok(p)
+    }
 }
 
 fn validate_views(
     file: &Path,
     dir: &Path,
     raw: Vec<ViewDoc>,
+    params: &ReadParams,
 ) -> Result<Vec<ViewSpec>, CaptureError> {
     if raw.is_empty() {
         return Err(CaptureError::invalid(file, "views", "no views"));
     }
     let mut names = std::collections::HashSet::new();
     let mut out = Vec::with_capacity(raw.len());
+    let mut total_pixels: u64 = 0;
     for (i, v) in raw.into_iter().enumerate() {
         let p = format!("views[{i}]");
-        if v.name.is_empty() {
+        if let Err(why) = check_file_name(&v.name) {
             return Err(CaptureError::invalid(
                 file,
                 format!("{p}.name"),
-                "empty name",
+                format!("{why} (view names become output file names)"),
             ));
+        }
+        let pixels = u64::from(v.camera.width) * u64::from(v.camera.height);
+        if pixels > params.max_view_pixels {
+            return Err(CaptureError::Limit {
+                path: file.to_path_buf(),
+                message: format!(
+                    "{p}.camera: {} x {} = {pixels} pixels, over the limit of {} per view",
+                    v.camera.width, v.camera.height, params.max_view_pixels
+                ),
+            });
+        }
+        total_pixels += pixels;
+        if total_pixels > params.max_total_pixels {
+            return Err(CaptureError::Limit {
+                path: file.to_path_buf(),
+                message: format!(
+                    "{p}.camera: views[0..={i}] hold {total_pixels} pixels, over the limit of {} over all views",
+                    params.max_total_pixels
+                ),
+            });
         }
         if !names.insert(v.name.clone()) {
             return Err(CaptureError::invalid(
@@ -439,12 +619,14 @@ fn validate_views(
                 ));
             }
         }
+        let unfiltered = dir.join(non_empty_path(file, &format!("{p}.unfiltered"), &v.unfiltered)?);
+        let filtered = dir.join(non_empty_path(file, &format!("{p}.filtered"), &v.filtered)?);
         out.push(ViewSpec {
             name: v.name,
             camera,
             light,
-            unfiltered: dir.join(&v.unfiltered),
-            filtered: dir.join(&v.filtered),
+            unfiltered,
+            filtered,
             turntable_deg: v.turntable_deg,
         });
     }
@@ -570,6 +752,23 @@ fn validate_camera(file: &Path, p: &str, c: &CameraDoc) -> Result<Camera, Captur
     }
     let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
     let iso = Isometry3::from_parts(Translation3::new(m[0][3], m[1][3], m[2][3]), rot);
+    // The model stores camera centres as f32 (the conditions section): refuse here what the
+    // build would refuse there.
+    let centre = iso.inverse_transform_point(&Point3::origin());
+    if centre.iter().any(|&x| !(x as f32).is_finite()) {
+        return Err(CaptureError::invalid(
+            file,
+            &wp,
+            format!(
+                "the translation puts the camera centre at ({:e}, {:e}, {:e}), beyond the \
+                 range of f32 (|x| <= {:e}) that the model stores",
+                centre.x,
+                centre.y,
+                centre.z,
+                f32::MAX
+            ),
+        ));
+    }
     Ok(Camera {
         width: c.width,
         height: c.height,
@@ -581,6 +780,23 @@ fn validate_camera(file: &Path, p: &str, c: &CameraDoc) -> Result<Camera, Captur
     })
 }
 
+/// `v` unchanged if every component fits in an f32 (as the model stores lights), else an error
+/// naming `path[k]`.
+fn f32_range(file: &Path, path: &str, v: [f64; 3]) -> Result<[f64; 3], CaptureError> {
+    match v.iter().position(|&x| !(x as f32).is_finite()) {
+        None => Ok(v),
+        Some(k) => Err(CaptureError::invalid(
+            file,
+            format!("{path}[{k}]"),
+            format!(
+                "{:e} is beyond the range of f32 (|x| <= {:e}) that the model stores",
+                v[k],
+                f32::MAX
+            ),
+        )),
+    }
+}
+
 fn validate_light(file: &Path, p: &str, l: &LightDoc) -> Result<Light, CaptureError> {
     let intensity = match &l.intensity {
         None => [1.0; 3],
@@ -590,6 +806,7 @@ fn validate_light(file: &Path, p: &str, l: &LightDoc) -> Result<Light, CaptureEr
         }
         Some(IntensityDoc::Rgb(v)) => vec3(file, &format!("{p}.intensity"), v)?,
     };
+    let intensity = f32_range(file, &format!("{p}.intensity"), intensity)?;
     if intensity.iter().any(|&x| x < 0.0) {
         return Err(CaptureError::invalid(
             file,
@@ -603,6 +820,7 @@ fn validate_light(file: &Path, p: &str, l: &LightDoc) -> Result<Light, CaptureEr
                 CaptureError::invalid(file, format!("{p}.position"), "missing for a point light")
             })?;
             let pos = vec3(file, &format!("{p}.position"), pos)?;
+            let pos = f32_range(file, &format!("{p}.position"), pos)?;
             Ok(Light::Point {
                 position: Point3::new(pos[0], pos[1], pos[2]),
                 intensity,

@@ -123,6 +123,8 @@ fn synthetic_capture() -> Capture {
         gain_source: GainSource::Given([2.0; 3]),
         background: [0.0; 3],
         views,
+        warnings: Vec::new(),
+        root: None,
     }
 }
 

@@ -154,6 +154,19 @@ fn make_quant(positions: &[[f32; 3]], bits: u8) -> Result<Quant> {
     })
 }
 
+/// The positions as [`encode_mesh`] with `params` will store them: quantised to
+/// `position_bits` per axis within their bounding box and dequantised, without coding the
+/// connectivity. Lets a reader check, before a build, that the mesh survives quantisation (a
+/// single vertex far away stretches the box until every other triangle collapses). Errors as
+/// [`encode_mesh`]'s for non-finite positions or bits outside 1..=16.
+pub fn quantized_positions(positions: &[[f32; 3]], params: &MeshParams) -> Result<Vec<[f32; 3]>> {
+    let quant = make_quant(positions, params.position_bits)?;
+    Ok(positions
+        .iter()
+        .map(|p| quant.dequantize(&quant.quantize(p)))
+        .collect())
+}
+
 /// Symbol I/O shared by encoder and decoder: the encoder writes the value it is given and returns
 /// it, the decoder ignores it and returns what it reads.
 trait Io {

@@ -1,6 +1,11 @@
 //! Triangle meshes: OBJ (via `tobj`) and PLY (ASCII and binary, via `ply-rs-bw`) loading, fan
 //! triangulation, cleaning (degenerate triangles dropped and counted), smooth vertex normals and
 //! edge adjacency.
+//!
+//! Loading reads only regular files (a FIFO, a device such as `/dev/zero` or a folder is refused
+//! before anything is read) of at most [`MeshLoadParams::max_file_bytes`], and refuses a polygon
+//! of more than [`MeshLoadParams::max_face_vertices`] corners (a fan of 200,000 slivers around one
+//! vertex is not a surface anyone scanned, and it would cost the rasterizer minutes).
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -13,6 +18,120 @@ use crate::error::GeometryError;
 
 /// Largest number of vertices or faces accepted from a file.
 pub const MAX_ELEMENTS: usize = 50_000_000;
+
+/// Default of [`MeshLoadParams::max_file_bytes`]: 2 GiB.
+pub const DEFAULT_MAX_MESH_BYTES: u64 = 2 << 30;
+
+/// Default of [`MeshLoadParams::max_face_vertices`].
+pub const DEFAULT_MAX_FACE_VERTICES: usize = 1024;
+
+/// Limits of [`Mesh::load_with`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MeshLoadParams {
+    /// Largest mesh file read, in bytes.
+    pub max_file_bytes: u64,
+    /// Most corners of one polygon (it is split into `corners - 2` triangles).
+    pub max_face_vertices: usize,
+}
+
+impl Default for MeshLoadParams {
+    fn default() -> Self {
+        MeshLoadParams {
+            max_file_bytes: DEFAULT_MAX_MESH_BYTES,
+            max_face_vertices: DEFAULT_MAX_FACE_VERTICES,
+        }
+    }
+}
+
+/// Why a file was not opened by [`open_regular`].
+#[derive(Debug)]
+pub enum OpenError {
+    /// The OS refused (missing file, permissions, ...).
+    Io(std::io::Error),
+    /// The path is not a regular file; the kind of thing it is.
+    NotRegular(&'static str),
+    /// The file is larger than the cap.
+    TooLarge {
+        /// Its length.
+        bytes: u64,
+        /// The cap.
+        cap: u64,
+    },
+}
+
+impl std::fmt::Display for OpenError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            OpenError::Io(e) => write!(f, "{e}"),
+            OpenError::NotRegular(what) => write!(f, "not a regular file ({what})"),
+            OpenError::TooLarge { bytes, cap } => {
+                write!(f, "file is {bytes} bytes, over the cap of {cap} bytes")
+            }
+        }
+    }
+}
+
+fn file_kind(m: &std::fs::Metadata) -> &'static str {
+    let t = m.file_type();
+    if t.is_dir() {
+        return "a folder";
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_fifo() {
+            return "a FIFO";
+        }
+        if t.is_char_device() {
+            return "a character device";
+        }
+        if t.is_block_device() {
+            return "a block device";
+        }
+        if t.is_socket() {
+            return "a socket";
+        }
+    }
+    "not a plain file"
+}
+
+/// Opens `path` for reading if it is a regular file (symlinks followed) of at most `cap` bytes.
+/// The type is checked before opening (opening a FIFO would block) and again on the open handle.
+pub fn open_regular(path: &Path, cap: u64) -> Result<File, OpenError> {
+    let check = |m: &std::fs::Metadata| -> Result<(), OpenError> {
+        if !m.is_file() {
+            return Err(OpenError::NotRegular(file_kind(m)));
+        }
+        if m.len() > cap {
+            return Err(OpenError::TooLarge {
+                bytes: m.len(),
+                cap,
+            });
+        }
+        Ok(())
+    };
+    check(&std::fs::metadata(path).map_err(OpenError::Io)?)?;
+    let f = File::open(path).map_err(OpenError::Io)?;
+    check(&f.metadata().map_err(OpenError::Io)?)?;
+    Ok(f)
+}
+
+fn open_mesh_file(path: &Path, cap: u64) -> Result<File, GeometryError> {
+    open_regular(path, cap).map_err(|e| match e {
+        OpenError::Io(cause) => GeometryError::Io {
+            path: path.to_path_buf(),
+            cause,
+        },
+        OpenError::NotRegular(_) => GeometryError::Io {
+            path: path.to_path_buf(),
+            cause: std::io::Error::new(std::io::ErrorKind::InvalidInput, e.to_string()),
+        },
+        OpenError::TooLarge { .. } => GeometryError::Limit {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        },
+    })
+}
 
 /// A cleaned triangle mesh in world (object) coordinates.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,16 +152,23 @@ fn mem_path() -> PathBuf {
 }
 
 impl Mesh {
-    /// Loads an OBJ or PLY file (chosen by extension). Polygons are triangulated as fans.
+    /// Loads an OBJ or PLY file (chosen by extension) with the default [`MeshLoadParams`].
+    /// Polygons are triangulated as fans.
     pub fn load(path: &Path) -> Result<Mesh, GeometryError> {
+        Self::load_with(path, &MeshLoadParams::default())
+    }
+
+    /// Loads an OBJ or PLY file (chosen by extension) within `limits`. Polygons are triangulated
+    /// as fans (linear in their corner count).
+    pub fn load_with(path: &Path, limits: &MeshLoadParams) -> Result<Mesh, GeometryError> {
         let ext = path
             .extension()
             .and_then(|e| e.to_str())
             .map(|e| e.to_ascii_lowercase())
             .unwrap_or_default();
         let (positions, polygons) = match ext.as_str() {
-            "obj" => read_obj(path)?,
-            "ply" => read_ply(path)?,
+            "obj" => read_obj(path, limits.max_file_bytes)?,
+            "ply" => read_ply(path, limits.max_file_bytes)?,
             _ => {
                 return Err(GeometryError::Unsupported {
                     path: path.to_path_buf(),
@@ -56,6 +182,16 @@ impl Mesh {
                 return Err(GeometryError::InvalidMesh {
                     path: path.to_path_buf(),
                     message: format!("face {f} has {} vertices (at least 3 needed)", poly.len()),
+                });
+            }
+            if poly.len() > limits.max_face_vertices {
+                return Err(GeometryError::Limit {
+                    path: path.to_path_buf(),
+                    message: format!(
+                        "face {f} has {} vertices, over the limit of {} per face",
+                        poly.len(),
+                        limits.max_face_vertices
+                    ),
                 });
             }
             for k in 1..poly.len() - 1 {
@@ -241,11 +377,8 @@ impl Mesh {
 
 type RawMesh = (Vec<Point3<f64>>, Vec<Vec<u32>>);
 
-fn read_obj(path: &Path) -> Result<RawMesh, GeometryError> {
-    let file = File::open(path).map_err(|cause| GeometryError::Io {
-        path: path.to_path_buf(),
-        cause,
-    })?;
+fn read_obj(path: &Path, cap: u64) -> Result<RawMesh, GeometryError> {
+    let file = open_mesh_file(path, cap)?;
     let mut reader = BufReader::new(file);
     let opts = tobj::LoadOptions {
         single_index: false,
@@ -345,7 +478,7 @@ fn prop_index_list(p: &ply_rs_bw::ply::Property) -> Option<Vec<i64>> {
     })
 }
 
-fn read_ply(path: &Path) -> Result<RawMesh, GeometryError> {
+fn read_ply(path: &Path, cap: u64) -> Result<RawMesh, GeometryError> {
     use ply_rs_bw::parser::Parser;
     use ply_rs_bw::ply::{DefaultElement, Encoding};
     let io = |cause| GeometryError::Io {
@@ -356,7 +489,7 @@ fn read_ply(path: &Path) -> Result<RawMesh, GeometryError> {
         path: path.to_path_buf(),
         message,
     };
-    let file = File::open(path).map_err(io)?;
+    let file = open_mesh_file(path, cap)?;
     let file_len = file.metadata().map_err(io)?.len();
     let mut reader = BufReader::new(file);
     let parser = Parser::<DefaultElement>::new();
