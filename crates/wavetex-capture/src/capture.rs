@@ -184,8 +184,23 @@ impl Capture {
             },
             other => other,
         })?;
-        let mesh = Mesh::load_with(&mesh_real, &params.mesh)
-            .map_err(|e| mesh_error(e.to_string()))?;
+        let mesh = Mesh::load_with(&mesh_real, &params.mesh).map_err(|e| {
+            use wavetex_geometry::GeometryError as G;
+            match e {
+                G::Limit { message, .. } => CaptureError::in_field(
+                    file,
+                    "mesh",
+                    CaptureError::Limit {
+                        path: spec.mesh.clone(),
+                        message,
+                    },
+                ),
+                G::Io { cause, .. } => mesh_error(format!("cannot read mesh: {cause}")),
+                G::Decode { message, .. } => mesh_error(format!("cannot decode: {message}")),
+                G::InvalidMesh { message, .. } => mesh_error(message),
+                other => mesh_error(other.to_string()),
+            }
+        })?;
         if mesh.triangles.is_empty() {
             return Err(mesh_error("mesh has no valid triangle".into()));
         }

@@ -122,7 +122,7 @@ fn check_mesh_quantisation(
     let what = format!(
         "{lost} of {n} triangles collapse under the model's position quantisation \
          ({FINEST_MESH_BITS} bits per axis over the bounding box); the vertex farthest from \
-         the rest is {v} at ({:e}, {:e}, {:e})",
+         the rest is vertex {v} at ({:e}, {:e}, {:e})",
         p.x, p.y, p.z
     );
     if kept == 0 {

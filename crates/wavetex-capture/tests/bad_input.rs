@@ -78,6 +78,189 @@ struct Case {
 
 fn cases() -> Vec<Case> {
     vec![
+        // View names become output file names (`render` writes NAME.png into -o).
+        Case {
+            name: "name climbing out",
+            mutate: |_, v| v["views"][1]["name"] = json!("../../x"),
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views[1].name", "../../x"],
+        },
+        Case {
+            name: "absolute name",
+            mutate: |_, v| v["views"][0]["name"] = json!("/abs"),
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views[0].name", "/abs"],
+        },
+        Case {
+            name: "name with a separator",
+            mutate: |_, v| v["views"][0]["name"] = json!("a/b"),
+            raw: None,
+            kind: "invalid",
+            mentions: &["views[0].name", "a/b"],
+        },
+        Case {
+            name: "name with NUL",
+            mutate: |_, v| v["views"][1]["name"] = json!("a\u{0}b"),
+            raw: None,
+            kind: "invalid",
+            mentions: &["views[1].name", "NUL"],
+        },
+        Case {
+            name: "name ..",
+            mutate: |_, v| v["views"][1]["name"] = json!(".."),
+            raw: None,
+            kind: "invalid",
+            mentions: &["views[1].name"],
+        },
+        // Files outside the capture folder.
+        Case {
+            name: "image path climbing out",
+            mutate: |d, v| {
+                let outside = d.join("../outside-001.png");
+                png(&outside, W, H, [1, 2, 3]);
+                v["views"][1]["filtered"] = json!("../outside-001.png");
+            },
+            raw: None,
+            kind: "outside",
+            mentions: &["capture.json", "views[1].filtered", "outside the capture folder"],
+        },
+        Case {
+            name: "absolute mesh path",
+            mutate: |d, v| {
+                let outside = d.join("../outside-mesh.obj");
+                std::fs::write(&outside, CUBE_OBJ).unwrap();
+                v["mesh"] = json!(outside.canonicalize().unwrap());
+            },
+            raw: None,
+            kind: "outside",
+            mentions: &["capture.json", "mesh", "outside the capture folder"],
+        },
+        Case {
+            name: "white reference symlinked out",
+            mutate: |d, _| {
+                let outside = d.join("../outside-white.png");
+                png(&outside, 8, 8, [200, 200, 200]);
+                std::fs::remove_file(d.join("white/filtered.png")).unwrap();
+                std::os::unix::fs::symlink(outside.canonicalize().unwrap(), d.join("white/filtered.png"))
+                    .unwrap();
+            },
+            raw: None,
+            kind: "outside",
+            mentions: &["capture.json", "white_reference.filtered"],
+        },
+        Case {
+            name: "mesh symlinked to /dev/zero",
+            mutate: |d, _| {
+                std::fs::remove_file(d.join("mesh.obj")).unwrap();
+                std::os::unix::fs::symlink("/dev/zero", d.join("mesh.obj")).unwrap();
+            },
+            raw: None,
+            kind: "outside",
+            mentions: &["capture.json", "mesh", "/dev/zero"],
+        },
+        Case {
+            name: "image that is a folder",
+            mutate: |_, v| v["views"][0]["unfiltered"] = json!("white"),
+            raw: None,
+            kind: "io",
+            mentions: &["views[0].unfiltered", "not a regular file (a folder)"],
+        },
+        // Requested sizes, refused before anything is allocated.
+        Case {
+            name: "huge view",
+            mutate: |_, v| {
+                v["views"][0]["camera"]["width"] = json!(32768);
+                v["views"][0]["camera"]["height"] = json!(32768);
+            },
+            raw: None,
+            kind: "limit",
+            mentions: &["capture.json", "views[0].camera", "1073741824", "268435456"],
+        },
+        Case {
+            name: "more views than a model holds",
+            mutate: |_, v| {
+                let one = v["views"][0].clone();
+                let views: Vec<Value> = (0..65_537)
+                    .map(|i| {
+                        let mut w = one.clone();
+                        w["name"] = json!(format!("v{i}"));
+                        w
+                    })
+                    .collect();
+                v["views"] = Value::Array(views);
+            },
+            raw: None,
+            kind: "limit",
+            mentions: &["capture.json", "65537 views", "65536"],
+        },
+        Case {
+            name: "one face of 200,000 vertices",
+            mutate: |d, _| {
+                let n = 200_000;
+                let mut obj = String::with_capacity(n * 40);
+                for k in 0..n {
+                    let a = k as f64 / n as f64 * std::f64::consts::TAU;
+                    obj.push_str(&format!("v {:.6} {:.6} 0\n", 0.5 * a.cos(), 0.5 * a.sin()));
+                }
+                obj.push('f');
+                for k in 1..=n {
+                    obj.push_str(&format!(" {k}"));
+                }
+                obj.push('\n');
+                std::fs::write(d.join("mesh.obj"), obj).unwrap();
+            },
+            raw: None,
+            kind: "limit",
+            mentions: &["mesh", "face 0", "200000 vertices", "1024"],
+        },
+        // What the build would refuse later, refused here with the field.
+        Case {
+            name: "translation of 1e300",
+            mutate: |_, v| v["views"][1]["camera"]["world_to_camera"][0][3] = json!(1e300),
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views[1].camera.world_to_camera", "f32"],
+        },
+        Case {
+            name: "light intensity beyond f32",
+            mutate: |_, v| v["views"][0]["light"]["intensity"] = json!([1e300, 1.0, 1.0]),
+            raw: None,
+            kind: "invalid",
+            mentions: &["views[0].light.intensity[0]", "f32"],
+        },
+        Case {
+            name: "vertex at 1e30",
+            mutate: |d, _| {
+                std::fs::write(d.join("mesh.obj"), format!("{CUBE_OBJ}v 1e30 1e30 1e30\nf 1 2 9\n")).unwrap()
+            },
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "mesh", "quantisation", "vertex 8"],
+        },
+        Case {
+            name: "every image black",
+            mutate: |d, _| {
+                for n in ["000", "001"] {
+                    png(&d.join(format!("unfiltered/{n}.png")), W, H, [0, 0, 0]);
+                }
+            },
+            raw: None,
+            kind: "invalid",
+            mentions: &["capture.json", "views", "nothing usable"],
+        },
+        Case {
+            name: "every light dark",
+            mutate: |_, v| {
+                for k in 0..2 {
+                    v["views"][k]["light"]["intensity"] = json!(0.0);
+                }
+            },
+            raw: None,
+            kind: "invalid",
+            mentions: &["views", "nothing usable"],
+        },
         Case {
             name: "negative background",
             mutate: |_, v| v["background"] = json!([0.1, -0.2, 0.0]),
@@ -104,7 +287,7 @@ fn cases() -> Vec<Case> {
             mutate: |d, _| std::fs::remove_file(d.join("filtered/001.png")).unwrap(),
             raw: None,
             kind: "io",
-            mentions: &["filtered/001.png"],
+            mentions: &["filtered/001.png", "views[1].filtered", "capture.json"],
         },
         Case {
             name: "unreadable image",
@@ -113,7 +296,7 @@ fn cases() -> Vec<Case> {
             },
             raw: None,
             kind: "decode",
-            mentions: &["unfiltered/000.png"],
+            mentions: &["unfiltered/000.png", "views[0].unfiltered", "capture.json"],
         },
         Case {
             name: "image size differs from camera",

@@ -42,6 +42,8 @@ pub struct EvalArgs {
     /// Print nothing but errors (no progress bars, no summary).
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub read: crate::cmd_capture::ReadArgs,
 }
 
 fn print_report(r: &EvalReport) {
@@ -99,6 +101,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     let mut p = EvalParams {
         keeps: args.keep.clone(),
         heldout: args.heldout.clone(),
+        read: args.read.params(),
         ..EvalParams::default()
     };
     p.build.wavelet = args.wavelet.clone();
@@ -120,6 +123,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
         })?;
     }
     let bars = Bars::new(args.quiet);
+    wavetex::io::clean_stale_temps(&args.output)?;
     let (report, files) = eval(&args.capture, &p, &args.output, &bars)?;
     if !args.quiet {
         print_report(&report);

@@ -20,6 +20,8 @@ pub struct FitArgs {
     /// Print the summary as JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub read: crate::cmd_capture::ReadArgs,
 }
 
 fn rgb(a: [f32; 3]) -> String {
@@ -80,8 +82,10 @@ fn print_text(s: &FitSummary, args: &FitArgs) {
 /// Runs `wavetex fit`.
 pub fn run(args: FitArgs) -> anyhow::Result<()> {
     let file = wavetex::eval::capture_json(&args.capture);
-    let capture = Capture::open_file(&file)
+    let capture = Capture::open_with(&file, &args.read.params())
         .with_context(|| format!("opening capture {}", args.capture.display()))?;
+    crate::cmd_capture::print_warnings(&args.capture, &capture.warnings);
+    wavetex::io::clean_stale_temps(&args.dump)?;
     let summary = fit_dump(&capture, &args.dump, &FitDumpParams::default())
         .with_context(|| format!("fitting {}", args.capture.display()))?;
     if args.json {

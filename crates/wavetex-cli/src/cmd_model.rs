@@ -68,9 +68,11 @@ pub struct BuildArgs {
     /// Choose the keep that gives a file of this many bytes, within 3%; replaces --keep.
     #[arg(long)]
     pub target_bytes: Option<usize>,
-    /// Print nothing but errors (no progress bars, no summary).
+    /// Print nothing but errors (no progress bars, no summary, no warnings).
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub read: crate::cmd_capture::ReadArgs,
 }
 
 impl BuildArgs {
@@ -107,10 +109,12 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
     let params = args.params()?;
     let bars = Bars::new(args.quiet);
     let t = std::time::Instant::now();
-    let capture = Capture::open(&args.capture)?;
+    let capture = Capture::open_with(&args.capture, &args.read.params())?;
     if !args.quiet {
+        crate::cmd_capture::print_warnings(&args.capture, &capture.warnings);
         eprintln!("  {:<12} {:>8.2} s", "read", t.elapsed().as_secs_f64());
     }
+    wavetex::io::clean_stale_temps(wavetex::io::parent_dir(&args.output))?;
     let target = match (args.target_rmse, args.target_bytes) {
         (Some(r), _) => Some(wavetex::rate::RateTarget::Rmse(r)),
         (None, Some(b)) => Some(wavetex::rate::RateTarget::Bytes(b)),
@@ -203,30 +207,65 @@ pub struct RenderArgs {
 }
 
 pub fn render(args: RenderArgs) -> anyhow::Result<()> {
-    use std::io::Write;
     let model = Model::open(&args.model)
         .with_context(|| format!("reading model {}", args.model.display()))?;
+    // The views document's names were checked as file names when it was read.
     let views = load_views(&args.views)?;
-    std::fs::create_dir_all(&args.output)
-        .with_context(|| format!("creating {}", args.output.display()))?;
+    let mut out = wavetex::io::OutputDir::open(&args.output)?;
+    match render_into(&model, &views, &args, &mut out) {
+        Ok(()) => {
+            let format = match args.format {
+                FormatArg::Png8 => "png8",
+                FormatArg::Png16 => "png16",
+                FormatArg::Exr => "exr",
+            };
+            out.finish(serde_json::json!({
+                "format": "wavetex-render/1",
+                "model": args.model.display().to_string(),
+                "model_bytes": model.file_bytes,
+                "views": args.views.display().to_string(),
+                "options": {
+                    "format": format,
+                    "residual": !args.no_residual,
+                    "black": args.black,
+                },
+            }))?;
+            Ok(())
+        }
+        Err(e) => {
+            out.abandon();
+            Err(e)
+        }
+    }
+}
+
+/// Renders every view of `views` into `out` (one file per view, written atomically).
+fn render_into(
+    model: &Model,
+    views: &[wavetex_capture::spec::ViewSpec],
+    args: &RenderArgs,
+    out: &mut wavetex::io::OutputDir,
+) -> anyhow::Result<()> {
+    use std::io::Write;
     let opts = RenderOptions {
         residual: !args.no_residual,
         ..RenderOptions::default()
     };
-    for v in &views {
+    let ext = if args.format == FormatArg::Exr {
+        "exr"
+    } else {
+        "png"
+    };
+    for (i, v) in views.iter().enumerate() {
         let t = std::time::Instant::now();
         let img = model.render(&v.camera, &v.light, v.turntable_deg, &opts);
-        let ext = if args.format == FormatArg::Exr {
-            "exr"
-        } else {
-            "png"
-        };
-        let path = args.output.join(format!("{}.{ext}", v.name));
-        match args.format {
-            FormatArg::Png8 => wavetex::io::write_rendered_png(&path, &img, false, args.black)?,
-            FormatArg::Png16 => wavetex::io::write_rendered_png(&path, &img, true, args.black)?,
-            FormatArg::Exr => wavetex::io::write_rendered_exr(&path, &img, args.black)?,
-        }
+        let path = out.file(&format!("views[{i}].name"), &v.name, ext, |path| {
+            match args.format {
+                FormatArg::Png8 => wavetex::io::write_rendered_png(path, &img, false, args.black),
+                FormatArg::Png16 => wavetex::io::write_rendered_png(path, &img, true, args.black),
+                FormatArg::Exr => wavetex::io::write_rendered_exr(path, &img, args.black),
+            }
+        })?;
         writeln!(
             std::io::stdout().lock(),
             "{} ({:.0} ms)",

@@ -11,10 +11,12 @@
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
+use wavetex_capture::capture::read_image;
 use wavetex_capture::image::ImageRgb;
-use wavetex_capture::mask::{object_mask, object_masks};
-use wavetex_capture::spec::load_views;
-use wavetex_capture::Capture;
+use wavetex_capture::mask::{object_mask_in, object_masks};
+use wavetex_capture::source::Root;
+use wavetex_capture::spec::load_views_with;
+use wavetex_capture::{Capture, ReadParams};
 use wavetex_geometry::{Camera, Light};
 
 use crate::build::{code_residual, is_full_turn, residual_components, BuildParams, Built};
@@ -38,6 +40,9 @@ pub struct EvalParams {
     pub grid_views: usize,
     /// External rate/distortion points drawn next to ours (e.g. a video codec's).
     pub reference: Vec<crate::report::ReferencePoint>,
+    /// How the capture and the held-out views are read (confinement, size caps); the held-out
+    /// images are confined to the folder of their views document.
+    pub read: ReadParams,
 }
 
 impl Default for EvalParams {
@@ -48,6 +53,7 @@ impl Default for EvalParams {
             heldout: None,
             grid_views: 2,
             reference: Vec::new(),
+            read: ReadParams::default(),
         }
     }
 }
@@ -91,13 +97,27 @@ pub fn capture_targets(capture: &Capture) -> Result<Vec<Target>, Error> {
         .collect())
 }
 
-/// Held-out views of `file` as targets (images decoded with the capture's encoding).
+/// Held-out views of `file` as targets (images decoded with the capture's encoding), read with
+/// the default [`ReadParams`] (confined to the folder of `file`).
 pub fn heldout_targets(file: &Path, capture: &Capture) -> Result<Vec<Target>, Error> {
-    let specs = load_views(file)?;
+    heldout_targets_with(file, capture, &ReadParams::default())
+}
+
+/// [`heldout_targets`] read with `read`.
+pub fn heldout_targets_with(
+    file: &Path,
+    capture: &Capture,
+    read: &ReadParams,
+) -> Result<Vec<Target>, Error> {
+    let specs = load_views_with(file, read)?;
+    let dir = file.parent().unwrap_or(Path::new(""));
+    let root = Root::new(file, dir, read.allow_outside_paths)?;
     specs
         .par_iter()
-        .map(|s| {
-            let image = ImageRgb::read(&s.unfiltered, capture.encoding)?;
+        .enumerate()
+        .map(|(i, s)| {
+            let field = format!("views[{i}].unfiltered");
+            let image = read_image(file, &field, &s.unfiltered, capture.encoding, read, &root)?;
             if image.width != s.camera.width || image.height != s.camera.height {
                 return Err(Error::invalid(
                     &s.unfiltered,
@@ -111,7 +131,7 @@ pub fn heldout_targets(file: &Path, capture: &Capture) -> Result<Vec<Target>, Er
                 light: s.light,
                 turntable_deg: s.turntable_deg,
                 image,
-                mask: object_mask(&s.unfiltered, &s.camera, &capture.mesh)?,
+                mask: object_mask_in(&s.unfiltered, &s.camera, &capture.mesh, root.dir())?,
                 background: capture.background,
             })
         })
@@ -408,7 +428,7 @@ mod run {
             .clone()
             .or_else(|| Some(dir.join("heldout.json")).filter(|p| p.is_file()));
         let held = match &heldout_file {
-            Some(f) => heldout_targets(f, capture)?,
+            Some(f) => heldout_targets_with(f, capture, &params.read)?,
             None => Vec::new(),
         };
         let relit = held.iter().map(|t| is_relit(t, capture)).collect();
@@ -558,7 +578,7 @@ mod run {
         out: &Path,
         progress: &dyn Progress,
     ) -> Result<(EvalReport, ReportFiles), Error> {
-        let capture = Capture::open(dir)?;
+        let capture = Capture::open_with(dir, &params.read)?;
         let targets = load_targets(dir, &capture, params)?;
         let mut keeps = params.keeps.clone();
         keeps.sort_by(f64::total_cmp);

@@ -1,5 +1,7 @@
 //! Output helpers shared by the pipeline: sRGB encoding, atomic writes of PNG, EXR, OBJ and JSON
-//! files (through the workspace's one atomic writer, [`wavetex_codec::atomic`]).
+//! files (through the workspace's one atomic writer, [`wavetex_codec::atomic`]), the removal of
+//! temporary files a killed run left ([`clean_stale_temps`]), and [`OutputDir`], an output folder
+//! that files named after views are written into (never outside it), closed by a manifest.
 
 use std::path::Path;
 
@@ -24,6 +26,132 @@ pub enum PngDepth {
 /// `.wavetex-tmp*` file beside it, fsync, rename).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
     wavetex_codec::atomic::write_atomic(path, bytes).map_err(|e| Error::io(path, e))
+}
+
+/// Removes the `.wavetex-tmp*` files older than [`wavetex_codec::atomic::STALE_AFTER`] in the
+/// folder `dir` (leftovers of a killed run; a missing folder holds none). Returns the removed
+/// paths.
+pub fn clean_stale_temps(dir: &Path) -> Result<Vec<std::path::PathBuf>, Error> {
+    wavetex_codec::atomic::clean_stale_temps(dir, wavetex_codec::atomic::STALE_AFTER)
+        .map_err(|e| Error::io(dir, e))
+}
+
+/// The folder of `path` (for [`clean_stale_temps`] before writing `path`).
+pub fn parent_dir(path: &Path) -> &Path {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    }
+}
+
+/// Name of the manifest [`OutputDir::finish`] writes.
+pub const MANIFEST: &str = "manifest.json";
+
+/// An output folder that a run writes files named after views into (`render -o DIR`):
+/// [`OutputDir::file`] refuses a name that is not a plain file name
+/// ([`wavetex_capture::source::check_file_name`]), so nothing is written outside the folder;
+/// every file is written atomically; [`OutputDir::finish`] writes [`MANIFEST`] last
+/// (atomically), listing what this run produced. Opening removes an earlier manifest and stale
+/// temporary files, so a folder without a manifest is one whose last run did not finish.
+/// [`OutputDir::abandon`] (on failure) removes what this run wrote into a folder it created, and
+/// the folder.
+#[derive(Debug)]
+pub struct OutputDir {
+    dir: std::path::PathBuf,
+    created: bool,
+    written: Vec<String>,
+}
+
+impl OutputDir {
+    /// Opens (creating it and its parents if missing) the output folder `dir`.
+    pub fn open(dir: &Path) -> Result<OutputDir, Error> {
+        let created = !dir.exists();
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        if !dir.is_dir() {
+            return Err(Error::invalid(dir, "output", "not a folder"));
+        }
+        clean_stale_temps(dir)?;
+        let manifest = dir.join(MANIFEST);
+        match std::fs::remove_file(&manifest) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(Error::io(&manifest, e)),
+        }
+        Ok(OutputDir {
+            dir: dir.to_path_buf(),
+            created,
+            written: Vec::new(),
+        })
+    }
+
+    /// The folder.
+    pub fn path(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Whether this run created the folder.
+    pub fn created(&self) -> bool {
+        self.created
+    }
+
+    /// The file names written so far, in order.
+    pub fn written(&self) -> &[String] {
+        &self.written
+    }
+
+    /// `DIR/NAME.ext` for view `name`, or an error naming `field` (e.g. `views[3].name`) when
+    /// the name is not a plain file name. Recorded as written by this run once `write`
+    /// succeeds.
+    pub fn file(
+        &mut self,
+        field: &str,
+        name: &str,
+        ext: &str,
+        write: impl FnOnce(&Path) -> Result<(), Error>,
+    ) -> Result<std::path::PathBuf, Error> {
+        let path = wavetex_capture::source::join_file_name(&self.dir, name, ext)
+            .map_err(|why| Error::invalid(&self.dir, field, why))?;
+        let file_name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if file_name == MANIFEST {
+            return Err(Error::invalid(
+                &self.dir,
+                field,
+                format!("{name:?} would overwrite the run's {MANIFEST}"),
+            ));
+        }
+        write(&path)?;
+        self.written.push(file_name);
+        Ok(path)
+    }
+
+    /// Writes [`MANIFEST`] (pretty JSON: `manifest` with `"files"`, the files of this run, added)
+    /// atomically, last.
+    pub fn finish(self, mut manifest: serde_json::Value) -> Result<std::path::PathBuf, Error> {
+        if let Some(o) = manifest.as_object_mut() {
+            o.insert("files".into(), serde_json::json!(self.written));
+        }
+        let path = self.dir.join(MANIFEST);
+        write_json_atomic(&path, &manifest)?;
+        Ok(path)
+    }
+
+    /// After a failure: when this run created the folder, removes the files it wrote there and
+    /// then the folder if nothing else is in it. A folder that existed keeps its files (each is
+    /// complete; the missing manifest tells the run did not finish).
+    pub fn abandon(self) {
+        if !self.created {
+            return;
+        }
+        for f in &self.written {
+            let _ = std::fs::remove_file(self.dir.join(f));
+        }
+        let _ = clean_stale_temps(&self.dir);
+        // Fails, leaving the folder, when anything else is in it.
+        let _ = std::fs::remove_dir(&self.dir);
+    }
 }
 
 /// Writes a PNG of `channels` (1, 3 or 4) interleaved code values per pixel.
