@@ -180,3 +180,56 @@ fn smooth_normals_on_sphere_point_outward() {
         }
     }
 }
+
+#[test]
+fn a_face_over_the_corner_limit_is_refused_with_the_limit() {
+    use wavetex_geometry::mesh::MeshLoadParams;
+    let dir = tempfile::tempdir().unwrap();
+    // One polygon of 2,000 corners on a circle (a valid fan below the limit, refused above it).
+    let n = 2000;
+    let mut obj = String::new();
+    for k in 0..n {
+        let a = k as f64 / n as f64 * std::f64::consts::TAU;
+        obj.push_str(&format!("v {} {} 0\n", a.cos(), a.sin()));
+    }
+    obj.push('f');
+    for k in 1..=n {
+        obj.push_str(&format!(" {k}"));
+    }
+    obj.push('\n');
+    let p = write(dir.path(), "disc.obj", obj.as_bytes());
+    let e = Mesh::load(&p).unwrap_err();
+    assert!(matches!(e, GeometryError::Limit { .. }), "{e}");
+    let msg = e.to_string();
+    assert!(msg.contains("face 0 has 2000 vertices") && msg.contains("1024"), "{msg}");
+    let wide = MeshLoadParams {
+        max_face_vertices: n,
+        ..MeshLoadParams::default()
+    };
+    let m = Mesh::load_with(&p, &wide).unwrap();
+    assert_eq!(m.triangles.len() + m.dropped_degenerate, n - 2);
+}
+
+#[test]
+fn only_regular_files_under_the_cap_are_read() {
+    use wavetex_geometry::mesh::MeshLoadParams;
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(dir.path(), "q.obj", QUAD_OBJ.as_bytes());
+    let small = MeshLoadParams {
+        max_file_bytes: 10,
+        ..MeshLoadParams::default()
+    };
+    let e = Mesh::load_with(&p, &small).unwrap_err();
+    assert!(matches!(e, GeometryError::Limit { .. }), "{e}");
+    assert!(e.to_string().contains("cap of 10 bytes"), "{e}");
+    #[cfg(unix)]
+    {
+        let z = dir.path().join("zero.obj");
+        std::os::unix::fs::symlink("/dev/zero", &z).unwrap();
+        let e = Mesh::load(&z).unwrap_err().to_string();
+        assert!(e.contains("not a regular file (a character device)"), "{e}");
+    }
+    std::fs::create_dir(dir.path().join("d.ply")).unwrap();
+    let e = Mesh::load(&dir.path().join("d.ply")).unwrap_err().to_string();
+    assert!(e.contains("not a regular file (a folder)"), "{e}");
+}

@@ -58,14 +58,20 @@ pub const MANIFEST: &str = "manifest.json";
 #[derive(Debug)]
 pub struct OutputDir {
     dir: std::path::PathBuf,
-    created: bool,
+    /// The folders this run created, deepest first (`dir` and missing parents).
+    created: Vec<std::path::PathBuf>,
     written: Vec<String>,
 }
 
 impl OutputDir {
     /// Opens (creating it and its parents if missing) the output folder `dir`.
     pub fn open(dir: &Path) -> Result<OutputDir, Error> {
-        let created = !dir.exists();
+        let created: Vec<std::path::PathBuf> = dir
+            .ancestors()
+            .filter(|a| !a.as_os_str().is_empty())
+            .take_while(|a| !a.exists())
+            .map(Path::to_path_buf)
+            .collect();
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         if !dir.is_dir() {
             return Err(Error::invalid(dir, "output", "not a folder"));
@@ -91,7 +97,7 @@ impl OutputDir {
 
     /// Whether this run created the folder.
     pub fn created(&self) -> bool {
-        self.created
+        !self.created.is_empty()
     }
 
     /// The file names written so far, in order.
@@ -139,18 +145,22 @@ impl OutputDir {
     }
 
     /// After a failure: when this run created the folder, removes the files it wrote there and
-    /// then the folder if nothing else is in it. A folder that existed keeps its files (each is
-    /// complete; the missing manifest tells the run did not finish).
+    /// then the folder and the parents this run created, each if nothing else is in it. A folder
+    /// that existed keeps its files (each is complete; the missing manifest tells the run did
+    /// not finish).
     pub fn abandon(self) {
-        if !self.created {
+        if self.created.is_empty() {
             return;
         }
         for f in &self.written {
             let _ = std::fs::remove_file(self.dir.join(f));
         }
-        let _ = clean_stale_temps(&self.dir);
-        // Fails, leaving the folder, when anything else is in it.
-        let _ = std::fs::remove_dir(&self.dir);
+        for d in &self.created {
+            // Fails, leaving the folder, when anything else is in it.
+            if std::fs::remove_dir(d).is_err() {
+                break;
+            }
+        }
     }
 }
 
@@ -261,4 +271,85 @@ pub fn write_rendered_exr(path: &Path, img: &crate::Rendered, black: bool) -> Re
         .write_image(&raw, img.width, img.height, color)
         .map_err(|e| Error::encode(path, e.to_string()))?;
     write_atomic(path, &buf.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn output_dir_writes_inside_only_and_closes_with_a_manifest() {
+        let tmp = tempfile::tempdir().unwrap();
+        let d = tmp.path().join("out");
+        let mut out = OutputDir::open(&d).unwrap();
+        assert!(out.created());
+        for bad in ["../../x", "/abs", "a/b", "nul\0", "", "..", "manifest"] {
+            let ext = if bad == "manifest" { "json" } else { "png" };
+            let e = out
+                .file("views[1].name", bad, ext, |p| write_atomic(p, b"x"))
+                .unwrap_err();
+            assert!(e.to_string().contains("views[1].name"), "{bad:?}: {e}");
+        }
+        out.file("views[0].name", "a", "png", |p| write_atomic(p, b"1"))
+            .unwrap();
+        let m = out.finish(serde_json::json!({"model": "m.wtex"})).unwrap();
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&m).unwrap()).unwrap();
+        assert_eq!(v["files"], serde_json::json!(["a.png"]));
+        assert_eq!(v["model"], "m.wtex");
+        assert_eq!(names(&d), vec!["a.png", MANIFEST]);
+        assert_eq!(names(tmp.path()), vec!["out"]);
+        // A second run drops the old manifest at once; failing, it leaves none.
+        let mut again = OutputDir::open(&d).unwrap();
+        assert!(!again.created());
+        assert_eq!(names(&d), vec!["a.png"]);
+        again
+            .file("views[0].name", "b", "png", |p| write_atomic(p, b"2"))
+            .unwrap();
+        again.abandon();
+        assert_eq!(names(&d), vec!["a.png", "b.png"]);
+    }
+
+    #[test]
+    fn a_failed_run_removes_the_folder_it_created() {
+        let tmp = tempfile::tempdir().unwrap();
+        let d = tmp.path().join("new/out");
+        let mut out = OutputDir::open(&d).unwrap();
+        out.file("views[0].name", "a", "png", |p| write_atomic(p, b"1"))
+            .unwrap();
+        let failed = out.file("views[1].name", "b", "png", |p| {
+            Err(Error::io(p, std::io::Error::other("disk full")))
+        });
+        assert!(failed.is_err());
+        out.abandon();
+        assert!(!d.exists() && !tmp.path().join("new").exists());
+    }
+
+    #[test]
+    fn opening_removes_stale_temporaries_only() {
+        let tmp = tempfile::tempdir().unwrap();
+        let d = tmp.path();
+        let stale = d.join(".wavetex-tmpKILLED");
+        let fresh = d.join(".wavetex-tmpLIVE");
+        std::fs::write(&stale, b"half").unwrap();
+        std::fs::write(&fresh, b"half").unwrap();
+        std::fs::File::options()
+            .write(true)
+            .open(&stale)
+            .unwrap()
+            .set_modified(std::time::SystemTime::now() - std::time::Duration::from_secs(600))
+            .unwrap();
+        let out = OutputDir::open(d).unwrap();
+        assert!(!stale.exists() && fresh.exists());
+        out.finish(serde_json::json!({})).unwrap();
+    }
 }
