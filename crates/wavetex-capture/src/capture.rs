@@ -177,13 +177,17 @@ impl Capture {
                 },
             )
         };
-        let mesh_real = root.resolve(file, "mesh", &spec.mesh).map_err(|e| match e {
-            CaptureError::InField { inner, .. } => match *inner {
-                CaptureError::Io { cause, .. } => mesh_error(format!("cannot read mesh: {cause}")),
+        let mesh_real = root
+            .resolve(file, "mesh", &spec.mesh)
+            .map_err(|e| match e {
+                CaptureError::InField { inner, .. } => match *inner {
+                    CaptureError::Io { cause, .. } => {
+                        mesh_error(format!("cannot read mesh: {cause}"))
+                    }
+                    other => other,
+                },
                 other => other,
-            },
-            other => other,
-        })?;
+            })?;
         let mesh = Mesh::load_with(&mesh_real, &params.mesh).map_err(|e| {
             use wavetex_geometry::GeometryError as G;
             match e {

@@ -117,7 +117,11 @@ impl ImageRgb {
 
     /// [`ImageRgb::read`] of a regular file of at most `max_bytes` (a FIFO, a device or a
     /// folder is refused before anything is read).
-    pub fn read_capped(path: &Path, encoding: Encoding, max_bytes: u64) -> Result<Self, CaptureError> {
+    pub fn read_capped(
+        path: &Path,
+        encoding: Encoding,
+        max_bytes: u64,
+    ) -> Result<Self, CaptureError> {
         let file = wavetex_geometry::mesh::open_regular(path, max_bytes)
             .map_err(|e| open_error(path, e))?;
         let mut reader = image::ImageReader::new(std::io::BufReader::new(file));

@@ -37,7 +37,7 @@ pub mod unwrap;
 
 pub use capture::{Capture, View};
 pub use checks::Warning;
-pub use source::ReadParams;
 pub use error::CaptureError;
 pub use image::ImageRgb;
+pub use source::ReadParams;
 pub use unwrap::{unwrap, PatchSequences, Silhouette, UnwrapMethod, UnwrapParams, Unwrapped};

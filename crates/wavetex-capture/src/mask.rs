@@ -101,7 +101,14 @@ pub fn object_masks(capture: &Capture) -> Result<Vec<Vec<bool>>, CaptureError> {
     capture
         .views
         .par_iter()
-        .map(|v| object_mask_in(&v.unfiltered_path, &v.camera, &capture.mesh, capture.root.as_deref()))
+        .map(|v| {
+            object_mask_in(
+                &v.unfiltered_path,
+                &v.camera,
+                &capture.mesh,
+                capture.root.as_deref(),
+            )
+        })
         .collect()
 }
 

@@ -253,11 +253,16 @@ mod tests {
             "{msg}"
         );
         let abs = tmp.path().join("out.png");
-        assert_eq!(root.resolve(&doc, "mesh", &abs).unwrap_err().kind(), "outside");
+        assert_eq!(
+            root.resolve(&doc, "mesh", &abs).unwrap_err().kind(),
+            "outside"
+        );
         #[cfg(unix)]
         {
             std::os::unix::fs::symlink(&abs, cap.join("link.png")).unwrap();
-            let e = root.resolve(&doc, "mesh", &cap.join("link.png")).unwrap_err();
+            let e = root
+                .resolve(&doc, "mesh", &cap.join("link.png"))
+                .unwrap_err();
             assert_eq!(e.kind(), "outside", "{e}");
         }
         let e = root

@@ -475,7 +475,11 @@ pub fn parse_capture_with(file: &Path, params: &ReadParams) -> Result<CaptureSpe
                 "white_reference.unfiltered",
                 &w.unfiltered,
             )?),
-            filtered: dir.join(non_empty_path(file, "white_reference.filtered", &w.filtered)?),
+            filtered: dir.join(non_empty_path(
+                file,
+                "white_reference.filtered",
+                &w.filtered,
+            )?),
         },
         (None, Some(g)) => GainSource::Given(positive3(file, "filtered_gain", g)?),
         (None, None) => {
@@ -554,7 +558,11 @@ fn non_empty_path<'a>(file: &Path, json_path: &str, p: &'a str) -> Result<&'a st
     if p.is_empty() {
         Err(CaptureError::invalid(file, json_path, "empty path"))
     } else if p.contains('\0') {
-        Err(CaptureError::invalid(file, json_path, "path holds a NUL byte"))
+        Err(CaptureError::invalid(
+            file,
+            json_path,
+            "path holds a NUL byte",
+        ))
     } else {
         Ok(p)
     }
@@ -619,7 +627,11 @@ fn validate_views(
                 ));
             }
         }
-        let unfiltered = dir.join(non_empty_path(file, &format!("{p}.unfiltered"), &v.unfiltered)?);
+        let unfiltered = dir.join(non_empty_path(
+            file,
+            &format!("{p}.unfiltered"),
+            &v.unfiltered,
+        )?);
         let filtered = dir.join(non_empty_path(file, &format!("{p}.filtered"), &v.filtered)?);
         out.push(ViewSpec {
             name: v.name,

@@ -124,7 +124,11 @@ fn cases() -> Vec<Case> {
             },
             raw: None,
             kind: "outside",
-            mentions: &["capture.json", "views[1].filtered", "outside the capture folder"],
+            mentions: &[
+                "capture.json",
+                "views[1].filtered",
+                "outside the capture folder",
+            ],
         },
         Case {
             name: "absolute mesh path",
@@ -143,8 +147,11 @@ fn cases() -> Vec<Case> {
                 let outside = d.join("../outside-white.png");
                 png(&outside, 8, 8, [200, 200, 200]);
                 std::fs::remove_file(d.join("white/filtered.png")).unwrap();
-                std::os::unix::fs::symlink(outside.canonicalize().unwrap(), d.join("white/filtered.png"))
-                    .unwrap();
+                std::os::unix::fs::symlink(
+                    outside.canonicalize().unwrap(),
+                    d.join("white/filtered.png"),
+                )
+                .unwrap();
             },
             raw: None,
             kind: "outside",
@@ -233,7 +240,11 @@ fn cases() -> Vec<Case> {
         Case {
             name: "vertex at 1e30",
             mutate: |d, _| {
-                std::fs::write(d.join("mesh.obj"), format!("{CUBE_OBJ}v 1e30 1e30 1e30\nf 1 2 9\n")).unwrap()
+                std::fs::write(
+                    d.join("mesh.obj"),
+                    format!("{CUBE_OBJ}v 1e30 1e30 1e30\nf 1 2 9\n"),
+                )
+                .unwrap()
             },
             raw: None,
             kind: "invalid",

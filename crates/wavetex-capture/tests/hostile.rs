@@ -38,7 +38,12 @@ fn view(name: &str, z: f64) -> Value {
 fn write_valid(dir: &Path) -> Value {
     std::fs::write(dir.join("mesh.obj"), CUBE_OBJ).unwrap();
     for n in ["000", "001"] {
-        png(&dir.join(format!("unfiltered/{n}.png")), W, H, [120, 110, 100]);
+        png(
+            &dir.join(format!("unfiltered/{n}.png")),
+            W,
+            H,
+            [120, 110, 100],
+        );
         png(&dir.join(format!("filtered/{n}.png")), W, H, [60, 50, 40]);
     }
     png(&dir.join("white/unfiltered.png"), W, H, [200, 200, 200]);
@@ -162,7 +167,10 @@ fn files_over_the_caps_are_refused_with_the_cap_in_the_message() {
     let e = Capture::open_with(&cap, &mesh_cap).unwrap_err();
     assert_eq!(e.kind(), "limit", "{e}");
     let msg = e.to_string();
-    assert!(msg.contains("mesh") && msg.contains("cap of 100 bytes"), "{msg}");
+    assert!(
+        msg.contains("mesh") && msg.contains("cap of 100 bytes"),
+        "{msg}"
+    );
     let json_cap = ReadParams {
         max_json_bytes: 64,
         ..ReadParams::default()
@@ -249,8 +257,11 @@ fn nonsense_that_is_accepted_is_warned_about_with_its_field() {
             |d, _| {
                 // Stretches x alone: the triangles spanning x collapse, the x = +-0.5 faces stay.
                 // (The sliver to it is dropped as degenerate; the vertex stays in the mesh.)
-                std::fs::write(d.join("mesh.obj"), format!("{CUBE_OBJ}v 1e30 0 0\nf 1 2 9\n"))
-                    .unwrap()
+                std::fs::write(
+                    d.join("mesh.obj"),
+                    format!("{CUBE_OBJ}v 1e30 0 0\nf 1 2 9\n"),
+                )
+                .unwrap()
             },
             "mesh",
             "collapse under the model's position quantisation",
@@ -278,7 +289,11 @@ fn duplicate_json_keys_are_warned_about_with_their_path() {
     let v = write_valid(&cap);
     let text = serde_json::to_string_pretty(&v).unwrap();
     // A second `mesh` at the top and a second `fx` in view 1's camera.
-    let text = text.replacen("\"mesh\": \"mesh.obj\",", "\"mesh\": \"x.obj\", \"mesh\": \"mesh.obj\",", 1);
+    let text = text.replacen(
+        "\"mesh\": \"mesh.obj\",",
+        "\"mesh\": \"x.obj\", \"mesh\": \"mesh.obj\",",
+        1,
+    );
     let k = text.rfind("\"fx\": 20.0,").unwrap();
     let text = format!("{}\"fx\": 1.0, {}", &text[..k], &text[k..]);
     std::fs::write(cap.join("capture.json"), text).unwrap();

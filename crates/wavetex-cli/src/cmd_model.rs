@@ -259,13 +259,16 @@ fn render_into(
     for (i, v) in views.iter().enumerate() {
         let t = std::time::Instant::now();
         let img = model.render(&v.camera, &v.light, v.turntable_deg, &opts);
-        let path = out.file(&format!("views[{i}].name"), &v.name, ext, |path| {
-            match args.format {
+        let path = out.file(
+            &format!("views[{i}].name"),
+            &v.name,
+            ext,
+            |path| match args.format {
                 FormatArg::Png8 => wavetex::io::write_rendered_png(path, &img, false, args.black),
                 FormatArg::Png16 => wavetex::io::write_rendered_png(path, &img, true, args.black),
                 FormatArg::Exr => wavetex::io::write_rendered_exr(path, &img, args.black),
-            }
-        })?;
+            },
+        )?;
         writeln!(
             std::io::stdout().lock(),
             "{} ({:.0} ms)",

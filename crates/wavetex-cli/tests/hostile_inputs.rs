@@ -77,14 +77,7 @@ fn render_never_writes_outside_its_output_folder() {
         let views = deep.join("views.json");
         write_json(&views, &v);
         let out = deep.join("renders");
-        let err = fails(&[
-            "render",
-            s(&model),
-            "--views",
-            s(&views),
-            "-o",
-            s(&out),
-        ]);
+        let err = fails(&["render", s(&model), "--views", s(&views), "-o", s(&out)]);
         assert!(err.contains("views[1].name"), "{bad:?}: {err}");
         assert!(!out.exists(), "{bad:?}: render created {}", out.display());
     }
@@ -103,7 +96,10 @@ fn capture_check_and_build_refuse_names_that_are_not_file_names() {
     v["views"][2]["name"] = json!("../../x");
     write_json(&file, &v);
     let err = fails(&["capture", "check", s(&cap)]);
-    assert!(err.contains("views[2].name") && err.contains("capture.json"), "{err}");
+    assert!(
+        err.contains("views[2].name") && err.contains("capture.json"),
+        "{err}"
+    );
     let model = tmp.path().join("m.wtex");
     let err = fails(&["build", s(&cap), "-o", s(&model), "--quiet"]);
     assert!(err.contains("views[2].name"), "{err}");
@@ -179,7 +175,10 @@ fn capture_check_refuses_what_build_would_and_names_the_field() {
     obj.push_str(&format!("v 1e30 1e30 1e30\nf 1 2 {}\n", n + 1));
     std::fs::write(&mesh, obj).unwrap();
     let err = fails(&["capture", "check", s(&cap)]);
-    assert!(err.contains("mesh") && err.contains("quantisation"), "{err}");
+    assert!(
+        err.contains("mesh") && err.contains("quantisation"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -242,7 +241,10 @@ fn render_writes_a_manifest_last_and_runs_clean_stale_temporaries() {
         .iter()
         .map(|f| f.as_str().unwrap())
         .collect();
-    assert_eq!(files, ["000.png", "001.png", "002.png", "003.png", "004.png", "005.png"]);
+    assert_eq!(
+        files,
+        ["000.png", "001.png", "002.png", "003.png", "004.png", "005.png"]
+    );
     assert_eq!(m["options"]["format"], "png8");
     for f in &files {
         assert!(out.join(f).is_file());

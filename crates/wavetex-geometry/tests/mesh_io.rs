@@ -201,7 +201,10 @@ fn a_face_over_the_corner_limit_is_refused_with_the_limit() {
     let e = Mesh::load(&p).unwrap_err();
     assert!(matches!(e, GeometryError::Limit { .. }), "{e}");
     let msg = e.to_string();
-    assert!(msg.contains("face 0 has 2000 vertices") && msg.contains("1024"), "{msg}");
+    assert!(
+        msg.contains("face 0 has 2000 vertices") && msg.contains("1024"),
+        "{msg}"
+    );
     let wide = MeshLoadParams {
         max_face_vertices: n,
         ..MeshLoadParams::default()
@@ -230,6 +233,8 @@ fn only_regular_files_under_the_cap_are_read() {
         assert!(e.contains("not a regular file (a character device)"), "{e}");
     }
     std::fs::create_dir(dir.path().join("d.ply")).unwrap();
-    let e = Mesh::load(&dir.path().join("d.ply")).unwrap_err().to_string();
+    let e = Mesh::load(&dir.path().join("d.ply"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("not a regular file (a folder)"), "{e}");
 }
