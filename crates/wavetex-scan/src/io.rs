@@ -259,7 +259,8 @@ pub fn read_ply_points(path: &Path) -> Result<Vec<Point3<f64>>> {
     Ok(points)
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder, fsync, rename.
+/// Writes `bytes` to `path` atomically: a temporary file `.wavetex-tmp-NAME.PID` in the same
+/// folder, fsync, rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
@@ -269,7 +270,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    // The workspace's temporary-file prefix (`wavetex_codec::atomic::TEMP_PREFIX`), so that
+    // `wavetex_codec::atomic::clean_stale_temps` recognises a leftover of a killed run.
+    let tmp = dir.join(format!(".wavetex-tmp-{name}.{}", std::process::id()));
     let result = (|| -> std::io::Result<()> {
         let mut f = File::create(&tmp)?;
         f.write_all(bytes)?;
