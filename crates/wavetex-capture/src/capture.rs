@@ -181,9 +181,7 @@ impl Capture {
             .resolve(file, "mesh", &spec.mesh)
             .map_err(|e| match e {
                 CaptureError::InField { inner, .. } => match *inner {
-                    CaptureError::Io { cause, .. } => {
-                        mesh_error(format!("cannot read mesh: {cause}"))
-                    }
+                    CaptureError::Io { cause, .. } => mesh_error(format!("cannot read: {cause}")),
                     other => other,
                 },
                 other => other,
@@ -199,7 +197,7 @@ impl Capture {
                         message,
                     },
                 ),
-                G::Io { cause, .. } => mesh_error(format!("cannot read mesh: {cause}")),
+                G::Io { cause, .. } => mesh_error(format!("cannot read: {cause}")),
                 G::Decode { message, .. } => mesh_error(format!("cannot decode: {message}")),
                 G::InvalidMesh { message, .. } => mesh_error(message),
                 other => mesh_error(other.to_string()),

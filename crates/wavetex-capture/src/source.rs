@@ -33,8 +33,9 @@ pub const DEFAULT_MAX_TOTAL_PIXELS: u64 = 1 << 30;
 /// Default of [`ReadParams::max_image_bytes`]: 1 GiB per image file.
 pub const DEFAULT_MAX_IMAGE_BYTES: u64 = 1 << 30;
 
-/// Default of [`ReadParams::max_json_bytes`]: 256 MiB for `capture.json` or a views document.
-pub const DEFAULT_MAX_JSON_BYTES: u64 = 256 << 20;
+/// Default of [`ReadParams::max_json_bytes`]: 64 MiB for `capture.json` or a views document
+/// (65,536 views of about 1 KB each).
+pub const DEFAULT_MAX_JSON_BYTES: u64 = 64 << 20;
 
 /// Longest accepted view name, in bytes (a file name is at most 255 bytes on common file
 /// systems; an extension is appended).
