@@ -89,6 +89,8 @@ pub fn object_mask_in(
                         root: root.to_path_buf(),
                     });
                 }
+                // What was checked is what is read.
+                return read_mask(&resolved, camera.width, camera.height);
             }
             read_mask(&p, camera.width, camera.height)
         }

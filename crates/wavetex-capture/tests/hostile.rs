@@ -308,3 +308,37 @@ fn duplicate_json_keys_are_warned_about_with_their_path() {
     // The last value is the one used.
     assert_eq!(c.views[1].camera.fx, 20.0);
 }
+
+#[test]
+fn a_mask_outside_the_capture_folder_is_refused_unless_allowed() {
+    use wavetex_capture::mask::object_masks;
+    let (tmp, cap) = capture_dir();
+    let mut v = write_valid(&cap);
+    // Images at the capture's root: their masks would be `../mask/NAME` (outside).
+    for (k, n) in ["000", "001"].iter().enumerate() {
+        std::fs::rename(
+            cap.join(format!("unfiltered/{n}.png")),
+            cap.join(format!("{n}.png")),
+        )
+        .unwrap();
+        v["views"][k]["unfiltered"] = json!(format!("{n}.png"));
+        png(
+            &tmp.path().join(format!("mask/{n}.png")),
+            W,
+            H,
+            [255, 255, 255],
+        );
+    }
+    write_json(&cap, &v);
+    let c = Capture::open(&cap).unwrap();
+    let e = object_masks(&c).unwrap_err();
+    assert_eq!(e.kind(), "outside", "{e}");
+    assert!(e.to_string().contains("mask"), "{e}");
+    let allowed = ReadParams {
+        allow_outside_paths: true,
+        ..ReadParams::default()
+    };
+    let c = Capture::open_with(&cap, &allowed).unwrap();
+    let masks = object_masks(&c).unwrap();
+    assert!(masks.iter().all(|m| m.iter().all(|&b| b)));
+}
