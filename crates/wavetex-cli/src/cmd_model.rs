@@ -6,7 +6,7 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use wavetex::model::Model;
 use wavetex::{BuildParams, RenderOptions, ResidualMode};
-use wavetex_capture::spec::load_views;
+use wavetex_capture::spec::load_views_with;
 use wavetex_capture::Capture;
 
 use crate::progress::Bars;
@@ -204,13 +204,25 @@ pub struct RenderArgs {
     /// Composite over black instead of leaving the background transparent.
     #[arg(long)]
     pub black: bool,
+    /// Refuse views of more pixels than this (the rasterizer holds 16 samples of 21 bytes per
+    /// pixel: 2^23 pixels take about 2.8 GB).
+    #[arg(long, default_value_t = RENDER_MAX_VIEW_PIXELS)]
+    pub max_view_pixels: u64,
 }
+
+/// Default of `render --max-view-pixels`: 2^23 (e.g. 4096 x 2048).
+pub const RENDER_MAX_VIEW_PIXELS: u64 = 1 << 23;
 
 pub fn render(args: RenderArgs) -> anyhow::Result<()> {
     let model = Model::open(&args.model)
         .with_context(|| format!("reading model {}", args.model.display()))?;
-    // The views document's names were checked as file names when it was read.
-    let views = load_views(&args.views)?;
+    // The views document's names were checked as file names when it was read, its view sizes
+    // against the limit before anything is allocated.
+    let read = wavetex_capture::ReadParams {
+        max_view_pixels: args.max_view_pixels,
+        ..wavetex_capture::ReadParams::default()
+    };
+    let views = load_views_with(&args.views, &read)?;
     let mut out = wavetex::io::OutputDir::open(&args.output)?;
     match render_into(&model, &views, &args, &mut out) {
         Ok(()) => {

@@ -81,6 +81,19 @@ fn render_never_writes_outside_its_output_folder() {
         assert!(err.contains("views[1].name"), "{bad:?}: {err}");
         assert!(!out.exists(), "{bad:?}: render created {}", out.display());
     }
+    // A view too large to rasterize is refused before anything is allocated, with the limit.
+    let mut v = json!({"views": [doc["views"][0].clone()]});
+    v["views"][0]["camera"]["width"] = json!(32768);
+    v["views"][0]["camera"]["height"] = json!(32768);
+    let views = deep.join("huge.json");
+    write_json(&views, &v);
+    let out = deep.join("renders");
+    let err = fails(&["render", s(&model), "--views", s(&views), "-o", s(&out)]);
+    assert!(
+        err.contains("views[0].camera") && err.contains("8388608"),
+        "{err}"
+    );
+    assert!(!out.exists());
     // Nothing landed where the names pointed.
     assert!(!tmp.path().join("x.png").exists());
     assert!(!deep.join("x.png").exists() && !tmp.path().join("a/x.png").exists());
