@@ -296,6 +296,47 @@ fn render_into(
     Ok(())
 }
 
+/// `wavetex export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// Model file.
+    pub model: PathBuf,
+    /// Output glTF binary (.glb).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Factor from K_d to the base colour (pi: K_d = albedo / pi in consistent units).
+    #[arg(long, default_value_t = std::f64::consts::PI)]
+    pub albedo_scale: f64,
+    /// Print nothing but errors.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn export(args: ExportArgs) -> anyhow::Result<()> {
+    let model = Model::open(&args.model)
+        .with_context(|| format!("reading model {}", args.model.display()))?;
+    let r = wavetex::export::export_glb(
+        &model,
+        &args.output,
+        &wavetex::export::ExportParams {
+            albedo_scale: args.albedo_scale,
+        },
+    )
+    .with_context(|| format!("writing {}", args.output.display()))?;
+    if !args.quiet {
+        println!(
+            "wrote {} ({} bytes): {} triangles, {} x {} textures; base colour clipped at 1 on {:.1}% of texels",
+            args.output.display(),
+            r.bytes,
+            r.triangles,
+            r.texture_width,
+            r.texture_height,
+            100.0 * r.clipped_fraction
+        );
+    }
+    Ok(())
+}
+
 /// `wavetex inspect`.
 #[derive(Debug, Args)]
 pub struct InspectArgs {

@@ -32,6 +32,8 @@ enum Command {
     Render(cmd_model::RenderArgs),
     /// Show a model file's sections and options.
     Inspect(cmd_model::InspectArgs),
+    /// Export a model as glTF 2.0 (.glb): mesh, UV layout, base colour and roughness textures.
+    Export(cmd_model::ExportArgs),
     /// Build at several keep ratios and write an evaluation report.
     Eval(cmd_eval::EvalArgs),
     /// Write a synthetic capture with known ground truth.
@@ -53,6 +55,7 @@ fn main() -> std::process::ExitCode {
         Command::Build(a) => cmd_model::build(a),
         Command::Render(a) => cmd_model::render(a),
         Command::Inspect(a) => cmd_model::inspect(a),
+        Command::Export(a) => cmd_model::export(a),
         Command::Eval(a) => cmd_eval::eval_cmd(a),
         Command::Synth(a) => cmd_eval::synth_cmd(a),
         Command::Demo(a) => cmd_eval::demo_cmd(a),

@@ -20,6 +20,7 @@ pub mod build;
 pub mod demo;
 mod error;
 pub mod eval;
+pub mod export;
 pub mod fitdump;
 pub mod io;
 pub mod model;
