@@ -245,10 +245,44 @@ pub struct InspectArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Most memory decoding the model may take: bytes, or a number with K, M or G (powers of
+    /// 1024). A file whose header asks for more is refused, naming the section.
+    #[arg(long, value_parser = parse_memory, default_value = "1G")]
+    pub max_memory: u64,
+}
+
+/// Parses a memory size for `--max-memory`: `1073741824`, `512M`, `1.5G`, `64KiB`.
+pub fn parse_memory(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let scale: u64 = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1,
+        "k" | "kb" | "kib" => 1 << 10,
+        "m" | "mb" | "mib" => 1 << 20,
+        "g" | "gb" | "gib" => 1 << 30,
+        "t" | "tb" | "tib" => 1 << 40,
+        other => return Err(format!("unknown unit {other:?} (use K, M or G)")),
+    };
+    let v: f64 = num
+        .parse()
+        .map_err(|_| format!("{s:?} is not a size (e.g. 512M, 2G)"))?;
+    let bytes = v * scale as f64;
+    if !(bytes.is_finite() && bytes >= 1.0 && bytes < u64::MAX as f64) {
+        return Err(format!("{s:?} is not a positive size"));
+    }
+    Ok(bytes as u64)
+}
+
+/// The decoder limits for a `--max-memory` value.
+pub fn limits_for(max_memory: u64) -> wavetex::Limits {
+    wavetex::Limits::with_max_alloc(max_memory)
 }
 
 pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
-    let model = Model::open(&args.model)
+    let model = Model::open_with(&args.model, &limits_for(args.max_memory))
         .with_context(|| format!("reading model {}", args.model.display()))?;
     let sections: Vec<_> = model
         .sections
@@ -285,4 +319,21 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
         model.mesh.triangles.len()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_memory;
+
+    #[test]
+    fn memory_sizes() {
+        assert_eq!(parse_memory("1073741824"), Ok(1 << 30));
+        assert_eq!(parse_memory("512M"), Ok(512 << 20));
+        assert_eq!(parse_memory("1.5G"), Ok(3 << 29));
+        assert_eq!(parse_memory("64KiB"), Ok(64 << 10));
+        assert_eq!(parse_memory(" 2 gb "), Ok(2 << 30));
+        for bad in ["", "M", "-1G", "0", "1X", "1e400", "1.2.3G"] {
+            assert!(parse_memory(bad).is_err(), "{bad:?} accepted");
+        }
+    }
 }

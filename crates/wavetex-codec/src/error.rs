@@ -62,6 +62,21 @@ pub enum CodecError {
         /// Which size and which limit.
         what: String,
     },
+    /// Decoding would need more memory than the caller's [`crate::limits::Limits`] allow.
+    #[error(
+        "{what}: decoding needs about {}, above the memory limit of {} (Limits::max_alloc, \
+         `--max-memory`)",
+        crate::limits::human_bytes(*needed),
+        crate::limits::human_bytes(*limit)
+    )]
+    MemoryLimit {
+        /// What asked for the memory (section, counts).
+        what: String,
+        /// Estimated bytes.
+        needed: u64,
+        /// The budget left.
+        limit: u64,
+    },
     /// The caller passed arguments that cannot be encoded.
     #[error("invalid input: {what}")]
     InvalidInput {

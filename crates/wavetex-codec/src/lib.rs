@@ -15,6 +15,8 @@
 //!   (Edgebreaker class, any topology) and multi-parallelogram-predicted quantised positions, all
 //!   range-coded; vertices and triangles are reordered, and the encoder returns the decoded mesh
 //!   with the maps back to the input.
+//! - [`limits::Limits`]: the caller's memory budget for one decode, on top of the bounds the input
+//!   length sets.
 //! - [`container::Container`]: the `.wtex` file: magic, version, a CRC-32-protected section table
 //!   and sections, the first being JSON metadata; atomic writes.
 //!
@@ -29,9 +31,11 @@ pub mod coeff;
 pub mod container;
 mod error;
 pub mod image;
+pub mod limits;
 pub mod mesh;
 pub mod quant;
 pub mod rc;
 pub mod tree;
 
 pub use error::{CodecError, Result};
+pub use limits::Limits;

@@ -37,6 +37,7 @@
 //! position stream (rest)`.
 
 use crate::error::{CodecError, Result};
+use crate::limits::Limits;
 use crate::rc::{Context, Decoder, Encoder, ExpGolomb};
 use std::collections::{HashMap, HashSet};
 
@@ -85,7 +86,8 @@ const HEADER: usize = 2 + 4 + 4 + 24 + 4;
 /// at most `8 n / 0.193 < 42 n` triangles or vertices; the decoder checks the declared counts
 /// against that before allocating (real meshes: about 7 triangles per connectivity byte).
 const FLOOR: u16 = 4096;
-const PER_BYTE: usize = 42;
+/// Most triangles (or vertices) one byte of a connectivity (position) stream can hold.
+pub const PER_BYTE: usize = 42;
 
 #[derive(Clone, Copy)]
 struct Quant {
@@ -979,10 +981,29 @@ impl<'a> Cursor<'a> {
     }
 }
 
-/// Decodes a mesh. Declared counts are checked against what the stream's length can hold before
-/// allocating (see `docs/FORMAT.md`), and every reference against the vertices known so far.
-/// Never panics.
+/// Peak bytes the mesh decoder (and a caller's geometry built from its output) may hold per
+/// declared triangle and per declared vertex: the traversal's triangles, half-edge map, per-vertex
+/// edge lists and stack, the quantised and decoded positions (measured on real meshes, with
+/// headroom: `tests/mesh.rs`).
+pub const DECODE_BYTES_PER_TRIANGLE: u64 = 192;
+/// See [`DECODE_BYTES_PER_TRIANGLE`].
+pub const DECODE_BYTES_PER_VERTEX: u64 = 192;
+
+/// Estimated peak bytes of decoding a mesh of `nv` vertices and `nt` triangles.
+pub fn decode_estimate(nv: u64, nt: u64) -> u64 {
+    nv.saturating_mul(DECODE_BYTES_PER_VERTEX)
+        .saturating_add(nt.saturating_mul(DECODE_BYTES_PER_TRIANGLE))
+}
+
+/// Decodes a mesh with the default [`Limits`] ([`decode_mesh_with`]).
 pub fn decode_mesh(data: &[u8]) -> Result<DecodedMesh> {
+    decode_mesh_with(data, &mut Limits::default())
+}
+
+/// Decodes a mesh. Declared counts are checked against what the stream's length can hold before
+/// allocating (see `docs/FORMAT.md`), then their estimated memory ([`decode_estimate`]) is taken
+/// out of `limits`; every reference is checked against the vertices known so far. Never panics.
+pub fn decode_mesh_with(data: &[u8], limits: &mut Limits) -> Result<DecodedMesh> {
     let mut c = Cursor { b: data, pos: 0 };
     let h = c.take(2, "header")?;
     if h[0] != VERSION {
@@ -1030,6 +1051,10 @@ pub fn decode_mesh(data: &[u8]) -> Result<DecodedMesh> {
             PER_BYTE * pbytes.len()
         )));
     }
+    limits.reserve(
+        format!("mesh stream of {nv} vertices and {nt} triangles"),
+        decode_estimate(nv as u64, nt as u64),
+    )?;
     let mut io = Dec {
         d: Decoder::new(conn),
         len: conn.len(),

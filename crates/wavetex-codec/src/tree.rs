@@ -30,6 +30,9 @@ pub const ROW_CLASSES: usize = 16;
 pub const COL_CLASSES: usize = 64;
 const UNARY: usize = 10;
 const SIG_PER: usize = 3 * 3 * 2;
+/// Most coded positions (significance bins) one byte of a tree-coder stream can hold: each costs
+/// at least `-log2(1 - 71/32768)` = 0.0031 bits.
+pub const SIG_BINS_PER_BYTE: usize = 2600;
 
 /// The two trees of a coefficient matrix.
 #[derive(Debug, Clone, Copy)]
@@ -216,10 +219,24 @@ impl TreeCoder {
         let mut q = vec![0i32; n];
         let mut m = Model::new();
         let mut dec = Decoder::new(data);
+        // Every row of a nonzero column codes a significance bin, and no bin costs less than
+        // 0.0031 bits (the adaptive estimate's extreme, P = 71/32768), so the stream's length
+        // bounds the rows it can describe: checked before each nonzero column is decoded, which
+        // bounds the decoding time by the input length.
+        let max_bins = SIG_BINS_PER_BYTE.saturating_mul(data.len().saturating_add(8));
+        let mut bins = 0usize;
         for c in 0..cols {
             let cc = self.col_class[c] as usize;
             if !dec.bit(&mut m.col[cc]) {
                 continue;
+            }
+            bins = bins.saturating_add(rows);
+            if bins > max_bins {
+                return Err(CodecError::limits(format!(
+                    "tree coder stream: column {c} makes {bins} coded positions; {} bytes hold at \
+                     most {max_bins}",
+                    data.len()
+                )));
             }
             for r in 0..rows {
                 let (ctx, pc) = self.sig_ctx(&q, r, c, cols);
@@ -338,6 +355,36 @@ mod tests {
             long.extend_from_slice(&[0x55; 16]);
             assert!(coder.decode(&long).is_err());
         }
+    }
+
+    /// The per-byte bound holds for the cheapest valid stream (one long column of zeros but one)
+    /// and refuses a stream too short for the rows it would have to describe.
+    #[test]
+    fn rows_per_byte_bound() {
+        let rows = 1_000_000;
+        let rp: Vec<u32> = (0..rows)
+            .map(|r| if r == 0 { NO_PARENT } else { (r - 1) as u32 })
+            .collect();
+        let rc = vec![0u8; rows];
+        let coder = TreeCoder::new(&TreeShape {
+            row_parent: &rp,
+            row_class: &rc,
+            col_parent: &[NO_PARENT],
+            col_class: &[0],
+        })
+        .unwrap();
+        let mut q = vec![0i32; rows];
+        q[rows / 2] = 1;
+        let bytes = coder.encode(&q).unwrap();
+        assert!(
+            rows <= SIG_BINS_PER_BYTE * (bytes.len() + 8),
+            "{rows} rows in {} bytes: the bound would refuse a valid stream",
+            bytes.len()
+        );
+        assert_eq!(coder.decode(&bytes).unwrap(), q);
+        let e = coder.decode(&bytes[..8]).unwrap_err();
+        assert!(matches!(e, CodecError::Limits { .. }), "{e}");
+        assert!(e.to_string().contains("8 bytes"), "{e}");
     }
 
     #[test]

@@ -36,3 +36,4 @@ pub use build::{build, BuildParams, BuildReport, Built};
 pub use error::Error;
 pub use model::{Layout, Meta, Model, RenderOptions, Rendered, ResidualMode};
 pub use progress::{NoProgress, Progress};
+pub use wavetex_codec::Limits;

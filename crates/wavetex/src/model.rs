@@ -1,7 +1,9 @@
 //! A decoded Wavelet-Texture model ([`Model`]) and rendering it for any camera and light.
 //!
 //! [`Model::from_bytes`] reads the container, decodes the mesh, rebuilds the atlas from its
-//! layout, decodes the parameter maps, the captured conditions and the residual.
+//! layout, decodes the parameter maps, the captured conditions and the residual; with
+//! [`Model::from_bytes_with`] the caller sets the [`Limits`] (memory budget, texels, views) that
+//! are checked against the header before anything is allocated ([`decode_estimate`]).
 //! [`Model::texel_values`] evaluates the reflection models per texel for a condition (with cast
 //! shadows from a shadow map) and adds the residual blended from the nearest captured conditions;
 //! [`Model::render`] rasterizes the result with sub-pixel coverage.
@@ -11,7 +13,8 @@ use std::path::Path;
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 use wavetex_codec::container::Container;
-use wavetex_codec::mesh::decode_mesh;
+use wavetex_codec::mesh::decode_mesh_with;
+use wavetex_codec::Limits;
 use wavetex_geometry::{
     rasterize, Atlas, Camera, Light, Mesh, RasterParams, ShadowMap, ShadowParams,
 };
@@ -19,7 +22,7 @@ use wavetex_reflectance::{shade_texels, Parameters, ViewCondition};
 use wavetex_render::{residual_weights, Condition};
 
 use crate::residual::{decode_residual, TexelViews};
-use crate::sections::{decode_atlas, decode_conditions, decode_params};
+use crate::sections::{decode_atlas_with, decode_conditions, decode_params, MAX_VIEWS};
 use crate::surface::{decode_params_surface, decode_surface, surface_weights};
 use crate::Error;
 
@@ -156,15 +159,74 @@ pub struct Model {
     pub file_bytes: usize,
 }
 
+/// Peak bytes a decode holds per atlas texel, besides the residual: the atlas (triangle,
+/// barycentrics, position and normal: 76), the surface weights (4), the parameters (29) and the
+/// parameter decoders' transient state (RAHT tree, coefficients, values), with headroom. Measured
+/// by `tests/limits.rs` with a counting allocator, which also checks that the estimate holds.
+pub const DECODE_BYTES_PER_TEXEL: u64 = 512;
+/// Peak bytes a decode holds per texel, view and residual component: the decoded residual (3
+/// `f32`) and up to three transient copies in the decoders (quantised values, coefficients,
+/// transformed rows).
+pub const DECODE_BYTES_PER_TEXEL_VIEW: u64 = 64;
+/// Fixed overhead of a decode (coder contexts, plans, tables).
+pub const DECODE_BYTES_FIXED: u64 = 4 << 20;
+
+/// Estimated peak bytes of decoding a model of `texels` atlas texels, `views` captured views and
+/// `components` residual components, besides the mesh
+/// ([`wavetex_codec::mesh::decode_estimate`]) and the file itself. [`Model::from_bytes_with`]
+/// refuses a file whose estimate is above [`Limits::max_alloc`] before it allocates anything
+/// that depends on these counts.
+pub fn decode_estimate(texels: u64, views: u64, components: u64) -> u64 {
+    let per_texel = views
+        .saturating_mul(components)
+        .saturating_mul(DECODE_BYTES_PER_TEXEL_VIEW)
+        .saturating_add(DECODE_BYTES_PER_TEXEL);
+    texels
+        .saturating_mul(per_texel)
+        .saturating_add(DECODE_BYTES_FIXED)
+}
+
 impl Model {
-    /// Reads a model file.
+    /// Reads a model file with the default [`Limits`].
     pub fn open(path: &Path) -> Result<Model, Error> {
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        Self::from_bytes(&bytes)
+        Self::open_with(path, &Limits::default())
     }
 
-    /// Decodes a model from the bytes of a `.wtex` file.
+    /// Reads a model file, refusing one larger than `limits.max_alloc` before reading it, then
+    /// decodes it with [`Model::from_bytes_with`].
+    pub fn open_with(path: &Path, limits: &Limits) -> Result<Model, Error> {
+        let len = std::fs::metadata(path)
+            .map_err(|e| Error::io(path, e))?
+            .len();
+        // The file is held twice (as read, and as the container's sections).
+        limits
+            .check(
+                format!("{}: a file of {len} bytes", path.display()),
+                2 * len,
+            )
+            .map_err(Error::Codec)?;
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        Self::from_bytes_with(&bytes, limits)
+    }
+
+    /// Decodes a model from the bytes of a `.wtex` file with the default [`Limits`]
+    /// ([`Model::from_bytes_with`]).
     pub fn from_bytes(bytes: &[u8]) -> Result<Model, Error> {
+        Self::from_bytes_with(bytes, &Limits::default())
+    }
+
+    /// Decodes a model from the bytes of a `.wtex` file. Every size the file declares is first
+    /// bounded by what its byte length can justify (in each section decoder) and then by
+    /// `limits`: the metadata's texel, view and component counts give the decode's peak memory
+    /// ([`decode_estimate`]), refused above [`Limits::max_alloc`] before the mesh is decoded; the
+    /// mesh's own estimate comes out of the same budget. A refusal is an [`Error::Section`]
+    /// naming the section and holding a [`CodecError::MemoryLimit`] or [`CodecError::Limits`]
+    /// that states the limit.
+    ///
+    /// [`CodecError::MemoryLimit`]: wavetex_codec::CodecError::MemoryLimit
+    /// [`CodecError::Limits`]: wavetex_codec::CodecError::Limits
+    pub fn from_bytes_with(bytes: &[u8], limits: &Limits) -> Result<Model, Error> {
+        let mut budget = *limits;
         let c = Container::from_bytes(bytes)?;
         let meta: Meta = serde_json::from_value(c.meta()?).map_err(|e| {
             Error::Codec(wavetex_codec::CodecError::Corrupt {
@@ -181,22 +243,20 @@ impl Model {
         }
         wavetex_wavelet::Wavelet::from_name(&meta.wavelet)
             .map_err(|e| section_error("META", Error::from(e)))?;
-        let m =
-            decode_mesh(c.require(&tags::MESH)?).map_err(|e| section_error("MESH", e.into()))?;
+        let components: u64 = match meta.residual {
+            ResidualMode::Separate => 2,
+            ResidualMode::Unfiltered => 1,
+        };
+        reserve_for_meta(&meta, components, &mut budget)
+            .map_err(|e| section_error("META", Error::Codec(e)))?;
+        let m = decode_mesh_with(c.require(&tags::MESH)?, &mut budget)
+            .map_err(|e| section_error("MESH", e.into()))?;
         let mesh = mesh_from_decoded(&m).map_err(|e| section_error("MESH", e))?;
-        let atlas = decode_atlas(&mesh, c.require(&tags::ATLAS)?, meta.texels)
+        drop(m);
+        let atlas = decode_atlas_with(&mesh, c.require(&tags::ATLAS)?, meta.texels, &budget)
             .map_err(|e| section_error("ATLS", e))?;
         let conditions =
             decode_conditions(c.require(&tags::COND)?).map_err(|e| section_error("COND", e))?;
-        let weights = (meta.layout == Layout::Surface).then(|| {
-            let centers: Vec<Point3<f64>> = conditions.iter().map(|c| c.camera_center).collect();
-            surface_weights(&atlas, &centers)
-        });
-        let params = match &weights {
-            None => decode_params(&atlas, c.require(&tags::PARAMS)?, &meta.wavelet),
-            Some(w) => decode_params_surface(&atlas, c.require(&tags::PARAMS)?, w),
-        }
-        .map_err(|e| section_error("PARM", e))?;
         if conditions.len() != meta.views {
             return Err(section_error(
                 "COND",
@@ -208,16 +268,34 @@ impl Model {
             ));
         }
         let resd = c.require(&tags::RESIDUAL)?;
+        // The residual's component count (byte 5 of both layouts' headers) decides its memory:
+        // it must be the one reserved for.
+        if let Some(&n) = resd.get(5) {
+            if u64::from(n) != components {
+                return Err(section_error(
+                    "RESD",
+                    Error::corrupt(format!(
+                        "{n} components, the metadata says {:?}",
+                        meta.residual
+                    )),
+                ));
+            }
+        }
+        let weights = (meta.layout == Layout::Surface).then(|| {
+            let centers: Vec<Point3<f64>> = conditions.iter().map(|c| c.camera_center).collect();
+            surface_weights(&atlas, &centers)
+        });
+        let params = match &weights {
+            None => decode_params(&atlas, c.require(&tags::PARAMS)?, &meta.wavelet),
+            Some(w) => decode_params_surface(&atlas, c.require(&tags::PARAMS)?, w),
+        }
+        .map_err(|e| section_error("PARM", e))?;
         let residual = match &weights {
             None => decode_residual(&atlas, resd, &meta.wavelet, conditions.len()),
             Some(w) => decode_surface(&atlas, resd, w, &meta.wavelet, conditions.len()),
         }
         .map_err(|e| section_error("RESD", e))?;
-        let expect = match meta.residual {
-            ResidualMode::Separate => 2,
-            ResidualMode::Unfiltered => 1,
-        };
-        if residual.len() != expect {
+        if residual.len() as u64 != components {
             return Err(section_error(
                 "RESD",
                 Error::corrupt(format!(
@@ -348,6 +426,22 @@ fn same_light_geometry(a: &Condition, b: &Condition, center: &Point3<f64>) -> bo
             | (Light::Directional { .. }, Light::Directional { .. })
     );
     same_kind && (rel(a) - rel(b)).abs() < 0.5f64.to_radians()
+}
+
+/// Checks the metadata's counts against `budget` and reserves the decode's estimated memory.
+fn reserve_for_meta(
+    meta: &Meta,
+    components: u64,
+    budget: &mut Limits,
+) -> Result<(), wavetex_codec::CodecError> {
+    let (texels, views) = (meta.texels as u64, meta.views as u64);
+    Limits::check_count("texels", texels, budget.max_texels, "max_texels")?;
+    Limits::check_count("views", views, budget.max_views, "max_views")?;
+    Limits::check_count("views", views, MAX_VIEWS as u64, "the format's MAX_VIEWS")?;
+    budget.reserve(
+        format!("a model of {texels} texels, {views} views and {components} residual components"),
+        decode_estimate(texels, views, components),
+    )
 }
 
 /// Names the section whose decoder failed, so a user learns which part of the file is damaged.

@@ -8,6 +8,7 @@
 use nalgebra::{Point3, Unit, Vector3};
 use wavetex_codec::container::{compress, decompress_bounded};
 use wavetex_codec::image::{ImageCodec, ImageParams};
+use wavetex_codec::Limits;
 use wavetex_geometry::{Atlas, AtlasLayout, Light, Mesh, PatchLayout};
 use wavetex_reflectance::{Parameters, TexelStatus};
 use wavetex_render::Condition;
@@ -89,12 +90,28 @@ pub fn encode_atlas(mesh: &Mesh, layout: &AtlasLayout) -> Result<Vec<u8>, Error>
     Ok(compress(&raw)?)
 }
 
-/// Decodes and validates an atlas layout for `mesh`; its texel count must be `expected_texels`
-/// (from the metadata), checked before the atlas is allocated.
+/// Decodes and validates an atlas layout for `mesh` with the default [`Limits`]
+/// ([`decode_atlas_with`]).
 pub fn decode_atlas(mesh: &Mesh, data: &[u8], expected_texels: usize) -> Result<Atlas, Error> {
+    decode_atlas_with(mesh, data, expected_texels, &Limits::default())
+}
+
+/// Decodes and validates an atlas layout for `mesh`. Its texel count, summed over the size runs
+/// before any patch is read, must be `expected_texels` (from the metadata, whose memory the
+/// caller has reserved) and at most `limits.max_texels`; the raw layout may not decompress to more
+/// than the mesh's triangles justify.
+pub fn decode_atlas_with(
+    mesh: &Mesh,
+    data: &[u8],
+    expected_texels: usize,
+    limits: &Limits,
+) -> Result<Atlas, Error> {
     let nt = mesh.triangles.len();
-    // Each patch costs at least two bytes raw; a mesh has at most `nt` patches.
-    let raw = decompress_bounded(data, 16 + nt.saturating_mul(24))?;
+    // Each patch costs at most 24 bytes raw (the varints of its gap, partner code and partner);
+    // a mesh has at most `nt` patches. `nt` triangles were decoded within the caller's budget,
+    // at more bytes each than this buffer takes.
+    let max_raw = 16 + nt.saturating_mul(24);
+    let raw = decompress_bounded(data, max_raw)?;
     let nbrs = mesh.triangle_neighbors();
     let mut r = ByteReader::new(&raw, "atlas section");
     let n_runs = get_varint(&mut r)? as usize;
@@ -105,6 +122,7 @@ pub fn decode_atlas(mesh: &Mesh, data: &[u8], expected_texels: usize) -> Result<
     }
     let mut runs = Vec::with_capacity(n_runs);
     let mut total = 0usize;
+    let mut texels = 0u64;
     for _ in 0..n_runs {
         let s = get_varint(&mut r)?;
         let n = get_varint(&mut r)? as usize;
@@ -114,7 +132,20 @@ pub fn decode_atlas(mesh: &Mesh, data: &[u8], expected_texels: usize) -> Result<
                 "atlas section: run of {n} patches of size {s}"
             )));
         }
+        texels = texels.saturating_add((n as u64).saturating_mul(s * s));
         runs.push((s as u32, n));
+    }
+    // The texel count is known from the runs alone: checked before the patches are read.
+    Limits::check_count(
+        "atlas section: texels",
+        texels,
+        limits.max_texels,
+        "max_texels",
+    )?;
+    if texels != expected_texels as u64 {
+        return Err(Error::corrupt(format!(
+            "atlas section: {texels} texels, the metadata says {expected_texels}"
+        )));
     }
     let mut patches = Vec::with_capacity(total);
     for (size, n) in runs {
@@ -138,15 +169,6 @@ pub fn decode_atlas(mesh: &Mesh, data: &[u8], expected_texels: usize) -> Result<
             };
             patches.push(PatchLayout { size, tri_a, tri_b });
         }
-    }
-    let texels: u64 = patches
-        .iter()
-        .map(|p| u64::from(p.size) * u64::from(p.size))
-        .sum();
-    if texels != expected_texels as u64 {
-        return Err(Error::corrupt(format!(
-            "atlas section: {texels} texels, the metadata says {expected_texels}"
-        )));
     }
     Ok(Atlas::from_layout(mesh, &AtlasLayout { patches })?)
 }

@@ -1,0 +1,425 @@
+//! Decoder [`Limits`]: decompression and allocation bombs are refused from the header, before the
+//! memory they ask for is allocated, with an error naming the section and the limit; normal models
+//! decode, and the decode's peak memory (measured with a counting allocator) stays within
+//! [`wavetex::model::decode_estimate`] plus the mesh's estimate, so the budget check is an upper
+//! bound and not a guess.
+//!
+//! The bombs re-encode a real small model's sections with the CRCs recomputed
+//! (`Container::to_bytes`): the atlas layout's size runs set to 256 x 256 texels per patch with
+//! the metadata agreeing (the 28 KB file of issue 18 asked for 9.2 GB this way), or disagreeing, or
+//! the metadata alone claiming huge counts.
+
+use std::alloc::{GlobalAlloc, Layout as AllocLayout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, MutexGuard, OnceLock};
+use std::time::Instant;
+
+use wavetex::model::{decode_estimate, Meta};
+use wavetex::synth::{synthesize, SynthParams};
+use wavetex::{build, BuildParams, Layout, Limits, Model, NoProgress, ResidualMode};
+use wavetex_capture::Capture;
+use wavetex_codec::container::{compress, decompress_bounded, Container};
+use wavetex_codec::CodecError;
+
+// ---------------------------------------------------------------------------------------------
+// Counting allocator (peak of live bytes), refusing single requests above 2 GiB so that a
+// decoder that trusted a huge size fails here instead of taking the machine down.
+
+struct Counting;
+
+static LIVE: AtomicUsize = AtomicUsize::new(0);
+static PEAK: AtomicUsize = AtomicUsize::new(0);
+const HARD_CAP: usize = 2 << 30;
+
+fn note(size: usize) {
+    let live = LIVE.fetch_add(size, Ordering::Relaxed) + size;
+    PEAK.fetch_max(live, Ordering::Relaxed);
+}
+
+// SAFETY: forwards to `System`, only counting sizes.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: AllocLayout) -> *mut u8 {
+        if l.size() > HARD_CAP {
+            return std::ptr::null_mut();
+        }
+        let p = unsafe { System.alloc(l) };
+        if !p.is_null() {
+            note(l.size());
+        }
+        p
+    }
+    unsafe fn alloc_zeroed(&self, l: AllocLayout) -> *mut u8 {
+        if l.size() > HARD_CAP {
+            return std::ptr::null_mut();
+        }
+        let p = unsafe { System.alloc_zeroed(l) };
+        if !p.is_null() {
+            note(l.size());
+        }
+        p
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, l: AllocLayout) {
+        unsafe { System.dealloc(ptr, l) };
+        LIVE.fetch_sub(l.size(), Ordering::Relaxed);
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, l: AllocLayout, new_size: usize) -> *mut u8 {
+        if new_size > HARD_CAP {
+            return std::ptr::null_mut();
+        }
+        let p = unsafe { System.realloc(ptr, l, new_size) };
+        if !p.is_null() {
+            LIVE.fetch_sub(l.size(), Ordering::Relaxed);
+            note(new_size);
+        }
+        p
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// `f`'s result and the peak of live bytes above the level at its start.
+fn measured<T>(f: impl FnOnce() -> T) -> (T, usize) {
+    let base = LIVE.load(Ordering::Relaxed);
+    PEAK.store(base, Ordering::Relaxed);
+    let out = f();
+    (out, PEAK.load(Ordering::Relaxed).saturating_sub(base))
+}
+
+/// The tests of this file run one at a time: the allocation count is global.
+fn serial() -> MutexGuard<'static, ()> {
+    static SERIAL: Mutex<()> = Mutex::new(());
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Models.
+
+fn synth_model(layout: Layout, residual: ResidualMode, views: u32) -> Vec<u8> {
+    synth_model_sized(layout, residual, views, 32, 8)
+}
+
+/// A synthetic model: `size` x `size` views, a sphere-like mesh of `rings` rings.
+fn synth_model_sized(
+    layout: Layout,
+    residual: ResidualMode,
+    views: u32,
+    size: u32,
+    rings: u32,
+) -> Vec<u8> {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let mut p = SynthParams::default();
+    p.rig.size = size;
+    p.views = views;
+    p.rings = rings;
+    synthesize(tmp.path(), &p).expect("synthesize");
+    let cap = Capture::open(tmp.path()).expect("open synthetic capture");
+    build(
+        &cap,
+        &BuildParams {
+            keep: 2.0,
+            layout,
+            residual,
+            ..BuildParams::default()
+        },
+        &NoProgress,
+    )
+    .expect("build")
+    .bytes
+}
+
+/// The default model (surface layout, unfiltered residual, 8 views), built once.
+fn model() -> &'static [u8] {
+    static M: OnceLock<Vec<u8>> = OnceLock::new();
+    M.get_or_init(|| synth_model(Layout::Surface, ResidualMode::Unfiltered, 8))
+}
+
+fn meta_of(c: &Container) -> Meta {
+    serde_json::from_slice(c.get(b"META").expect("META")).expect("META JSON")
+}
+
+fn set_meta(c: &mut Container, meta: &Meta) {
+    let s = c
+        .sections
+        .iter_mut()
+        .find(|s| &s.tag == b"META")
+        .expect("META");
+    s.data = serde_json::to_vec(meta).expect("META JSON");
+}
+
+fn put_varint(out: &mut Vec<u8>, mut v: u64) {
+    loop {
+        let b = (v & 0x7f) as u8;
+        v >>= 7;
+        if v == 0 {
+            out.push(b);
+            return;
+        }
+        out.push(b | 0x80);
+    }
+}
+
+fn get_varint(b: &[u8], pos: &mut usize) -> u64 {
+    let mut v = 0u64;
+    let mut shift = 0;
+    loop {
+        let x = b[*pos];
+        *pos += 1;
+        v |= u64::from(x & 0x7f) << shift;
+        if x & 0x80 == 0 {
+            return v;
+        }
+        shift += 7;
+    }
+}
+
+/// The model with every size run of its atlas layout set to `size` (the patches themselves, gaps
+/// and partners, unchanged), recompressed, CRCs recomputed; the metadata's texel count set to
+/// the new total when `meta_agrees`. Returns the file and the new texel count.
+fn atlas_bomb(bytes: &[u8], size: u64, meta_agrees: bool) -> (Vec<u8>, u64) {
+    let mut c = Container::from_bytes(bytes).expect("container");
+    let atls = c
+        .sections
+        .iter_mut()
+        .find(|s| &s.tag == b"ATLS")
+        .expect("ATLS");
+    let raw = decompress_bounded(&atls.data, 1 << 24).expect("ATLS raw");
+    let mut pos = 0;
+    let n_runs = get_varint(&raw, &mut pos);
+    let mut out = Vec::new();
+    put_varint(&mut out, n_runs);
+    let mut texels = 0u64;
+    for _ in 0..n_runs {
+        let _old = get_varint(&raw, &mut pos);
+        let n = get_varint(&raw, &mut pos);
+        put_varint(&mut out, size);
+        put_varint(&mut out, n);
+        texels += n * size * size;
+    }
+    out.extend_from_slice(&raw[pos..]);
+    atls.data = compress(&out).expect("zstd");
+    if meta_agrees {
+        let mut meta = meta_of(&c);
+        meta.texels = texels as usize;
+        set_meta(&mut c, &meta);
+    }
+    (c.to_bytes().expect("re-serialise"), texels)
+}
+
+/// The error chain as `anyhow` would print it with `{:#}`.
+fn chain(e: &wavetex::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = std::error::Error::source(e);
+    while let Some(x) = src {
+        s.push_str(": ");
+        s.push_str(&x.to_string());
+        src = x.source();
+    }
+    s
+}
+
+fn inner_codec(e: &wavetex::Error) -> Option<&CodecError> {
+    match e {
+        wavetex::Error::Section { source, .. } => inner_codec(source),
+        wavetex::Error::Codec(c) => Some(c),
+        _ => None,
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+
+/// The reproduction of issue 18, item 1: the atlas's patches grown to 256 x 256 texels and the
+/// metadata agreeing. Refused from the metadata's counts with the estimate and the limit in the
+/// message, before the atlas (or the mesh) is allocated.
+#[test]
+fn atlas_bomb_with_agreeing_metadata_is_refused_before_allocating() {
+    let _g = serial();
+    let bytes = model();
+    let (bomb, texels) = atlas_bomb(bytes, 256, true);
+    assert!(bomb.len() < 64 << 10, "a small file: {} bytes", bomb.len());
+    let views = meta_of(&Container::from_bytes(&bomb).expect("container")).views as u64;
+    let need = decode_estimate(texels, views, 1);
+    assert!(need > Limits::default().max_alloc, "the bomb asks {need} B");
+    let t = Instant::now();
+    let (res, peak) = measured(|| Model::from_bytes(&bomb));
+    let dt = t.elapsed();
+    let e = res.expect_err("the bomb decoded");
+    let msg = chain(&e);
+    eprintln!(
+        "bomb of {} bytes, {texels} texels: refused in {dt:?}, peak {peak} B: {msg}",
+        bomb.len()
+    );
+    assert!(
+        matches!(inner_codec(&e), Some(CodecError::MemoryLimit { needed, limit, .. })
+            if *needed == need && *limit == Limits::default().max_alloc),
+        "{msg}"
+    );
+    assert!(msg.starts_with("META section"), "{msg}");
+    assert!(msg.contains(&texels.to_string()), "{msg}");
+    assert!(
+        msg.contains("1,073,741,824 bytes"),
+        "names the limit: {msg}"
+    );
+    assert!(msg.contains("--max-memory"), "names the option: {msg}");
+    // Refused from the header: nothing proportional to the texels was allocated.
+    assert!(
+        peak < 4 * bomb.len() + (1 << 20),
+        "peak {peak} B for a {} B file",
+        bomb.len()
+    );
+}
+
+/// The same atlas with the metadata keeping the true count: the atlas decoder sums its size runs
+/// and refuses before reading a patch; and a texel count above `max_texels` is refused by name
+/// even with an unlimited memory budget.
+#[test]
+fn atlas_bomb_with_disagreeing_metadata_and_texel_limit() {
+    let _g = serial();
+    let bytes = model();
+    let (bomb, texels) = atlas_bomb(bytes, 256, false);
+    let (res, peak) = measured(|| Model::from_bytes(&bomb));
+    let e = res.expect_err("the bomb decoded");
+    let msg = chain(&e);
+    assert!(msg.starts_with("ATLS section"), "{msg}");
+    assert!(msg.contains(&format!("{texels} texels")), "{msg}");
+    assert!(peak < 8 << 20, "peak {peak} B");
+
+    let (bomb, texels) = atlas_bomb(bytes, 256, true);
+    let limits = Limits {
+        max_texels: texels - 1,
+        ..Limits::no_limits()
+    };
+    let (res, peak) = measured(|| Model::from_bytes_with(&bomb, &limits));
+    let e = res.expect_err("decoded above max_texels");
+    let msg = chain(&e);
+    assert!(
+        matches!(inner_codec(&e), Some(CodecError::Limits { .. })),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("max_texels") && msg.starts_with("META"),
+        "{msg}"
+    );
+    assert!(peak < 8 << 20, "peak {peak} B");
+}
+
+/// Metadata claiming more views than the format or the caller allows, or views whose residual
+/// would not fit the budget: refused from META alone.
+#[test]
+fn metadata_view_and_component_claims_are_bounded() {
+    let _g = serial();
+    let bytes = model();
+    let mut c = Container::from_bytes(bytes).expect("container");
+    let mut meta = meta_of(&c);
+    meta.views = 1 << 20;
+    set_meta(&mut c, &meta);
+    let b = c.to_bytes().expect("bytes");
+    let e = Model::from_bytes(&b).expect_err("2^20 views");
+    let msg = chain(&e);
+    assert!(msg.contains("views") && msg.contains("max_views"), "{msg}");
+
+    let limits = Limits {
+        max_views: 4,
+        ..Limits::default()
+    };
+    let e = Model::from_bytes_with(bytes, &limits).expect_err("8 views above max_views 4");
+    assert!(chain(&e).contains("max_views"), "{}", chain(&e));
+
+    // The residual header's component count must be the one the metadata (and the budget) has.
+    let mut c = Container::from_bytes(bytes).expect("container");
+    let resd = c
+        .sections
+        .iter_mut()
+        .find(|s| &s.tag == b"RESD")
+        .expect("RESD");
+    assert_eq!(resd.data[5], 1, "unfiltered: one component");
+    resd.data[5] = 2;
+    let b = c.to_bytes().expect("bytes");
+    let e = Model::from_bytes(&b).expect_err("2 components for unfiltered");
+    let msg = chain(&e);
+    assert!(
+        msg.starts_with("RESD section") && msg.contains("2 components"),
+        "{msg}"
+    );
+}
+
+/// A normal model decodes with the default limits and with a budget just above its estimate, and
+/// is refused, naming the budget, just below it; the measured peak of every layout and residual
+/// mode stays under the estimate (so refusals never hit a file that would have fitted) and
+/// within a small factor of it (so the estimate is not so loose that it refuses fitting files).
+#[test]
+fn normal_models_decode_within_their_estimate() {
+    let _g = serial();
+    for (layout, residual, views, size, rings) in [
+        (Layout::Surface, ResidualMode::Unfiltered, 8, 32, 8),
+        (Layout::Surface, ResidualMode::Separate, 16, 32, 8),
+        (Layout::Patches, ResidualMode::Unfiltered, 8, 32, 8),
+        (Layout::Patches, ResidualMode::Separate, 16, 32, 8),
+        (Layout::Surface, ResidualMode::Separate, 12, 96, 16),
+        (Layout::Patches, ResidualMode::Separate, 12, 96, 16),
+    ] {
+        let bytes = synth_model_sized(layout, residual, views, size, rings);
+        let c = Container::from_bytes(&bytes).expect("container");
+        let meta = meta_of(&c);
+        let comps = if residual == ResidualMode::Separate {
+            2
+        } else {
+            1
+        };
+        let model_est = decode_estimate(meta.texels as u64, meta.views as u64, comps);
+        let (res, peak) = measured(|| Model::from_bytes(&bytes));
+        let m = res.expect("a normal model decodes");
+        let mesh_est = wavetex_codec::mesh::decode_estimate(
+            m.mesh.positions.len() as u64,
+            m.mesh.triangles.len() as u64,
+        );
+        let est = model_est + mesh_est;
+        let file = 2 * bytes.len() as u64;
+        eprintln!(
+            "{layout} {residual:?}: {} texels x {views} views, {} B file: peak {peak} B, \
+             estimate {est} B (model {model_est} + mesh {mesh_est}), ratio {:.2}",
+            meta.texels,
+            bytes.len(),
+            est as f64 / peak as f64
+        );
+        assert!(
+            (peak as u64) <= est + file,
+            "{layout} {residual:?}: peak {peak} B above the estimate {est} B"
+        );
+        assert!(
+            est <= 8 * peak as u64 + (8 << 20),
+            "{layout} {residual:?}: estimate {est} B far above the peak {peak} B"
+        );
+        drop(m);
+        Model::from_bytes_with(&bytes, &Limits::with_max_alloc(est))
+            .expect("decodes at its estimate");
+        let e = Model::from_bytes_with(&bytes, &Limits::with_max_alloc(model_est - 1))
+            .expect_err("refused below its estimate");
+        let msg = chain(&e);
+        assert!(
+            matches!(inner_codec(&e), Some(CodecError::MemoryLimit { .. })),
+            "{msg}"
+        );
+        assert!(msg.starts_with("META section"), "{msg}");
+        // The mesh's share comes out of the same budget.
+        let e = Model::from_bytes_with(&bytes, &Limits::with_max_alloc(model_est + mesh_est / 2))
+            .expect_err("refused without room for the mesh");
+        assert!(chain(&e).starts_with("MESH section"), "{}", chain(&e));
+    }
+}
+
+/// `Model::open_with` refuses a file larger than the budget before reading it.
+#[test]
+fn open_refuses_a_file_larger_than_the_budget() {
+    let _g = serial();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = dir.path().join("m.wtex");
+    std::fs::write(&p, model()).expect("write");
+    Model::open_with(&p, &Limits::default()).expect("opens");
+    let e = Model::open_with(&p, &Limits::with_max_alloc(1000)).expect_err("refused");
+    let msg = chain(&e);
+    assert!(
+        msg.contains("m.wtex") && msg.contains("memory limit"),
+        "{msg}"
+    );
+}
