@@ -28,9 +28,17 @@ fn inspect_refuses_a_model_above_max_memory() {
         );
     }
     let ok = wavetex(&["inspect", model_s]);
-    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
     let ok = wavetex(&["inspect", model_s, "--max-memory", "256M"]);
-    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
 
     let out = wavetex(&["inspect", model_s, "--max-memory", "1M"]);
     assert!(!out.status.success(), "decoded within 1 MiB");

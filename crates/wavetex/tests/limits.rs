@@ -423,3 +423,44 @@ fn open_refuses_a_file_larger_than_the_budget() {
         "{msg}"
     );
 }
+
+/// The inputs kept in `tests/regression/` (decoder bombs and what fuzzing found): each is refused
+/// with a clean error naming a section, without allocating what it asks for.
+#[test]
+fn regression_inputs_are_refused_cleanly() {
+    let _g = serial();
+    let dir = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/regression"));
+    let mut files: Vec<std::path::PathBuf> = std::fs::read_dir(dir)
+        .expect("tests/regression")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "wtex"))
+        .collect();
+    files.sort();
+    assert!(
+        !files.is_empty(),
+        "no regression inputs in {}",
+        dir.display()
+    );
+    for f in &files {
+        let b = std::fs::read(f).expect("read regression input");
+        let (res, peak) = measured(|| {
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| Model::from_bytes(&b)))
+        });
+        let res = res.unwrap_or_else(|_| panic!("{}: decode panicked", f.display()));
+        let e = match res {
+            Ok(_) => panic!("{}: decoded", f.display()),
+            Err(e) => e,
+        };
+        let msg = chain(&e);
+        assert!(
+            matches!(e, wavetex::Error::Section { .. }) || msg.contains("section"),
+            "{}: {msg}",
+            f.display()
+        );
+        assert!(
+            peak < 4 * b.len() + (16 << 20),
+            "{}: peak {peak} B",
+            f.display()
+        );
+    }
+}
