@@ -164,7 +164,9 @@ fn main() {
     }
     let dir = PathBuf::from(&args[1]);
     let iters: u64 = args[2].parse().expect("ITERATIONS: a number");
-    let seed: u64 = args.get(3).map_or(1, |s| s.parse().expect("SEED: a number"));
+    let seed: u64 = args
+        .get(3)
+        .map_or(1, |s| s.parse().expect("SEED: a number"));
     let crash_dir = args.get(4).map(PathBuf::from);
     let mut corpus: Vec<Vec<u8>> = std::fs::read_dir(&dir)
         .expect("corpus folder")
