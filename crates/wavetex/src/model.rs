@@ -192,8 +192,8 @@ impl Model {
         Self::open_with(path, &Limits::default())
     }
 
-    /// Reads a model file, refusing one larger than `limits.max_alloc` before reading it, then
-    /// decodes it with [`Model::from_bytes_with`].
+    /// Reads a model file, refusing one larger than half of `limits.max_alloc` before reading it
+    /// (the bytes are held twice), then decodes it with [`Model::from_bytes_with`].
     pub fn open_with(path: &Path, limits: &Limits) -> Result<Model, Error> {
         let len = std::fs::metadata(path)
             .map_err(|e| Error::io(path, e))?
@@ -202,7 +202,7 @@ impl Model {
         limits
             .check(
                 format!("{}: a file of {len} bytes", path.display()),
-                2 * len,
+                len.saturating_mul(2),
             )
             .map_err(Error::Codec)?;
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;

@@ -145,14 +145,24 @@ fn mutate(rng: &mut ChaCha8Rng, a: &[u8], b: &[u8]) -> Vec<u8> {
     }
 }
 
-/// The outcome with digits blanked, so that counts do not make every message new.
+/// The outcome with numbers blanked (decimal, and words of 8 hex digits such as CRCs), so that
+/// counts do not make every message new.
 fn signature(o: &Outcome) -> String {
     match o {
         Outcome::Decoded => "decoded".into(),
         Outcome::Refused(m) => m
-            .chars()
-            .map(|c| if c.is_ascii_digit() { '#' } else { c })
-            .collect(),
+            .split(' ')
+            .map(|w| {
+                if w.len() >= 8 && w.chars().all(|c| c.is_ascii_hexdigit() || c == ',') {
+                    "#".to_string()
+                } else {
+                    w.chars()
+                        .map(|c| if c.is_ascii_digit() { '#' } else { c })
+                        .collect()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(" "),
     }
 }
 
