@@ -464,3 +464,34 @@ fn regression_inputs_are_refused_cleanly() {
         );
     }
 }
+
+/// Atlas bombs that fit the budget: the metadata's reservation passes, so the atlas is built, but
+/// the peak stays under the estimate, and the parameter and residual decoders refuse streams too
+/// short for the texels (per-byte bounds) before decoding them in full.
+#[test]
+fn atlas_bombs_within_the_budget_stay_under_their_estimate() {
+    let _g = serial();
+    let bytes = model();
+    let views = meta_of(&Container::from_bytes(bytes).expect("container")).views as u64;
+    for size in [4u64, 16, 48] {
+        let (bomb, texels) = atlas_bomb(bytes, size, true);
+        let est = decode_estimate(texels, views, 1);
+        assert!(est <= Limits::default().max_alloc, "size {size}: {est} B");
+        let (res, peak) = measured(|| Model::from_bytes(&bomb));
+        let msg = match res {
+            Ok(_) => "decoded".to_string(),
+            Err(e) => chain(&e),
+        };
+        eprintln!(
+            "patches of {size} x {size}: {texels} texels, estimate {est} B, peak {peak} B: {msg}"
+        );
+        assert!(
+            peak as u64 <= est,
+            "size {size}: peak {peak} B above the estimate {est} B"
+        );
+        assert!(
+            msg.starts_with("PARM section") || msg.starts_with("RESD section"),
+            "size {size}: {msg}"
+        );
+    }
+}

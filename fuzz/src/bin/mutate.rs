@@ -7,8 +7,10 @@
 //! Mutates the `.wtex` files of `CORPUS_DIR` with a seeded RNG (ChaCha8): truncation, bit flips,
 //! byte overwrites, ranges set to 0x00 / 0xFF / random bytes, interesting `u32`/`u64` values
 //! written at random offsets, varint-sized values written into one section's payload, splices of
-//! two files; half of the cases with the container CRCs recomputed (`fix_crcs`, as the AFL target
-//! always does), so the section decoders see the damage. A mutant whose outcome (decoded, or the
+//! two files; and in 30% of the cases a section-aware mutation (one section decoded, its zstd
+//! payload decompressed, mutated, recompressed; or a `META` count set to an interesting value).
+//! The target recomputes the container CRCs of every input (`fix_crcs`), so the section decoders
+//! see the damage. A mutant whose outcome (decoded, or the
 //! error message with its digits blanked) has not been seen before joins the corpus: the only
 //! "guidance" this harness has. Every decode runs under `catch_unwind` and a counting allocator:
 //! the report gives executions, time, distinct outcomes, the slowest decode and the largest
@@ -138,11 +140,38 @@ fn mutate(rng: &mut ChaCha8Rng, a: &[u8], b: &[u8]) -> Vec<u8> {
             }
         }
     }
-    if rng.random_bool(0.5) {
-        fix_crcs(&x)
+    x
+}
+
+/// A section-aware mutation: one section of the container decoded (zstd sections decompressed),
+/// mutated with [`mutate`]'s byte mutators (or, for `META`, a count set to an interesting value),
+/// recompressed and re-serialised with fresh CRCs. Falls back to [`mutate`] when `a` is not a
+/// readable container.
+fn mutate_section(rng: &mut ChaCha8Rng, a: &[u8], b: &[u8]) -> Vec<u8> {
+    use wavetex_codec::container::{compress, decompress_bounded, Container};
+    let Ok(mut c) = Container::from_bytes(&fix_crcs(a)) else {
+        return mutate(rng, a, b);
+    };
+    let i = rng.random_range(0..c.sections.len());
+    let tag = c.sections[i].tag;
+    let data = &mut c.sections[i].data;
+    if &tag == b"META" {
+        if let Ok(mut v) = serde_json::from_slice::<serde_json::Value>(data) {
+            let key = ["texels", "views", "width", "height", "keep", "patch_size"]
+                [rng.random_range(0..6)];
+            let val = INTERESTING[rng.random_range(0..INTERESTING.len())];
+            v[key] = serde_json::json!(val);
+            *data = serde_json::to_vec(&v).unwrap_or_default();
+        }
+    } else if &tag == b"ATLS" || &tag == b"COND" {
+        if let Ok(raw) = decompress_bounded(data, 1 << 24) {
+            let m = mutate(rng, &raw, &raw);
+            *data = compress(&m).unwrap_or_default();
+        }
     } else {
-        x
+        *data = mutate(rng, data, data);
     }
+    c.to_bytes().unwrap_or_else(|_| a.to_vec())
 }
 
 /// The outcome with numbers blanked (decimal, and words of 8 hex digits such as CRCs), so that
@@ -198,7 +227,11 @@ fn main() {
     for k in 0..iters {
         let a = &corpus[rng.random_range(0..corpus.len())];
         let b = &corpus[rng.random_range(0..corpus.len())];
-        let input = mutate(&mut rng, a, b);
+        let input = if rng.random_bool(0.3) {
+            mutate_section(&mut rng, a, b)
+        } else {
+            mutate(&mut rng, a, b)
+        };
         let base = LIVE.load(Ordering::Relaxed);
         PEAK.store(base, Ordering::Relaxed);
         let t = Instant::now();
