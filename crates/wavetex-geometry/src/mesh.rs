@@ -253,13 +253,20 @@ fn read_obj(path: &Path) -> Result<RawMesh, GeometryError> {
         ignore_points: true,
         ignore_lines: true,
     };
-    let (models, _materials) =
-        tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed)).map_err(
-            |e| GeometryError::Decode {
-                path: path.to_path_buf(),
-                message: format!("OBJ: {e}"),
-            },
-        )?;
+    // tobj 4.0.5 multiplies a relative texture-coordinate index without checking for overflow
+    // (`vt * 2 + 1`), which panics where overflow checks are on (found by fuzzing: tests
+    // `mesh_io::fuzz_regression_inputs`); the parser is caught so that such a file is an error.
+    let parsed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
+    }))
+    .map_err(|_| GeometryError::Decode {
+        path: path.to_path_buf(),
+        message: "OBJ: the parser failed on an out-of-range index".into(),
+    })?;
+    let (models, _materials) = parsed.map_err(|e| GeometryError::Decode {
+        path: path.to_path_buf(),
+        message: format!("OBJ: {e}"),
+    })?;
     let mut positions = Vec::new();
     let mut polygons = Vec::new();
     for model in &models {

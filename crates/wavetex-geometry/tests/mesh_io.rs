@@ -180,3 +180,36 @@ fn smooth_normals_on_sphere_point_outward() {
         }
     }
 }
+
+/// Mesh files that fuzzing (`fuzz/`, AFL++ target `afl_obj` / `afl_ply`) found to crash a reader,
+/// kept in `tests/regression/`: each loads without a panic. `tobj-vt-overflow.obj` made tobj
+/// overflow an index multiplication, which panics where overflow checks are on (debug builds, as
+/// CI tests): there it must be a clean error naming the file.
+#[test]
+fn fuzz_regression_inputs() {
+    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/regression"));
+    let mut files: Vec<std::path::PathBuf> = std::fs::read_dir(dir)
+        .expect("tests/regression")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "obj" || x == "ply"))
+        .collect();
+    files.sort();
+    assert!(
+        !files.is_empty(),
+        "no regression inputs in {}",
+        dir.display()
+    );
+    for f in &files {
+        let res = std::panic::catch_unwind(|| Mesh::load(f))
+            .unwrap_or_else(|_| panic!("{}: Mesh::load panicked", f.display()));
+        if cfg!(debug_assertions) {
+            let e = res.expect_err("a crashing input loaded");
+            let msg = e.to_string();
+            assert!(
+                matches!(e, GeometryError::Decode { .. }) && msg.contains(&f.display().to_string()),
+                "{}: {msg}",
+                f.display()
+            );
+        }
+    }
+}
