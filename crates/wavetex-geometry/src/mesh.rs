@@ -253,8 +253,8 @@ fn read_obj(path: &Path) -> Result<RawMesh, GeometryError> {
         ignore_points: true,
         ignore_lines: true,
     };
-    // tobj 4.0.5 multiplies a relative texture-coordinate index without checking for overflow
-    // (`vt * 2 + 1`), which panics where overflow checks are on (found by fuzzing: tests
+    // tobj 4.0.5 multiplies texture-coordinate and normal indices without checking for overflow
+    // (`vt * 2 + 1`, `vn * 3 + 2`), which panics where overflow checks are on (found by fuzzing: tests
     // `mesh_io::fuzz_regression_inputs`); the parser is caught so that such a file is an error.
     let parsed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))

@@ -182,9 +182,10 @@ fn smooth_normals_on_sphere_point_outward() {
 }
 
 /// Mesh files that fuzzing (`fuzz/`, AFL++ target `afl_obj` / `afl_ply`) found to crash a reader,
-/// kept in `tests/regression/`: each loads without a panic. `tobj-vt-overflow.obj` made tobj
-/// overflow an index multiplication, which panics where overflow checks are on (debug builds, as
-/// CI tests): there it must be a clean error naming the file.
+/// kept in `tests/regression/`: each loads without a panic. `tobj-vt-overflow.obj` and
+/// `tobj-vn-overflow.obj` made tobj overflow an index multiplication (texture coordinate, normal),
+/// which panics where overflow checks are on (debug builds, as CI tests): there each must be a
+/// clean error naming the file.
 #[test]
 fn fuzz_regression_inputs() {
     let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/regression"));

@@ -1,7 +1,7 @@
 //! AFL++ target: the model decoder (`wavetex_fuzz::model`).
 fn main() {
     let limits = wavetex_fuzz::limits();
-    afl::fuzz!(|data: &[u8]| {
+    afl::fuzz_nohook!(|data: &[u8]| {
         let _ = wavetex_fuzz::model(data, &limits);
     });
 }
