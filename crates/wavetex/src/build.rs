@@ -698,7 +698,10 @@ pub fn build(
     c.push(tags::PARAMS, param_bytes);
     c.push(tags::RESIDUAL, resid_bytes);
     let bytes = c.to_bytes()?;
-    let model = stages.run(progress, "decode", 1, || Model::from_bytes(&bytes))?;
+    // The file is this build's own output: decoded without the reader's default memory budget.
+    let model = stages.run(progress, "decode", 1, || {
+        Model::from_bytes_with(&bytes, &crate::Limits::no_limits())
+    })?;
     let raw_bytes = capture
         .views
         .iter()
