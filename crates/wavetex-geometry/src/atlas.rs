@@ -166,6 +166,7 @@ pub struct Atlas {
     tri_vertices: Vec<[u32; 3]>,
     mesh_neighbors: Vec<[u32; 3]>,
     footprints: Vec<f64>,
+    classes: Option<TriangleClasses>,
 }
 
 /// Whether texel `(i, j)` of a size-`s` patch belongs to triangle `A`.
@@ -212,10 +213,65 @@ impl Atlas {
     /// Builds the atlas for `mesh`, sizing triangles from their footprints in `cameras`.
     pub fn build(mesh: &Mesh, cameras: &[Camera], params: &AtlasParams) -> Atlas {
         let footprints = triangle_footprints(mesh, cameras, params.footprint_samples.max(1));
-        let layout = plan_layout(mesh, &footprints, params);
+        let classes = plan_classes(&footprints, params);
+        let layout = pair_layout(mesh, &classes);
         let mut atlas = Self::construct(mesh, &layout);
         atlas.footprints = footprints;
+        atlas.classes = Some(classes);
         atlas
+    }
+
+    /// Rebuilds the atlas whose triangles have classes `classes` ([`pair_layout`]), validated
+    /// against `mesh`: one class per triangle, indices in range, sizes ascending in
+    /// `1..=MAX_PATCH_SIZE`. The texel count is checked by [`Atlas::from_layout`]; callers that
+    /// must bound it first use [`pair_layout`] and count the layout's texels.
+    pub fn from_classes(mesh: &Mesh, classes: &TriangleClasses) -> Result<Atlas, GeometryError> {
+        Self::check_classes(mesh, classes)?;
+        let mut atlas = Self::from_layout(mesh, &pair_layout(mesh, classes))?;
+        atlas.classes = Some(classes.clone());
+        Ok(atlas)
+    }
+
+    /// Validates `classes` for `mesh` (see [`Atlas::from_classes`]).
+    pub fn check_classes(mesh: &Mesh, classes: &TriangleClasses) -> Result<(), GeometryError> {
+        let nt = mesh.triangles.len();
+        if classes.sizes.is_empty() || classes.sizes.len() > usize::from(u8::MAX) {
+            return Err(layout_err(
+                "classes".into(),
+                format!("{} size classes (1..=255 allowed)", classes.sizes.len()),
+            ));
+        }
+        for (k, w) in classes.sizes.iter().enumerate() {
+            if *w < 1 || *w > MAX_PATCH_SIZE || (k > 0 && classes.sizes[k - 1] >= *w) {
+                return Err(layout_err(
+                    format!("classes[{k}]"),
+                    format!("{w}: sizes must ascend within 1..={MAX_PATCH_SIZE}"),
+                ));
+            }
+        }
+        if classes.class_of.len() != nt {
+            return Err(layout_err(
+                "class_of".into(),
+                format!("{} entries for {nt} triangles", classes.class_of.len()),
+            ));
+        }
+        if let Some(t) = classes
+            .class_of
+            .iter()
+            .position(|&c| usize::from(c) >= classes.sizes.len())
+        {
+            return Err(layout_err(
+                format!("class_of[{t}]"),
+                format!("class {} of {}", classes.class_of[t], classes.sizes.len()),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The triangles' size classes this atlas was paired from (`None` for an atlas rebuilt from
+    /// an explicit layout).
+    pub fn classes(&self) -> Option<&TriangleClasses> {
+        self.classes.as_ref()
     }
 
     /// Rebuilds the atlas described by `layout` (validated against `mesh`).
@@ -401,6 +457,7 @@ impl Atlas {
             tri_vertices: mesh.triangles.clone(),
             mesh_neighbors,
             footprints: Vec::new(),
+            classes: None,
         }
     }
 
@@ -654,9 +711,27 @@ pub fn triangle_footprints(mesh: &Mesh, cameras: &[Camera], samples: u32) -> Vec
     out
 }
 
-/// Chooses sizes and pairs triangles (see the module doc).
+/// Size classes of a layout: the allowed patch sizes (ascending, distinct) and per triangle the
+/// index of the class its footprint asks for, before pairing ([`pair_layout`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TriangleClasses {
+    /// Patch sizes, ascending, distinct, each in `1..=MAX_PATCH_SIZE`.
+    pub sizes: Vec<u32>,
+    /// Per triangle an index into `sizes`.
+    pub class_of: Vec<u8>,
+}
+
+/// Chooses sizes and pairs triangles (see the module doc): [`plan_classes`] then [`pair_layout`].
 pub fn plan_layout(mesh: &Mesh, footprints: &[f64], params: &AtlasParams) -> AtlasLayout {
-    let nt = mesh.triangles.len();
+    let mut tc = plan_classes(footprints, params);
+    tc.class_of.resize(mesh.triangles.len(), 0);
+    pair_layout(mesh, &tc)
+}
+
+/// Per triangle the smallest class whose `s^2 / 2` texels reach `texels_per_pixel` times its
+/// footprint (the largest class when none does).
+pub fn plan_classes(footprints: &[f64], params: &AtlasParams) -> TriangleClasses {
+    let nt = footprints.len();
     let mut classes: Vec<u32> = match params.patch_size {
         Some(s) => vec![s.clamp(2, MAX_PATCH_SIZE)],
         None => params
@@ -675,15 +750,30 @@ pub fn plan_layout(mesh: &Mesh, footprints: &[f64], params: &AtlasParams) -> Atl
     } else {
         1.5
     };
-    let class_of: Vec<usize> = (0..nt)
+    classes.truncate(u8::MAX as usize);
+    let class_of: Vec<u8> = (0..nt)
         .map(|t| {
             let target = tpp * footprints.get(t).copied().unwrap_or(0.0);
             classes
                 .iter()
                 .position(|&c| (c * c) as f64 * 0.5 >= target)
-                .unwrap_or(classes.len() - 1)
+                .unwrap_or(classes.len() - 1) as u8
         })
         .collect();
+    TriangleClasses {
+        sizes: classes,
+        class_of,
+    }
+}
+
+/// Pairs the triangles of `mesh` given their classes (deterministic: the same classes give the
+/// same layout, which is how a decoder rebuilds an atlas from the classes alone). `classes` must
+/// be valid for `mesh` (one entry per triangle, indices into non-empty `sizes`;
+/// [`Atlas::from_classes`] checks).
+pub fn pair_layout(mesh: &Mesh, tc: &TriangleClasses) -> AtlasLayout {
+    let nt = mesh.triangles.len();
+    let classes = &tc.sizes;
+    let class_of: Vec<usize> = tc.class_of.iter().map(|&c| usize::from(c)).collect();
     let nbrs = mesh.triangle_neighbors();
     let mut mate = vec![u32::MAX; nt];
     let free_same = |t: usize, mate: &[u32]| -> usize {

@@ -17,7 +17,7 @@ pub mod raster;
 pub mod sampling;
 pub mod shadow;
 
-pub use atlas::{Atlas, AtlasLayout, AtlasParams, Patch, PatchLayout, TexelGraph};
+pub use atlas::{Atlas, AtlasLayout, AtlasParams, Patch, PatchLayout, TexelGraph, TriangleClasses};
 pub use camera::Camera;
 pub use error::{CameraError, GeometryError};
 pub use light::Light;

@@ -181,7 +181,6 @@ fn smooth_normals_on_sphere_point_outward() {
     }
 }
 
-<<<<<<< HEAD
 #[test]
 fn a_face_over_the_corner_limit_is_refused_with_the_limit() {
     use wavetex_geometry::mesh::MeshLoadParams;
@@ -238,7 +237,8 @@ fn only_regular_files_under_the_cap_are_read() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("not a regular file (a folder)"), "{e}");
-=======
+}
+
 /// Mesh files that fuzzing (`fuzz/`, AFL++ target `afl_obj` / `afl_ply`) found to crash a reader,
 /// kept in `tests/regression/`: each loads without a panic. `tobj-vt-overflow.obj` and
 /// `tobj-vn-overflow.obj` made tobj overflow an index multiplication (texture coordinate, normal),
@@ -271,5 +271,4 @@ fn fuzz_regression_inputs() {
             );
         }
     }
->>>>>>> h-limits
 }

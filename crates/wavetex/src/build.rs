@@ -28,7 +28,9 @@ use crate::model::{
 };
 use crate::progress::{Progress, Stages};
 use crate::residual::{encode_residual, ResidualParams, ResidualStats, TexelViews};
-use crate::sections::{decode_params, encode_atlas, encode_conditions, encode_params, ParamSteps};
+use crate::sections::{
+    decode_params, encode_atlas, encode_atlas_classes, encode_conditions, encode_params, ParamSteps,
+};
 use crate::surface::{
     decode_params_surface, encode_params_surface, encode_surface, surface_weights, SurfaceParams,
 };
@@ -693,7 +695,11 @@ pub fn build(
         serde_json::to_value(&meta).map_err(|e| Error::encode("META", e.to_string()))?;
     let mut c = Container::with_meta(&meta_json)?;
     c.push(tags::MESH, mesh_bytes);
-    c.push(tags::ATLAS, encode_atlas(&mesh, &atlas.layout())?);
+    let atlas_bytes = match atlas.classes() {
+        Some(tc) => encode_atlas_classes(&mesh, tc)?,
+        None => encode_atlas(&mesh, &atlas.layout())?,
+    };
+    c.push(tags::ATLAS, atlas_bytes);
     c.push(tags::COND, encode_conditions(&conds)?);
     c.push(tags::PARAMS, param_bytes);
     c.push(tags::RESIDUAL, resid_bytes);

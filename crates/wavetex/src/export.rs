@@ -125,7 +125,7 @@ fn png_bytes(img: &image::RgbImage) -> Result<Vec<u8>, Error> {
 }
 
 fn pad4(buf: &mut Vec<u8>, byte: u8) {
-    while buf.len() % 4 != 0 {
+    while !buf.len().is_multiple_of(4) {
         buf.push(byte);
     }
 }

@@ -8,8 +8,9 @@
 use nalgebra::{Point3, Unit, Vector3};
 use wavetex_codec::container::{compress, decompress_bounded};
 use wavetex_codec::image::{ImageCodec, ImageParams};
+use wavetex_codec::rc::{Context, Decoder, Encoder};
 use wavetex_codec::Limits;
-use wavetex_geometry::{Atlas, AtlasLayout, Light, Mesh, PatchLayout};
+use wavetex_geometry::{Atlas, AtlasLayout, Light, Mesh, PatchLayout, TriangleClasses};
 use wavetex_reflectance::{Parameters, TexelStatus};
 use wavetex_render::Condition;
 
@@ -101,6 +102,182 @@ pub fn decode_atlas(mesh: &Mesh, data: &[u8], expected_texels: usize) -> Result<
 /// caller has reserved) and at most `limits.max_texels`; the raw layout may not decompress to more
 /// than the mesh's triangles justify.
 pub fn decode_atlas_with(
+    mesh: &Mesh,
+    data: &[u8],
+    expected_texels: usize,
+    limits: &Limits,
+) -> Result<Atlas, Error> {
+    match data.first() {
+        Some(&ATLAS_CLASSES) => decode_atlas_classes(mesh, &data[1..], expected_texels, limits),
+        _ => decode_atlas_runs(mesh, data, expected_texels, limits),
+    }
+}
+
+/// First byte of a class-coded atlas stream ([`encode_atlas_classes`]); a run-coded stream
+/// ([`encode_atlas`]) is a zstd frame, whose first byte is `0x28`.
+pub const ATLAS_CLASSES: u8 = 2;
+/// Largest contexts index of the class coder's distance bins.
+const CLASS_DIST_CTX: usize = 6;
+
+/// Per triangle the class of its most recently coded neighbour (the largest index below it), or
+/// `None`: the class coder's prediction, available to the decoder in the same order.
+fn class_prediction(nbrs: &[[u32; 3]], class_of: &[u8], t: usize) -> Option<u8> {
+    nbrs[t]
+        .iter()
+        .filter(|&&n| n != u32::MAX && (n as usize) < t)
+        .max()
+        .map(|&n| class_of[n as usize])
+}
+
+/// Adaptive contexts of the class coder: per predicted class (or none) an "equal" bin, a
+/// direction bin and distance bins.
+struct ClassContexts {
+    ctx: Vec<[Context; 2 + CLASS_DIST_CTX]>,
+}
+
+impl ClassContexts {
+    fn new(n_sizes: usize) -> Self {
+        ClassContexts {
+            ctx: vec![[Context::new(); 2 + CLASS_DIST_CTX]; n_sizes + 1],
+        }
+    }
+}
+
+/// Codes the atlas as its triangles' size classes (`wavetex_geometry::atlas::pair_layout` rebuilds
+/// the pairing from them): `u8 2`, varint class count, varint sizes, then per triangle in index
+/// order its class, range-coded against the class of its most recently coded neighbour (equal?
+/// larger? then the distance in unary). A layout is about 1 bit per triangle instead of the run
+/// coder's 3 (spot-36: ATLS 2,227 -> see docs/RESULTS.md).
+pub fn encode_atlas_classes(mesh: &Mesh, tc: &TriangleClasses) -> Result<Vec<u8>, Error> {
+    Atlas::check_classes(mesh, tc)?;
+    let n = tc.sizes.len();
+    let nbrs = mesh.triangle_neighbors();
+    let mut out = vec![ATLAS_CLASSES];
+    put_varint(&mut out, n as u64);
+    for &s in &tc.sizes {
+        put_varint(&mut out, u64::from(s));
+    }
+    let mut cx = ClassContexts::new(n);
+    let mut enc = Encoder::new();
+    for (t, &c) in tc.class_of.iter().enumerate() {
+        let pred = class_prediction(&nbrs, &tc.class_of, t);
+        let ctx = &mut cx.ctx[pred.map_or(n, usize::from)];
+        match pred {
+            Some(p) => {
+                enc.bit(&mut ctx[0], c == p);
+                if c != p {
+                    enc.bit(&mut ctx[1], c > p);
+                    let (dist, room) = if c > p {
+                        (c - p - 1, n as u8 - 1 - p - 1)
+                    } else {
+                        (p - c - 1, p - 1)
+                    };
+                    unary(&mut enc, ctx, dist, room);
+                }
+            }
+            None => unary(&mut enc, ctx, c, n as u8 - 1),
+        }
+    }
+    out.extend_from_slice(&enc.finish());
+    Ok(out)
+}
+
+/// `v` in unary over at most `room` bins (no terminator when `v == room`), bins from index 2.
+fn unary(enc: &mut Encoder, ctx: &mut [Context], v: u8, room: u8) {
+    for k in 0..room {
+        let more = k < v;
+        enc.bit(&mut ctx[2 + usize::from(k).min(CLASS_DIST_CTX - 1)], more);
+        if !more {
+            break;
+        }
+    }
+}
+
+fn read_unary(dec: &mut Decoder<'_>, ctx: &mut [Context], room: u8) -> u8 {
+    let mut v = 0u8;
+    while v < room && dec.bit(&mut ctx[2 + usize::from(v).min(CLASS_DIST_CTX - 1)]) {
+        v += 1;
+    }
+    v
+}
+
+/// Decodes a class-coded atlas ([`encode_atlas_classes`], without its first byte); the paired
+/// layout's texel count is checked against `limits.max_texels` and the metadata before the atlas
+/// is built.
+fn decode_atlas_classes(
+    mesh: &Mesh,
+    data: &[u8],
+    expected_texels: usize,
+    limits: &Limits,
+) -> Result<Atlas, Error> {
+    let nt = mesh.triangles.len();
+    let mut r = ByteReader::new(data, "atlas section");
+    let n = get_varint(&mut r)? as usize;
+    if n == 0 || n > usize::from(u8::MAX) {
+        return Err(Error::corrupt(format!("atlas section: {n} size classes")));
+    }
+    let mut sizes = Vec::with_capacity(n);
+    for _ in 0..n {
+        let s = get_varint(&mut r)?;
+        if s == 0 || s > u64::from(wavetex_geometry::atlas::MAX_PATCH_SIZE) {
+            return Err(Error::corrupt(format!("atlas section: class size {s}")));
+        }
+        sizes.push(s as u32);
+    }
+    let nbrs = mesh.triangle_neighbors();
+    let mut dec = Decoder::new(&data[r.position()..]);
+    let mut cx = ClassContexts::new(n);
+    let mut class_of = vec![0u8; nt];
+    for t in 0..nt {
+        let pred = class_prediction(&nbrs, &class_of, t);
+        let ctx = &mut cx.ctx[pred.map_or(n, usize::from)];
+        class_of[t] = match pred {
+            Some(p) => {
+                if dec.bit(&mut ctx[0]) {
+                    p
+                } else if dec.bit(&mut ctx[1]) {
+                    p + 1 + read_unary(&mut dec, ctx, (n as u8).saturating_sub(p + 2))
+                } else {
+                    p.saturating_sub(1 + read_unary(&mut dec, ctx, p.saturating_sub(1)))
+                }
+            }
+            None => read_unary(&mut dec, ctx, n as u8 - 1),
+        };
+        // A corrupt stream can ask for a step past either end: refused, never wrapped.
+        if usize::from(class_of[t]) >= n {
+            return Err(Error::corrupt(format!(
+                "atlas section: triangle {t} has class {} of {n}",
+                class_of[t]
+            )));
+        }
+        if dec.overrun() > 8 {
+            return Err(Error::corrupt("atlas section: class stream truncated"));
+        }
+    }
+    let tc = TriangleClasses { sizes, class_of };
+    Atlas::check_classes(mesh, &tc)?;
+    let layout = wavetex_geometry::atlas::pair_layout(mesh, &tc);
+    let texels = layout
+        .patches
+        .iter()
+        .map(|p| u64::from(p.size) * u64::from(p.size))
+        .sum::<u64>();
+    Limits::check_count(
+        "atlas section: texels",
+        texels,
+        limits.max_texels,
+        "max_texels",
+    )?;
+    if texels != expected_texels as u64 {
+        return Err(Error::corrupt(format!(
+            "atlas section: {texels} texels, the metadata says {expected_texels}"
+        )));
+    }
+    Ok(Atlas::from_classes(mesh, &tc)?)
+}
+
+/// Decodes a run-coded atlas ([`encode_atlas`]).
+fn decode_atlas_runs(
     mesh: &Mesh,
     data: &[u8],
     expected_texels: usize,
@@ -483,4 +660,108 @@ pub fn decode_params(atlas: &Atlas, data: &[u8], wavelet: &str) -> Result<Parame
         }
     }
     Ok(p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// A `n x n` grid of quads split into triangles (a connected open surface).
+    fn grid(n: u32) -> Mesh {
+        let mut pos = Vec::new();
+        for j in 0..=n {
+            for i in 0..=n {
+                pos.push(Point3::new(f64::from(i), f64::from(j), 0.0));
+            }
+        }
+        let mut tris = Vec::new();
+        let id = |i: u32, j: u32| j * (n + 1) + i;
+        for j in 0..n {
+            for i in 0..n {
+                tris.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                tris.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        Mesh::from_triangles(pos, tris).expect("grid mesh")
+    }
+
+    fn texels(layout: &AtlasLayout) -> usize {
+        layout
+            .patches
+            .iter()
+            .map(|p| (p.size * p.size) as usize)
+            .sum()
+    }
+
+    #[test]
+    fn class_coded_atlases_round_trip_and_are_smaller_than_runs() {
+        let mesh = grid(24);
+        let nt = mesh.triangles.len();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for n_sizes in [1usize, 2, 5, 9] {
+            let sizes: Vec<u32> = [1, 2, 3, 4, 5, 6, 8, 12, 16][..n_sizes].to_vec();
+            // Spatially coherent classes (bands of the grid) with some noise.
+            let class_of: Vec<u8> = (0..nt)
+                .map(|t| {
+                    let band = (t * n_sizes / nt) as u8;
+                    if rng.random_range(0.0..1.0) < 0.1 {
+                        rng.random_range(0..n_sizes as u8)
+                    } else {
+                        band
+                    }
+                })
+                .collect();
+            let tc = TriangleClasses { sizes, class_of };
+            let layout = wavetex_geometry::atlas::pair_layout(&mesh, &tc);
+            let bytes = encode_atlas_classes(&mesh, &tc).expect("encode");
+            let atlas = decode_atlas(&mesh, &bytes, texels(&layout)).expect("decode");
+            assert_eq!(atlas.layout(), layout, "{n_sizes} classes");
+            assert_eq!(atlas.classes(), Some(&tc));
+            let runs = encode_atlas(&mesh, &layout).expect("runs");
+            assert!(
+                bytes.len() < runs.len(),
+                "{n_sizes} classes: {} vs {} bytes",
+                bytes.len(),
+                runs.len()
+            );
+            // The run-coded stream still decodes to the same layout.
+            let old = decode_atlas(&mesh, &runs, texels(&layout)).expect("runs decode");
+            assert_eq!(old.layout(), layout);
+        }
+    }
+
+    #[test]
+    fn damaged_class_streams_are_refused() {
+        let mesh = grid(16);
+        let nt = mesh.triangles.len();
+        let tc = TriangleClasses {
+            sizes: vec![2, 4, 8],
+            class_of: (0..nt).map(|t| (t % 3) as u8).collect(),
+        };
+        let layout = wavetex_geometry::atlas::pair_layout(&mesh, &tc);
+        let bytes = encode_atlas_classes(&mesh, &tc).expect("encode");
+        let n = texels(&layout);
+        // Wrong texel count, truncation, bad class lists.
+        assert!(decode_atlas(&mesh, &bytes, n + 1).is_err());
+        assert!(decode_atlas(&mesh, &bytes[..bytes.len() / 2], n).is_err());
+        assert!(decode_atlas(&mesh, &[ATLAS_CLASSES, 0], n).is_err());
+        assert!(decode_atlas(&mesh, &[ATLAS_CLASSES, 2, 4, 2], n).is_err());
+        assert!(decode_atlas(&mesh, &[ATLAS_CLASSES, 1, 0], n).is_err());
+        // A bomb: every triangle in 256 x 256 patches, the metadata agreeing. Refused by the
+        // texel limit from the classes alone (a few bytes), before any atlas is allocated.
+        let bomb = TriangleClasses {
+            sizes: vec![256],
+            class_of: vec![0; nt],
+        };
+        let bl = wavetex_geometry::atlas::pair_layout(&mesh, &bomb);
+        let bb = encode_atlas_classes(&mesh, &bomb).expect("encode bomb");
+        assert!(bb.len() < 64, "bomb stream {} bytes", bb.len());
+        let limits = Limits {
+            max_texels: 1 << 20,
+            ..Limits::default()
+        };
+        let e = decode_atlas_with(&mesh, &bb, texels(&bl), &limits).unwrap_err();
+        assert!(e.to_string().contains("max_texels"), "{e}");
+    }
 }

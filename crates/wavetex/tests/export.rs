@@ -37,7 +37,7 @@ fn parse(bytes: &[u8]) -> Glb {
     assert_eq!(u32_at(8), bytes.len(), "declared length");
     let jl = u32_at(12);
     assert_eq!(&bytes[16..20], b"JSON");
-    assert_eq!(jl % 4, 0);
+    assert!(jl.is_multiple_of(4));
     let json: serde_json::Value = serde_json::from_slice(&bytes[20..20 + jl]).expect("JSON chunk");
     let bo = 20 + jl;
     let bl = u32_at(bo);
@@ -49,7 +49,7 @@ fn parse(bytes: &[u8]) -> Glb {
     }
 }
 
-fn view<'a>(g: &'a Glb, index: usize) -> &'a [u8] {
+fn view(g: &Glb, index: usize) -> &[u8] {
     let v = &g.json["bufferViews"][index];
     let o = v["byteOffset"].as_u64().unwrap() as usize;
     let n = v["byteLength"].as_u64().unwrap() as usize;

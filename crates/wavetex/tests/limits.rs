@@ -173,16 +173,21 @@ fn get_varint(b: &[u8], pos: &mut usize) -> u64 {
     }
 }
 
-/// The model with every size run of its atlas layout set to `size` (the patches themselves, gaps
+/// The model with every size run of its (run-coded) atlas layout set to `size` (the patches themselves, gaps
 /// and partners, unchanged), recompressed, CRCs recomputed; the metadata's texel count set to
 /// the new total when `meta_agrees`. Returns the file and the new texel count.
 fn atlas_bomb(bytes: &[u8], size: u64, meta_agrees: bool) -> (Vec<u8>, u64) {
+    // The writer codes the atlas by its triangles' classes; the bomb rewrites the run-coded form
+    // (which readers still accept) of the same layout.
+    let model = Model::from_bytes(bytes).expect("the model decodes");
+    let runs = wavetex::sections::encode_atlas(&model.mesh, &model.atlas.layout()).expect("runs");
     let mut c = Container::from_bytes(bytes).expect("container");
     let atls = c
         .sections
         .iter_mut()
         .find(|s| &s.tag == b"ATLS")
         .expect("ATLS");
+    atls.data = runs;
     let raw = decompress_bounded(&atls.data, 1 << 24).expect("ATLS raw");
     let mut pos = 0;
     let n_runs = get_varint(&raw, &mut pos);
