@@ -25,5 +25,5 @@ pub use mesh::Mesh;
 pub use raster::{
     coverage_counts, is_visible, is_visible_with, rasterize, Raster, RasterParams, Sample,
 };
-pub use sampling::{bilinear_gather, render_texels, visible_texels, SampleMatrix};
+pub use sampling::{bilinear_gather, texels_to_pixels, visible_texels, SampleMatrix};
 pub use shadow::{ShadowMap, ShadowParams};

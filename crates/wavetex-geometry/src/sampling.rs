@@ -158,7 +158,7 @@ impl SampleMatrix {
 /// followed by [`SampleMatrix::apply`], without storing the matrix (for display, where each view
 /// is drawn once; about a third faster). Returns the premultiplied colours and the coverage of
 /// every pixel, row-major.
-pub fn render_texels(
+pub fn texels_to_pixels(
     atlas: &Atlas,
     raster: &Raster,
     texels: &[[f32; 3]],

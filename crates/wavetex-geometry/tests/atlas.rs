@@ -472,7 +472,7 @@ fn fused_render_equals_the_sample_matrix() {
     let m = SampleMatrix::build(&atlas, &raster);
     let mut expect = vec![[0.0f32; 3]; m.rows()];
     m.apply(&texels, &mut expect);
-    let (rgb, cov) = wavetex_geometry::render_texels(&atlas, &raster, &texels);
+    let (rgb, cov) = wavetex_geometry::texels_to_pixels(&atlas, &raster, &texels);
     assert_eq!(rgb.len(), m.rows());
     for p in 0..m.rows() {
         assert_eq!(cov[p], m.coverage(p));

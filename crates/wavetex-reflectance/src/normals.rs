@@ -3,7 +3,7 @@
 //!
 //! # Model
 //!
-//! The diffuse model of the crate ([`crate::lambert`], as [`crate::render_texels`] evaluates it):
+//! The diffuse model of the crate ([`crate::lambert`], as [`crate::shade_texels`] evaluates it):
 //! `I_d,c = K_d,c * E_c * max(0, N . L)` with `(L, E) = Light::incident(p)` (unit direction
 //! toward the light, irradiance including `1 / r^2` for a point light). Per observation the
 //! channel sum `y = sum_c I_d,c / sum_c E_c = rho (N . L)` with `rho = sum_c K_d,c E_c / sum_c E_c`

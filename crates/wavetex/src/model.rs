@@ -2,9 +2,10 @@
 //!
 //! [`Model::from_bytes`] reads the container, decodes the mesh, rebuilds the atlas from its
 //! layout, decodes the parameter maps, the captured conditions and the residual.
-//! [`Model::texel_values`] evaluates the reflection models per texel for a condition (with cast
-//! shadows from a shadow map) and adds the residual blended from the nearest captured conditions;
-//! [`Model::render`] rasterizes the result with sub-pixel coverage.
+//! Rendering is [`wavetex_render`]'s: [`Model::view`] lends the decoded parts to it as a
+//! [`ModelView`], and [`Model::texel_values`] / [`Model::render`] delegate to that view (per-texel
+//! model shading with cast shadows, the residual blended from the nearest captured conditions,
+//! rasterization with sub-pixel coverage).
 
 use std::path::Path;
 
@@ -12,11 +13,9 @@ use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 use wavetex_codec::container::Container;
 use wavetex_codec::mesh::decode_mesh;
-use wavetex_geometry::{
-    rasterize, Atlas, Camera, Light, Mesh, RasterParams, ShadowMap, ShadowParams,
-};
-use wavetex_reflectance::{shade_texels, Parameters, ViewCondition};
-use wavetex_render::{residual_weights, Condition};
+use wavetex_geometry::{Atlas, Camera, Light, Mesh};
+use wavetex_reflectance::Parameters;
+use wavetex_render::{Condition, ModelView, ResidualViews};
 
 use crate::residual::{decode_residual, TexelViews};
 use crate::sections::{decode_atlas, decode_conditions, decode_params};
@@ -100,39 +99,7 @@ pub struct Meta {
     pub summary: serde_json::Value,
 }
 
-/// Options of [`Model::render`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct RenderOptions {
-    /// Add the decoded residual (off: the reflection model alone).
-    pub residual: bool,
-    /// Sub-samples per pixel axis (antialiasing, like the photographs).
-    pub samples_per_axis: u32,
-    /// Shadow map resolution.
-    pub shadow_resolution: u32,
-}
-
-impl Default for RenderOptions {
-    fn default() -> Self {
-        Self {
-            residual: true,
-            samples_per_axis: 4,
-            shadow_resolution: 1024,
-        }
-    }
-}
-
-/// A rendered view: linear RGB premultiplied by coverage, and the coverage.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Rendered {
-    /// Width in pixels.
-    pub width: u32,
-    /// Height in pixels.
-    pub height: u32,
-    /// Linear RGB times coverage (composite: `rgb + (1 - alpha) * background`).
-    pub rgb: Vec<[f32; 3]>,
-    /// Coverage per pixel.
-    pub alpha: Vec<f32>,
-}
+pub use wavetex_render::{lit_mask, model_texels, render_texel_values, RenderOptions, Rendered};
 
 /// A decoded model.
 #[derive(Debug, Clone)]
@@ -244,67 +211,34 @@ impl Model {
         })
     }
 
+    /// The decoded parts as the renderer reads them.
+    pub fn view(&self) -> ModelView<'_, TexelViews> {
+        ModelView {
+            mesh: &self.mesh,
+            atlas: &self.atlas,
+            params: &self.params,
+            conditions: &self.conditions,
+            residual: &self.residual,
+        }
+    }
+
     /// Centre of the object (directions for residual interpolation are measured from here).
     pub fn center(&self) -> Point3<f64> {
-        self.mesh.bounding_sphere().0
+        self.view().center()
     }
 
     /// Per texel: in cast shadow or not under `light`.
     pub fn lit_mask(&self, light: &Light, resolution: u32) -> Vec<bool> {
-        lit_mask(&self.mesh, &self.atlas, light, resolution)
+        self.view().lit_mask(light, resolution)
     }
 
     /// Texel radiance (diffuse + specular model, plus the blended residual when asked) for a
-    /// condition.
+    /// condition ([`ModelView::texel_values`]).
     pub fn texel_values(&self, cond: &Condition, opts: &RenderOptions) -> Vec<[f32; 3]> {
-        let nt = self.atlas.texel_count;
-        let lit = self.lit_mask(&cond.light, opts.shadow_resolution);
-        let (d, s) = model_texels(&self.atlas, &self.params, cond, &lit);
-        let mut out: Vec<[f32; 3]> = d
-            .iter()
-            .zip(&s)
-            .map(|(a, b)| [a[0] + b[0], a[1] + b[1], a[2] + b[2]])
-            .collect();
-        if opts.residual {
-            for (view, w) in residual_weights(&self.conditions, cond, &self.center()) {
-                let captured = &self.conditions[view];
-                // Under the captured light the residual applies as is. Under another light only
-                // its diffuse-like part transfers: scaled by the change of diffuse shading, and
-                // faded out where the captured view's model had a highlight (there the residual
-                // mostly corrects the specular lobe, which moved with the light).
-                let relit = !same_light_geometry(captured, cond, &self.center());
-                let transfer: Option<Vec<f32>> = relit.then(|| {
-                    let lit_k = self.lit_mask(&captured.light, opts.shadow_resolution);
-                    let (dk, sk) = model_texels(&self.atlas, &self.params, captured, &lit_k);
-                    (0..nt)
-                        .map(|t| {
-                            let (a, b) = (luma(&d[t]), luma(&dk[t]));
-                            let spec = luma(&sk[t]);
-                            let ratio = if b > 1e-6 {
-                                (a / b).clamp(0.0, 4.0)
-                            } else {
-                                0.0
-                            };
-                            let diffuse_share = b / (b + 4.0 * spec + 1e-6);
-                            ratio * diffuse_share
-                        })
-                        .collect()
-                });
-                for comp in &self.residual {
-                    let r = comp.view(view);
-                    for t in 0..nt {
-                        let k = w * transfer.as_ref().map_or(1.0, |f| f[t]);
-                        for c in 0..3 {
-                            out[t][c] += k * r[t][c];
-                        }
-                    }
-                }
-            }
-        }
-        out
+        self.view().texel_values(cond, opts)
     }
 
-    /// Renders the model for `camera` under `light`.
+    /// Renders the model for `camera` under `light` ([`ModelView::render`]).
     pub fn render(
         &self,
         camera: &Camera,
@@ -312,42 +246,14 @@ impl Model {
         turntable_deg: Option<f64>,
         opts: &RenderOptions,
     ) -> Rendered {
-        let cond = Condition {
-            camera_center: camera.center(),
-            light: *light,
-            turntable_deg,
-        };
-        let texels = self.texel_values(&cond, opts);
-        render_texel_values(
-            &self.mesh,
-            &self.atlas,
-            camera,
-            &texels,
-            opts.samples_per_axis,
-        )
+        self.view().render(camera, light, turntable_deg, opts)
     }
 }
 
-fn luma(c: &[f32; 3]) -> f32 {
-    (c[0] + c[1] + c[2]) / 3.0
-}
-
-/// Whether two conditions light the object the same way relative to their cameras: the angle
-/// between the light and view directions (seen from the object centre) differs by under half
-/// a degree. A turntable's new angle keeps it (camera and light turn together); a moved light
-/// changes it.
-fn same_light_geometry(a: &Condition, b: &Condition, center: &Point3<f64>) -> bool {
-    let rel = |c: &Condition| {
-        let (l, _) = c.light.incident(center);
-        let v = (c.camera_center - center).normalize();
-        l.angle(&v)
-    };
-    let same_kind = matches!(
-        (&a.light, &b.light),
-        (Light::Point { .. }, Light::Point { .. })
-            | (Light::Directional { .. }, Light::Directional { .. })
-    );
-    same_kind && (rel(a) - rel(b)).abs() < 0.5f64.to_radians()
+impl ResidualViews for TexelViews {
+    fn view(&self, view: usize) -> &[[f32; 3]] {
+        TexelViews::view(self, view)
+    }
 }
 
 /// Names the section whose decoder failed, so a user learns which part of the file is damaged.
@@ -366,75 +272,4 @@ pub fn mesh_from_decoded(m: &wavetex_codec::mesh::DecodedMesh) -> Result<Mesh, E
         .map(|p| Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
         .collect();
     Ok(Mesh::from_triangles(pos, m.triangles.clone())?)
-}
-
-/// Per texel of `atlas`: lit by `light` (shadow map test) or not.
-pub fn lit_mask(mesh: &Mesh, atlas: &Atlas, light: &Light, resolution: u32) -> Vec<bool> {
-    let map = ShadowMap::build(
-        mesh,
-        light,
-        &ShadowParams {
-            resolution,
-            ..ShadowParams::default()
-        },
-    );
-    let pos = atlas.texel_positions();
-    let nrm = atlas.texel_normals();
-    pos.iter().zip(nrm).map(|(p, n)| map.lit(p, n)).collect()
-}
-
-/// Diffuse and specular model radiance per texel for a condition.
-pub fn model_texels(
-    atlas: &Atlas,
-    params: &Parameters,
-    cond: &Condition,
-    lit: &[bool],
-) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
-    let nt = atlas.texel_count;
-    let mut d = vec![[0.0f32; 3]; nt];
-    let mut s = vec![[0.0f32; 3]; nt];
-    let vc = ViewCondition {
-        camera_center: cond.camera_center,
-        light: cond.light,
-    };
-    // Lengths agree by construction (all arrays are per texel of `atlas`).
-    if shade_texels(
-        atlas.texel_positions(),
-        atlas.texel_normals(),
-        params,
-        &vc,
-        lit,
-        &mut d,
-        &mut s,
-    )
-    .is_err()
-    {
-        d.iter_mut().chain(s.iter_mut()).for_each(|x| *x = [0.0; 3]);
-    }
-    (d, s)
-}
-
-/// Rasterizes texel values into a view with `n x n` sub-samples per pixel.
-pub fn render_texel_values(
-    mesh: &Mesh,
-    atlas: &Atlas,
-    camera: &Camera,
-    texels: &[[f32; 3]],
-    n: u32,
-) -> Rendered {
-    let raster = rasterize(
-        mesh,
-        camera,
-        &RasterParams {
-            samples_per_axis: n.max(1),
-            ..RasterParams::default()
-        },
-    );
-    let (rgb, alpha) = wavetex_geometry::render_texels(atlas, &raster, texels);
-    Rendered {
-        width: camera.width,
-        height: camera.height,
-        rgb,
-        alpha,
-    }
 }

@@ -1,0 +1,101 @@
+//! The residual of a model for any condition: blended from the nearest captured conditions
+//! ([`crate::residual_weights`]) and, where the light moved relative to the camera, transferred
+//! by the change of diffuse shading ([`transfer_factors`]).
+//!
+//! Under the captured light the residual applies as is. Under another light only its
+//! diffuse-like part transfers: scaled by the ratio of the new to the captured diffuse shading
+//! (clamped to `[0, 4]`), and faded out where the captured view's model had a highlight (there
+//! the residual mostly corrects the specular lobe, which moved with the light).
+
+use nalgebra::Point3;
+use wavetex_geometry::Light;
+
+use crate::interp::{residual_weights, Condition};
+use crate::texels::{lit_mask, model_texels};
+use crate::view::ModelView;
+
+/// Decoded residual values of a model component, one slice of texel values per captured view.
+pub trait ResidualViews {
+    /// Values of `view`, one per texel of the model's atlas.
+    fn view(&self, view: usize) -> &[[f32; 3]];
+}
+
+/// Mean of the three channels.
+pub fn luma(c: &[f32; 3]) -> f32 {
+    (c[0] + c[1] + c[2]) / 3.0
+}
+
+/// Whether two conditions light the object the same way relative to their cameras: the angle
+/// between the light and view directions (seen from the object centre) differs by under half
+/// a degree. A turntable's new angle keeps it (camera and light turn together); a moved light
+/// changes it.
+pub fn same_light_geometry(a: &Condition, b: &Condition, center: &Point3<f64>) -> bool {
+    let rel = |c: &Condition| {
+        let (l, _) = c.light.incident(center);
+        let v = (c.camera_center - center).normalize();
+        l.angle(&v)
+    };
+    let same_kind = matches!(
+        (&a.light, &b.light),
+        (Light::Point { .. }, Light::Point { .. })
+            | (Light::Directional { .. }, Light::Directional { .. })
+    );
+    same_kind && (rel(a) - rel(b)).abs() < 0.5f64.to_radians()
+}
+
+/// Per texel: the factor the captured residual is scaled by under the new light, from the new
+/// diffuse model `diffuse` and the captured condition's diffuse and specular models.
+pub fn transfer_factors(
+    diffuse: &[[f32; 3]],
+    captured_diffuse: &[[f32; 3]],
+    captured_specular: &[[f32; 3]],
+) -> Vec<f32> {
+    diffuse
+        .iter()
+        .zip(captured_diffuse)
+        .zip(captured_specular)
+        .map(|((d, dk), sk)| {
+            let (a, b) = (luma(d), luma(dk));
+            let spec = luma(sk);
+            let ratio = if b > 1e-6 {
+                (a / b).clamp(0.0, 4.0)
+            } else {
+                0.0
+            };
+            let diffuse_share = b / (b + 4.0 * spec + 1e-6);
+            ratio * diffuse_share
+        })
+        .collect()
+}
+
+/// Adds the model's residual for `cond` to `out` (one value per texel); `diffuse` is the
+/// diffuse model under `cond`, `shadow_resolution` that of the captured conditions' shadow
+/// maps when a transfer is needed.
+pub fn add_residual<R: ResidualViews>(
+    model: &ModelView<'_, R>,
+    cond: &Condition,
+    diffuse: &[[f32; 3]],
+    shadow_resolution: u32,
+    out: &mut [[f32; 3]],
+) {
+    let nt = model.atlas.texel_count;
+    let center = model.center();
+    for (view, w) in residual_weights(model.conditions, cond, &center) {
+        let captured = &model.conditions[view];
+        let relit = !same_light_geometry(captured, cond, &center);
+        let transfer: Option<Vec<f32>> = relit.then(|| {
+            let lit_k = lit_mask(model.mesh, model.atlas, &captured.light, shadow_resolution);
+            let (dk, sk) = model_texels(model.atlas, model.params, captured, &lit_k);
+            transfer_factors(diffuse, &dk, &sk)
+        });
+        for comp in model.residual {
+            let r = comp.view(view);
+            for t in 0..nt.min(out.len()).min(r.len()) {
+                let k = w * transfer.as_ref().map_or(1.0, |f| f[t]);
+                for c in 0..3 {
+                    out[t][c] += k * r[t][c];
+                }
+            }
+        }
+    }
+}

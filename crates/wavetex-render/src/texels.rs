@@ -1,0 +1,56 @@
+//! Per-texel shading of a model: cast shadows ([`lit_mask`], a shadow-map test per texel) and
+//! the reflection models ([`model_texels`]: Lambertian diffuse plus Torrance–Sparrow specular,
+//! evaluated by [`wavetex_reflectance::shade_texels`]) for one condition.
+
+use wavetex_geometry::{Atlas, Light, Mesh, ShadowMap, ShadowParams};
+use wavetex_reflectance::{shade_texels, Parameters, ViewCondition};
+
+use crate::interp::Condition;
+
+/// Per texel of `atlas`: lit by `light` (shadow map of `resolution` squared, texel position
+/// and normal tested against it) or in cast shadow.
+pub fn lit_mask(mesh: &Mesh, atlas: &Atlas, light: &Light, resolution: u32) -> Vec<bool> {
+    let map = ShadowMap::build(
+        mesh,
+        light,
+        &ShadowParams {
+            resolution,
+            ..ShadowParams::default()
+        },
+    );
+    let pos = atlas.texel_positions();
+    let nrm = atlas.texel_normals();
+    pos.iter().zip(nrm).map(|(p, n)| map.lit(p, n)).collect()
+}
+
+/// Diffuse and specular model radiance per texel of `atlas` for a condition; `lit` is the
+/// texel's shadow test ([`lit_mask`]). All zeros when the lengths disagree (they agree when
+/// `params` and `lit` belong to `atlas`).
+pub fn model_texels(
+    atlas: &Atlas,
+    params: &Parameters,
+    cond: &Condition,
+    lit: &[bool],
+) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    let nt = atlas.texel_count;
+    let mut d = vec![[0.0f32; 3]; nt];
+    let mut s = vec![[0.0f32; 3]; nt];
+    let vc = ViewCondition {
+        camera_center: cond.camera_center,
+        light: cond.light,
+    };
+    if shade_texels(
+        atlas.texel_positions(),
+        atlas.texel_normals(),
+        params,
+        &vc,
+        lit,
+        &mut d,
+        &mut s,
+    )
+    .is_err()
+    {
+        d.iter_mut().chain(s.iter_mut()).for_each(|x| *x = [0.0; 3]);
+    }
+    (d, s)
+}
