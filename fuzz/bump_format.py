@@ -5,28 +5,20 @@ decoders of the other sections are unchanged by a bump that only changes a chann
 
     python3 fuzz/bump_format.py wavetex-model/3 FILE.wtex...
 """
-import json, struct, sys, zlib
+import json, os, sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from wtex import read_sections, write_container  # noqa: E402
 
 
 def main():
     fmt, files = sys.argv[1], sys.argv[2:]
     for path in files:
-        b = open(path, "rb").read()
-        n = struct.unpack_from("<I", b, 8)[0]
-        secs = []
-        for k in range(n):
-            tag, off, ln, _ = struct.unpack_from("<4sQQI", b, 12 + 24 * k)
-            secs.append([tag, b[off:off + ln]])
+        secs = read_sections(open(path, "rb").read())
         meta = json.loads(secs[0][1])
         meta["format"] = fmt
         secs[0][1] = json.dumps(meta, separators=(",", ":")).encode()
-        head = bytearray(b"WTEX" + struct.pack("<HHI", 1, 0, n))
-        off = 12 + 24 * n + 4
-        for tag, data in secs:
-            head += tag + struct.pack("<QQI", off, len(data), zlib.crc32(data))
-            off += len(data)
-        head += struct.pack("<I", zlib.crc32(bytes(head)))
-        open(path, "wb").write(bytes(head) + b"".join(s[1] for s in secs))
+        open(path, "wb").write(write_container(secs))
         print(f"{path}: {fmt}")
 
 

@@ -4,9 +4,14 @@ per patch (patches unchanged), META's texel count agreeing, CRCs recomputed.
 
     python3 fuzz/make_bomb.py IN.wtex OUT.wtex [SIZE]
 
-Needs the `zstd` command-line tool.
+Needs the `zstd` command-line tool. The input's ATLS must be run-coded (a zstd frame: the
+fuzz corpus models; the writer now emits class-coded atlases, whose bombs
+`wavetex::sections` tests build directly).
 """
-import json, struct, subprocess, sys, zlib
+import json, os, subprocess, sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from wtex import read_sections, write_container  # noqa: E402
 
 
 def varint(b, i):
@@ -30,12 +35,7 @@ def put(v):
 def main():
     src, dst = sys.argv[1], sys.argv[2]
     size = int(sys.argv[3]) if len(sys.argv) > 3 else 256
-    b = open(src, "rb").read()
-    n = struct.unpack_from("<I", b, 8)[0]
-    secs = []
-    for k in range(n):
-        tag, off, ln, _ = struct.unpack_from("<4sQQI", b, 12 + 24 * k)
-        secs.append([tag, b[off:off + ln]])
+    secs = read_sections(open(src, "rb").read())
     d = dict((t, i) for i, (t, _) in enumerate(secs))
     raw = subprocess.run(["zstd", "-dc"], input=secs[d[b"ATLS"]][1], capture_output=True, check=True).stdout
     runs, i = varint(raw, 0)
@@ -50,14 +50,9 @@ def main():
     meta = json.loads(secs[0][1])
     meta["texels"] = texels
     secs[0][1] = json.dumps(meta, separators=(",", ":")).encode()
-    head = bytearray(b"WTEX" + struct.pack("<HHI", 1, 0, n))
-    off = 12 + 24 * n + 4
-    for tag, data in secs:
-        head += tag + struct.pack("<QQI", off, len(data), zlib.crc32(data))
-        off += len(data)
-    head += struct.pack("<I", zlib.crc32(bytes(head)))
-    open(dst, "wb").write(bytes(head) + b"".join(s[1] for s in secs))
-    print(f"{dst}: {off} bytes, {texels} texels")
+    out_bytes = write_container(secs)
+    open(dst, "wb").write(out_bytes)
+    print(f"{dst}: {len(out_bytes)} bytes, {texels} texels")
 
 
 main()

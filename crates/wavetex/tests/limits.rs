@@ -9,9 +9,7 @@
 //! the metadata agreeing (the 28 KB file of issue 18 asked for 9.2 GB this way), or disagreeing, or
 //! the metadata alone claiming huge counts.
 
-use std::alloc::{GlobalAlloc, Layout as AllocLayout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Mutex, MutexGuard, OnceLock};
+use std::sync::OnceLock;
 use std::time::Instant;
 
 use wavetex::model::{decode_estimate, Meta};
@@ -22,75 +20,13 @@ use wavetex_codec::container::{compress, decompress_bounded, Container};
 use wavetex_codec::CodecError;
 
 // ---------------------------------------------------------------------------------------------
-// Counting allocator (peak of live bytes), refusing single requests above 2 GiB so that a
-// decoder that trusted a huge size fails here instead of taking the machine down.
+// Counting allocator (`common::counting`), refusing single requests above 2 GiB.
 
-struct Counting;
-
-static LIVE: AtomicUsize = AtomicUsize::new(0);
-static PEAK: AtomicUsize = AtomicUsize::new(0);
-const HARD_CAP: usize = 2 << 30;
-
-fn note(size: usize) {
-    let live = LIVE.fetch_add(size, Ordering::Relaxed) + size;
-    PEAK.fetch_max(live, Ordering::Relaxed);
-}
-
-// SAFETY: forwards to `System`, only counting sizes.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: AllocLayout) -> *mut u8 {
-        if l.size() > HARD_CAP {
-            return std::ptr::null_mut();
-        }
-        let p = unsafe { System.alloc(l) };
-        if !p.is_null() {
-            note(l.size());
-        }
-        p
-    }
-    unsafe fn alloc_zeroed(&self, l: AllocLayout) -> *mut u8 {
-        if l.size() > HARD_CAP {
-            return std::ptr::null_mut();
-        }
-        let p = unsafe { System.alloc_zeroed(l) };
-        if !p.is_null() {
-            note(l.size());
-        }
-        p
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, l: AllocLayout) {
-        unsafe { System.dealloc(ptr, l) };
-        LIVE.fetch_sub(l.size(), Ordering::Relaxed);
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, l: AllocLayout, new_size: usize) -> *mut u8 {
-        if new_size > HARD_CAP {
-            return std::ptr::null_mut();
-        }
-        let p = unsafe { System.realloc(ptr, l, new_size) };
-        if !p.is_null() {
-            LIVE.fetch_sub(l.size(), Ordering::Relaxed);
-            note(new_size);
-        }
-        p
-    }
-}
+mod common;
+use common::counting::{measured, serial, Counting};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// `f`'s result and the peak of live bytes above the level at its start.
-fn measured<T>(f: impl FnOnce() -> T) -> (T, usize) {
-    let base = LIVE.load(Ordering::Relaxed);
-    PEAK.store(base, Ordering::Relaxed);
-    let out = f();
-    (out, PEAK.load(Ordering::Relaxed).saturating_sub(base))
-}
-
-/// The tests of this file run one at a time: the allocation count is global.
-fn serial() -> MutexGuard<'static, ()> {
-    static SERIAL: Mutex<()> = Mutex::new(());
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
+static GLOBAL: Counting<{ 2 << 30 }> = Counting;
 
 // ---------------------------------------------------------------------------------------------
 // Models.
