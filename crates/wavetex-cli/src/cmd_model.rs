@@ -65,6 +65,10 @@ pub struct BuildArgs {
     /// pulled toward the decoded reflection model (the default, smaller at equal quality).
     #[arg(long)]
     pub plain_residual: bool,
+    /// Code the fitted `sigma` of texels whose specular lobe is too weak to code, instead of the
+    /// mean `sigma` of the others (the default: smaller, with better input views).
+    #[arg(long)]
+    pub keep_weak_sigma: bool,
     /// Choose the keep that gives this input-view RMSE (8-bit sRGB over the object pixels, as
     /// `eval` scores it), within 3%; replaces --keep.
     #[arg(long, conflicts_with = "target_bytes")]
@@ -98,6 +102,7 @@ impl BuildArgs {
             patch_size: self.patch_size,
             layout: self.layout.into(),
             residual_prior: !self.plain_residual,
+            flatten_weak_sigma: !self.keep_weak_sigma,
             ..BuildParams::default()
         };
         if let Some(r) = self.residual {

@@ -7,7 +7,7 @@
 //! Environment: `PSTEPS=kd,ks,sigma` (parameter steps), `PMUL` (factor on the default steps),
 //! `TPP` (atlas density), `GRID` (surface grid bits), `STEP` (step ratio), `RDZ` (residual
 //! quantizer rounding), `MB` (mesh bits), `SOLVE=iterations,lambda` (unwrapping solver),
-//! `NOPRIOR` (residual against the plain unwrapping), `RSOLVE=iterations,lambda` (its re-solve).
+//! `NOPRIOR` (residual against the plain unwrapping), `RSOLVE=iterations,lambda` (its re-solve), `NOFLAT` (keep weak lobes' `sigma`).
 
 use rayon::prelude::*;
 use wavetex::eval::{capture_targets, heldout_targets, is_relit, Target};
@@ -107,6 +107,9 @@ fn main() {
                 let x: Vec<f32> = v.split(',').map(|s| s.parse().unwrap()).collect();
                 p.residual_solve.iterations = x[0] as usize;
                 p.residual_solve.lambda = x[1];
+            }
+            if std::env::var("NOFLAT").is_ok() {
+                p.flatten_weak_sigma = false;
             }
             if std::env::var("NOPRIOR").is_ok() {
                 p.residual_prior = false;

@@ -73,6 +73,10 @@ pub struct BuildParams {
     pub residual_prior: bool,
     /// Solver of that re-solve (its pull `lambda` is toward the model).
     pub residual_solve: SolveParams,
+    /// Before the surface layout codes the parameter maps, give texels whose specular fit is too
+    /// weak to code (`K_s` luma below its quantizer step) the mean `sigma` of the others
+    /// ([`flatten_weak_sigma`]).
+    pub flatten_weak_sigma: bool,
     /// Rounding offset of the residual quantizer in the surface layout
     /// ([`SurfaceParams::rounding`]).
     pub residual_rounding: f32,
@@ -98,6 +102,7 @@ impl Default for BuildParams {
             residual_prior: true,
             residual_solve: SolveParams::default(),
             residual_rounding: SurfaceParams::default().rounding,
+            flatten_weak_sigma: true,
         }
     }
 }
@@ -228,6 +233,35 @@ pub fn auto_mesh_bits(capture: &Capture) -> u8 {
         }
     }
     (px / 0.25).log2().ceil().clamp(8.0, 16.0) as u8
+}
+
+/// Sets `sigma` of every texel whose `K_s` luma is below `ks_step` (a lobe the parameter coder
+/// would round to about nothing) to the `K_s`-weighted mean `sigma` of the other texels. A weak
+/// lobe's width is barely constrained by the photographs: its per-texel fit is noise that costs
+/// parameter bits, and its sharp spikes where `K_s` is small but not zero are what the residual
+/// then has to cancel in every view. Measured on spot-36 (`docs/RESULTS.md`): PARM 19.2 -> 14.3
+/// KB at keep 0.35 with the input views at 4.63 -> 4.37; the model alone is worse (6.12 -> 6.57)
+/// and relit views at the same file are equal at low rates but 0.25-0.3 worse from about 45 KB
+/// (setting those texels' `K_s` to zero as well measured the same).
+pub fn flatten_weak_sigma(p: &mut wavetex_reflectance::Parameters, ks_step: f32) {
+    let luma = |c: &[f32; 3]| (c[0] + c[1] + c[2]) / 3.0;
+    let (mut sw, mut ss) = (0.0f64, 0.0f64);
+    for (ks, &sg) in p.ks.iter().zip(&p.sigma) {
+        let l = luma(ks);
+        if l >= ks_step {
+            sw += f64::from(l);
+            ss += f64::from(l) * f64::from(sg);
+        }
+    }
+    if sw <= 0.0 {
+        return;
+    }
+    let mean = (ss / sw) as f32;
+    for (ks, sg) in p.ks.iter().zip(p.sigma.iter_mut()) {
+        if luma(ks) < ks_step {
+            *sg = mean;
+        }
+    }
 }
 
 /// `rounds` rounds of averaging `K_s` and `sigma` with their surface neighbours (Jacobi: each
@@ -617,9 +651,13 @@ pub fn build(
                 }
                 Layout::Surface => {
                     let st = steps.surface_channel_steps();
+                    let mut coded = fitted.clone();
+                    if params.flatten_weak_sigma {
+                        flatten_weak_sigma(&mut coded, steps.ks);
+                    }
                     let bytes = encode_params_surface(
                         atlas,
-                        &fitted,
+                        &coded,
                         &surface_w,
                         &st,
                         params.surface_grid_bits,
@@ -747,4 +785,32 @@ pub fn build(
             lit,
         },
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use wavetex_reflectance::{Parameters, TexelStatus};
+
+    #[test]
+    fn weak_lobes_take_the_weighted_mean_sigma() {
+        let mut p = Parameters {
+            kd: vec![[0.5; 3]; 4],
+            ks: vec![[0.3; 3], [0.1; 3], [0.001; 3], [0.0; 3]],
+            sigma: vec![0.1, 0.3, 0.02, 0.5],
+            status: vec![TexelStatus::Fitted; 4],
+        };
+        flatten_weak_sigma(&mut p, 0.01);
+        // (0.3 * 0.1 + 0.1 * 0.3) / 0.4 = 0.15 for the two weak texels; the strong keep theirs.
+        assert_eq!(&p.sigma[..2], &[0.1, 0.3]);
+        for s in &p.sigma[2..] {
+            assert!((s - 0.15).abs() < 1e-6, "{s}");
+        }
+        // No strong lobe at all: nothing to take a mean of, nothing changes.
+        let mut q = p.clone();
+        q.ks = vec![[0.0; 3]; 4];
+        let before = q.sigma.clone();
+        flatten_weak_sigma(&mut q, 0.01);
+        assert_eq!(q.sigma, before);
+    }
 }
