@@ -262,6 +262,12 @@ fn decode_atlas_classes(
         .iter()
         .map(|p| u64::from(p.size) * u64::from(p.size))
         .sum::<u64>();
+    check_atlas_texels(texels, expected_texels, limits)?;
+    Ok(Atlas::from_classes(mesh, &tc)?)
+}
+
+/// An atlas's texel count against the caller's limit and the metadata, before it is built.
+fn check_atlas_texels(texels: u64, expected_texels: usize, limits: &Limits) -> Result<(), Error> {
     Limits::check_count(
         "atlas section: texels",
         texels,
@@ -273,7 +279,7 @@ fn decode_atlas_classes(
             "atlas section: {texels} texels, the metadata says {expected_texels}"
         )));
     }
-    Ok(Atlas::from_classes(mesh, &tc)?)
+    Ok(())
 }
 
 /// Decodes a run-coded atlas ([`encode_atlas`]).
@@ -313,17 +319,7 @@ fn decode_atlas_runs(
         runs.push((s as u32, n));
     }
     // The texel count is known from the runs alone: checked before the patches are read.
-    Limits::check_count(
-        "atlas section: texels",
-        texels,
-        limits.max_texels,
-        "max_texels",
-    )?;
-    if texels != expected_texels as u64 {
-        return Err(Error::corrupt(format!(
-            "atlas section: {texels} texels, the metadata says {expected_texels}"
-        )));
-    }
+    check_atlas_texels(texels, expected_texels, limits)?;
     let mut patches = Vec::with_capacity(total);
     for (size, n) in runs {
         let mut prev: i64 = -1;
