@@ -32,6 +32,8 @@ pub struct EvalArgs {
     /// Transform layout of the residual and the parameter maps.
     #[arg(long, value_enum, default_value = "surface")]
     pub layout: LayoutArg,
+    #[command(flatten)]
+    pub normals: crate::cmd_model::ShadingArgs,
     /// Report folder.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -106,6 +108,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     };
     p.build.wavelet = args.wavelet.clone();
     p.build.layout = args.layout.into();
+    args.normals.apply(&mut p.build)?;
     if let Some(r) = args.residual {
         p.build.residual = match r {
             ResidualArg::Separate => wavetex::ResidualMode::Separate,

@@ -21,6 +21,8 @@ pub struct FitArgs {
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
+    pub normals: crate::cmd_model::ShadingArgs,
+    #[command(flatten)]
     pub read: crate::cmd_capture::ReadArgs,
 }
 
@@ -86,7 +88,9 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
         .with_context(|| format!("opening capture {}", args.capture.display()))?;
     crate::cmd_capture::print_warnings(&args.capture, &capture.warnings);
     wavetex::io::clean_stale_temps(&args.dump)?;
-    let summary = fit_dump(&capture, &args.dump, &FitDumpParams::default())
+    let mut params = FitDumpParams::default();
+    args.normals.apply(&mut params.build)?;
+    let summary = fit_dump(&capture, &args.dump, &params)
         .with_context(|| format!("fitting {}", args.capture.display()))?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

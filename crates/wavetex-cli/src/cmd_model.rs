@@ -38,6 +38,63 @@ impl From<LayoutArg> for wavetex::Layout {
     }
 }
 
+/// Where the shading normals come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum NormalsArg {
+    /// The mesh's interpolated normals (the paper's model).
+    Mesh,
+    /// Estimated per texel from the diffuse photographs (photometric stereo with the known
+    /// lights) and stored in the file as a normal map.
+    Photometric,
+}
+
+/// Which specular lobe to fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SpecularArg {
+    /// The paper's simplified Torrance-Sparrow lobe.
+    Ts,
+    /// GGX with Smith shadowing and Schlick's Fresnel (the lobe of most renderers).
+    Ggx,
+}
+
+/// The shading options (normals, specular lobe) shared by `build`, `eval` and `fit`.
+#[derive(Debug, Args)]
+pub struct ShadingArgs {
+    /// Specular lobe fitted and stored in the file.
+    #[arg(long, value_enum, default_value = "ts")]
+    pub specular: SpecularArg,
+    /// Shading normals: the mesh's, or estimated per texel from the photographs.
+    #[arg(long, value_enum, default_value = "mesh")]
+    pub normals: NormalsArg,
+    /// Quantizer step of the normal map, in slope units (0.02 is about 1.1 degrees).
+    #[arg(long, default_value_t = 0.04)]
+    pub normal_step: f32,
+    /// Bake the shading normals from this finer mesh of the object (OBJ or PLY, in the
+    /// capture's frame) into the file's normal map; the capture's mesh stays the file's mesh.
+    #[arg(long, value_name = "MESH", conflicts_with = "normals")]
+    pub normals_from: Option<PathBuf>,
+}
+
+impl ShadingArgs {
+    /// Sets the normal options of `p`.
+    pub fn apply(&self, p: &mut BuildParams) -> anyhow::Result<()> {
+        if !(self.normal_step.is_finite() && self.normal_step > 0.0 && self.normal_step <= 1.0) {
+            anyhow::bail!("--normal-step: must be in (0, 1], got {}", self.normal_step);
+        }
+        p.normals = match (&self.normals_from, self.normals) {
+            (Some(path), _) => wavetex::NormalSource::Baked(path.clone()),
+            (None, NormalsArg::Mesh) => wavetex::NormalSource::Mesh,
+            (None, NormalsArg::Photometric) => wavetex::NormalSource::Photometric,
+        };
+        p.normal_step = self.normal_step;
+        p.fit.specular = match self.specular {
+            SpecularArg::Ts => wavetex::SpecularModel::TorranceSparrow,
+            SpecularArg::Ggx => wavetex::SpecularModel::Ggx,
+        };
+        Ok(())
+    }
+}
+
 /// `wavetex build`.
 #[derive(Debug, Args)]
 pub struct BuildArgs {
@@ -69,6 +126,8 @@ pub struct BuildArgs {
     /// mean `sigma` of the others (the default: smaller, with better input views).
     #[arg(long)]
     pub keep_weak_sigma: bool,
+    #[command(flatten)]
+    pub normals: ShadingArgs,
     /// Choose the keep that gives this input-view RMSE (8-bit sRGB over the object pixels, as
     /// `eval` scores it), within 3%; replaces --keep.
     #[arg(long, conflicts_with = "target_bytes")]
@@ -111,6 +170,7 @@ impl BuildArgs {
                 ResidualArg::Unfiltered => ResidualMode::Unfiltered,
             };
         }
+        self.normals.apply(&mut p)?;
         Ok(p)
     }
 }
@@ -180,6 +240,25 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
         "  texels {}: {} fitted, {} interpolated, {} unobserved",
         r.texels, r.fit.fitted, r.fit.interpolated, r.fit.unobserved
     );
+    if let Some(n) = &r.normals {
+        match &n.estimate {
+            Some(e) => println!(
+                "  normals: photometric, {:.1}% of texels refined (median {:.1} deg from the mesh), \
+                 {:.1}% fell back to the mesh normal, {} unobserved",
+                100.0 * e.fraction_refined,
+                e.deviation_median_deg,
+                100.0 * e.fraction_fallback,
+                e.unobserved
+            ),
+            None => println!(
+                "  normals: baked into {} texels ({} kept the mesh normal), median distance to \
+                 the fine mesh {:.2}% of the object's radius",
+                n.baked,
+                n.kept_mesh,
+                100.0 * n.median_distance
+            ),
+        }
+    }
     Ok(())
 }
 
@@ -418,8 +497,18 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     }
     let m = &model.meta;
     println!(
-        "  wavelet {}, keep {}%, residual {:?}, layout {}, patch size {:?}",
-        m.wavelet, m.keep, m.residual, m.layout, m.patch_size
+        "  wavelet {}, keep {}%, residual {:?}, layout {}, patch size {:?}, specular {:?}, {}",
+        m.wavelet,
+        m.keep,
+        m.residual,
+        m.layout,
+        m.patch_size,
+        m.specular,
+        if m.normal_map {
+            "normal map"
+        } else {
+            "mesh normals"
+        }
     );
     println!(
         "  {} views of {} x {}, {} texels, {} triangles",

@@ -10,6 +10,7 @@
 
 pub mod atlas;
 pub mod camera;
+pub mod closest;
 pub mod error;
 pub mod light;
 pub mod mesh;
@@ -19,6 +20,7 @@ pub mod shadow;
 
 pub use atlas::{Atlas, AtlasLayout, AtlasParams, Patch, PatchLayout, TexelGraph, TriangleClasses};
 pub use camera::Camera;
+pub use closest::{closest_on_triangle, ClosestPoint, Hit};
 pub use error::{CameraError, GeometryError};
 pub use light::Light;
 pub use mesh::Mesh;

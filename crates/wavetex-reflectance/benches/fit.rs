@@ -2,7 +2,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use wavetex_reflectance::specular::{fit_specular, SpecObs};
-use wavetex_reflectance::{fit, FitParams};
+use wavetex_reflectance::{fit, FitParams, ShadingGeometry, SpecularModel};
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -36,11 +36,24 @@ fn bench_texel_solver(c: &mut Criterion) {
                 e,
                 s: [0, 1, 2].map(|k| ks[k] * e[k] * g + wobble),
                 w: 1.0,
+                geo: ShadingGeometry {
+                    cos_i: 0.8,
+                    cos_r: 1.0 / inv_cr,
+                    alpha: alpha2.sqrt(),
+                    cos_d: 0.9,
+                },
             }
         })
         .collect();
     let p = FitParams::default();
     c.bench_function("fit_specular_one_texel_36obs", |b| {
+        b.iter(|| fit_specular(std::hint::black_box(&obs), 0.01, &p).sigma)
+    });
+    let p = FitParams {
+        specular: SpecularModel::Ggx,
+        ..FitParams::default()
+    };
+    c.bench_function("fit_specular_ggx_one_texel_36obs", |b| {
         b.iter(|| fit_specular(std::hint::black_box(&obs), 0.01, &p).sigma)
     });
 }

@@ -146,6 +146,8 @@ pub fn fit(input: &FitInput, params: &FitParams) -> Result<(Parameters, FitRepor
         ks: Vec::with_capacity(n),
         sigma: Vec::with_capacity(n),
         status: Vec::with_capacity(n),
+        normals: Vec::new(),
+        lobe: p.specular,
     };
     // Finite in f32 too: clamp to [0, f32::MAX] before narrowing.
     let clean = |x: f64| finite_or(x, 0.0).clamp(0.0, f32::MAX as f64) as f32;

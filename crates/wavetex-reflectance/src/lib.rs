@@ -51,8 +51,8 @@ pub mod specular;
 pub use driver::{estimate_noise, fit};
 pub use input::{FitError, FitInput, TexelGraph, ViewCondition};
 pub use model::{
-    irradiance, lambert, specular_lobe, torrance_sparrow, torrance_sparrow_geom, unit,
-    ShadingGeometry, MIN_COS_R,
+    ggx_geom, ggx_lobe_dt, irradiance, lambert, specular_geom, specular_lobe, torrance_sparrow,
+    torrance_sparrow_geom, unit, ShadingGeometry, SpecularModel, GGX_F0, MIN_COS_R,
 };
 pub use normals::{
     estimate_normals, Layout, NormalEstimate, NormalInput, NormalParams, NormalReport,

@@ -1,5 +1,8 @@
 //! Fit settings ([`FitParams`]) and the fitted per-texel [`Parameters`].
 
+use nalgebra::Vector3;
+
+use crate::model::SpecularModel;
 use serde::Serialize;
 
 /// How the specular noise level is obtained.
@@ -74,6 +77,8 @@ pub struct FitParams {
     pub default_sigma: f64,
     /// Solver settings.
     pub lm: LmParams,
+    /// The specular lobe to fit.
+    pub specular: SpecularModel,
 }
 
 impl Default for FitParams {
@@ -94,6 +99,7 @@ impl Default for FitParams {
             sigma_max: 1.0,
             default_sigma: 0.2,
             lm: LmParams::default(),
+            specular: SpecularModel::default(),
         }
     }
 }
@@ -123,4 +129,22 @@ pub struct Parameters {
     pub sigma: Vec<f32>,
     /// Provenance of each texel's parameters.
     pub status: Vec<TexelStatus>,
+    /// Shading normal per texel (unit), estimated from the photographs; empty: the mesh's
+    /// interpolated normals ([`Parameters::shading_normals`]).
+    #[serde(skip)]
+    pub normals: Vec<Vector3<f64>>,
+    /// The specular lobe `ks` and `sigma` belong to.
+    pub lobe: SpecularModel,
+}
+
+impl Parameters {
+    /// The normals to shade with: [`Parameters::normals`] when it has one per texel of `mesh`,
+    /// else `mesh` (the mesh's interpolated normals).
+    pub fn shading_normals<'a>(&'a self, mesh: &'a [Vector3<f64>]) -> &'a [Vector3<f64>] {
+        if !self.normals.is_empty() && self.normals.len() == mesh.len() {
+            &self.normals
+        } else {
+            mesh
+        }
+    }
 }

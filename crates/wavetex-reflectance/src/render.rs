@@ -5,7 +5,7 @@ use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 
 use crate::input::{FitError, FitInput, ViewCondition};
-use crate::model::{lambert, torrance_sparrow_geom, ShadingGeometry};
+use crate::model::{lambert, specular_geom, ShadingGeometry};
 use crate::params::Parameters;
 
 fn invalid(field: &str, reason: String) -> FitError {
@@ -62,7 +62,13 @@ pub fn shade_texels(
         let (d, s) = match geo {
             Some((g, e)) if g.cos_i > 0.0 => (
                 lambert(widen(&params.kd[t]), e, g.cos_i),
-                torrance_sparrow_geom(widen(&params.ks[t]), params.sigma[t] as f64, e, &g),
+                specular_geom(
+                    params.lobe,
+                    widen(&params.ks[t]),
+                    params.sigma[t] as f64,
+                    e,
+                    &g,
+                ),
             ),
             _ => ([0.0; 3], [0.0; 3]),
         };
@@ -186,6 +192,8 @@ mod tests {
             ks: vec![[0.2; 3]; 3],
             sigma: vec![0.1; 3],
             status: vec![TexelStatus::Fitted; 3],
+            normals: Vec::new(),
+            lobe: Default::default(),
         };
         let view = ViewCondition {
             camera_center: Point3::new(0.0, 0.0, 4.0),

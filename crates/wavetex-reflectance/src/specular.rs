@@ -15,6 +15,7 @@
 
 use serde::Serialize;
 
+use crate::model::{ggx_lobe_dt, ShadingGeometry, SpecularModel};
 use crate::observe::{lum, Obs};
 use crate::params::{FitParams, LmParams};
 
@@ -48,6 +49,8 @@ pub struct SpecObs {
     pub s: [f64; 3],
     /// Weight (> 0).
     pub w: f64,
+    /// The full shading geometry (the GGX lobe needs all of it).
+    pub geo: ShadingGeometry,
 }
 
 impl SpecObs {
@@ -58,6 +61,19 @@ impl SpecObs {
             e: o.e,
             s: o.s,
             w: o.w,
+            geo: o.g,
+        }
+    }
+
+    /// The lobe of `model` at `t = ln(sigma)` and its derivative with respect to `t`.
+    fn lobe(&self, model: SpecularModel, t: f64) -> (f64, f64) {
+        match model {
+            SpecularModel::TorranceSparrow => {
+                let inv_s2 = (-2.0 * t).exp();
+                let g = (-self.alpha2 * 0.5 * inv_s2).exp() * self.inv_cr;
+                (g, g * self.alpha2 * inv_s2)
+            }
+            SpecularModel::Ggx => ggx_lobe_dt(t.exp(), &self.geo),
         }
     }
 }
@@ -86,18 +102,14 @@ struct Eval {
 }
 
 /// Cost, gradient and Gauss–Newton Hessian of the projected problem at `t = ln(sigma)`.
-fn evaluate(obs: &[SpecObs], t: f64) -> Eval {
-    let sigma = t.exp();
-    let inv2s2 = 1.0 / (2.0 * sigma * sigma);
-    let inv_s2 = 1.0 / (sigma * sigma);
+fn evaluate(obs: &[SpecObs], t: f64, model: SpecularModel) -> Eval {
     // Sums per channel: <a,a>, <a,s>, <a,a'>, <a',s> (a = E g, a' = da/dt).
     let mut saa = [0.0f64; 3];
     let mut sas = [0.0f64; 3];
     let mut saa1 = [0.0f64; 3];
     let mut sa1s = [0.0f64; 3];
     for o in obs {
-        let g = (-o.alpha2 * inv2s2).exp() * o.inv_cr;
-        let g1 = g * o.alpha2 * inv_s2;
+        let (g, g1) = o.lobe(model, t);
         for c in 0..3 {
             let a = o.e[c] * g;
             let a1 = o.e[c] * g1;
@@ -117,8 +129,7 @@ fn evaluate(obs: &[SpecObs], t: f64) -> Eval {
     }
     let (mut cost, mut grad, mut hess) = (0.0, 0.0, 0.0);
     for o in obs {
-        let g = (-o.alpha2 * inv2s2).exp() * o.inv_cr;
-        let g1 = g * o.alpha2 * inv_s2;
+        let (g, g1) = o.lobe(model, t);
         for c in 0..3 {
             let a = o.e[c] * g;
             let a1 = o.e[c] * g1;
@@ -189,17 +200,24 @@ pub fn fit_specular(obs: &[SpecObs], threshold: f64, p: &FitParams) -> SpecularF
     };
     let tmin = lo.ln();
     let tmax = hi.ln();
-    let mut t = initial_sigma(obs, threshold, p).ln().clamp(tmin, tmax);
-    let mut ev = evaluate(obs, t);
+    let model = p.specular;
+    // The data-driven start reads the Gaussian width of the Torrance–Sparrow lobe; the GGX fit
+    // starts from the default and the grid.
+    let start = match model {
+        SpecularModel::TorranceSparrow => initial_sigma(obs, threshold, p),
+        SpecularModel::Ggx => p.default_sigma,
+    };
+    let mut t = start.ln().clamp(tmin, tmax);
+    let mut ev = evaluate(obs, t, model);
     for i in 0..GRID {
         let tg = tmin + (tmax - tmin) * (i as f64 + 0.5) / GRID as f64;
-        let eg = evaluate(obs, tg);
+        let eg = evaluate(obs, tg, model);
         if eg.cost < ev.cost {
             t = tg;
             ev = eg;
         }
     }
-    let (t, ev, iterations, stop) = lm_1d(obs, t, ev, tmin, tmax, &p.lm);
+    let (t, ev, iterations, stop) = lm_1d(obs, t, ev, tmin, tmax, &p.lm, model);
     let sw: f64 = obs.iter().map(|o| 3.0 * o.w).sum();
     let rms = (ev.cost.max(0.0) / sw).sqrt();
     SpecularFit {
@@ -219,6 +237,7 @@ fn lm_1d(
     tmin: f64,
     tmax: f64,
     lm: &LmParams,
+    model: SpecularModel,
 ) -> (f64, Eval, u32, StopReason) {
     let sss: f64 = obs
         .iter()
@@ -237,7 +256,7 @@ fn lm_1d(
         if (tn - t).abs() < lm.x_tol || !tn.is_finite() {
             return (t, ev, it + 1, StopReason::StepSmall);
         }
-        let en = evaluate(obs, tn);
+        let en = evaluate(obs, tn, model);
         if en.cost < ev.cost {
             let rel = (ev.cost - en.cost) / ev.cost;
             t = tn;
@@ -273,6 +292,12 @@ mod tests {
                     e,
                     s: [ks[0] * e[0] * g, ks[1] * e[1] * g, ks[2] * e[2] * g],
                     w: 1.0,
+                    geo: ShadingGeometry {
+                        cos_i: 0.8,
+                        cos_r: 1.0 / inv_cr,
+                        alpha,
+                        cos_d: 0.9,
+                    },
                 }
             })
             .collect()
@@ -305,11 +330,58 @@ mod tests {
         }
         let t = 0.2f64.ln();
         let h = 1e-6;
-        let fd = (evaluate(&obs, t + h).cost - evaluate(&obs, t - h).cost) / (2.0 * h);
-        let g = 2.0 * evaluate(&obs, t).grad;
-        assert!(
-            (fd - g).abs() <= 1e-6 + 1e-4 * g.abs(),
-            "fd {fd} analytic {g}"
-        );
+        for model in [SpecularModel::TorranceSparrow, SpecularModel::Ggx] {
+            let ev = |t: f64| evaluate(&obs, t, model);
+            let fd = (ev(t + h).cost - ev(t - h).cost) / (2.0 * h);
+            let g = 2.0 * ev(t).grad;
+            assert!(
+                (fd - g).abs() <= 1e-6 + 1e-4 * g.abs(),
+                "{model:?}: fd {fd} analytic {g}"
+            );
+        }
+    }
+
+    /// Observations of an exact GGX lobe over a spread of geometries.
+    fn synth_ggx(ks: [f64; 3], a: f64) -> Vec<SpecObs> {
+        (0..40)
+            .map(|i| {
+                let alpha = 0.01 + 0.02 * i as f64;
+                let geo = ShadingGeometry {
+                    cos_i: 0.9 - 0.01 * i as f64,
+                    cos_r: 0.85 - 0.008 * i as f64,
+                    alpha,
+                    cos_d: 0.95 - 0.01 * i as f64,
+                };
+                let e = [2.0, 2.1, 1.9];
+                let g = ggx_lobe_dt(a, &geo).0;
+                SpecObs {
+                    alpha2: alpha * alpha,
+                    inv_cr: 1.0 / geo.cos_r,
+                    e,
+                    s: [ks[0] * e[0] * g, ks[1] * e[1] * g, ks[2] * e[2] * g],
+                    w: 1.0,
+                    geo,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn recovers_exact_ggx_lobe() {
+        let p = FitParams {
+            specular: SpecularModel::Ggx,
+            ..FitParams::default()
+        };
+        for &(a, ks) in &[
+            (0.05, [0.3, 0.2, 0.1]),
+            (0.12, [1.0, 1.0, 1.0]),
+            (0.4, [0.5, 0.6, 0.7]),
+        ] {
+            let f = fit_specular(&synth_ggx(ks, a), 1e-6, &p);
+            assert!((f.sigma - a).abs() <= 1e-6 + 1e-5 * a, "{f:?} vs {a}");
+            for (got, want) in f.ks.iter().zip(ks) {
+                assert!((got - want).abs() <= 1e-6 + 1e-5 * want, "{f:?}");
+            }
+        }
     }
 }

@@ -90,3 +90,84 @@ fn mirror_configuration_has_zero_alpha_and_known_peak() {
     assert!(close(g2.alpha, h.z.acos()));
     assert!(ShadingGeometry::new(&Vector3::zeros(), &l, &v).is_none());
 }
+
+mod ggx {
+    //! The GGX lobe: non-negative, reciprocal (the BRDF `lobe / cos(theta_i)` is symmetric in
+    //! the light and the view), energy-conserving (a white furnace: with `K_s = F0` of the
+    //! dielectric, so that the Fresnel term never exceeds 1, the directional albedo is at most
+    //! 1 and, for smooth lobes, at least `F0`), and its derivative is that of its value.
+
+    use super::*;
+    use wavetex_reflectance::{ggx_lobe_dt, specular_geom, SpecularModel, GGX_F0};
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        #[test]
+        fn ggx_is_non_negative_and_reciprocal(n in v3(), l in v3(), v in v3(), a in 0.02f64..1.0) {
+            let (Some(g), Some(gs)) = (ShadingGeometry::new(&n, &l, &v), ShadingGeometry::new(&n, &v, &l)) else {
+                return Ok(());
+            };
+            let (x, _) = ggx_lobe_dt(a, &g);
+            prop_assert!(x >= 0.0 && x.is_finite());
+            if g.cos_i <= 0.0 || g.cos_r <= 0.0 {
+                prop_assert_eq!(x, 0.0);
+            }
+            if g.cos_i > MIN_COS_R && g.cos_r > MIN_COS_R {
+                let (y, _) = ggx_lobe_dt(a, &gs);
+                prop_assert!(close(x / g.cos_i, y / gs.cos_i), "{} vs {}", x / g.cos_i, y / gs.cos_i);
+            }
+        }
+
+        #[test]
+        fn ggx_derivative_matches_finite_difference(n in v3(), l in v3(), v in v3(), a in 0.03f64..0.9) {
+            let Some(g) = ShadingGeometry::new(&n, &l, &v) else { return Ok(()) };
+            let h = 1e-6f64;
+            let (x, dx) = ggx_lobe_dt(a, &g);
+            let fd = (ggx_lobe_dt(a * h.exp(), &g).0 - ggx_lobe_dt(a * (-h).exp(), &g).0) / (2.0 * h);
+            prop_assert!((fd - dx).abs() <= 1e-6 * (1.0 + x.abs() + dx.abs()), "fd {} analytic {}", fd, dx);
+        }
+    }
+
+    #[test]
+    fn white_furnace_albedo_is_at_most_one() {
+        // Directional albedo of the BRDF with K_s = F0 (Schlick's F, at most 1): the integral
+        // over the hemisphere of f cos(theta_i), with f = lobe / cos(theta_i).
+        let n = Vector3::new(0.0, 0.0, 1.0);
+        for &a in &[0.05, 0.2, 0.5, 1.0] {
+            for &view_deg in &[0.0f64, 45.0, 75.0] {
+                let t = view_deg.to_radians();
+                let v = Vector3::new(t.sin(), 0.0, t.cos());
+                let (nt, np) = (400usize, 800usize);
+                let mut albedo = 0.0;
+                for i in 0..nt {
+                    let th = (i as f64 + 0.5) / nt as f64 * std::f64::consts::FRAC_PI_2;
+                    for j in 0..np {
+                        let ph = (j as f64 + 0.5) / np as f64 * 2.0 * std::f64::consts::PI;
+                        let l = Vector3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
+                        let g = ShadingGeometry::new(&n, &l, &v).expect("geometry");
+                        let s = specular_geom(SpecularModel::Ggx, [GGX_F0; 3], a, [1.0; 3], &g)[0];
+                        // lobe = f cos_i (radiance per unit irradiance E), dOmega = sin th dth dph.
+                        albedo += s
+                            * th.sin()
+                            * (std::f64::consts::FRAC_PI_2 / nt as f64)
+                            * (2.0 * std::f64::consts::PI / np as f64);
+                    }
+                }
+                assert!(
+                    albedo <= 1.0 + 1e-3,
+                    "a {a} view {view_deg}: albedo {albedo}"
+                );
+                // Smooth lobes reflect nearly F0 at moderate angles: F >= F0, and what is lost is
+                // the GGX mass of half vectors beyond 45 degrees (light below the horizon; 1 -
+                // 1 / (1 + a^2) = 3.8% at a = 0.2) plus a little Smith shadowing.
+                if a <= 0.2 && view_deg <= 45.0 {
+                    assert!(
+                        albedo > 0.9 * GGX_F0,
+                        "a {a} view {view_deg}: albedo {albedo}"
+                    );
+                }
+            }
+        }
+    }
+}

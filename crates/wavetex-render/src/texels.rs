@@ -23,8 +23,9 @@ pub fn lit_mask(mesh: &Mesh, atlas: &Atlas, light: &Light, resolution: u32) -> V
     pos.iter().zip(nrm).map(|(p, n)| map.lit(p, n)).collect()
 }
 
-/// Diffuse and specular model radiance per texel of `atlas` for a condition; `lit` is the
-/// texel's shadow test ([`lit_mask`]). All zeros when the lengths disagree (they agree when
+/// Diffuse and specular model radiance per texel of `atlas` for a condition, shaded with the
+/// model's normals where it has them ([`Parameters::shading_normals`]); `lit` is the
+/// texel's shadow test ([`lit_mask`], which keeps the mesh normals: shadows are geometry). All zeros when the lengths disagree (they agree when
 /// `params` and `lit` belong to `atlas`).
 pub fn model_texels(
     atlas: &Atlas,
@@ -41,7 +42,7 @@ pub fn model_texels(
     };
     if shade_texels(
         atlas.texel_positions(),
-        atlas.texel_normals(),
+        params.shading_normals(atlas.texel_normals()),
         params,
         &vc,
         lit,

@@ -118,6 +118,8 @@ fn fixture(views: usize, components: usize, ks: f32) -> Fixture {
         ks: vec![[ks; 3]; nt],
         sigma: vec![0.2; nt],
         status: vec![TexelStatus::Fitted; nt],
+        normals: Vec::new(),
+        lobe: Default::default(),
     };
     let conditions = cameras
         .iter()

@@ -19,13 +19,18 @@ use wavetex_capture::Capture;
 use wavetex_codec::container::Container;
 use wavetex_codec::mesh::{encode_mesh, MeshParams};
 use wavetex_geometry::AtlasParams;
-use wavetex_reflectance::{fit, FitInput, FitParams, FitReport, TexelGraph, ViewCondition};
+use wavetex_reflectance::{
+    fit, FitInput, FitParams, FitReport, Layout as ObsLayout, NormalInput, NormalParams,
+    SpecularModel, TexelGraph, ViewCondition,
+};
 use wavetex_render::Condition;
 
 use crate::model::{
     lit_mask, mesh_from_decoded, model_texels, tags, Layout, Meta, Model, ResidualMode,
-    MODEL_FORMAT,
+    MODEL_FORMAT, MODEL_FORMAT_MESH_NORMALS,
 };
+use crate::normalmap::{shading_normals, NormalStage, StageNormals};
+pub use crate::normalmap::{BakeParams, NormalSource, NormalsReport};
 use crate::progress::{Progress, Stages};
 use crate::residual::{encode_residual, ResidualParams, ResidualStats, TexelViews};
 use crate::sections::{
@@ -80,6 +85,15 @@ pub struct BuildParams {
     /// Rounding offset of the residual quantizer in the surface layout
     /// ([`SurfaceParams::rounding`]).
     pub residual_rounding: f32,
+    /// Where the shading normals come from (`--normals`).
+    pub normals: NormalSource,
+    /// Quantizer step of the normal map's slopes ([`crate::surface::normal_slopes`]; 0.02 is
+    /// about 1.1 degrees), [`NormalSource::Photometric`] only.
+    pub normal_step: f32,
+    /// Settings of the photometric normal estimate.
+    pub normal_estimate: NormalParams,
+    /// Settings of baking normals from a finer mesh.
+    pub normal_bake: BakeParams,
 }
 
 impl Default for BuildParams {
@@ -103,6 +117,10 @@ impl Default for BuildParams {
             residual_solve: SolveParams::default(),
             residual_rounding: SurfaceParams::default().rounding,
             flatten_weak_sigma: true,
+            normals: NormalSource::default(),
+            normal_step: 0.04,
+            normal_estimate: NormalParams::default(),
+            normal_bake: BakeParams::default(),
         }
     }
 }
@@ -124,6 +142,8 @@ pub struct BuildReport {
     pub residual: ResidualStats,
     /// Reflectance fit report.
     pub fit: FitReport,
+    /// The normal stage ([`NormalSource::Photometric`], [`NormalSource::Baked`]).
+    pub normals: Option<NormalsReport>,
     /// Texels of the atlas.
     pub texels: usize,
     /// Seconds per stage.
@@ -607,11 +627,61 @@ pub fn build(
         })
         .collect();
     let graph = atlas.texel_graph();
+    // Surface-transform weights: from the camera centres as the decoder will have them.
+    let surface_w = match params.layout {
+        Layout::Surface => {
+            let centers: Vec<nalgebra::Point3<f64>> =
+                conds.iter().map(|c| c.camera_center).collect();
+            surface_weights(atlas, &centers)
+        }
+        Layout::Patches => Vec::new(),
+    };
+    // 4a. Normals: estimated or baked, coded, and continued with as decoded.
+    if params.normals != NormalSource::Mesh && params.layout != Layout::Surface {
+        return Err(Error::option(
+            "normals",
+            "a normal map needs the surface layout (--layout surface)",
+        ));
+    }
+    let StageNormals {
+        bytes: normal_bytes,
+        normals,
+        report: normal_report,
+    } = stages.run(progress, "normals", 1, || {
+        shading_normals(&NormalStage {
+            source: &params.normals,
+            mesh: &mesh,
+            atlas,
+            observations: NormalInput {
+                positions: atlas.texel_positions(),
+                normals: atlas.texel_normals(),
+                views: &views,
+                diffuse: &diffuse.data,
+                weight: &weight,
+                lit: &lit,
+                layout: ObsLayout::ViewMajor,
+                graph: TexelGraph {
+                    offsets: &graph.offsets,
+                    neighbors: &graph.neighbors,
+                },
+            },
+            estimate: &params.normal_estimate,
+            bake: &params.normal_bake,
+            weights: &surface_w,
+            step: params.normal_step,
+            grid_bits: params.surface_grid_bits,
+        })
+    })?;
+    let shade_normals: &[nalgebra::Vector3<f64>] = if normals.is_empty() {
+        atlas.texel_normals()
+    } else {
+        &normals
+    };
     let (fitted, fit_report) = stages.run(progress, "fit", nt as u64, || {
         fit(
             &FitInput {
                 positions: atlas.texel_positions(),
-                normals: atlas.texel_normals(),
+                normals: shade_normals,
                 views: &views,
                 diffuse: &diffuse.data,
                 specular: &specular.data,
@@ -627,21 +697,13 @@ pub fn build(
     })?;
     let mut fitted = fitted;
     smooth_specular(&mut fitted, &graph, params.specular_smoothing);
+    fitted.normals.clone_from(&normals);
     let fitted_out = fitted.clone();
     // 5. Parameter maps, coded; continue with the decoded ones.
     let steps = params
         .param_steps
         .unwrap_or_else(|| ParamSteps::for_keep(params.keep));
-    // Surface-transform weights: from the camera centres as the decoder will have them.
-    let surface_w = match params.layout {
-        Layout::Surface => {
-            let centers: Vec<nalgebra::Point3<f64>> =
-                conds.iter().map(|c| c.camera_center).collect();
-            surface_weights(atlas, &centers)
-        }
-        Layout::Patches => Vec::new(),
-    };
-    let (param_bytes, decoded) =
+    let (param_bytes, mut decoded) =
         stages.run(progress, "parameters", 1, || -> Result<_, Error> {
             match params.layout {
                 Layout::Patches => {
@@ -667,6 +729,8 @@ pub fn build(
                 }
             }
         })?;
+    decoded.normals = normals;
+    decoded.lobe = fitted.lobe;
     // 6. Residual.
     let residual: Vec<TexelViews> = stages.run(progress, "residual", nv as u64, || {
         if params.residual_prior {
@@ -707,8 +771,15 @@ pub fn build(
     })?;
     // 7. Container.
     let (w, h) = capture.image_size();
+    let lobe = params.fit.specular;
     let meta = Meta {
-        format: MODEL_FORMAT.into(),
+        format: if normal_bytes.is_some() || lobe != SpecularModel::TorranceSparrow {
+            MODEL_FORMAT.into()
+        } else {
+            MODEL_FORMAT_MESH_NORMALS.into()
+        },
+        specular: lobe,
+        normal_map: normal_bytes.is_some(),
         wavelet: params.wavelet.clone(),
         keep: params.keep,
         patch_size: params.patch_size,
@@ -725,6 +796,8 @@ pub fn build(
             "texels_per_pixel": params.texels_per_pixel,
             "step_ratio": params.step_ratio,
             "param_steps": steps,
+            "normals": &params.normals,
+            "normal_step": normal_bytes.as_ref().map(|_| params.normal_step),
             "kept_coefficients": resid_stats.kept,
             "coefficients": resid_stats.coefficients,
         }),
@@ -740,6 +813,9 @@ pub fn build(
     c.push(tags::ATLAS, atlas_bytes);
     c.push(tags::COND, encode_conditions(&conds)?);
     c.push(tags::PARAMS, param_bytes);
+    if let Some(b) = normal_bytes {
+        c.push(tags::NORMALS, b);
+    }
     c.push(tags::RESIDUAL, resid_bytes);
     let bytes = c.to_bytes()?;
     // The file is this build's own output: decoded without the reader's default memory budget.
@@ -768,6 +844,7 @@ pub fn build(
         },
         residual: resid_stats,
         fit: fit_report,
+        normals: normal_report,
         texels: nt,
         seconds: stages.to_map(),
     };
@@ -799,6 +876,8 @@ mod tests {
             ks: vec![[0.3; 3], [0.1; 3], [0.001; 3], [0.0; 3]],
             sigma: vec![0.1, 0.3, 0.02, 0.5],
             status: vec![TexelStatus::Fitted; 4],
+            normals: Vec::new(),
+            lobe: Default::default(),
         };
         flatten_weak_sigma(&mut p, 0.01);
         // (0.3 * 0.1 + 0.1 * 0.3) / 0.4 = 0.15 for the two weak texels; the strong keep theirs.

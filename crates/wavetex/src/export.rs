@@ -13,7 +13,8 @@
 //!   are in one radiometric unit ([`ExportParams::albedo_scale`] = pi by default);
 //! - `metallicRoughnessTexture` (linear PNG, roughness in G) = `sqrt(sqrt(2) sigma)`: the
 //!   Torrance–Sparrow facet-slope spread `sigma` matches a Beckmann roughness `m = sqrt(2) sigma`,
-//!   taken as GGX `alpha = m`, and glTF's roughness is `sqrt(alpha)`.
+//!   taken as GGX `alpha = m`, and glTF's roughness is `sqrt(alpha)` (a `--specular ggx` model
+//!   stores `alpha` itself).
 //!
 //! Not exported: `K_s` (glTF's specular model is a Fresnel term, not a free lobe scale), the
 //! view-dependent residual, and a normal map (the model has none yet). The per-texel values are
@@ -192,9 +193,14 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
         })
     });
     let rough = texture(model, &pk, &|t| {
-        let r = (std::f64::consts::SQRT_2 * f64::from(params_map.sigma[t]))
-            .sqrt()
-            .clamp(0.0, 1.0);
+        // GGX alpha: the stored roughness itself, or the Beckmann-equivalent of sigma.
+        let alpha = match params_map.lobe {
+            wavetex_reflectance::SpecularModel::Ggx => f64::from(params_map.sigma[t]),
+            wavetex_reflectance::SpecularModel::TorranceSparrow => {
+                std::f64::consts::SQRT_2 * f64::from(params_map.sigma[t])
+            }
+        };
+        let r = alpha.sqrt().clamp(0.0, 1.0);
         [0, (r * 255.0).round() as u8, 0]
     });
     let base_png = png_bytes(&base)?;

@@ -11,6 +11,10 @@
 //!   channel maps to white), 8-bit linear codes, clamped;
 //! - `sigma.png`: grey, [`MapRanges::sigma_min`] (black) to [`MapRanges::sigma_max`] (white);
 //! - `status.png`: one colour per [`TexelStatus`] ([`status_color`]); unused texels black;
+//! - with a normal map (`BuildParams::normals` not `Mesh`): `normals.png`, the decoded normals in
+//!   tangent space as normal-map tools show them (`(x, y, z) -> ((x + 1) / 2, ...)` in the frame
+//!   `t, b, m` of [`crate::surface::tangent_frame`]; the mesh normal is `(128, 128, 255)`), and
+//!   `normals_refined.png`, white where the normal is more than [`REFINED_DEG`] from the mesh's;
 //! - `summary.json`: the [`FitSummary`].
 //!
 //! Gutters and unused texels are black in every map. Each texel is drawn as a
@@ -36,6 +40,10 @@ use crate::model::{lit_mask, model_texels, RenderOptions};
 use crate::progress::NoProgress;
 use crate::report::ImageScore;
 use crate::Error;
+
+/// `normals_refined.png` marks texels whose normal is farther than this from the mesh normal
+/// (degrees; the normal map's quantizer alone moves a mesh normal by far less).
+pub const REFINED_DEG: f64 = 0.5;
 
 /// Largest sheet accepted, in pixels (width x height).
 pub const MAX_SHEET_PIXELS: u64 = 1 << 28;
@@ -426,6 +434,31 @@ pub fn fit_dump(
     ] {
         write_png_atomic(&out.join(name), wpx, hpx, ch, PngDepth::Eight, codes)?;
         files.push(name.to_string());
+    }
+    if fitted.normals.len() == atlas.texel_count {
+        // The normal map as the file holds it, in tangent space (the frame of the NRML section).
+        let mesh = atlas.texel_normals();
+        let tangent = draw(atlas, &sheet, params.scale, 3, |t| {
+            let (tu, tv) = crate::surface::tangent_frame(&mesh[t]);
+            let n = fitted.normals[t];
+            [n.dot(&tu), n.dot(&tv), n.dot(&mesh[t])].map(|x| code8(0.5 * (x + 1.0)))
+        });
+        let changed = draw(atlas, &sheet, params.scale, 1, |t| {
+            let deg = fitted.normals[t]
+                .dot(&mesh[t])
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees();
+            let g = if deg > REFINED_DEG { 255 } else { 0 };
+            [g, g, g]
+        });
+        for (name, ch, codes) in [
+            ("normals.png", 3u8, &tangent),
+            ("normals_refined.png", 1, &changed),
+        ] {
+            write_png_atomic(&out.join(name), wpx, hpx, ch, PngDepth::Eight, codes)?;
+            files.push(name.to_string());
+        }
     }
 
     // Figures, with the decoded parameters (as the renderer uses them).

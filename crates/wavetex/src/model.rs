@@ -17,12 +17,14 @@ use wavetex_codec::container::Container;
 use wavetex_codec::mesh::decode_mesh_with;
 use wavetex_codec::Limits;
 use wavetex_geometry::{Atlas, Camera, Light, Mesh};
-use wavetex_reflectance::Parameters;
+use wavetex_reflectance::{Parameters, SpecularModel};
 use wavetex_render::{Condition, ModelView, ResidualViews};
 
 use crate::residual::{decode_residual, TexelViews};
 use crate::sections::{decode_atlas_with, decode_conditions, decode_params, MAX_VIEWS};
-use crate::surface::{decode_params_surface, decode_surface, surface_weights};
+use crate::surface::{
+    decode_normals_surface, decode_params_surface, decode_surface, surface_weights,
+};
 use crate::Error;
 
 /// Section tags of a model file.
@@ -37,10 +39,17 @@ pub mod tags {
     pub const PARAMS: [u8; 4] = *b"PARM";
     /// Residual coefficients.
     pub const RESIDUAL: [u8; 4] = *b"RESD";
+    /// Normal map (photometric normals; `wavetex-model/4` only).
+    pub const NORMALS: [u8; 4] = *b"NRML";
 }
 
-/// Value of the `format` key of the metadata.
-pub const MODEL_FORMAT: &str = "wavetex-model/3";
+/// Value of the `format` key of the metadata of a model with a normal map (`NRML`) or a lobe
+/// other than Torrance–Sparrow (`Meta::normal_map`, `Meta::specular`): older decoders refuse it
+/// instead of shading it wrongly.
+pub const MODEL_FORMAT: &str = "wavetex-model/4";
+/// The format of a model with the mesh normals and the Torrance–Sparrow lobe: unchanged from
+/// before, so such files stay readable by older decoders.
+pub const MODEL_FORMAT_MESH_NORMALS: &str = "wavetex-model/3";
 
 /// Which residual the file codes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -90,6 +99,13 @@ pub struct Meta {
     /// Transform layout of the residual and the parameter maps.
     #[serde(default)]
     pub layout: Layout,
+    /// The specular lobe of `PARM`'s `K_s`, `sigma` (`wavetex-model/4`; `/3` files are
+    /// Torrance–Sparrow).
+    #[serde(default)]
+    pub specular: SpecularModel,
+    /// Whether the file holds a normal map (`NRML`; `wavetex-model/4` only).
+    #[serde(default)]
+    pub normal_map: bool,
     /// Texel count of the atlas.
     pub texels: usize,
     /// Captured views.
@@ -127,7 +143,8 @@ pub struct Model {
 }
 
 /// Peak bytes a decode holds per atlas texel, besides the residual: the atlas (triangle,
-/// barycentrics, position and normal: 76), the surface weights (4), the parameters (29) and the
+/// barycentrics, position and normal: 76), the surface weights (4), the parameters (29; 53 with
+/// a normal map) and the
 /// parameter decoders' transient state (RAHT tree, coefficients, values), with headroom. Measured
 /// by `tests/limits.rs` with a counting allocator, which also checks that the estimate holds.
 pub const DECODE_BYTES_PER_TEXEL: u64 = 512;
@@ -200,13 +217,35 @@ impl Model {
                 what: format!("META section: {e}"),
             })
         })?;
-        if meta.format != MODEL_FORMAT {
-            return Err(Error::Codec(wavetex_codec::CodecError::Corrupt {
-                what: format!(
-                    "META section: format {:?}, expected {MODEL_FORMAT:?}",
-                    meta.format
-                ),
-            }));
+        let has_normals = match meta.format.as_str() {
+            MODEL_FORMAT => meta.normal_map,
+            MODEL_FORMAT_MESH_NORMALS => {
+                if meta.normal_map || meta.specular != SpecularModel::TorranceSparrow {
+                    return Err(section_error(
+                        "META",
+                        Error::corrupt(format!(
+                            "a {MODEL_FORMAT_MESH_NORMALS:?} file has neither a normal map nor \
+                             another lobe than Torrance-Sparrow"
+                        )),
+                    ));
+                }
+                false
+            }
+            _ => {
+                return Err(Error::Codec(wavetex_codec::CodecError::Corrupt {
+                    what: format!(
+                        "META section: format {:?}, expected {MODEL_FORMAT:?} or \
+                         {MODEL_FORMAT_MESH_NORMALS:?}",
+                        meta.format
+                    ),
+                }))
+            }
+        };
+        if has_normals && meta.layout != Layout::Surface {
+            return Err(section_error(
+                "META",
+                Error::corrupt("a normal map needs the surface layout"),
+            ));
         }
         wavetex_wavelet::Wavelet::from_name(&meta.wavelet)
             .map_err(|e| section_error("META", Error::from(e)))?;
@@ -252,11 +291,16 @@ impl Model {
             let centers: Vec<Point3<f64>> = conditions.iter().map(|c| c.camera_center).collect();
             surface_weights(&atlas, &centers)
         });
-        let params = match &weights {
+        let mut params = match &weights {
             None => decode_params(&atlas, c.require(&tags::PARAMS)?, &meta.wavelet),
             Some(w) => decode_params_surface(&atlas, c.require(&tags::PARAMS)?, w),
         }
         .map_err(|e| section_error("PARM", e))?;
+        params.lobe = meta.specular;
+        if let (true, Some(w)) = (has_normals, &weights) {
+            params.normals = decode_normals_surface(&atlas, c.require(&tags::NORMALS)?, w)
+                .map_err(|e| section_error("NRML", e))?;
+        }
         let residual = match &weights {
             None => decode_residual(&atlas, resd, &meta.wavelet, conditions.len()),
             Some(w) => decode_surface(&atlas, resd, w, &meta.wavelet, conditions.len()),

@@ -635,6 +635,8 @@ pub fn decode_params(atlas: &Atlas, data: &[u8], wavelet: &str) -> Result<Parame
         ks: vec![[0.0; 3]; nt],
         sigma: vec![0.1; nt],
         status: vec![TexelStatus::Fitted; nt],
+        normals: Vec::new(),
+        lobe: Default::default(),
     };
     for (class, (mean_len, block_len)) in runs.iter().zip(lens) {
         let (size, first, count) = (class.size, class.first_patch, class.n_patches);

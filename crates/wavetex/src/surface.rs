@@ -18,7 +18,7 @@
 //! Stream layout (little endian): `u32 n_views`, `u8 view_levels`, `u8 components`,
 //! `u8 grid_bits`, `f32 step`, `u32 coded_texels`, then the tree coder's stream.
 
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 use wavetex_codec::bytes::ByteReader;
 use wavetex_codec::quant::Quantizer;
@@ -358,25 +358,39 @@ fn param_weights(atlas: &Atlas, weights: &[f32]) -> Vec<f32> {
         .collect()
 }
 
-fn param_layout(
+/// The RAHT and tree coder of a per-texel map whose channels have the parents `col_parent`.
+fn map_layout(
     atlas: &Atlas,
     weights: &[f32],
     grid_bits: u32,
+    col_parent: &[u32],
 ) -> Result<(Raht, TreeCoder), Error> {
     let raht = Raht::new(
         &texel_points(atlas),
         &param_weights(atlas, weights),
         &RahtParams { bits: grid_bits },
     )?;
-    let col_parent = [NO_PARENT, 0, 0, NO_PARENT, 3, 3, 3];
-    let col_class: Vec<u8> = (0..PARAM_CHANNELS as u8).collect();
+    let col_class: Vec<u8> = (0..col_parent.len() as u8).collect();
     let coder = TreeCoder::new(&TreeShape {
         row_parent: raht.parents(),
         row_class: raht.scales(),
-        col_parent: &col_parent,
+        col_parent,
         col_class: &col_class,
     })?;
     Ok((raht, coder))
+}
+
+fn param_layout(
+    atlas: &Atlas,
+    weights: &[f32],
+    grid_bits: u32,
+) -> Result<(Raht, TreeCoder), Error> {
+    map_layout(
+        atlas,
+        weights,
+        grid_bits,
+        &[NO_PARENT, 0, 0, NO_PARENT, 3, 3, 3],
+    )
 }
 
 /// Codes the parameter maps over the surface: per texel the [`PARAM_CHANNELS`] channels, divided
@@ -452,6 +466,8 @@ pub fn decode_params_surface(
         ks: vec![[0.0; 3]; nt],
         sigma: vec![0.1; nt],
         status: vec![wavetex_reflectance::TexelStatus::Fitted; nt],
+        normals: Vec::new(),
+        lobe: Default::default(),
     };
     for (t, v) in values.chunks(PARAM_CHANNELS).enumerate() {
         let v: [f32; PARAM_CHANNELS] = std::array::from_fn(|c| v[c] * steps[c]);
@@ -464,4 +480,128 @@ pub fn decode_params_surface(
         p.sigma[t] = v[6].max(1e-3);
     }
     Ok(p)
+}
+
+/// A tangent frame `(t, b)` of the unit normal `n`, continuous over the surface except at the
+/// poles of the `y` axis (the turntable axis of the captures): `t = normalize(y x n)`,
+/// `b = n x t`; at a pole the `x` axis stands in for `y`. Encoder, decoder and the exported
+/// tangent-space normal maps use the same frame.
+pub fn tangent_frame(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let mut t = Vector3::y().cross(n);
+    if t.norm_squared() < 1e-12 {
+        t = Vector3::x().cross(n);
+    }
+    let t = t.normalize();
+    (t, n.cross(&t))
+}
+
+/// Largest slope a normal map codes (about 76 degrees from the mesh normal).
+const MAX_SLOPE: f64 = 4.0;
+
+/// The slopes `(a, b)` of `normal` in the tangent frame of the mesh normal `mesh`:
+/// `normal` is parallel to `mesh + a t + b b`. Zero when either is degenerate or `normal`
+/// faces away from `mesh`.
+pub fn normal_slopes(mesh: &Vector3<f64>, normal: &Vector3<f64>) -> [f64; 2] {
+    let c = normal.dot(mesh);
+    let usable = c > 1e-3 && mesh.norm_squared() > 0.5;
+    if !usable {
+        return [0.0; 2];
+    }
+    let (t, b) = tangent_frame(mesh);
+    let s = normal / c - mesh;
+    [s.dot(&t), s.dot(&b)].map(|x| x.clamp(-MAX_SLOPE, MAX_SLOPE))
+}
+
+/// The unit normal with slopes `s` over the mesh normal `mesh` (inverse of [`normal_slopes`]).
+pub fn normal_from_slopes(mesh: &Vector3<f64>, s: [f64; 2]) -> Vector3<f64> {
+    let usable = mesh.norm_squared() > 0.5;
+    if !usable {
+        return *mesh;
+    }
+    let (t, b) = tangent_frame(mesh);
+    (mesh + t * s[0] + b * s[1]).normalize()
+}
+
+/// Codes a per-texel normal map over the surface (the `NRML` section): per texel the two slopes
+/// of the normal over the mesh normal in [`tangent_frame`] ([`normal_slopes`]), divided by `step`,
+/// transformed by the same RAHT as the parameter maps, rounded and tree-coded.
+/// Stream: `u8 grid_bits`, `f32 step`, then the tree coder's stream.
+pub fn encode_normals_surface(
+    atlas: &Atlas,
+    normals: &[Vector3<f64>],
+    weights: &[f32],
+    step: f32,
+    grid_bits: u32,
+) -> Result<Vec<u8>, Error> {
+    if !(step.is_finite() && step > 0.0) {
+        return Err(Error::option(
+            "normal_step",
+            format!("{step}: must be a positive number"),
+        ));
+    }
+    let nt = atlas.texel_count;
+    if normals.len() != nt {
+        return Err(Error::Codec(CodecError::InvalidInput {
+            what: format!("normal map: {} normals for {nt} texels", normals.len()),
+        }));
+    }
+    let (raht, coder) = map_layout(atlas, weights, grid_bits, &[NO_PARENT, 0])?;
+    let mesh = atlas.texel_normals();
+    let mut values = vec![0.0f32; nt * 2];
+    for (t, dst) in values.chunks_mut(2).enumerate() {
+        let s = normal_slopes(&mesh[t], &normals[t]);
+        dst[0] = (s[0] / f64::from(step)) as f32;
+        dst[1] = (s[1] / f64::from(step)) as f32;
+    }
+    let coeffs = raht.forward(&values, 2)?;
+    let quant = Quantizer::with_step(1.0);
+    let q: Vec<i32> = coeffs.iter().map(|&c| quant.quantize(c)).collect();
+    let stream = coder.encode(&q)?;
+    let mut out = Vec::with_capacity(stream.len() + 5);
+    out.push(grid_bits as u8);
+    out.extend_from_slice(&step.to_le_bytes());
+    out.extend_from_slice(&stream);
+    Ok(out)
+}
+
+/// Decodes a normal map written by [`encode_normals_surface`] for the same atlas and weights:
+/// one unit normal per texel.
+pub fn decode_normals_surface(
+    atlas: &Atlas,
+    data: &[u8],
+    weights: &[f32],
+) -> Result<Vec<Vector3<f64>>, Error> {
+    let mut r = ByteReader::new(data, "normal section");
+    let grid_bits = u32::from(r.u8("grid bits")?);
+    if !(1..=21).contains(&grid_bits) {
+        return Err(Error::corrupt(format!(
+            "normal section: {grid_bits} grid bits"
+        )));
+    }
+    let step = r.f32("step")?;
+    if !(step.is_finite() && step > 0.0) {
+        return Err(Error::corrupt(format!(
+            "normal section: quantizer step {step}"
+        )));
+    }
+    let (raht, coder) = map_layout(atlas, weights, grid_bits, &[NO_PARENT, 0])?;
+    let q = coder.decode(&data[r.position()..])?;
+    let coeffs: Vec<f32> = q.iter().map(|&x| x as f32).collect();
+    let values = raht.inverse(&coeffs, 2)?;
+    let mesh = atlas.texel_normals();
+    let step = f64::from(step);
+    Ok(values
+        .chunks(2)
+        .zip(mesh)
+        .map(|(v, m)| {
+            let s = [f64::from(v[0]) * step, f64::from(v[1]) * step].map(|x| {
+                if x.is_finite() {
+                    x.clamp(-MAX_SLOPE, MAX_SLOPE)
+                } else {
+                    0.0
+                }
+            });
+            normal_from_slopes(m, s)
+        })
+        .collect())
 }

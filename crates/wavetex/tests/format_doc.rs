@@ -220,3 +220,45 @@ fn the_surface_layout_headers_are_as_documented() {
     }
     assert!(parm.len() > 29);
 }
+
+#[test]
+fn a_normal_map_file_is_as_documented() {
+    let (tmp, cap) = small_capture();
+    // The capture's own mesh as the "fine" mesh: every texel bakes its own normal.
+    let built = build(
+        &cap,
+        &BuildParams {
+            normals: wavetex::NormalSource::Baked(tmp.path().join("cap/mesh.obj")),
+            ..BuildParams::default()
+        },
+        &NoProgress,
+    )
+    .unwrap();
+    let c = wavetex_codec::container::Container::from_bytes(&built.bytes).unwrap();
+    let tags: Vec<String> = c
+        .sections
+        .iter()
+        .map(|s| wavetex_codec::container::tag_str(&s.tag))
+        .collect();
+    assert_eq!(
+        tags,
+        ["META", "MESH", "ATLS", "COND", "PARM", "NRML", "RESD"]
+    );
+    let meta: serde_json::Value = serde_json::from_slice(&c.sections[0].data).unwrap();
+    assert_eq!(meta["format"], "wavetex-model/4");
+    assert_eq!(meta["layout"], "surface");
+    // NRML: u8 grid_bits, f32 step, then the tree stream.
+    let nrml = &c.sections[5].data;
+    assert!((1..=21).contains(&nrml[0]), "grid bits");
+    assert_eq!(f32_at(nrml, 1), BuildParams::default().normal_step, "step");
+    // The decoder's normals are the documented reconstruction from the slopes.
+    let model = Model::from_bytes(&built.bytes).unwrap();
+    let mesh = model.atlas.texel_normals();
+    for t in (0..model.atlas.texel_count).filter(|&t| model.atlas.is_texel_used(t)) {
+        let n = model.params.normals[t];
+        assert!((n.norm() - 1.0).abs() < 1e-9);
+        // Baked from the capture's own (unquantized) mesh: within a few degrees of the
+        // decoded mesh's normal.
+        assert!(n.dot(&mesh[t]) > 0.99, "texel {t}");
+    }
+}

@@ -363,6 +363,11 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
     let written = shapes::capture_mesh(&mesh, params.mesh_faces)?;
     let mesh_path = dir.join("mesh.obj");
     crate::io::write_obj_atomic(&mesh_path, &written.mesh)?;
+    if written.fine_normals.is_some() {
+        // The surface the images were rendered from, for `build --normals-from` (not part of
+        // the capture: a scanner's full-resolution mesh next to the decimated one).
+        crate::io::write_obj_atomic(&dir.join("fine.obj"), &mesh)?;
+    }
     let view_doc = |c: &Condition, prefix: &str| ViewDoc {
         name: c.name.clone(),
         camera: CameraDoc::from(&c.camera),
@@ -427,6 +432,7 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
         truth["rendered_faces"] = json!(written.fine_faces);
         truth["mesh_faces"] = json!(written.mesh.triangles.len());
         truth["fine_normal_vertices"] = json!(fine);
+        truth["fine_mesh"] = json!("fine.obj");
     }
     crate::io::write_json_atomic(&dir.join("truth.json"), &truth)?;
     Ok(SynthOutput {
