@@ -8,8 +8,9 @@ use std::path::{Path, PathBuf};
 use crate::capture::Capture;
 use crate::image::ImageRgb;
 use crate::roundtrip::render_unfiltered;
-use crate::unwrap::{PatchSequences, Unwrapped};
+use crate::unwrap::Unwrapped;
 use crate::CaptureError;
+use wavetex_geometry::TexelViews;
 
 /// Where each patch sits on an atlas sheet.
 #[derive(Debug, Clone, PartialEq)]
@@ -55,7 +56,7 @@ pub fn sheet_layout(unwrapped: &Unwrapped) -> SheetLayout {
 pub fn atlas_sheet(
     unwrapped: &Unwrapped,
     layout: &SheetLayout,
-    seq: &PatchSequences,
+    seq: &TexelViews,
     view: usize,
 ) -> ImageRgb {
     let mut img = ImageRgb::new(layout.width, layout.height);

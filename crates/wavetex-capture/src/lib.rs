@@ -14,7 +14,7 @@
 //!    [`Warning`]s.
 //! 3. [`unwrap::unwrap`] builds the atlas and, per view, solves texel values (least squares through
 //!    the sample matrix, [`solve`]) for the diffuse (`gain * filtered`) and unfiltered images; the
-//!    result [`Unwrapped`] holds per-patch [`PatchSequences`] `[view][texel][rgb]` and weights.
+//!    result [`Unwrapped`] holds view-major [`TexelViews`] `[view][texel][rgb]` and weights.
 //! 4. [`mask`] finds each view's object pixels; [`roundtrip`] renders the unwrapped atlas back and measures the RMSE; [`summary`] and
 //!    [`dump`] serve `wavetex capture check`.
 
@@ -40,4 +40,5 @@ pub use checks::Warning;
 pub use error::CaptureError;
 pub use image::ImageRgb;
 pub use source::ReadParams;
-pub use unwrap::{unwrap, PatchSequences, Silhouette, UnwrapMethod, UnwrapParams, Unwrapped};
+pub use unwrap::{unwrap, Silhouette, UnwrapMethod, UnwrapParams, Unwrapped};
+pub use wavetex_geometry::TexelViews;

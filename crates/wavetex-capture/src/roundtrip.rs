@@ -46,7 +46,7 @@ pub fn render_unfiltered(capture: &Capture, unwrapped: &Unwrapped, view: usize) 
     );
     let texels = unwrapped.unfiltered.view(view);
     let mut out = v.unfiltered.clone();
-    a.apply(&texels, &mut out.data);
+    a.apply(texels, &mut out.data);
     for (p, o) in out.data.iter_mut().enumerate() {
         let bgw = 1.0 - a.coverage(p);
         let bg = v.unfiltered.data[p];

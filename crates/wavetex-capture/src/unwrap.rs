@@ -28,6 +28,7 @@ use wavetex_geometry::{
 use crate::capture::{Capture, View};
 use crate::image::ImageRgb;
 use crate::solve::{solve_tikhonov, Rgb, SolveParams};
+pub use wavetex_geometry::TexelViews;
 
 /// How texel values are obtained from a view.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -81,76 +82,6 @@ impl Default for UnwrapParams {
     }
 }
 
-/// Per-patch image sequences: for patch `p` with `k` texels starting at atlas texel `o`, the block
-/// `data[n_views * o .. n_views * (o + k)]` holds `[view][texel_in_patch]` in that order.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PatchSequences {
-    n_views: usize,
-    /// Per patch: (first texel, texel count).
-    patches: Vec<(usize, usize)>,
-    /// Per texel: its patch.
-    texel_patch: Vec<u32>,
-    /// RGB values, `n_views * texel_count` entries.
-    pub data: Vec<Rgb>,
-}
-
-impl PatchSequences {
-    /// Zero-filled sequences for `atlas` and `n_views` views.
-    pub fn zeros(atlas: &Atlas, n_views: usize) -> Self {
-        let mut texel_patch = vec![0u32; atlas.texel_count];
-        let patches: Vec<(usize, usize)> = atlas
-            .patches
-            .iter()
-            .enumerate()
-            .map(|(i, p)| {
-                let k = p.size as usize * p.size as usize;
-                for t in texel_patch.iter_mut().skip(p.first_texel).take(k) {
-                    *t = i as u32;
-                }
-                (p.first_texel, k)
-            })
-            .collect();
-        PatchSequences {
-            n_views,
-            patches,
-            texel_patch,
-            data: vec![[0.0; 3]; n_views * atlas.texel_count],
-        }
-    }
-    /// Number of views.
-    pub fn n_views(&self) -> usize {
-        self.n_views
-    }
-    /// Number of texels.
-    pub fn texel_count(&self) -> usize {
-        self.texel_patch.len()
-    }
-    /// Flat index of `(view, texel)` (atlas texel index).
-    pub fn index(&self, view: usize, texel: usize) -> usize {
-        let (o, k) = self.patches[self.texel_patch[texel] as usize];
-        self.n_views * o + view * k + (texel - o)
-    }
-    /// Value at `(view, texel)`.
-    pub fn get(&self, view: usize, texel: usize) -> Rgb {
-        self.data[self.index(view, texel)]
-    }
-    /// The contiguous `[view][texel_in_patch]` block of patch `p`.
-    pub fn patch(&self, p: usize) -> &[Rgb] {
-        let (o, k) = self.patches[p];
-        &self.data[self.n_views * o..self.n_views * (o + k)]
-    }
-    /// One view's values for all texels, in atlas texel order.
-    pub fn view(&self, view: usize) -> Vec<Rgb> {
-        (0..self.texel_count()).map(|t| self.get(view, t)).collect()
-    }
-    fn set_view(&mut self, view: usize, values: &[Rgb]) {
-        for (t, v) in values.iter().enumerate() {
-            let i = self.index(view, t);
-            self.data[i] = *v;
-        }
-    }
-}
-
 /// Result of [`unwrap`].
 #[derive(Debug, Clone)]
 pub struct Unwrapped {
@@ -159,12 +90,12 @@ pub struct Unwrapped {
     /// Number of views.
     pub n_views: usize,
     /// Diffuse observations `gain * filtered`.
-    pub diffuse: PatchSequences,
+    pub diffuse: TexelViews,
     /// Specular observations `unfiltered - diffuse` (signed).
-    pub specular: PatchSequences,
+    pub specular: TexelViews,
     /// Unfiltered observations.
-    pub unfiltered: PatchSequences,
-    /// Weight per texel-view, same layout as the sequences (index with [`PatchSequences::index`]).
+    pub unfiltered: TexelViews,
+    /// Weight per texel-view, `[view * n_texels + texel]` like the values (0 = unobserved).
     pub weight: Vec<f32>,
     /// Parameters used.
     pub params: UnwrapParams,
@@ -486,15 +417,14 @@ fn unwrap_views(
             r
         })
         .collect();
-    let mut diffuse = PatchSequences::zeros(&atlas, n_views);
+    let nt = atlas.texel_count;
+    let mut diffuse = TexelViews::zeros(n_views, nt);
     let mut unfiltered = diffuse.clone();
-    let mut weight = vec![0.0f32; diffuse.data.len()];
+    let mut weight = vec![0.0f32; n_views * nt];
     for (v, r) in results.iter().enumerate() {
-        diffuse.set_view(v, &r.diffuse);
-        unfiltered.set_view(v, &r.unfiltered);
-        for (t, &w) in r.weight.iter().enumerate() {
-            weight[diffuse.index(v, t)] = w;
-        }
+        diffuse.view_mut(v).copy_from_slice(&r.diffuse);
+        unfiltered.view_mut(v).copy_from_slice(&r.unfiltered);
+        weight[v * nt..(v + 1) * nt].copy_from_slice(&r.weight);
     }
     let mut specular = unfiltered.clone();
     for (s, d) in specular.data.iter_mut().zip(&diffuse.data) {

@@ -224,21 +224,36 @@ fn unwrap_is_deterministic_across_thread_counts() {
 }
 
 #[test]
-fn patch_sequences_are_contiguous_per_patch() {
+fn texel_views_are_view_major_with_their_weights() {
     let cap = synthetic_capture();
     let u = unwrap(&cap, &UnwrapParams::default());
-    let seq = &u.unfiltered;
-    let mut total = 0;
-    for (pi, p) in u.atlas.patches.iter().enumerate() {
-        let k = (p.size * p.size) as usize;
-        let block = seq.patch(pi);
-        assert_eq!(block.len(), k * u.n_views);
+    let nt = u.atlas.texel_count;
+    for seq in [&u.unfiltered, &u.diffuse, &u.specular] {
+        assert_eq!((seq.n_views, seq.n_texels), (u.n_views, nt));
+        assert_eq!(seq.data.len(), u.n_views * nt);
         for v in 0..u.n_views {
-            for i in 0..k {
-                assert_eq!(block[v * k + i], seq.get(v, p.first_texel + i));
+            assert_eq!(seq.view(v), &seq.data[v * nt..(v + 1) * nt]);
+        }
+    }
+    assert_eq!(u.weight.len(), u.n_views * nt);
+    for v in 0..u.n_views {
+        for t in 0..nt {
+            assert_eq!(u.weight_at(v, t), u.weight[v * nt + t]);
+            if !u.atlas.is_texel_used(t) {
+                assert_eq!(u.weight_at(v, t), 0.0, "unused texel {t} observed");
             }
         }
-        total += block.len();
     }
-    assert_eq!(total, seq.data.len());
+    // The specular part is the unfiltered minus the diffuse, element by element.
+    for ((s, d), f) in u
+        .specular
+        .data
+        .iter()
+        .zip(&u.diffuse.data)
+        .zip(&u.unfiltered.data)
+    {
+        for c in 0..3 {
+            assert!((s[c] - (f[c] - d[c])).abs() <= 1e-6 * (1.0 + f[c].abs()));
+        }
+    }
 }

@@ -17,6 +17,7 @@ pub mod mesh;
 pub mod raster;
 pub mod sampling;
 pub mod shadow;
+pub mod texels;
 
 pub use atlas::{Atlas, AtlasLayout, AtlasParams, Patch, PatchLayout, TexelGraph, TriangleClasses};
 pub use camera::Camera;
@@ -29,3 +30,4 @@ pub use raster::{
 };
 pub use sampling::{bilinear_gather, texels_to_pixels, visible_texels, SampleMatrix};
 pub use shadow::{ShadowMap, ShadowParams};
+pub use texels::TexelViews;

@@ -20,6 +20,12 @@ pub trait ResidualViews {
     fn view(&self, view: usize) -> &[[f32; 3]];
 }
 
+impl ResidualViews for wavetex_geometry::TexelViews {
+    fn view(&self, view: usize) -> &[[f32; 3]] {
+        wavetex_geometry::TexelViews::view(self, view)
+    }
+}
+
 /// Mean of the three channels.
 pub fn luma(c: &[f32; 3]) -> f32 {
     (c[0] + c[1] + c[2]) / 3.0

@@ -182,21 +182,6 @@ pub struct Built {
     pub encoder: EncoderSide,
 }
 
-fn texel_views(u: &Unwrapped, seq: &wavetex_capture::unwrap::PatchSequences) -> TexelViews {
-    let nt = u.atlas.texel_count;
-    let nv = u.n_views;
-    let mut out = TexelViews::zeros(nv, nt);
-    out.data
-        .par_chunks_mut(nt)
-        .enumerate()
-        .for_each(|(v, row)| {
-            for (t, px) in row.iter_mut().enumerate() {
-                *px = seq.get(v, t);
-            }
-        });
-    out
-}
-
 /// Fills the unobserved entries of each texel's sequence by linear interpolation between its
 /// nearest observed views (circularly when `circular`: a full turntable turn), or zero when the
 /// texel is never observed.
@@ -592,11 +577,16 @@ pub fn build(
     let u = stages.run(progress, "unwrap", nv as u64, || {
         unwrap_mesh(capture, &mesh, &unwrap_params, &|| progress.advance(1))
     });
-    let atlas = &u.atlas;
+    // One layout from here to the coders: view-major, as unwrapping wrote it.
+    let Unwrapped {
+        atlas,
+        diffuse,
+        specular,
+        weight,
+        ..
+    } = u;
+    let atlas = &atlas;
     let nt = atlas.texel_count;
-    let diffuse = texel_views(&u, &u.diffuse);
-    let specular = texel_views(&u, &u.specular);
-    let weight: Vec<f32> = (0..nv * nt).map(|i| u.weight_at(i / nt, i % nt)).collect();
     // 3. Cast shadows per view.
     let conds: Vec<Condition> = capture
         .views

@@ -18,7 +18,7 @@ use wavetex_codec::mesh::decode_mesh_with;
 use wavetex_codec::Limits;
 use wavetex_geometry::{Atlas, Camera, Light, Mesh};
 use wavetex_reflectance::{Parameters, SpecularModel};
-use wavetex_render::{Condition, ModelView, ResidualViews};
+use wavetex_render::{Condition, ModelView};
 
 use crate::residual::{decode_residual, TexelViews};
 use crate::sections::{decode_atlas_with, decode_conditions, decode_params, MAX_VIEWS};
@@ -369,12 +369,6 @@ impl Model {
         opts: &RenderOptions,
     ) -> Rendered {
         self.view().render(camera, light, turntable_deg, opts)
-    }
-}
-
-impl ResidualViews for TexelViews {
-    fn view(&self, view: usize) -> &[[f32; 3]] {
-        TexelViews::view(self, view)
     }
 }
 

@@ -26,35 +26,7 @@ use wavetex_wavelet::{keep_count, select_largest_pooled, Plan, Wavelet};
 
 use crate::Error;
 
-/// Values of every texel in every view: `data[view * n_texels + texel]`, linear RGB.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TexelViews {
-    /// Number of views.
-    pub n_views: usize,
-    /// Number of texels.
-    pub n_texels: usize,
-    /// The values, view-major.
-    pub data: Vec<[f32; 3]>,
-}
-
-impl TexelViews {
-    /// All zeros.
-    pub fn zeros(n_views: usize, n_texels: usize) -> Self {
-        Self {
-            n_views,
-            n_texels,
-            data: vec![[0.0; 3]; n_views * n_texels],
-        }
-    }
-    /// Value of `texel` in `view`.
-    pub fn get(&self, view: usize, texel: usize) -> [f32; 3] {
-        self.data[view * self.n_texels + texel]
-    }
-    /// Values of `view`.
-    pub fn view(&self, view: usize) -> &[[f32; 3]] {
-        &self.data[view * self.n_texels..(view + 1) * self.n_texels]
-    }
-}
+pub use wavetex_capture::TexelViews;
 
 /// Options of [`encode_residual`].
 #[derive(Debug, Clone, PartialEq)]
