@@ -380,6 +380,49 @@ fn map_layout(
     Ok((raht, coder))
 }
 
+/// A per-texel map already divided by its steps: RAHT, rounded, tree-coded.
+fn code_map(
+    raht: &Raht,
+    coder: &TreeCoder,
+    values: &[f32],
+    channels: usize,
+) -> Result<Vec<u8>, Error> {
+    let coeffs = raht.forward(values, channels)?;
+    let quant = Quantizer::with_step(1.0);
+    let q: Vec<i32> = coeffs.iter().map(|&c| quant.quantize(c)).collect();
+    Ok(coder.encode(&q)?)
+}
+
+/// Inverse of [`code_map`]: the map in step units.
+fn decode_map(
+    raht: &Raht,
+    coder: &TreeCoder,
+    stream: &[u8],
+    channels: usize,
+) -> Result<Vec<f32>, Error> {
+    let q = coder.decode(stream)?;
+    let coeffs: Vec<f32> = q.iter().map(|&x| x as f32).collect();
+    Ok(raht.inverse(&coeffs, channels)?)
+}
+
+/// A map section's `u8 grid_bits` (1..=21).
+fn read_grid_bits(r: &mut ByteReader, section: &str) -> Result<u32, Error> {
+    let grid_bits = u32::from(r.u8("grid bits")?);
+    if !(1..=21).contains(&grid_bits) {
+        return Err(Error::corrupt(format!("{section}: {grid_bits} grid bits")));
+    }
+    Ok(grid_bits)
+}
+
+/// A map section's `f32` quantizer step (finite, > 0).
+fn read_step(r: &mut ByteReader, section: &str) -> Result<f32, Error> {
+    let step = r.f32("step")?;
+    if !(step.is_finite() && step > 0.0) {
+        return Err(Error::corrupt(format!("{section}: quantizer step {step}")));
+    }
+    Ok(step)
+}
+
 fn param_layout(
     atlas: &Atlas,
     weights: &[f32],
@@ -421,10 +464,7 @@ pub fn encode_params_surface(
             dst[c] = v[c] / steps[c];
         }
     }
-    let coeffs = raht.forward(&values, PARAM_CHANNELS)?;
-    let quant = Quantizer::with_step(1.0);
-    let q: Vec<i32> = coeffs.iter().map(|&c| quant.quantize(c)).collect();
-    let stream = coder.encode(&q)?;
+    let stream = code_map(&raht, &coder, &values, PARAM_CHANNELS)?;
     let mut out = Vec::with_capacity(stream.len() + 1 + 4 * PARAM_CHANNELS);
     out.push(grid_bits as u8);
     for s in steps {
@@ -441,25 +481,13 @@ pub fn decode_params_surface(
     weights: &[f32],
 ) -> Result<wavetex_reflectance::Parameters, Error> {
     let mut r = ByteReader::new(data, "parameter section");
-    let grid_bits = u32::from(r.u8("grid bits")?);
-    if !(1..=21).contains(&grid_bits) {
-        return Err(Error::corrupt(format!(
-            "parameter section: {grid_bits} grid bits"
-        )));
-    }
+    let grid_bits = read_grid_bits(&mut r, "parameter section")?;
     let mut steps = [0.0f32; PARAM_CHANNELS];
     for s in &mut steps {
-        *s = r.f32("steps")?;
-        if !(s.is_finite() && *s > 0.0) {
-            return Err(Error::corrupt(format!(
-                "parameter section: quantizer step {s}"
-            )));
-        }
+        *s = read_step(&mut r, "parameter section")?;
     }
     let (raht, coder) = param_layout(atlas, weights, grid_bits)?;
-    let q = coder.decode(&data[r.position()..])?;
-    let coeffs: Vec<f32> = q.iter().map(|&x| x as f32).collect();
-    let values = raht.inverse(&coeffs, PARAM_CHANNELS)?;
+    let values = decode_map(&raht, &coder, &data[r.position()..], PARAM_CHANNELS)?;
     let nt = atlas.texel_count;
     let mut p = wavetex_reflectance::Parameters {
         kd: vec![[0.0; 3]; nt],
@@ -553,10 +581,7 @@ pub fn encode_normals_surface(
         dst[0] = (s[0] / f64::from(step)) as f32;
         dst[1] = (s[1] / f64::from(step)) as f32;
     }
-    let coeffs = raht.forward(&values, 2)?;
-    let quant = Quantizer::with_step(1.0);
-    let q: Vec<i32> = coeffs.iter().map(|&c| quant.quantize(c)).collect();
-    let stream = coder.encode(&q)?;
+    let stream = code_map(&raht, &coder, &values, 2)?;
     let mut out = Vec::with_capacity(stream.len() + 5);
     out.push(grid_bits as u8);
     out.extend_from_slice(&step.to_le_bytes());
@@ -572,22 +597,10 @@ pub fn decode_normals_surface(
     weights: &[f32],
 ) -> Result<Vec<Vector3<f64>>, Error> {
     let mut r = ByteReader::new(data, "normal section");
-    let grid_bits = u32::from(r.u8("grid bits")?);
-    if !(1..=21).contains(&grid_bits) {
-        return Err(Error::corrupt(format!(
-            "normal section: {grid_bits} grid bits"
-        )));
-    }
-    let step = r.f32("step")?;
-    if !(step.is_finite() && step > 0.0) {
-        return Err(Error::corrupt(format!(
-            "normal section: quantizer step {step}"
-        )));
-    }
+    let grid_bits = read_grid_bits(&mut r, "normal section")?;
+    let step = read_step(&mut r, "normal section")?;
     let (raht, coder) = map_layout(atlas, weights, grid_bits, &[NO_PARENT, 0])?;
-    let q = coder.decode(&data[r.position()..])?;
-    let coeffs: Vec<f32> = q.iter().map(|&x| x as f32).collect();
-    let values = raht.inverse(&coeffs, 2)?;
+    let values = decode_map(&raht, &coder, &data[r.position()..], 2)?;
     let mesh = atlas.texel_normals();
     let step = f64::from(step);
     Ok(values
