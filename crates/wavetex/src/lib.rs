@@ -13,7 +13,7 @@
 //! embedded font) and `synth` (synthetic captures and the demo).
 //!
 //! Sections of the file: [`sections`] (mesh, atlas, conditions, parameters) and [`residual`]
-//! (the wavelet-coded residual).
+//! (the wavelet-coded residual); [`table1`] the codecs the paper's Table 1 compares with it.
 
 pub mod build;
 #[cfg(all(feature = "report", feature = "synth"))]
@@ -32,6 +32,7 @@ pub mod sections;
 pub mod surface;
 #[cfg(feature = "synth")]
 pub mod synth;
+pub mod table1;
 
 pub use build::{build, BuildParams, BuildReport, Built};
 pub use error::Error;
