@@ -39,11 +39,50 @@ pub struct EvalArgs {
     /// `[{"label": "AV1", "bytes": 18500, "rmse8": 5.03}, ...]`.
     #[arg(long)]
     pub reference: Option<PathBuf>,
+    /// Also code each build's residual with these codecs, comma separated (the paper's Table 1):
+    /// wavelet, wavelet-patches (the paper's exact mode: per-triangle patches, separate
+    /// components, a build of its own), pca (per patch, Eigen-Texture), pca-class (one basis per
+    /// patch size class), tucker (N-mode SVD over views x texels x colour), dct (3-D per patch),
+    /// laplacian (pyramid per patch sequence). One curve per codec in report.json and the plots.
+    #[arg(long)]
+    pub codec: Option<String>,
+    /// Quantizer step of the basis codecs' unit basis vectors, times the square root of their
+    /// length (with --codec).
+    #[arg(long)]
+    pub basis_step: Option<f32>,
     /// Print nothing but errors (no progress bars, no summary).
     #[arg(long)]
     pub quiet: bool,
     #[command(flatten)]
     pub read: crate::cmd_capture::ReadArgs,
+}
+
+fn print_codecs(r: &EvalReport) {
+    if r.codecs.is_empty() {
+        return;
+    }
+    let f = |s: Option<wavetex::report::ImageScore>| {
+        s.map_or("-".to_string(), |h| format!("{:.2}", h.rmse8))
+    };
+    println!(
+        "{:>16} {:>6} {:>9} {:>9} {:>9} {:>7} {:>7} {:>7}",
+        "codec", "keep%", "bytes", "RESD", "residual", "input", "novel", "relit"
+    );
+    for c in &r.codecs {
+        for p in &c.points {
+            println!(
+                "{:>16} {:>6} {:>9} {:>9} {:>9.3} {:>7.2} {:>7} {:>7}",
+                c.codec,
+                p.keep,
+                p.bytes,
+                p.sections.get("RESD").copied().unwrap_or(0),
+                p.residual_rmse_coded.unwrap_or(p.residual_rmse.diffuse),
+                p.input.rmse8,
+                f(p.heldout_novel),
+                f(p.heldout_relit)
+            );
+        }
+    }
 }
 
 fn print_report(r: &EvalReport) {
@@ -112,6 +151,15 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
             ResidualArg::Unfiltered => wavetex::ResidualMode::Unfiltered,
         };
     }
+    if let Some(list) = &args.codec {
+        p.codecs = wavetex::table1::Codec::parse_list(list)?;
+    }
+    if let Some(b) = args.basis_step {
+        if !(b.is_finite() && b > 0.0) {
+            anyhow::bail!("--basis-step: must be a positive number, got {b}");
+        }
+        p.basis_step = b;
+    }
     if let Some(f) = &args.reference {
         let text =
             std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
@@ -127,6 +175,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     let (report, files) = eval(&args.capture, &p, &args.output, &bars)?;
     if !args.quiet {
         print_report(&report);
+        print_codecs(&report);
         println!("report: {}", files.index.display());
     }
     Ok(())

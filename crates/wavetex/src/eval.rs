@@ -43,6 +43,14 @@ pub struct EvalParams {
     /// How the capture and the held-out views are read (confinement, size caps); the held-out
     /// images are confined to the folder of their views document.
     pub read: ReadParams,
+    /// Residual codecs to compare (`--codec`, [`crate::table1`]): per keep, each codes the
+    /// build's residual and its model is scored like the build's, one curve per codec in
+    /// [`EvalReport::codecs`](crate::report::EvalReport::codecs). Empty (the default): the
+    /// evaluation is unchanged.
+    pub codecs: Vec<crate::table1::Codec>,
+    /// Basis entries' quantizer step of the basis codecs
+    /// ([`crate::table1::Table1Params::basis_step`]).
+    pub basis_step: f32,
 }
 
 impl Default for EvalParams {
@@ -54,6 +62,8 @@ impl Default for EvalParams {
             grid_views: 2,
             reference: Vec::new(),
             read: ReadParams::default(),
+            codecs: Vec::new(),
+            basis_step: crate::table1::Table1Params::default().basis_step,
         }
     }
 }
@@ -409,8 +419,9 @@ mod run {
     use crate::build::build;
     use crate::progress::Progress;
     use crate::report::{
-        write_report, EvalPoint, EvalReport, ReportFiles, ReportImages, ViewImages,
+        write_report, CodecCurve, EvalPoint, EvalReport, ReportFiles, ReportImages, ViewImages,
     };
+    use crate::table1::{self, Codec, DecodeInput, Residual, Table1Params};
 
     /// The views a model is scored on: the capture's own and the held-out ones (with which of
     /// those are relit views).
@@ -545,6 +556,120 @@ mod run {
         })
     }
 
+    /// One codec's point at the keep of `built`: the build's residual coded with `codec`, the
+    /// model with the decoded residual scored like the build; `bytes` is the whole file with
+    /// that codec's section. [`Codec::WaveletPatches`] is the paper's exact mode instead: a
+    /// build of its own with per-triangle patches and the two components coded separately.
+    #[allow(clippy::too_many_arguments)]
+    fn codec_point(
+        capture: &Capture,
+        built: &Built,
+        build_params: &BuildParams,
+        codec: Codec,
+        comps: &[TexelViews],
+        weights: &[f32],
+        targets: &Targets,
+        params: &EvalParams,
+        progress: &dyn Progress,
+    ) -> Result<EvalPoint, Error> {
+        let opts = RenderOptions::default();
+        if codec == Codec::WaveletPatches {
+            let t = std::time::Instant::now();
+            let paper = BuildParams {
+                layout: crate::model::Layout::Patches,
+                residual: ResidualMode::Separate,
+                ..build_params.clone()
+            };
+            let b = build(capture, &paper, progress)?;
+            let build_s = t.elapsed().as_secs_f64();
+            let t = std::time::Instant::now();
+            let pass = render_pass(&b.model, targets, &opts)?;
+            let render_s = t.elapsed().as_secs_f64();
+            return curve_point(
+                capture,
+                &b,
+                build_params.keep,
+                &paper,
+                &pass,
+                [build_s, render_s],
+            );
+        }
+        let tp = Table1Params {
+            basis_step: params.basis_step,
+            ..Table1Params::from_build(build_params)
+        };
+        let t = std::time::Instant::now();
+        let enc = table1::encode(
+            codec,
+            &Residual {
+                atlas: &built.model.atlas,
+                components: comps,
+                surface_weights: weights,
+            },
+            &tp,
+        )?;
+        let encode_s = t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
+        let decoded = table1::decode(
+            codec,
+            &enc.bytes,
+            &DecodeInput {
+                atlas: &built.model.atlas,
+                n_views: built.model.conditions.len(),
+                surface_weights: weights,
+                wavelet: &built.model.meta.wavelet,
+                limits: crate::Limits::no_limits(),
+            },
+        )?;
+        let decode_s = t.elapsed().as_secs_f64();
+        let section = enc.bytes.len();
+        let file = table1::file_with_residual(&built.bytes, codec, enc.bytes)?;
+        let w = &built.encoder.weight;
+        let rmse: Vec<f64> = decoded
+            .iter()
+            .zip(&built.encoder.residual)
+            .map(|(d, e)| component_rmse(d, e, w))
+            .collect();
+        let mut model = built.model.clone();
+        model.residual = decoded;
+        model.file_bytes = file.len();
+        let t = std::time::Instant::now();
+        let pass = render_pass(&model, targets, &opts)?;
+        let render_s = t.elapsed().as_secs_f64();
+        let mut sections: BTreeMap<String, u64> = built
+            .report
+            .sections
+            .iter()
+            .map(|(t, n)| (t.clone(), *n as u64))
+            .collect();
+        sections.insert("RESD".into(), section as u64);
+        Ok(EvalPoint {
+            keep: build_params.keep,
+            bytes: file.len() as u64,
+            ratio: built.report.raw_bytes as f64 / file.len() as f64,
+            bits_per_coefficient: if enc.stored > 0 {
+                section as f64 * 8.0 / enc.stored as f64
+            } else {
+                0.0
+            },
+            residual_rmse: ComponentRmse {
+                diffuse: rmse[0],
+                specular: *rmse.last().unwrap_or(&rmse[0]),
+            },
+            input: pass.input,
+            heldout: pass.heldout,
+            heldout_novel: pass.novel,
+            heldout_relit: pass.relit,
+            residual_rmse_coded: Some(rmse.iter().map(|x| x * x).sum::<f64>().sqrt()),
+            seconds: BTreeMap::from([
+                ("encode".to_string(), encode_s),
+                ("decode".to_string(), decode_s),
+                ("render_and_score".to_string(), render_s),
+            ]),
+            sections,
+        })
+    }
+
     /// The renderings of the grid views at one keep (input views, held-out views).
     type GridImages = (f64, Vec<Rgb8Image>, Vec<Rgb8Image>);
 
@@ -609,6 +734,14 @@ mod run {
         let mut per_keep: Vec<GridImages> = Vec::new();
         let mut model_only: Option<Pass> = None;
         let mut summary_json = json!({});
+        let mut curves: Vec<CodecCurve> = params
+            .codecs
+            .iter()
+            .map(|c| CodecCurve {
+                codec: c.name().into(),
+                points: Vec::new(),
+            })
+            .collect();
         for &keep in &keeps {
             let t = std::time::Instant::now();
             let build_params = BuildParams {
@@ -636,6 +769,23 @@ mod run {
                 &pass,
                 [build_s, render_s],
             )?);
+            if !params.codecs.is_empty() {
+                let comps = table1::coded_residual(&capture, &built);
+                let weights = table1::model_surface_weights(&built.model);
+                for (curve, &codec) in curves.iter_mut().zip(&params.codecs) {
+                    curve.points.push(codec_point(
+                        &capture,
+                        &built,
+                        &build_params,
+                        codec,
+                        &comps,
+                        &weights,
+                        &targets,
+                        params,
+                        progress,
+                    )?);
+                }
+            }
             per_keep.push((
                 keep,
                 grid_in
@@ -660,6 +810,7 @@ mod run {
             model_only_relit: model_only.as_ref().and_then(|m| m.relit),
             points,
             reference: params.reference.clone(),
+            codecs: curves,
         };
         let files = write_report(out, &report, &ReportImages { views })?;
         Ok((report, files))

@@ -72,6 +72,7 @@ fn made_up_report() -> EvalReport {
                 rmse8: 4.0,
             },
         ],
+        codecs: vec![],
     }
 }
 
@@ -276,6 +277,7 @@ fn empty_report_still_writes_plots_and_page() {
         model_only_relit: None,
         points: vec![],
         reference: vec![],
+        codecs: vec![],
     };
     let dir = tempfile::tempdir().unwrap();
     let files = write_report(dir.path(), &report, &ReportImages::default()).unwrap();

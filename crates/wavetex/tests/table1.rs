@@ -97,8 +97,16 @@ fn every_codec_round_trips_at_full_rate_within_its_quantizer() {
             components: &comps,
             surface_weights: &w,
         };
-        for codec in OWN {
-            let e = encode(codec, &res, &full()).expect("encode");
+        let variants = OWN
+            .into_iter()
+            .map(|c| (c, false))
+            .chain([(Codec::Pca, true), (Codec::PcaClass, true)]);
+        for (codec, pca_means) in variants {
+            let p = Table1Params {
+                pca_means,
+                ..full()
+            };
+            let e = encode(codec, &res, &p).expect("encode");
             let d = decode(codec, &e.bytes, &input(m, &w)).expect("decode");
             assert_eq!(d.len(), n_comp);
             let err = rmse(&d, &comps);
@@ -271,4 +279,58 @@ fn codec_names_parse_and_unknown_ones_are_refused() {
     let e = Codec::parse_list("wavelet,jpeg").expect_err("jpeg");
     assert!(e.to_string().contains("jpeg"), "{e}");
     assert!(Codec::parse_list("").is_err());
+}
+
+#[test]
+fn eval_draws_one_curve_per_codec_and_the_wavelet_curve_is_the_builds() {
+    let (tmp, _, _) = built();
+    let out = tempfile::tempdir().expect("tempdir");
+    let params = wavetex::eval::EvalParams {
+        keeps: vec![2.0, 10.0],
+        codecs: vec![Codec::Wavelet, Codec::Pca, Codec::Tucker, Codec::Dct],
+        ..wavetex::eval::EvalParams::default()
+    };
+    let (report, files) =
+        wavetex::eval::eval(tmp.path(), &params, out.path(), &NoProgress).expect("eval");
+    assert_eq!(report.codecs.len(), 4);
+    let names: Vec<&str> = report.codecs.iter().map(|c| c.codec.as_str()).collect();
+    assert_eq!(names, ["wavelet", "pca", "tucker", "dct"]);
+    for c in &report.codecs {
+        assert_eq!(c.points.len(), 2, "{}", c.codec);
+        assert!(c.points[1].bytes > c.points[0].bytes, "{}", c.codec);
+        for p in &c.points {
+            assert!(p.heldout_novel.is_some() && p.heldout_relit.is_some());
+            assert!(p.input.rmse8.is_finite() && p.input.rmse8 > 0.0);
+        }
+    }
+    // The wavelet codec codes the build's own residual: the same renderings, the same file but
+    // for the codec's name in the metadata.
+    for (w, p) in report.codecs[0].points.iter().zip(&report.points) {
+        assert_eq!(w.input, p.input);
+        assert_eq!(w.heldout, p.heldout);
+        assert!(w.bytes > p.bytes && w.bytes < p.bytes + 40);
+    }
+    let plots: Vec<String> = files
+        .plots
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    for stem in ["codecs_psnr_input", "codecs_rmse_heldout"] {
+        assert!(plots.contains(&format!("{stem}.png")), "{plots:?}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&files.json).expect("json")).expect("parse");
+    assert_eq!(json["codecs"].as_array().map(Vec::len), Some(4));
+    // Without --codec the report is as before: no codec curves, the two plots.
+    let out2 = tempfile::tempdir().expect("tempdir");
+    let plain = wavetex::eval::EvalParams {
+        keeps: vec![2.0],
+        ..wavetex::eval::EvalParams::default()
+    };
+    let (r2, f2) = wavetex::eval::eval(tmp.path(), &plain, out2.path(), &NoProgress).expect("eval");
+    assert!(r2.codecs.is_empty());
+    assert_eq!(f2.plots.len(), 4);
+    let j2: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&f2.json).expect("json")).expect("parse");
+    assert!(j2.get("codecs").is_none());
 }

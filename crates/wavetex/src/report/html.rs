@@ -109,6 +109,10 @@ pub(crate) fn index_html(report: &EvalReport, plot_files: &[&str], grids: &[Grid
     let captions = [
         "Residual RMSE per component vs keep ratio (Figure 11)",
         "Image PSNR vs file size",
+        "Every codec: PSNR vs file size, input views",
+        "Every codec: RMSE vs file size, input views",
+        "Every codec: PSNR vs file size, held-out views",
+        "Every codec: RMSE vs file size, held-out views",
     ];
     for (i, pair) in plot_files.chunks(2).enumerate() {
         let png = escape(pair[0]);

@@ -71,6 +71,21 @@ pub struct EvalReport {
     /// Optional external rate/distortion curves (e.g. a video codec), drawn on the PSNR plot.
     #[serde(default)]
     pub reference: Vec<ReferencePoint>,
+    /// One curve per residual codec of `eval --codec` (`crate::table1`), each point coding the
+    /// residual of the build at that keep; absent without `--codec`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub codecs: Vec<CodecCurve>,
+}
+
+/// The rate–distortion curve of one residual codec (`eval --codec`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CodecCurve {
+    /// Codec name (`crate::table1::Codec::name`).
+    pub codec: String,
+    /// One point per keep, ascending: `bytes` is the whole file with that codec's residual
+    /// section; `residual_rmse` both fields the RMSE of the coded residual (8-bit linear units,
+    /// observed texel-views); `sections["RESD"]` the codec's section.
+    pub points: Vec<EvalPoint>,
 }
 
 /// The measurements at one keep ratio.
@@ -295,7 +310,12 @@ pub fn write_report(
         });
     }
 
-    let page = html::index_html(report, &plots::PLOT_FILES, &grid_entries);
+    let plot_names: Vec<&str> = files
+        .plots
+        .iter()
+        .filter_map(|p| p.file_name().and_then(|n| n.to_str()))
+        .collect();
+    let page = html::index_html(report, &plot_names, &grid_entries);
     files.index = files::write_atomic(dir, "index.html", page.as_bytes())?;
     Ok(files)
 }

@@ -1,8 +1,11 @@
-//! The two plots of the report, each drawn once to a bitmap (PNG) and once to SVG.
+//! The plots of the report, each drawn once to a bitmap (PNG) and once to SVG.
 //!
 //! - `residual_rmse`: residual RMSE per component vs keep % on a log axis (Figure 11);
 //! - `psnr_bytes`: PSNR against input and held-out views vs file bytes (log axis), with any
-//!   reference curves and the reflection-model-only level as a dashed line.
+//!   reference curves and the reflection-model-only level as a dashed line;
+//! - with `eval --codec` ([`EvalReport::codecs`]): `codecs_psnr_input`, `codecs_rmse_input` and,
+//!   when there are held-out views, `codecs_psnr_heldout`, `codecs_rmse_heldout`: one curve per
+//!   residual codec against file bytes.
 //!
 //! Non-finite values and non-positive x values (which a log axis cannot show) are left out.
 
@@ -13,14 +16,6 @@ use plotters::prelude::*;
 
 use super::font::{ensure_font, FAMILY};
 use super::{psnr_from_rmse8, EvalReport, ReportError, Rgb8Image};
-
-/// The plot files [`render_plots`] produces, in order.
-pub(crate) const PLOT_FILES: [&str; 4] = [
-    "residual_rmse.png",
-    "residual_rmse.svg",
-    "psnr_bytes.png",
-    "psnr_bytes.svg",
-];
 
 const WIDTH: u32 = 900;
 const HEIGHT: u32 = 560;
@@ -67,15 +62,87 @@ const REFERENCE_COLORS: [RGBColor; 5] = [
     RGBColor(227, 119, 194),
     RGBColor(188, 189, 34),
 ];
+const CODEC_COLORS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
 const GREY_: RGBColor = RGBColor(110, 110, 110);
 
 /// Renders both plots of `report`.
 pub(crate) fn render_plots(report: &EvalReport) -> Result<Vec<RenderedPlot>, ReportError> {
     ensure_font()?;
-    Ok(vec![
+    let mut out = vec![
         render("residual_rmse", &residual_chart(report))?,
         render("psnr_bytes", &psnr_chart(report))?,
-    ])
+    ];
+    if !report.codecs.is_empty() {
+        let held = report
+            .codecs
+            .iter()
+            .any(|c| c.points.iter().any(|p| p.heldout.is_some()));
+        for views in [false, true].into_iter().filter(|&h| !h || held) {
+            for psnr in [true, false] {
+                let chart = codecs_chart(report, views, psnr);
+                let stem = format!(
+                    "codecs_{}_{}",
+                    if psnr { "psnr" } else { "rmse" },
+                    if views { "heldout" } else { "input" }
+                );
+                out.push(render(&stem, &chart)?);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Every codec's curve against file bytes: PSNR or RMSE, of the input or the held-out views.
+fn codecs_chart(report: &EvalReport, heldout: bool, psnr: bool) -> Chart {
+    let series = report
+        .codecs
+        .iter()
+        .enumerate()
+        .map(|(i, c)| Series {
+            label: c.codec.clone(),
+            color: CODEC_COLORS[i % CODEC_COLORS.len()],
+            points: c
+                .points
+                .iter()
+                .filter_map(|p| {
+                    let s = if heldout { p.heldout } else { Some(p.input) }?;
+                    Some((p.bytes as f64, if psnr { s.psnr } else { s.rmse8 }))
+                })
+                .collect(),
+        })
+        .collect();
+    let views = if heldout { "held-out" } else { "input" };
+    Chart {
+        caption: format!(
+            "{} vs file size, {views} views, per residual codec",
+            if psnr { "PSNR" } else { "RMSE" }
+        ),
+        x_desc: "bytes (log scale)".into(),
+        y_desc: if psnr {
+            "PSNR (dB, 8-bit sRGB, object pixels)".into()
+        } else {
+            "RMSE (8-bit sRGB, object pixels)".into()
+        },
+        x_format: format_bytes,
+        series,
+        hline: None,
+        default_x: (1e3, 1e6),
+        y_from_zero: !psnr,
+        legend: if psnr {
+            SeriesLabelPosition::LowerRight
+        } else {
+            SeriesLabelPosition::UpperRight
+        },
+    }
 }
 
 fn residual_chart(report: &EvalReport) -> Chart {

@@ -152,6 +152,11 @@ pub struct Table1Params {
     pub grid_bits: u32,
     /// Rounding offset of the surface layout's quantizer ([`SurfaceParams::rounding`]).
     pub rounding: f32,
+    /// PCA: centre each patch's samples on its mean over the views and store the means
+    /// (`false`, the default: an uncentred expansion, whose first eigenvector plays the mean's
+    /// part and competes for the budget like the others; measured better at low rates, where the
+    /// means alone would cost `1 / views` of the values).
+    pub pca_means: bool,
     /// Most pyramid / wavelet levels along the view axis.
     pub max_view_levels: usize,
     /// Most pyramid levels along each patch axis.
@@ -169,6 +174,7 @@ impl Default for Table1Params {
             wavelet: s.wavelet,
             grid_bits: s.grid_bits,
             rounding: s.rounding,
+            pca_means: false,
             max_view_levels: 3,
             max_spatial_levels: 2,
         }

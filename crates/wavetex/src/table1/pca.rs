@@ -1,8 +1,9 @@
 //! PCA of the patch sequences (Eigen-Texture): each patch's image in each view, per residual
-//! component, is one sample vector of `d = 3 s^2` values (opponent colour x texels). Every patch
-//! keeps its mean over the views; the centred samples are expanded in the top eigenvectors of
-//! their covariance, either per patch ([`Grouping::Patch`], the Eigen-Texture method) or shared
-//! by all patches of a size class ([`Grouping::Class`]).
+//! component, is one sample vector of `d = 3 s^2` values (opponent colour x texels), expanded in
+//! the top eigenvectors of the samples' second-moment matrix, either per patch
+//! ([`Grouping::Patch`], the Eigen-Texture method) or shared by all patches of a size class
+//! ([`Grouping::Class`]). With [`Table1Params::pca_means`] each patch's samples are first centred
+//! on its mean over the views, and the means are stored.
 //!
 //! Ranks by rate–distortion over the whole model: an eigenvector of eigenvalue `lambda` removes
 //! `lambda` of squared error and costs `d` basis entries plus one coefficient per sample of its
@@ -16,9 +17,9 @@
 //! nalgebra's `SymmetricEigen`, of the `nv x nv` Gram matrix of a patch (or the `d x d`
 //! covariance of a class when that is smaller).
 //!
-//! Stream: `u32 n_views`, `u8 components`, `f32 step`, `f32 basis_step`, the class table, then
-//! per class four length-prefixed [`CoeffCoder`] streams: ranks (one per group and component),
-//! means (`[3, s, s]` per patch and component), basis vectors (`[3, s, s]`), coefficients (`[nv]`
+//! Stream: `u32 n_views`, `u8 components`, `f32 step`, `f32 basis_step`, `u8 means`, the class
+//! table, then per class length-prefixed [`CoeffCoder`] streams: ranks (one per group and
+//! component), means if stored (`[3, s, s]` per patch and component), basis vectors (`[3, s, s]`), coefficients (`[nv]`
 //! per patch, component and basis vector).
 
 use nalgebra::{DMatrix, DVector};
@@ -141,7 +142,7 @@ pub fn encode(
             .map(|(g, k)| {
                 let mut x = samples(&blocks, c, n_comp, nv, k, g.clone());
                 let mut ms = Vec::with_capacity(g.len());
-                for (i, p) in g.clone().enumerate() {
+                for (i, p) in g.clone().enumerate().filter(|_| params.pca_means) {
                     let rows = x.rows(i * nv, nv);
                     let m: DVector<f64> = rows.row_mean().transpose();
                     for r in 0..nv {
@@ -160,7 +161,7 @@ pub fn encode(
                 };
                 let (lambda, vecs) = top_eigen(m);
                 // Centring removes one dimension per patch.
-                let max_rank = (n - g.len()).min(d);
+                let max_rank = if params.pca_means { n - g.len() } else { n }.min(d);
                 let lambda = lambda.into_iter().take(max_rank).collect();
                 (
                     Unit {
@@ -186,10 +187,13 @@ pub fn encode(
     }
     // Rate–distortion: the numbers budget, means first, then components by lambda / cost.
     let total_values = (nv * res.atlas.texel_count * 3 * n_comp) as f64;
-    let mean_numbers: usize = cl
-        .iter()
-        .map(|c| c.n_patches * n_comp * 3 * c.size * c.size)
-        .sum();
+    let mean_numbers: usize = if params.pca_means {
+        cl.iter()
+            .map(|c| c.n_patches * n_comp * 3 * c.size * c.size)
+            .sum()
+    } else {
+        0
+    };
     let mut budget = params.keep / 100.0 * total_values - mean_numbers as f64;
     let mut cands: Vec<(f64, usize, usize, usize)> = Vec::new();
     for (ui, u) in units.iter().enumerate() {
@@ -287,6 +291,7 @@ pub fn encode(
     write_header(&mut w, nv, n_comp);
     w.f32(step);
     w.f32(params.basis_step);
+    w.u8(u8::from(params.pca_means));
     write_classes(&mut w, &cl);
     let mut stored = 0usize;
     let mut ui = 0usize;
@@ -296,7 +301,9 @@ pub fn encode(
         ui += n_units;
         let rank_q: Vec<i32> = ranks[range.clone()].iter().map(|&r| r as i32).collect();
         write_stream(&mut w, &flat_coder(&[1])?, &rank_q)?;
-        write_stream(&mut w, &channel_coder(c.size)?, &mean_q[ci])?;
+        if params.pca_means {
+            write_stream(&mut w, &channel_coder(c.size)?, &mean_q[ci])?;
+        }
         let basis: Vec<i32> = coded[range.clone()]
             .iter()
             .flat_map(|k| k.basis_q.iter().copied())
@@ -314,7 +321,10 @@ pub fn encode(
             }
         }
         write_stream(&mut w, &flat_coder(&[nv])?, &coeffs)?;
-        stored += mean_q[ci].len() + basis.len() + coeffs.len();
+        if params.pca_means {
+            stored += mean_q[ci].len();
+        }
+        stored += basis.len() + coeffs.len();
     }
     Ok(Encoded {
         bytes: w.0,
@@ -335,6 +345,11 @@ pub fn decode(
     let n_comp = read_header(&mut r, input, WHAT)?;
     let step = f64::from(read_step(&mut r, WHAT, "step")?);
     let basis_step = f64::from(read_step(&mut r, WHAT, "basis step")?);
+    let with_means = match r.u8("means")? {
+        0 => false,
+        1 => true,
+        x => return Err(Error::corrupt(format!("{WHAT}: means flag {x}"))),
+    };
     let cl = read_classes(&mut r, input.atlas, WHAT)?;
     let nv = input.n_views;
     let mut comps: Vec<TexelViews> = (0..n_comp)
@@ -360,12 +375,16 @@ pub fn decode(
                 rank[gi * n_comp + k] = x as usize;
             }
         }
-        let means = read_stream(
-            &mut r,
-            &channel_coder(c.size)?,
-            c.n_patches * n_comp,
-            "means",
-        )?;
+        let means = if with_means {
+            read_stream(
+                &mut r,
+                &channel_coder(c.size)?,
+                c.n_patches * n_comp,
+                "means",
+            )?
+        } else {
+            vec![0; c.n_patches * n_comp * d]
+        };
         let total_rank: usize = rank.iter().sum();
         let basis = read_stream(&mut r, &channel_coder(c.size)?, total_rank, "basis")?;
         let per_patch_coeffs: usize = gs
