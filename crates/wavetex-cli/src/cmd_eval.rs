@@ -46,6 +46,11 @@ pub struct EvalArgs {
     /// laplacian (pyramid per patch sequence). One curve per codec in report.json and the plots.
     #[arg(long)]
     pub codec: Option<String>,
+    /// With --codec: also code the unwrapped images themselves without a reflection model (as
+    /// Eigen-Texture does), one CODEC-raw curve per codec (files without parameter maps; relit
+    /// views cannot be relit and render black).
+    #[arg(long, requires = "codec")]
+    pub raw: bool,
     /// Quantizer step of the basis codecs' unit basis vectors, times the square root of their
     /// length (with --codec).
     #[arg(long)]
@@ -154,6 +159,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     if let Some(list) = &args.codec {
         p.codecs = wavetex::table1::Codec::parse_list(list)?;
     }
+    p.raw = args.raw;
     if let Some(b) = args.basis_step {
         if !(b.is_finite() && b > 0.0) {
             anyhow::bail!("--basis-step: must be a positive number, got {b}");

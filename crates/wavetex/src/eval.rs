@@ -48,6 +48,11 @@ pub struct EvalParams {
     /// [`EvalReport::codecs`](crate::report::EvalReport::codecs). Empty (the default): the
     /// evaluation is unchanged.
     pub codecs: Vec<crate::table1::Codec>,
+    /// Also code the unwrapped images themselves, without a reflection model (`--raw`, as
+    /// Eigen-Texture does), with every codec of `codecs`: curves named `CODEC-raw`, files without
+    /// the parameter maps, rendered with the residual alone (a relit view then has nothing to
+    /// relight: the renderer's transfer factor of a zero model is zero).
+    pub raw: bool,
     /// Basis entries' quantizer step of the basis codecs
     /// ([`crate::table1::Table1Params::basis_step`]).
     pub basis_step: f32,
@@ -63,6 +68,7 @@ impl Default for EvalParams {
             reference: Vec::new(),
             read: ReadParams::default(),
             codecs: Vec::new(),
+            raw: false,
             basis_step: crate::table1::Table1Params::default().basis_step,
         }
     }
@@ -570,10 +576,11 @@ mod run {
         weights: &[f32],
         targets: &Targets,
         params: &EvalParams,
+        raw: bool,
         progress: &dyn Progress,
     ) -> Result<EvalPoint, Error> {
         let opts = RenderOptions::default();
-        if codec == Codec::WaveletPatches {
+        if codec == Codec::WaveletPatches && !raw {
             let t = std::time::Instant::now();
             let paper = BuildParams {
                 layout: crate::model::Layout::Patches,
@@ -623,14 +630,24 @@ mod run {
         )?;
         let decode_s = t.elapsed().as_secs_f64();
         let section = enc.bytes.len();
-        let file = table1::file_with_residual(&built.bytes, codec, enc.bytes)?;
+        let file = if raw {
+            table1::raw_file(&built.bytes, codec, enc.bytes)?
+        } else {
+            table1::file_with_residual(&built.bytes, codec, enc.bytes)?
+        };
         let w = &built.encoder.weight;
+        let reference: &[TexelViews] = if raw { comps } else { &built.encoder.residual };
         let rmse: Vec<f64> = decoded
             .iter()
-            .zip(&built.encoder.residual)
+            .zip(reference)
             .map(|(d, e)| component_rmse(d, e, w))
             .collect();
         let mut model = built.model.clone();
+        if raw {
+            model.params.kd.iter_mut().for_each(|x| *x = [0.0; 3]);
+            model.params.ks.iter_mut().for_each(|x| *x = [0.0; 3]);
+            model.meta.residual = ResidualMode::Unfiltered;
+        }
         model.residual = decoded;
         model.file_bytes = file.len();
         let t = std::time::Instant::now();
@@ -643,6 +660,9 @@ mod run {
             .map(|(t, n)| (t.clone(), *n as u64))
             .collect();
         sections.insert("RESD".into(), section as u64);
+        if raw {
+            sections.remove("PARM");
+        }
         Ok(EvalPoint {
             keep: build_params.keep,
             bytes: file.len() as u64,
@@ -741,6 +761,16 @@ mod run {
                 codec: c.name().into(),
                 points: Vec::new(),
             })
+            .chain(
+                params
+                    .codecs
+                    .iter()
+                    .filter(|_| params.raw)
+                    .map(|c| CodecCurve {
+                        codec: format!("{}-raw", c.name()),
+                        points: Vec::new(),
+                    }),
+            )
             .collect();
         for &keep in &keeps {
             let t = std::time::Instant::now();
@@ -771,17 +801,30 @@ mod run {
             )?);
             if !params.codecs.is_empty() {
                 let comps = table1::coded_residual(&capture, &built);
+                let raw = if params.raw {
+                    table1::raw_components(&capture, &built)
+                } else {
+                    Vec::new()
+                };
                 let weights = table1::model_surface_weights(&built.model);
-                for (curve, &codec) in curves.iter_mut().zip(&params.codecs) {
+                let runs = params.codecs.iter().map(|&c| (c, false)).chain(
+                    params
+                        .codecs
+                        .iter()
+                        .filter(|_| params.raw)
+                        .map(|&c| (c, true)),
+                );
+                for (curve, (codec, is_raw)) in curves.iter_mut().zip(runs) {
                     curve.points.push(codec_point(
                         &capture,
                         &built,
                         &build_params,
                         codec,
-                        &comps,
+                        if is_raw { &raw } else { &comps },
                         &weights,
                         &targets,
                         params,
+                        is_raw,
                         progress,
                     )?);
                 }

@@ -334,3 +334,47 @@ fn eval_draws_one_curve_per_codec_and_the_wavelet_curve_is_the_builds() {
         serde_json::from_slice(&std::fs::read(&f2.json).expect("json")).expect("parse");
     assert!(j2.get("codecs").is_none());
 }
+
+#[test]
+fn raw_curves_code_the_images_without_a_model_and_cannot_relight() {
+    let (tmp, _, _) = built();
+    let out = tempfile::tempdir().expect("tempdir");
+    let params = wavetex::eval::EvalParams {
+        keeps: vec![10.0, 100.0],
+        codecs: vec![Codec::Dct],
+        raw: true,
+        ..wavetex::eval::EvalParams::default()
+    };
+    let (report, _) =
+        wavetex::eval::eval(tmp.path(), &params, out.path(), &NoProgress).expect("eval");
+    let names: Vec<&str> = report.codecs.iter().map(|c| c.codec.as_str()).collect();
+    assert_eq!(names, ["dct", "dct-raw"]);
+    let (model, raw) = (&report.codecs[0].points, &report.codecs[1].points);
+    assert!(model.iter().all(|p| p.sections.contains_key("PARM")));
+    assert!(raw.iter().all(|p| !p.sections.contains_key("PARM")));
+    // The images alone: better with more coefficients, and with all of them the uncoded
+    // images' rendering (texels a view did not observe show their fill along the view axis, not
+    // a model).
+    let (_, cap, b) = built();
+    let targets = wavetex::eval::capture_targets(cap).expect("targets");
+    let mut m = b.model.clone();
+    m.params.kd.iter_mut().for_each(|x| *x = [0.0; 3]);
+    m.params.ks.iter_mut().for_each(|x| *x = [0.0; 3]);
+    m.residual = wavetex::table1::raw_components(cap, b);
+    let (uncoded, _) = wavetex::eval::score(&m, &targets, &Default::default()).expect("score");
+    assert!(raw[1].input.rmse8 < raw[0].input.rmse8);
+    assert!(
+        (raw[1].input.rmse8 - uncoded.rmse8).abs() < 0.02 * uncoded.rmse8,
+        "{} vs {}",
+        raw[1].input.rmse8,
+        uncoded.rmse8
+    );
+    // ...but a moved light has no model to move: the relit views are far worse.
+    for (m, r) in model.iter().zip(raw) {
+        let (mr, rr) = (
+            m.heldout_relit.expect("relit"),
+            r.heldout_relit.expect("relit"),
+        );
+        assert!(rr.rmse8 > 2.0 * mr.rmse8, "{} vs {}", rr.rmse8, mr.rmse8);
+    }
+}

@@ -581,6 +581,21 @@ pub fn coded_residual(capture: &wavetex_capture::Capture, built: &crate::Built) 
     filled
 }
 
+/// The unwrapped photographs themselves as one component (diffuse + specular per texel-view,
+/// unobserved ones filled as [`coded_residual`] fills): what `eval --raw` codes without a model,
+/// as Eigen-Texture does.
+pub fn raw_components(capture: &wavetex_capture::Capture, built: &crate::Built) -> Vec<TexelViews> {
+    let enc = &built.encoder;
+    let mut sum = enc.diffuse.clone();
+    for (a, b) in sum.data.iter_mut().zip(&enc.specular.data) {
+        for c in 0..3 {
+            a[c] += b[c];
+        }
+    }
+    crate::build::fill_unobserved(&mut sum, &enc.weight, crate::build::is_full_turn(capture));
+    vec![sum]
+}
+
 /// The surface-transform weights of `model`, from its camera centres (what its decoder uses).
 pub fn model_surface_weights(model: &crate::Model) -> Vec<f32> {
     let centers: Vec<_> = model.conditions.iter().map(|c| c.camera_center).collect();
@@ -591,9 +606,27 @@ pub fn model_surface_weights(model: &crate::Model) -> Vec<f32> {
 /// codec's) and the codec named in the metadata summary (`residual_codec`): the file a user of
 /// that codec would store.
 pub fn file_with_residual(file: &[u8], codec: Codec, section: Vec<u8>) -> Result<Vec<u8>, Error> {
+    replace_residual(file, codec, section, false)
+}
+
+/// [`file_with_residual`] without the parameter maps (`PARM`): the file of a codec that codes
+/// the images themselves (`eval --raw`); its size is what such a user stores.
+pub fn raw_file(file: &[u8], codec: Codec, section: Vec<u8>) -> Result<Vec<u8>, Error> {
+    replace_residual(file, codec, section, true)
+}
+
+fn replace_residual(
+    file: &[u8],
+    codec: Codec,
+    section: Vec<u8>,
+    drop_params: bool,
+) -> Result<Vec<u8>, Error> {
     use crate::model::tags;
     use wavetex_codec::container::{Container, META};
     let mut c = Container::from_bytes(file)?;
+    if drop_params {
+        c.sections.retain(|s| s.tag != tags::PARAMS);
+    }
     let mut meta = c.meta()?;
     if let Some(s) = meta.get_mut("summary").and_then(|s| s.as_object_mut()) {
         s.insert("residual_codec".into(), codec.name().into());
