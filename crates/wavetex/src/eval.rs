@@ -564,7 +564,7 @@ mod run {
 
     /// One codec's point at the keep of `built`: the build's residual coded with `codec`, the
     /// model with the decoded residual scored like the build; `bytes` is the whole file with
-    /// that codec's section. [`Codec::WaveletPatches`] is the paper's exact mode instead: a
+    /// that codec's section. [`Codec::WaveletPaper`] is the paper's exact mode instead: a
     /// build of its own with per-triangle patches and the two components coded separately.
     #[allow(clippy::too_many_arguments)]
     fn codec_point(
@@ -580,7 +580,7 @@ mod run {
         progress: &dyn Progress,
     ) -> Result<EvalPoint, Error> {
         let opts = RenderOptions::default();
-        if codec == Codec::WaveletPatches && !raw {
+        if codec == Codec::WaveletPaper && !raw {
             let t = std::time::Instant::now();
             let paper = BuildParams {
                 layout: crate::model::Layout::Patches,

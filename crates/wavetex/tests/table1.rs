@@ -258,7 +258,10 @@ fn truncated_or_damaged_bytes_are_errors_not_panics() {
             }
             let _ = decode(codec, &bad, &input(&b.model, &w));
         }
-        if !matches!(codec, Codec::Wavelet | Codec::WaveletPatches) {
+        if !matches!(
+            codec,
+            Codec::Wavelet | Codec::WaveletPatches | Codec::WaveletPaper
+        ) {
             let mut long = e.bytes.clone();
             long.push(0);
             assert!(

@@ -8,6 +8,7 @@
 //! |---|---|---|
 //! | [`Codec::Wavelet`] | the default surface transform (`crate::surface`, unchanged) | wrapped |
 //! | [`Codec::WaveletPatches`] | the paper's per-patch 3-D DWT (`crate::residual`, unchanged) | wrapped |
+//! | [`Codec::WaveletPaper`] | the same, in `eval` on a build in the paper's exact mode | wrapped |
 //! | [`Codec::Pca`] | per patch (Eigen-Texture): mean, top eigenvectors, coefficients | [`pca`] |
 //! | [`Codec::PcaClass`] | per patch mean, one basis per size class | [`pca`] |
 //! | [`Codec::Tucker`] | N-mode SVD of (views x texels x colour): three factors and a core | [`tucker`] |
@@ -52,8 +53,14 @@ use crate::Error;
 pub enum Codec {
     /// The default wavelet codec (surface layout), exactly as `build` codes it.
     Wavelet,
-    /// The paper's layout: one 3-D DWT block per patch (`--layout patches`).
+    /// The paper's layout: one 3-D DWT block per patch (`--layout patches`), on the same residual
+    /// as the others.
     WaveletPatches,
+    /// The paper's exact mode: [`Codec::WaveletPatches`] on the components coded separately.
+    /// `eval` gives it a build of its own (per-triangle patches for the parameter maps too,
+    /// diffuse and specular residuals); [`encode`] codes whatever components it is given, as
+    /// [`Codec::WaveletPatches`] does.
+    WaveletPaper,
     /// PCA per patch (Eigen-Texture).
     Pca,
     /// PCA with one basis per patch size class.
@@ -68,9 +75,10 @@ pub enum Codec {
 
 impl Codec {
     /// Every codec, in the order the report lists them.
-    pub const ALL: [Codec; 7] = [
+    pub const ALL: [Codec; 8] = [
         Codec::Wavelet,
         Codec::WaveletPatches,
+        Codec::WaveletPaper,
         Codec::Pca,
         Codec::PcaClass,
         Codec::Tucker,
@@ -83,6 +91,7 @@ impl Codec {
         match self {
             Codec::Wavelet => "wavelet",
             Codec::WaveletPatches => "wavelet-patches",
+            Codec::WaveletPaper => "wavelet-paper",
             Codec::Pca => "pca",
             Codec::PcaClass => "pca-class",
             Codec::Tucker => "tucker",
@@ -144,7 +153,10 @@ pub struct Table1Params {
     /// Smallest coefficient quantizer step (linear radiance units).
     pub min_step: f32,
     /// Quantizer step of a unit basis vector's entries, times the square root of its length
-    /// (so every basis vector is stored to the same relative precision).
+    /// (so every basis vector is stored to the same relative precision). Coarse by default:
+    /// the coefficients are refitted to the quantized basis, and on spot-36 (keep 2) going from
+    /// 1/64 to 1 cut PCA's section from 21.3 to 8.5 KB and Tucker's from 36.3 to 7.7 KB for
+    /// +1.3% and +2.1% residual RMSE (`docs/TABLE1.md`).
     pub basis_step: f32,
     /// Wavelet of the wrapped wavelet codecs.
     pub wavelet: String,
@@ -170,7 +182,7 @@ impl Default for Table1Params {
             keep: 2.0,
             step_ratio: 1.0,
             min_step: 1e-4,
-            basis_step: 1.0 / 64.0,
+            basis_step: 1.0,
             wavelet: s.wavelet,
             grid_bits: s.grid_bits,
             rounding: s.rounding,
@@ -264,7 +276,7 @@ pub fn encode(codec: Codec, res: &Residual<'_>, params: &Table1Params) -> Result
                 ranks: Vec::new(),
             })
         }
-        Codec::WaveletPatches => {
+        Codec::WaveletPatches | Codec::WaveletPaper => {
             let (bytes, st) = encode_residual(
                 res.atlas,
                 &refs,
@@ -309,7 +321,7 @@ pub fn decode(
                 input.n_views,
             )
         }
-        Codec::WaveletPatches => {
+        Codec::WaveletPatches | Codec::WaveletPaper => {
             check_budget(input, 2)?;
             decode_residual(input.atlas, bytes, input.wavelet, input.n_views)
         }
