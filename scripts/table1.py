@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """The Table 1 comparison from the report.json of `wavetex eval --codec ...`.
 
-Usage: table1.py REPORT.json BYTES [BYTES ...]
-Per codec and file size: the input, novel and relit RMSE (8-bit sRGB, object pixels) at that
+Usage: table1.py REPORT.json [REPORT.json ...] --sizes BYTES[,BYTES...]
+Per codec (of every report; with several reports each curve is labelled with its report's
+folder) and file size: the input, novel and relit RMSE (8-bit sRGB, object pixels) at that
 many bytes, interpolated linearly in ln(bytes) between the two neighbouring points of the codec's
 curve ('-' outside the curve: no extrapolation). Then every measured point as it is.
 """
@@ -31,9 +32,19 @@ def fmt(v):
 
 
 def main():
-    report = json.load(open(sys.argv[1]))
-    sizes = [float(x) for x in sys.argv[2:]]
-    curves = report.get("codecs", [])
+    args = sys.argv[1:]
+    if "--sizes" not in args:
+        sys.exit(__doc__)
+    i = args.index("--sizes")
+    paths, sizes = args[:i], [float(x) for x in args[i + 1].split(",")]
+    curves = []
+    report = None
+    for path in paths:
+        r = json.load(open(path))
+        report = report or r
+        tag = path.rstrip("/").split("/")[-2] if len(paths) > 1 else None
+        for c in r.get("codecs", []):
+            curves.append(dict(c, codec=f"{c['codec']} [{tag}]" if tag else c["codec"]))
     head = "| codec | " + " | ".join(f"{int(s):,} B: input / novel / relit" for s in sizes) + " |"
     print(head)
     print("|---" * (len(sizes) + 1) + "|")

@@ -690,6 +690,16 @@ mod run {
         })
     }
 
+    /// The codecs of the `--raw` curves: all of `params.codecs` but [`Codec::WaveletPaper`],
+    /// which on the images would be [`Codec::WaveletPatches`] again.
+    fn raw_codecs(params: &EvalParams) -> impl Iterator<Item = Codec> + '_ {
+        params
+            .codecs
+            .iter()
+            .copied()
+            .filter(move |&c| params.raw && c != Codec::WaveletPaper)
+    }
+
     /// The renderings of the grid views at one keep (input views, held-out views).
     type GridImages = (f64, Vec<Rgb8Image>, Vec<Rgb8Image>);
 
@@ -761,16 +771,10 @@ mod run {
                 codec: c.name().into(),
                 points: Vec::new(),
             })
-            .chain(
-                params
-                    .codecs
-                    .iter()
-                    .filter(|_| params.raw)
-                    .map(|c| CodecCurve {
-                        codec: format!("{}-raw", c.name()),
-                        points: Vec::new(),
-                    }),
-            )
+            .chain(raw_codecs(params).map(|c| CodecCurve {
+                codec: format!("{}-raw", c.name()),
+                points: Vec::new(),
+            }))
             .collect();
         for &keep in &keeps {
             let t = std::time::Instant::now();
@@ -807,13 +811,11 @@ mod run {
                     Vec::new()
                 };
                 let weights = table1::model_surface_weights(&built.model);
-                let runs = params.codecs.iter().map(|&c| (c, false)).chain(
-                    params
-                        .codecs
-                        .iter()
-                        .filter(|_| params.raw)
-                        .map(|&c| (c, true)),
-                );
+                let runs = params
+                    .codecs
+                    .iter()
+                    .map(|&c| (c, false))
+                    .chain(raw_codecs(params).map(|c| (c, true)));
                 for (curve, (codec, is_raw)) in curves.iter_mut().zip(runs) {
                     curve.points.push(codec_point(
                         &capture,
