@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """The Table 1 comparison from the report.json of `wavetex eval --codec ...`.
 
-Usage: table1.py REPORT.json [REPORT.json ...] --sizes BYTES[,BYTES...]
+Usage: table1.py REPORT.json [REPORT.json ...] [--merge] --sizes BYTES[,BYTES...]
 Per codec (of every report; with several reports each curve is labelled with its report's
-folder) and file size: the input, novel and relit RMSE (8-bit sRGB, object pixels) at that
+folder, or with --merge the points of equal codec names form one curve) and file size: the input, novel and relit RMSE (8-bit sRGB, object pixels) at that
 many bytes, interpolated linearly in ln(bytes) between the two neighbouring points of the codec's
 curve ('-' outside the curve: no extrapolation). Then every measured point as it is.
 """
@@ -37,14 +37,21 @@ def main():
         sys.exit(__doc__)
     i = args.index("--sizes")
     paths, sizes = args[:i], [float(x) for x in args[i + 1].split(",")]
+    merge = "--merge" in paths
+    paths = [p for p in paths if p != "--merge"]
     curves = []
     report = None
     for path in paths:
         r = json.load(open(path))
         report = report or r
-        tag = path.rstrip("/").split("/")[-2] if len(paths) > 1 else None
+        tag = path.rstrip("/").split("/")[-2] if len(paths) > 1 and not merge else None
         for c in r.get("codecs", []):
-            curves.append(dict(c, codec=f"{c['codec']} [{tag}]" if tag else c["codec"]))
+            name = f"{c['codec']} [{tag}]" if tag else c["codec"]
+            same = [d for d in curves if d["codec"] == name]
+            if same:
+                same[0]["points"] = sorted(same[0]["points"] + c["points"], key=lambda p: p["bytes"])
+            else:
+                curves.append(dict(c, codec=name))
     head = "| codec | " + " | ".join(f"{int(s):,} B: input / novel / relit" for s in sizes) + " |"
     print(head)
     print("|---" * (len(sizes) + 1) + "|")

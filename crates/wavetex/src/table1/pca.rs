@@ -214,9 +214,9 @@ pub fn encode(
         if j == ranks[ui] && cost as f64 <= budget {
             budget -= cost as f64;
             ranks[ui] += 1;
-            weakest = weakest.min(units[ui].lambda[j]);
+            weakest = weakest.min(units[ui].lambda[j] / units[ui].xc.nrows() as f64);
         } else if first_left.is_none() {
-            first_left = Some(units[ui].lambda[j]);
+            first_left = Some(units[ui].lambda[j] / units[ui].xc.nrows() as f64);
         }
     }
     let reference = if weakest.is_finite() {
@@ -224,8 +224,8 @@ pub fn encode(
     } else {
         first_left.unwrap_or(0.0)
     };
-    let step =
-        ((reference / nv as f64).sqrt() * params.step_ratio).max(f64::from(params.min_step)) as f32;
+    // The RMS coefficient of the weakest kept component: its eigenvalue per sample.
+    let step = (reference.sqrt() * params.step_ratio).max(f64::from(params.min_step)) as f32;
     let step64 = f64::from(step);
     // Quantize means, bases, then fit and quantize coefficients, unit by unit.
     struct Coded {
