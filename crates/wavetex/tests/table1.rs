@@ -381,3 +381,54 @@ fn raw_curves_code_the_images_without_a_model_and_cannot_relight() {
         assert!(rr.rmse8 > 2.0 * mr.rmse8, "{} vs {}", rr.rmse8, mr.rmse8);
     }
 }
+
+/// The basis-step measurement of `docs/TABLE1.md` on `../shared/fixtures/spot-36` (printed; run
+/// with `cargo test --release -p wavetex --test table1 basis_step -- --ignored --nocapture`):
+/// the residual of the keep-1 build coded by PCA and Tucker at numbers-keep 2 with each basis
+/// step. A coarser basis step stores fewer bytes and never less error.
+#[test]
+#[ignore = "a measurement on ../shared/fixtures/spot-36 (a few seconds in release)"]
+fn basis_step_trades_bytes_for_error_on_spot36() {
+    let shared = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared"));
+    let dir = shared.join("fixtures/spot-36");
+    if !dir.is_dir() {
+        eprintln!("skipping: ../shared not found");
+        return;
+    }
+    let cap = Capture::open(&dir).expect("open spot-36");
+    let params = BuildParams {
+        keep: 1.0,
+        ..BuildParams::default()
+    };
+    let b = build(&cap, &params, &NoProgress).expect("build");
+    let comps = coded_residual(&cap, &b);
+    let w = model_surface_weights(&b.model);
+    let res = Residual {
+        atlas: &b.model.atlas,
+        components: &comps,
+        surface_weights: &w,
+    };
+    for codec in [Codec::Pca, Codec::Tucker] {
+        let mut last: Option<(usize, f64)> = None;
+        for basis_step in [1.0 / 64.0, 1.0 / 16.0, 0.25, 0.5, 1.0, 2.0] {
+            let p = Table1Params {
+                keep: 2.0,
+                basis_step,
+                ..Table1Params::default()
+            };
+            let e = encode(codec, &res, &p).expect("encode");
+            let d = decode(codec, &e.bytes, &input(&b.model, &w)).expect("decode");
+            let (se, n) = squared_error(&d[0], &comps[0], Some(&b.encoder.weight));
+            let rmse = (se / n as f64).sqrt() * 255.0;
+            println!(
+                "{codec} basis step {basis_step}: {} bytes, residual RMSE {rmse:.3}",
+                e.bytes.len()
+            );
+            if let Some((bytes, prev)) = last {
+                assert!(e.bytes.len() < bytes, "{codec} {basis_step}: bytes");
+                assert!(rmse >= prev - 2e-3, "{codec} {basis_step}: {rmse} < {prev}");
+            }
+            last = Some((e.bytes.len(), rmse));
+        }
+    }
+}
