@@ -273,6 +273,38 @@ fn truncated_or_damaged_bytes_are_errors_not_panics() {
 }
 
 #[test]
+fn the_bytes_do_not_depend_on_the_thread_count() {
+    let (_, cap, b) = built();
+    let comps = coded_residual(cap, b);
+    let w = model_surface_weights(&b.model);
+    let res = Residual {
+        atlas: &b.model.atlas,
+        components: &comps,
+        surface_weights: &w,
+    };
+    let run = |threads: usize| -> Vec<Vec<u8>> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        pool.install(|| {
+            Codec::ALL
+                .iter()
+                .map(|&c| {
+                    encode(c, &res, &Table1Params::default())
+                        .expect("encode")
+                        .bytes
+                })
+                .collect()
+        })
+    };
+    let (one, three) = (run(1), run(3));
+    for (c, (a, b)) in Codec::ALL.iter().zip(one.iter().zip(&three)) {
+        assert_eq!(a, b, "{c}");
+    }
+}
+
+#[test]
 fn codec_names_parse_and_unknown_ones_are_refused() {
     let list = Codec::parse_list("wavelet, pca,tucker,pca").expect("list");
     assert_eq!(list, vec![Codec::Wavelet, Codec::Pca, Codec::Tucker]);
