@@ -43,7 +43,7 @@ pub struct EvalArgs {
     /// wavelet, wavelet-patches (the paper's per-patch 3-D DWT on the same residual),
     /// wavelet-paper (the paper's exact mode: per-triangle patches, separate components, a build
     /// of its own), pca (per patch, Eigen-Texture), pca-class (one basis per
-    /// patch size class), tucker (N-mode SVD over views x texels x colour), dct (3-D per patch),
+    /// patch size class), tucker (N-mode SVD over views x texels x colour), tucker-class (one per patch size class), dct (3-D per patch),
     /// laplacian (pyramid per patch sequence). One curve per codec in report.json and the plots.
     #[arg(long)]
     pub codec: Option<String>,

@@ -30,10 +30,11 @@ fn built() -> &'static (tempfile::TempDir, Capture, Built) {
 }
 
 /// The codecs of this module's own (the wrapped wavelets are checked against the build).
-const OWN: [Codec; 5] = [
+const OWN: [Codec; 6] = [
     Codec::Pca,
     Codec::PcaClass,
     Codec::Tucker,
+    Codec::TuckerClass,
     Codec::Dct,
     Codec::Laplacian,
 ];

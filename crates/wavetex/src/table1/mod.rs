@@ -12,6 +12,7 @@
 //! | [`Codec::Pca`] | per patch (Eigen-Texture): mean, top eigenvectors, coefficients | [`pca`] |
 //! | [`Codec::PcaClass`] | per patch mean, one basis per size class | [`pca`] |
 //! | [`Codec::Tucker`] | N-mode SVD of (views x texels x colour): three factors and a core | [`tucker`] |
+//! | [`Codec::TuckerClass`] | the same per patch size class | [`tucker`] |
 //! | [`Codec::Dct`] | 3-D DCT per patch, the largest `keep`% coefficients (as the wavelet) | [`dct`] |
 //! | [`Codec::Laplacian`] | Laplacian pyramid per patch sequence, the largest `keep`% | [`laplacian`] |
 //!
@@ -67,6 +68,8 @@ pub enum Codec {
     PcaClass,
     /// Tucker / N-mode SVD over (views x texels x colour), global.
     Tucker,
+    /// Tucker, one tensor per patch size class.
+    TuckerClass,
     /// 3-D DCT per patch.
     Dct,
     /// Laplacian pyramid per patch sequence.
@@ -75,13 +78,14 @@ pub enum Codec {
 
 impl Codec {
     /// Every codec, in the order the report lists them.
-    pub const ALL: [Codec; 8] = [
+    pub const ALL: [Codec; 9] = [
         Codec::Wavelet,
         Codec::WaveletPatches,
         Codec::WaveletPaper,
         Codec::Pca,
         Codec::PcaClass,
         Codec::Tucker,
+        Codec::TuckerClass,
         Codec::Dct,
         Codec::Laplacian,
     ];
@@ -95,6 +99,7 @@ impl Codec {
             Codec::Pca => "pca",
             Codec::PcaClass => "pca-class",
             Codec::Tucker => "tucker",
+            Codec::TuckerClass => "tucker-class",
             Codec::Dct => "dct",
             Codec::Laplacian => "laplacian",
         }
@@ -131,7 +136,10 @@ impl Codec {
 
     /// Whether the codec stores bases (its `keep` counts stored numbers, not coefficients).
     pub fn stores_bases(self) -> bool {
-        matches!(self, Codec::Pca | Codec::PcaClass | Codec::Tucker)
+        matches!(
+            self,
+            Codec::Pca | Codec::PcaClass | Codec::Tucker | Codec::TuckerClass
+        )
     }
 }
 
@@ -298,7 +306,8 @@ pub fn encode(codec: Codec, res: &Residual<'_>, params: &Table1Params) -> Result
         }
         Codec::Pca => pca::encode(res, params, pca::Grouping::Patch),
         Codec::PcaClass => pca::encode(res, params, pca::Grouping::Class),
-        Codec::Tucker => tucker::encode(res, params),
+        Codec::Tucker => tucker::encode(res, params, false),
+        Codec::TuckerClass => tucker::encode(res, params, true),
         Codec::Dct => dct::encode(res, params),
         Codec::Laplacian => laplacian::encode(res, params),
     }
@@ -327,7 +336,8 @@ pub fn decode(
         }
         Codec::Pca => pca::decode(bytes, input, pca::Grouping::Patch),
         Codec::PcaClass => pca::decode(bytes, input, pca::Grouping::Class),
-        Codec::Tucker => tucker::decode(bytes, input),
+        Codec::Tucker => tucker::decode(bytes, input, false),
+        Codec::TuckerClass => tucker::decode(bytes, input, true),
         Codec::Dct => dct::decode(bytes, input),
         Codec::Laplacian => laplacian::decode(bytes, input),
     }

@@ -1,6 +1,6 @@
 //! Tucker decomposition (N-mode SVD, TensorTextures; higher-order orthogonal iteration) of each
 //! residual component as one tensor over (views x texels x opponent colour), over the whole
-//! atlas: `X ~ G x1 U1 x2 U2 x3 U3` with orthonormal factors `U1` (`nv x r1`), `U2`
+//! atlas ([`super::Codec::Tucker`]) or one per patch size class ([`super::Codec::TuckerClass`]): `X ~ G x1 U1 x2 U2 x3 U3` with orthonormal factors `U1` (`nv x r1`), `U2`
 //! (`nt x r2`), `U3` (`3 x r3`) and a core `G` (`r1 x r2 x r3`).
 //!
 //! Ranks by rate–distortion: for every `(r1, r3)` the optimal texel factor for the leading mode-1
@@ -20,7 +20,7 @@
 //! Quantization as a file stores it: factor entries with `basis_step / sqrt(rows)`, the core as
 //! a least-squares fit against the *quantized* factors with step `step_ratio` x the RMS core
 //! entry of the weakest kept texel component. Stream: `u32 n_views`, `u8 components`, `f32
-//! basis_step`, then per component `u32 r1, r2, r3`, `f32 step` and four length-prefixed
+//! basis_step`, then per component and tensor `u32 r1, r2, r3`, `f32 step` and four length-prefixed
 //! [`wavetex_codec::coeff::CoeffCoder`] streams (`U1` columns, `U2` columns, `U3` columns, core).
 
 use nalgebra::DMatrix;
@@ -31,7 +31,7 @@ use super::{
     flat_coder, quantize, quantize_one, read_header, read_step, read_stream, row_band_coder,
     top_eigen, write_header, write_stream, DecodeInput, Encoded, Residual, Table1Params,
 };
-use crate::residual::{from_opponent, to_opponent, TexelViews};
+use crate::residual::{classes, from_opponent, to_opponent, TexelViews};
 use crate::Error;
 
 /// Texels per partial sum (fixed, so sums do not depend on the thread count).
@@ -301,10 +301,43 @@ fn encode_component(comp: &TexelViews, params: &Table1Params) -> Coded {
     }
 }
 
-/// Encodes `res` ([`super::encode`] with [`super::Codec::Tucker`]).
-pub fn encode(res: &Residual<'_>, params: &Table1Params) -> Result<Encoded, Error> {
+/// Texel ranges that form one tensor each: the whole atlas, or each patch size class (a class's
+/// patches are consecutive in the atlas, so their texels are one range).
+fn texel_ranges(atlas: &wavetex_geometry::Atlas, per_class: bool) -> Vec<std::ops::Range<usize>> {
+    if !per_class {
+        return vec![0..atlas.texel_count];
+    }
+    classes(atlas)
+        .iter()
+        .map(|c| {
+            let start = atlas.patches[c.first_patch].first_texel;
+            start..start + c.n_patches * c.size * c.size
+        })
+        .collect()
+}
+
+/// The values of `range`'s texels.
+fn sub_views(comp: &TexelViews, range: &std::ops::Range<usize>) -> TexelViews {
+    let (nv, nt) = (comp.n_views, comp.n_texels);
+    let mut out = TexelViews::zeros(nv, range.len());
+    for v in 0..nv {
+        out.data[v * range.len()..(v + 1) * range.len()]
+            .copy_from_slice(&comp.data[v * nt + range.start..v * nt + range.end]);
+    }
+    out
+}
+
+/// Encodes `res` ([`super::encode`] with [`super::Codec::Tucker`], `per_class` false, or
+/// [`super::Codec::TuckerClass`]: one tensor per patch size class, each with `keep`% of its own
+/// values as budget).
+pub fn encode(
+    res: &Residual<'_>,
+    params: &Table1Params,
+    per_class: bool,
+) -> Result<Encoded, Error> {
     let comps = res.components;
-    let (nv, nt) = (comps[0].n_views, comps[0].n_texels);
+    let nv = comps[0].n_views;
+    let ranges = texel_ranges(res.atlas, per_class);
     let mut w = ByteWriter::default();
     write_header(&mut w, nv, comps.len());
     w.f32(params.basis_step);
@@ -312,21 +345,26 @@ pub fn encode(res: &Residual<'_>, params: &Table1Params) -> Result<Encoded, Erro
     let mut ranks = Vec::new();
     let mut step = params.min_step;
     for comp in comps {
-        let c = encode_component(comp, params);
-        let [r1, r2, r3] = c.ranks;
-        for r in c.ranks {
-            w.u32(r as u32);
+        let coded: Vec<Coded> = ranges
+            .iter()
+            .map(|rg| encode_component(&sub_views(comp, rg), params))
+            .collect();
+        for (rg, c) in ranges.iter().zip(coded) {
+            let [r1, r2, r3] = c.ranks;
+            for r in c.ranks {
+                w.u32(r as u32);
+            }
+            w.f32(c.step);
+            step = c.step;
+            if r1 > 0 {
+                write_stream(&mut w, &flat_coder(&[nv])?, &c.u1)?;
+                write_stream(&mut w, &flat_coder(&[rg.len()])?, &c.u2)?;
+                write_stream(&mut w, &flat_coder(&[3])?, &c.u3)?;
+                write_stream(&mut w, &row_band_coder(&[r1, r2, r3])?, &c.core)?;
+            }
+            stored += c.u1.len() + c.u2.len() + c.u3.len() + c.core.len();
+            ranks.extend(c.ranks);
         }
-        w.f32(c.step);
-        step = c.step;
-        if r1 > 0 {
-            write_stream(&mut w, &flat_coder(&[nv])?, &c.u1)?;
-            write_stream(&mut w, &flat_coder(&[nt])?, &c.u2)?;
-            write_stream(&mut w, &flat_coder(&[3])?, &c.u3)?;
-            write_stream(&mut w, &row_band_coder(&[r1, r2, r3])?, &c.core)?;
-        }
-        stored += c.u1.len() + c.u2.len() + c.u3.len() + c.core.len();
-        ranks.extend(c.ranks);
     }
     Ok(Encoded {
         bytes: w.0,
@@ -336,55 +374,52 @@ pub fn encode(res: &Residual<'_>, params: &Table1Params) -> Result<Encoded, Erro
     })
 }
 
-/// Decodes [`encode`]'s bytes.
-pub fn decode(bytes: &[u8], input: &DecodeInput<'_>) -> Result<Vec<TexelViews>, Error> {
-    const WHAT: &str = "Tucker residual section";
-    let mut r = ByteReader::new(bytes, WHAT);
-    let n_comp = read_header(&mut r, input, WHAT)?;
-    let bs = f64::from(read_step(&mut r, WHAT, "basis step")?);
-    let (nv, nt) = (input.n_views, input.atlas.texel_count);
-    let mut out = Vec::with_capacity(n_comp);
-    for _ in 0..n_comp {
-        let r1 = r.u32("r1")? as usize;
-        let r2 = r.u32("r2")? as usize;
-        let r3 = r.u32("r3")? as usize;
-        let step = f64::from(read_step(&mut r, WHAT, "step")?);
-        let none = r1 == 0 && r2 == 0 && r3 == 0;
-        if !none && (r1 == 0 || r1 > nv || r3 == 0 || r3 > 3 || r2 == 0 || r2 > (r1 * r3).min(nt)) {
-            return Err(Error::corrupt(format!(
-                "{WHAT}: ranks {r1} x {r2} x {r3} for {nv} views x {nt} texels x 3"
-            )));
-        }
-        let mut comp = TexelViews::zeros(nv, nt);
-        if none {
-            out.push(comp);
-            continue;
-        }
-        let q1 = read_stream(&mut r, &flat_coder(&[nv])?, r1, "U1")?;
-        let q2 = read_stream(&mut r, &flat_coder(&[nt])?, r2, "U2")?;
-        let q3 = read_stream(&mut r, &flat_coder(&[3])?, r3, "U3")?;
-        let core = read_stream(&mut r, &row_band_coder(&[r1, r2, r3])?, 1, "core")?;
-        let deq = |q: &[i32], rows: usize, cols: usize| {
-            let s = bs / (rows as f64).sqrt();
-            DMatrix::from_iterator(rows, cols, q.iter().map(|&x| f64::from(x) * s))
-        };
-        let (u1, u2, u3) = (deq(&q1, nv, r1), deq(&q2, nt, r2), deq(&q3, 3, r3));
-        // H[v, c][j] = sum_ik G[i,j,k] U1[v,i] U3[c,k].
-        let mut h = DMatrix::zeros(nv * 3, r2);
-        for v in 0..nv {
-            for c in 0..3 {
-                for j in 0..r2 {
-                    let mut acc = 0.0;
-                    for i in 0..r1 {
-                        for k in 0..r3 {
-                            acc += f64::from(core[(i * r2 + j) * r3 + k]) * u1[(v, i)] * u3[(c, k)];
-                        }
+/// Decodes one tensor of `nt` texels: per texel its values in every view (`None`: rank 0).
+fn decode_tensor(
+    r: &mut ByteReader<'_>,
+    nv: usize,
+    nt: usize,
+    bs: f64,
+    what: &str,
+) -> Result<Option<Vec<Vec<[f32; 3]>>>, Error> {
+    let r1 = r.u32("r1")? as usize;
+    let r2 = r.u32("r2")? as usize;
+    let r3 = r.u32("r3")? as usize;
+    let step = f64::from(read_step(r, what, "step")?);
+    if r1 == 0 && r2 == 0 && r3 == 0 {
+        return Ok(None);
+    }
+    if r1 == 0 || r1 > nv || r3 == 0 || r3 > 3 || r2 == 0 || r2 > (r1 * r3).min(nt) {
+        return Err(Error::corrupt(format!(
+            "{what}: ranks {r1} x {r2} x {r3} for {nv} views x {nt} texels x 3"
+        )));
+    }
+    let q1 = read_stream(r, &flat_coder(&[nv])?, r1, "U1")?;
+    let q2 = read_stream(r, &flat_coder(&[nt])?, r2, "U2")?;
+    let q3 = read_stream(r, &flat_coder(&[3])?, r3, "U3")?;
+    let core = read_stream(r, &row_band_coder(&[r1, r2, r3])?, 1, "core")?;
+    let deq = |q: &[i32], rows: usize, cols: usize| {
+        let s = bs / (rows as f64).sqrt();
+        DMatrix::from_iterator(rows, cols, q.iter().map(|&x| f64::from(x) * s))
+    };
+    let (u1, u2, u3) = (deq(&q1, nv, r1), deq(&q2, nt, r2), deq(&q3, 3, r3));
+    // H[v, c][j] = sum_ik G[i,j,k] U1[v,i] U3[c,k].
+    let mut h = DMatrix::zeros(nv * 3, r2);
+    for v in 0..nv {
+        for c in 0..3 {
+            for j in 0..r2 {
+                let mut acc = 0.0;
+                for i in 0..r1 {
+                    for k in 0..r3 {
+                        acc += f64::from(core[(i * r2 + j) * r3 + k]) * u1[(v, i)] * u3[(c, k)];
                     }
-                    h[(v * 3 + c, j)] = acc * step;
                 }
+                h[(v * 3 + c, j)] = acc * step;
             }
         }
-        let texels: Vec<Vec<[f32; 3]>> = (0..nt)
+    }
+    Ok(Some(
+        (0..nt)
             .into_par_iter()
             .map(|t| {
                 (0..nv)
@@ -396,10 +431,32 @@ pub fn decode(bytes: &[u8], input: &DecodeInput<'_>) -> Result<Vec<TexelViews>, 
                     })
                     .collect()
             })
-            .collect();
-        for (t, col) in texels.into_iter().enumerate() {
-            for (v, x) in col.into_iter().enumerate() {
-                comp.data[v * nt + t] = x;
+            .collect(),
+    ))
+}
+
+/// Decodes [`encode`]'s bytes (`per_class` as they were encoded).
+pub fn decode(
+    bytes: &[u8],
+    input: &DecodeInput<'_>,
+    per_class: bool,
+) -> Result<Vec<TexelViews>, Error> {
+    const WHAT: &str = "Tucker residual section";
+    let mut r = ByteReader::new(bytes, WHAT);
+    let n_comp = read_header(&mut r, input, WHAT)?;
+    let bs = f64::from(read_step(&mut r, WHAT, "basis step")?);
+    let (nv, nt) = (input.n_views, input.atlas.texel_count);
+    let ranges = texel_ranges(input.atlas, per_class);
+    let mut out = Vec::with_capacity(n_comp);
+    for _ in 0..n_comp {
+        let mut comp = TexelViews::zeros(nv, nt);
+        for rg in &ranges {
+            if let Some(texels) = decode_tensor(&mut r, nv, rg.len(), bs, WHAT)? {
+                for (t, col) in texels.into_iter().enumerate() {
+                    for (v, x) in col.into_iter().enumerate() {
+                        comp.data[v * nt + rg.start + t] = x;
+                    }
+                }
             }
         }
         out.push(comp);
