@@ -305,7 +305,7 @@ fn encode_component(comp: &TexelViews, params: &Table1Params) -> Coded {
 /// patches are consecutive in the atlas, so their texels are one range).
 fn texel_ranges(atlas: &wavetex_geometry::Atlas, per_class: bool) -> Vec<std::ops::Range<usize>> {
     if !per_class {
-        return vec![0..atlas.texel_count];
+        return std::iter::once(0..atlas.texel_count).collect();
     }
     classes(atlas)
         .iter()
