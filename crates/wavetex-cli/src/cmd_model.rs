@@ -73,6 +73,11 @@ pub struct ShadingArgs {
     /// capture's frame) into the file's normal map; the capture's mesh stays the file's mesh.
     #[arg(long, value_name = "MESH", conflicts_with = "normals")]
     pub normals_from: Option<PathBuf>,
+    /// With `--normals photometric`: refractive index of a clear coat over the diffuse layer
+    /// (plastics, paints, glazes: about 1.5), whose Fresnel fall-off would otherwise tilt the
+    /// estimated normals; 0 for a bare surface.
+    #[arg(long, default_value_t = 0.0)]
+    pub coat_ior: f64,
 }
 
 impl ShadingArgs {
@@ -87,6 +92,13 @@ impl ShadingArgs {
             (None, NormalsArg::Photometric) => wavetex::NormalSource::Photometric,
         };
         p.normal_step = self.normal_step;
+        if !(self.coat_ior == 0.0 || (1.0..=4.0).contains(&self.coat_ior)) {
+            anyhow::bail!(
+                "--coat-ior: 0 (no coat) or a refractive index in [1, 4], got {}",
+                self.coat_ior
+            );
+        }
+        p.normal_estimate.fresnel_ior = self.coat_ior;
         p.fit.specular = match self.specular {
             SpecularArg::Ts => wavetex::SpecularModel::TorranceSparrow,
             SpecularArg::Ggx => wavetex::SpecularModel::Ggx,

@@ -55,8 +55,8 @@ pub use model::{
     torrance_sparrow_geom, unit, ShadingGeometry, SpecularModel, GGX_F0, MIN_COS_R,
 };
 pub use normals::{
-    estimate_normals, Layout, NormalEstimate, NormalInput, NormalParams, NormalReport,
-    NormalStatus, NormalStop,
+    estimate_normals, fresnel_transmission, Layout, NormalEstimate, NormalInput, NormalParams,
+    NormalReport, NormalStatus, NormalStop,
 };
 pub use params::{FitParams, LmParams, NoiseLevel, Parameters, TexelStatus};
 pub use render::{model_rmse, rmse, shade_texels, ModelRmse};

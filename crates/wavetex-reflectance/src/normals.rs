@@ -209,6 +209,11 @@ pub struct NormalParams {
     pub max_deviation_deg: f64,
     /// Rounds stop when no refined normal moved by more than this (degrees).
     pub tol_deg: f64,
+    /// Refractive index of a dielectric coat over the diffuse layer (plastics, paints, glazes:
+    /// about 1.5), whose Fresnel transmission `(1 - F(theta_i)) (1 - F(theta_r))` darkens the
+    /// diffuse toward grazing angles; the estimate then fits `rho T_i T_r (N . L)` and is not
+    /// tilted by that fall-off. 0: a bare Lambertian surface.
+    pub fresnel_ior: f64,
 }
 
 impl Default for NormalParams {
@@ -229,6 +234,7 @@ impl Default for NormalParams {
             trim_dark: 0.05,
             max_deviation_deg: 60.0,
             tol_deg: 0.01,
+            fresnel_ior: 0.0,
         }
     }
 }
@@ -324,6 +330,47 @@ struct Obs {
     y: f64,
     /// Observation weight (x `cos(theta_r)` of the mesh normal with `cos_r_weighting`).
     w: f64,
+    /// Fresnel transmission toward the camera (mesh normal; 1 without a coat).
+    t_r: f64,
+}
+
+/// Unpolarized Fresnel transmittance `1 - F` of a dielectric of index `eta` for a ray at
+/// `cos_theta` from the normal on the outside (by reciprocity also the exit toward a viewer at
+/// that angle). 1 for `eta <= 0` (no coat).
+pub fn fresnel_transmission(cos_theta: f64, eta: f64) -> f64 {
+    if eta <= 0.0 {
+        return 1.0;
+    }
+    let ci = cos_theta.clamp(0.0, 1.0);
+    let st2 = (1.0 - ci * ci) / (eta * eta);
+    if st2 >= 1.0 {
+        return 0.0;
+    }
+    let ct = (1.0 - st2).sqrt();
+    let rs = (ci - eta * ct) / (ci + eta * ct);
+    let rp = (eta * ci - ct) / (eta * ci + ct);
+    let f = 0.5 * (rs * rs + rp * rp);
+    if f.is_finite() {
+        (1.0 - f).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
+impl Obs {
+    /// The diffuse shading factor for normal `n`: `T_i T_r (n . L)` (just `n . L` without a coat).
+    fn shade(&self, n: &Vector3<f64>, eta: f64) -> f64 {
+        let c = n.dot(&self.l);
+        c * self.factor(c, eta)
+    }
+    /// `T_i T_r` at `c = n . L`.
+    fn factor(&self, c: f64, eta: f64) -> f64 {
+        if eta > 0.0 {
+            fresnel_transmission(c, eta) * self.t_r
+        } else {
+            1.0
+        }
+    }
 }
 
 /// Fills `out` with the observations of texel `t` that pass the tests not depending on the
@@ -366,6 +413,11 @@ fn gather(inp: &NormalInput, t: usize, n0: &Vector3<f64>, p: &NormalParams, out:
             d,
             y: (d[0] + d[1] + d[2]) / es,
             w: if p.cos_r_weighting { w * cos_r } else { w },
+            t_r: if p.fresnel_ior > 0.0 {
+                fresnel_transmission(cos_r, p.fresnel_ior)
+            } else {
+                1.0
+            },
         });
     }
 }
@@ -383,7 +435,13 @@ struct TexelState {
 
 /// `K_d` per channel in closed form for normal `n` over the observations with robust weights
 /// `rw` (`None` = 1): `sum(w x d) / sum(w x^2)`, `x = E_c (n . L)`, only `n . L > min_cos_i`.
-fn kd_for(obs: &[Obs], rw: Option<&[f64]>, n: &Vector3<f64>, min_cos_i: f64) -> Option<[f64; 3]> {
+fn kd_for(
+    obs: &[Obs],
+    rw: Option<&[f64]>,
+    n: &Vector3<f64>,
+    min_cos_i: f64,
+    eta: f64,
+) -> Option<[f64; 3]> {
     let mut sxx = [0.0f64; 3];
     let mut sxd = [0.0f64; 3];
     let mut any = false;
@@ -397,6 +455,7 @@ fn kd_for(obs: &[Obs], rw: Option<&[f64]>, n: &Vector3<f64>, min_cos_i: f64) -> 
             continue;
         }
         any = true;
+        let c = c * o.factor(c, eta);
         for ch in 0..3 {
             let x = o.e[ch] * c;
             sxx[ch] += w * x * x;
@@ -427,7 +486,7 @@ fn median_in_place(v: &mut [f64]) -> f64 {
 
 /// The mesh-normal outcome of a texel with `status`.
 fn fallback(obs: &[Obs], n0: &Vector3<f64>, p: &NormalParams, status: NormalStatus) -> TexelState {
-    let kd = kd_for(obs, None, n0, p.min_cos_i);
+    let kd = kd_for(obs, None, n0, p.min_cos_i, p.fresnel_ior);
     TexelState {
         normal: *n0,
         rho: 0.0,
@@ -448,6 +507,7 @@ struct Scratch {
     obs: Vec<Obs>,
     sel: Vec<usize>,
     rw: Vec<f64>,
+    fac: Vec<f64>,
     res: Vec<f64>,
     tmp: Vec<f64>,
 }
@@ -483,7 +543,7 @@ fn solve_texel(
         Some((n, s)) if s > 0.0 => (n, s),
         _ => {
             // rho of the mesh-normal fit.
-            let Some(kd) = kd_for(obs, None, &n0, p.min_cos_i) else {
+            let Some(kd) = kd_for(obs, None, &n0, p.min_cos_i, p.fresnel_ior) else {
                 return fallback(obs, &n0, p, NormalStatus::TooFewObservations);
             };
             let (mut num, mut den) = (0.0, 0.0);
@@ -505,6 +565,7 @@ fn solve_texel(
     };
     let ns = smooth.unwrap_or(n0);
     let cos_max = p.max_deviation_deg.to_radians().cos();
+    let eta = p.fresnel_ior;
     sc.rw.clear();
     sc.rw.resize(obs.len(), 1.0);
     let mut cost = 0.0;
@@ -517,7 +578,7 @@ fn solve_texel(
         for (k, o) in obs.iter().enumerate() {
             if n.dot(&o.l) > p.min_cos_i {
                 sc.sel.push(k);
-                sc.res.push(o.y - s * n.dot(&o.l));
+                sc.res.push(o.y - s * o.shade(&n, eta));
             }
         }
         if sc.sel.len() < p.min_obs.max(3) {
@@ -560,11 +621,17 @@ fn solve_texel(
         let mut a = Matrix3::zeros();
         let mut r = Vector3::zeros();
         let mut wsum = 0.0;
+        // The coat's transmission at the current estimate scales each regressor (fixed point).
+        sc.fac.clear();
+        sc.fac.resize(obs.len(), 1.0);
         for &k in &sc.sel {
             let o = &obs[k];
+            let m = o.factor(n.dot(&o.l), eta);
+            sc.fac[k] = m;
             let w = o.w * sc.rw[k];
-            a += o.l * o.l.transpose() * w;
-            r += o.l * (w * o.y);
+            let x = o.l * m;
+            a += x * x.transpose() * w;
+            r += x * (w * o.y);
             wsum += w;
         }
         if !(wsum > 0.0 && wsum.is_finite()) {
@@ -595,7 +662,7 @@ fn solve_texel(
         let mut data = 0.0;
         for &k in &sc.sel {
             let o = &obs[k];
-            let e = o.y - b.dot(&o.l);
+            let e = o.y - sc.fac[k] * b.dot(&o.l);
             data += o.w * sc.rw[k] * e * e;
         }
         cost = (data / wsum + lp * (b - n0 * s).norm_squared() + ls * (b - ns * s).norm_squared())
@@ -607,7 +674,7 @@ fn solve_texel(
             break;
         }
     }
-    let Some(kd) = kd_for(obs, Some(&sc.rw), &n, p.min_cos_i) else {
+    let Some(kd) = kd_for(obs, Some(&sc.rw), &n, p.min_cos_i, p.fresnel_ior) else {
         return fallback(obs, &n0, p, NormalStatus::TooFewObservations);
     };
     TexelState {

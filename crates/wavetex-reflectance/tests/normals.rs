@@ -10,8 +10,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use wavetex_geometry::Light;
 use wavetex_reflectance::{
-    estimate_normals, lambert, torrance_sparrow_geom, Layout, NormalEstimate, NormalInput,
-    NormalParams, NormalReport, NormalStatus, NormalStop, ShadingGeometry, TexelGraph,
+    estimate_normals, fresnel_transmission, lambert, torrance_sparrow_geom, Layout, NormalEstimate,
+    NormalInput, NormalParams, NormalReport, NormalStatus, NormalStop, ShadingGeometry, TexelGraph,
     ViewCondition,
 };
 
@@ -36,6 +36,9 @@ struct SceneParams {
     leak: f64,
     /// Fraction of observations replaced by outliers (x3 or 0).
     outliers: f64,
+    /// Refractive index of a dielectric coat: the diffuse is scaled by the Fresnel
+    /// transmissions `T(theta_i) T(theta_r)` (0 = bare Lambertian).
+    coat_ior: f64,
     seed: u64,
 }
 
@@ -49,6 +52,7 @@ impl Default for SceneParams {
             noise: 0.0,
             leak: 0.0,
             outliers: 0.0,
+            coat_ior: 0.0,
             seed: 1,
         }
     }
@@ -195,6 +199,11 @@ fn scene(sp: &SceneParams) -> Scene {
             } else {
                 [0.0; 3]
             };
+            if sp.coat_ior > 0.0 {
+                let tt = fresnel_transmission(g.cos_i, sp.coat_ior)
+                    * fresnel_transmission(g.cos_r, sp.coat_ior);
+                d = d.map(|x| x * tt);
+            }
             if sp.leak > 0.0 && lit[idx] {
                 let s = torrance_sparrow_geom([0.3; 3], 0.1, e, &g);
                 for c in 0..3 {
@@ -596,4 +605,60 @@ fn one_light_direction_is_ill_conditioned() {
     assert!(rep.ill_conditioned > 0, "{rep:?}");
     assert_mesh_normals(&est, &s);
     assert!(rep.fraction_fallback > 0.0);
+}
+
+#[test]
+fn fresnel_transmission_matches_the_fresnel_equations() {
+    // Normal incidence: 1 - ((n - 1) / (n + 1))^2.
+    assert!((fresnel_transmission(1.0, 1.5) - 0.96).abs() < 1e-12);
+    // Brewster's angle (tan = n): the p-polarized reflection vanishes, so F = rs^2 / 2.
+    let tb = 1.5f64.atan();
+    let (ci, st) = (tb.cos(), tb.sin() / 1.5);
+    let ct = (1.0 - st * st).sqrt();
+    let rs = (ci - 1.5 * ct) / (ci + 1.5 * ct);
+    assert!((fresnel_transmission(ci, 1.5) - (1.0 - 0.5 * rs * rs)).abs() < 1e-12);
+    // Grazing: nothing enters; no coat: everything does; monotone in between.
+    assert!(fresnel_transmission(0.0, 1.5) < 1e-12);
+    assert_eq!(fresnel_transmission(0.3, 0.0), 1.0);
+    let mut prev = 0.0;
+    for k in 0..=100 {
+        let t = fresnel_transmission(k as f64 / 100.0, 1.5);
+        assert!(t >= prev - 1e-15, "not monotone at {k}");
+        prev = t;
+    }
+}
+
+#[test]
+fn a_dielectric_coat_tilts_the_lambertian_estimate_and_the_coat_model_removes_it() {
+    // Exact mesh normals, a coat of index 1.5 over the diffuse: the Fresnel fall-off toward
+    // grazing angles is not Lambertian, so the bare model tilts the normals; fitting
+    // rho T_i T_r (N . L) reproduces them.
+    let s = scene(&SceneParams {
+        bump: 0.0,
+        coat_ior: 1.5,
+        ..SceneParams::default()
+    });
+    let (_, _, bare) = run(&s, &NormalParams::default());
+    let (_, _, coat) = run(
+        &s,
+        &NormalParams {
+            fresnel_ior: 1.5,
+            ..NormalParams::default()
+        },
+    );
+    println!(
+        "coat 1.5: bare model median {:.2} p90 {:.2} deg; coat model median {:.3} p90 {:.3} deg",
+        bare.angle_median_deg, bare.angle_p90_deg, coat.angle_median_deg, coat.angle_p90_deg
+    );
+    assert!(
+        bare.angle_median_deg > 1.0,
+        "the bare model is biased: {:.3}",
+        bare.angle_median_deg
+    );
+    assert!(
+        coat.angle_median_deg < 0.1 && coat.angle_p90_deg < 0.5,
+        "coat model: median {:.3} p90 {:.3}",
+        coat.angle_median_deg,
+        coat.angle_p90_deg
+    );
 }
