@@ -126,7 +126,7 @@ pub(crate) fn classes(atlas: &Atlas) -> Vec<Class> {
 }
 
 /// Blocks of one class: `[patch][component][channel][view][row][col]`.
-fn gather_class(atlas: &Atlas, class: &Class, comps: &[&TexelViews]) -> Vec<f32> {
+pub(crate) fn gather_class(atlas: &Atlas, class: &Class, comps: &[&TexelViews]) -> Vec<f32> {
     let s2 = class.size * class.size;
     let nv = comps[0].n_views;
     let block = nv * s2;
@@ -151,7 +151,12 @@ fn gather_class(atlas: &Atlas, class: &Class, comps: &[&TexelViews]) -> Vec<f32>
     out
 }
 
-fn scatter_class(atlas: &Atlas, class: &Class, blocks: &[f32], comps: &mut [TexelViews]) {
+pub(crate) fn scatter_class(
+    atlas: &Atlas,
+    class: &Class,
+    blocks: &[f32],
+    comps: &mut [TexelViews],
+) {
     let s2 = class.size * class.size;
     let nv = comps[0].n_views;
     let block = nv * s2;

@@ -42,8 +42,7 @@ use wavetex_geometry::Atlas;
 
 use crate::model::decode_estimate;
 use crate::residual::{
-    classes, decode_residual, encode_residual, from_opponent, to_opponent, Class, ResidualParams,
-    TexelViews,
+    classes, decode_residual, encode_residual, Class, ResidualParams, TexelViews,
 };
 use crate::surface::{decode_surface, encode_surface, SurfaceParams};
 use crate::Error;
@@ -500,46 +499,13 @@ fn quantize(v: &[f64], step: f64) -> (Vec<i32>, Vec<f64>) {
 /// The blocks of one class, in the opponent basis: `[patch][component][channel][view][row][col]`
 /// (the layout `crate::residual` uses).
 fn gather(atlas: &Atlas, class: &Class, comps: &[TexelViews]) -> Vec<f32> {
-    let s2 = class.size * class.size;
-    let nv = comps[0].n_views;
-    let block = nv * s2;
-    let per_patch = comps.len() * 3 * block;
-    let mut out = vec![0.0f32; class.n_patches * per_patch];
-    for (i, dst) in out.chunks_mut(per_patch).enumerate() {
-        let patch = &atlas.patches[class.first_patch + i];
-        for (k, comp) in comps.iter().enumerate() {
-            for v in 0..nv {
-                let row = comp.view(v);
-                for t in 0..s2 {
-                    let o = to_opponent(row[patch.first_texel + t]);
-                    for (ch, &val) in o.iter().enumerate() {
-                        dst[(k * 3 + ch) * block + v * s2 + t] = val;
-                    }
-                }
-            }
-        }
-    }
-    out
+    let refs: Vec<&TexelViews> = comps.iter().collect();
+    crate::residual::gather_class(atlas, class, &refs)
 }
 
 /// The inverse of [`gather`].
 fn scatter(atlas: &Atlas, class: &Class, blocks: &[f32], comps: &mut [TexelViews]) {
-    let s2 = class.size * class.size;
-    let nv = comps[0].n_views;
-    let block = nv * s2;
-    let per_patch = comps.len() * 3 * block;
-    for (i, src) in blocks.chunks(per_patch).enumerate() {
-        let patch = &atlas.patches[class.first_patch + i];
-        for (k, comp) in comps.iter_mut().enumerate() {
-            let nt = comp.n_texels;
-            for v in 0..nv {
-                for t in 0..s2 {
-                    let o = std::array::from_fn(|ch| src[(k * 3 + ch) * block + v * s2 + t]);
-                    comp.data[v * nt + patch.first_texel + t] = from_opponent(o);
-                }
-            }
-        }
-    }
+    crate::residual::scatter_class(atlas, class, blocks, comps)
 }
 
 /// Reads the class table `u32 count`, per class `u32 size`, `u32 patches` and checks it against
