@@ -32,7 +32,10 @@ fn rgb(a: [f32; 3]) -> String {
 
 fn print_text(s: &FitSummary, args: &FitArgs) {
     let t = &s.texels;
-    println!("capture {} (keep {}%)", s.capture, s.keep);
+    println!(
+        "capture {} (maps as fitted; the figures use the maps as a default build codes them)",
+        s.capture
+    );
     println!(
         "texels: {} used of {}; fitted {}, interpolated {}, diffuse-only {}, unobserved {}",
         t.used, t.total, t.fitted, t.interpolated, t.diffuse_only, t.unobserved

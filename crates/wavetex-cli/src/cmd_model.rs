@@ -509,13 +509,20 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     }
     let m = &model.meta;
     println!(
-        "  wavelet {}, keep {}%, residual {:?}, layout {}, patch size {:?}, specular {:?}, {}",
+        "  wavelet {}, keep {}%, residual {}, layout {}, patch size {}, specular {}, {}",
         m.wavelet,
         m.keep,
-        m.residual,
+        match m.residual {
+            ResidualMode::Unfiltered => "unfiltered (one component)",
+            ResidualMode::Separate => "diffuse and specular",
+        },
         m.layout,
-        m.patch_size,
-        m.specular,
+        m.patch_size
+            .map_or("by footprint".to_string(), |s| format!("{s} x {s}")),
+        match m.specular {
+            wavetex::SpecularModel::TorranceSparrow => "Torrance-Sparrow",
+            wavetex::SpecularModel::Ggx => "GGX",
+        },
         if m.normal_map {
             "normal map"
         } else {
