@@ -322,19 +322,14 @@ fn draw_chart<DB: DrawingBackend>(
         .margin(16)
         .x_label_area_size(56)
         .y_label_area_size(72)
-        .build_cartesian_2d((x0..x1).log_scale(), y0..y1)?;
+        .build_cartesian_2d(
+            (x0..x1).log_scale().with_key_points(log_ticks(x0, x1)),
+            y0..y1,
+        )?;
     ctx.configure_mesh()
         .x_desc(chart.x_desc.as_str())
         .y_desc(chart.y_desc.as_str())
-        // A log axis gets a label at every 1..9 x 10^k; keep 1, 2 and 5 so labels never collide.
-        .x_label_formatter(&|x: &f64| {
-            let lead = (x / 10f64.powf(x.log10().floor())).round();
-            if [1.0, 2.0, 5.0].contains(&lead) {
-                (chart.x_format)(x)
-            } else {
-                String::new()
-            }
-        })
+        .x_label_formatter(&|x: &f64| (chart.x_format)(x))
         .y_label_formatter(&|y: &f64| format!("{y:.1}"))
         .label_style((FAMILY, 16))
         .axis_desc_style((FAMILY, 18))
@@ -390,6 +385,29 @@ fn format_percent(v: &f64) -> String {
     }
 }
 
+/// Tick positions of a log axis over `[lo, hi]`: every `m x 10^k` with `m` in {1, 2, 5} (labels
+/// that never collide), or with `m` in 1..=9 where the range holds fewer than two of those (a
+/// narrow range, e.g. two keeps close together), so an axis always has labelled ticks.
+pub(crate) fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    if !(lo > 0.0 && hi >= lo && hi.is_finite()) {
+        return Vec::new();
+    }
+    let k0 = lo.log10().floor() as i32;
+    let k1 = hi.log10().ceil() as i32;
+    let with = |ms: &[f64]| -> Vec<f64> {
+        (k0..=k1)
+            .flat_map(|k| ms.iter().map(move |m| m * 10f64.powi(k)))
+            .filter(|v| *v >= lo && *v <= hi)
+            .collect()
+    };
+    let coarse = with(&[1.0, 2.0, 5.0]);
+    if coarse.len() >= 2 {
+        coarse
+    } else {
+        with(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+    }
+}
+
 /// Human-readable byte counts (decimal units).
 pub(crate) fn format_bytes(v: &f64) -> String {
     let v = *v;
@@ -401,5 +419,32 @@ pub(crate) fn format_bytes(v: &f64) -> String {
         format!("{:.1} kB", v / 1e3)
     } else {
         format!("{v:.0} B")
+    }
+}
+
+#[cfg(test)]
+mod tick_tests {
+    use super::log_ticks;
+
+    #[test]
+    fn log_axes_always_have_labelled_ticks() {
+        // A wide range: 1, 2, 5 per decade.
+        assert_eq!(
+            log_ticks(8e3, 1.2e6),
+            vec![1e4, 2e4, 5e4, 1e5, 2e5, 5e5, 1e6]
+        );
+        // `eval --keep 1,5`: 28 and 81 kB, padded by 1.6 -> two 1-2-5 ticks, 20k and 50k, 100k.
+        assert_eq!(log_ticks(28e3 / 1.6, 81e3 * 1.6), vec![2e4, 5e4, 1e5]);
+        // Narrower than two 1-2-5 ticks: every integer mantissa.
+        assert_eq!(log_ticks(31e3, 48e3), vec![4e4]);
+        assert_eq!(log_ticks(21e3, 48e3), vec![3e4, 4e4]);
+        // Nothing to draw for an empty or invalid range.
+        assert!(log_ticks(0.0, 10.0).is_empty());
+        // The labels are distinct (no "100.0 kB" twice).
+        let t = log_ticks(1e3, 1e7);
+        let labels: Vec<String> = t.iter().map(super::format_bytes).collect();
+        let mut d = labels.clone();
+        d.dedup();
+        assert_eq!(d, labels);
     }
 }
