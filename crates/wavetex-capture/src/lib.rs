@@ -17,6 +17,7 @@
 //!    result [`Unwrapped`] holds view-major [`TexelViews`] `[view][texel][rgb]` and weights.
 //! 4. [`mask`] finds each view's object pixels; [`roundtrip`] renders the unwrapped atlas back and measures the RMSE; [`summary`] and
 //!    [`dump`] serve `wavetex capture check`.
+//! 5. [`import`] turns the camera poses of COLMAP or nerfstudio into a `capture.json`.
 
 // Per-channel loops over `[f32; 3]` read more clearly with an index.
 #![allow(clippy::needless_range_loop)]
@@ -26,6 +27,7 @@ pub mod checks;
 pub mod dump;
 pub mod error;
 pub mod image;
+pub mod import;
 pub mod mask;
 pub mod roundtrip;
 pub mod separate;
