@@ -96,9 +96,13 @@ fn colmap_round_trip_within_1e9() {
     let (ct, it) = colmap::to_text(&cams);
     let cf = Path::new("/virtual/cameras.txt");
     let intr = colmap::parse_cameras(cf, &ct).unwrap();
-    let views =
-        colmap::parse_images(Path::new("/virtual/images.txt"), &it, &intr, Path::new("/img"))
-            .unwrap();
+    let views = colmap::parse_images(
+        Path::new("/virtual/images.txt"),
+        &it,
+        &intr,
+        Path::new("/img"),
+    )
+    .unwrap();
     assert_eq!(views.len(), cams.len());
     let mut worst = 0.0f64;
     for ((name, c), v) in cams.iter().zip(&views) {
@@ -155,19 +159,31 @@ fn transforms_malformed() {
     let s = transforms_err(r#"{"fl_x": 10}"#);
     assert!(s.contains("frames: missing field"), "{s}");
     let s = transforms_err(r#"{"fl_x": 10, "w": 4, "h": 4, "frames": [{"file_path": "a.png"}]}"#);
-    assert!(s.contains("frames[0].transform_matrix: missing field"), "{s}");
+    assert!(
+        s.contains("frames[0].transform_matrix: missing field"),
+        "{s}"
+    );
     let s = transforms_err(&format!(
         r#"{{"w": 4, "h": 4, "frames": [{{"file_path": "a.png", "transform_matrix": {POSE}}}]}}"#
     ));
-    assert!(s.contains("frames[0].fl_x") && s.contains("camera_angle_x"), "{s}");
+    assert!(
+        s.contains("frames[0].fl_x") && s.contains("camera_angle_x"),
+        "{s}"
+    );
     let s = transforms_err(&format!(
         r#"{{"fl_x": 10, "w": 4, "h": 4, "frames": [{{"file_path": "a.png", "transform_matrix": [[2,0,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]}}]}}"#
     ));
-    assert!(s.contains("frames[0].transform_matrix: not a rigid pose"), "{s}");
+    assert!(
+        s.contains("frames[0].transform_matrix: not a rigid pose"),
+        "{s}"
+    );
     let s = transforms_err(&format!(
         r#"{{"fl_x": 10, "w": 4, "h": 4, "frames": [{{"file_path": "a.png", "transform_matrix": [[1,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]}}]}}"#
     ));
-    assert!(s.contains("frames[0].transform_matrix[0]: expected 4 numbers"), "{s}");
+    assert!(
+        s.contains("frames[0].transform_matrix[0]: expected 4 numbers"),
+        "{s}"
+    );
     let s = transforms_err(&format!(
         r#"{{"fl_x": 10, "w": 4, "h": 4, "k1": 0.01, "frames": [{{"file_path": "a.png", "transform_matrix": {POSE}}}]}}"#
     ));
@@ -208,8 +224,8 @@ const CAMS: &str = "# comment\n1 PINHOLE 64 48 100 100 32 24\n2 SIMPLE_RADIAL 64
 
 fn colmap_img_err(text: &str) -> String {
     let cams = colmap::parse_cameras(Path::new("c"), CAMS).unwrap();
-    let e = colmap::parse_images(Path::new("/m/images.txt"), text, &cams, Path::new("/i"))
-        .unwrap_err();
+    let e =
+        colmap::parse_images(Path::new("/m/images.txt"), text, &cams, Path::new("/i")).unwrap_err();
     let s = e.to_string();
     assert!(s.contains("/m/images.txt"), "{s}");
     s
@@ -227,7 +243,10 @@ fn colmap_malformed() {
     let s = colmap_cam_err("3 OPENCV_FISHEYE 64 48 100 100 32 24 0 0 0 0\n");
     assert!(s.contains("fisheye"), "{s}");
     let s = colmap_cam_err("3 PINHOLE 64 48 100 100 32\n");
-    assert!(s.contains("line 1: cannot parse") && s.contains("takes 4 parameters"), "{s}");
+    assert!(
+        s.contains("line 1: cannot parse") && s.contains("takes 4 parameters"),
+        "{s}"
+    );
     let s = colmap_cam_err("3 PINHOLE 64 0 100 100 32 24\n");
     assert!(s.contains("HEIGHT"), "{s}");
     let s = colmap_cam_err("3 PINHOLE 64 48 100 nan 32 24\n");
@@ -236,10 +255,16 @@ fn colmap_malformed() {
     assert!(s.contains("unknown camera model"), "{s}");
     // Zero distortion reads as a pinhole.
     let c = colmap::parse_cameras(Path::new("c"), CAMS).unwrap();
-    assert_eq!((c[&2].fx, c[&2].fy, c[&2].cx, c[&2].cy), (100.0, 100.0, 31.5, 23.5));
+    assert_eq!(
+        (c[&2].fx, c[&2].fy, c[&2].cx, c[&2].cy),
+        (100.0, 100.0, 31.5, 23.5)
+    );
 
     let s = colmap_img_err("1 0 0 0 0 0 0 1 1 a.png\n\n");
-    assert!(s.contains("line 1") && s.contains("not a unit quaternion"), "{s}");
+    assert!(
+        s.contains("line 1") && s.contains("not a unit quaternion"),
+        "{s}"
+    );
     let s = colmap_img_err("# x\n1 1 1 1 1 0 0 1 1 a.png\n\n");
     assert!(s.contains("line 2") && s.contains("norm 2"), "{s}");
     let s = colmap_img_err("1 1 0 0 0 0 0 1 9 a.png\n\n");
@@ -277,7 +302,10 @@ fn pairing_rules() {
         filtered_dir: Some("/f".into()),
         rename: None,
     };
-    assert_eq!(p.filtered(Path::new("/a/x.png")).unwrap(), Path::new("/f/x.png"));
+    assert_eq!(
+        p.filtered(Path::new("/a/x.png")).unwrap(),
+        Path::new("/f/x.png")
+    );
     let p = Pairing {
         filtered_dir: Some("/a".into()),
         rename: None,
@@ -404,8 +432,55 @@ fn fixture_import_round_trip() {
         },
     )
     .unwrap_err();
-    assert!(matches!(e, ImportError::Capture(_)), "{e}");
-    assert!(e.to_string().contains("outside the capture folder"), "{e}");
+    assert!(matches!(e, ImportError::Outside { .. }), "{e}");
+    assert!(
+        e.to_string()
+            .contains("mesh.obj: lies outside the capture folder")
+            && e.to_string().contains("--copy"),
+        "{e}"
+    );
+    // Poses and files already inside the capture folder: relative paths, neither copy nor
+    // outside paths needed.
+    let inside = tmp.path().join("inside");
+    for sub in ["unfiltered", "filtered", "white"] {
+        std::fs::create_dir_all(inside.join(sub)).unwrap();
+        for e in std::fs::read_dir(fx.join(sub)).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), inside.join(sub).join(e.file_name())).unwrap();
+        }
+    }
+    std::fs::copy(fx.join("mesh.obj"), inside.join("mesh.obj")).unwrap();
+    let rel: Vec<(String, Camera)> = named
+        .iter()
+        .map(|(n, c)| (format!("unfiltered/{n}"), c.clone()))
+        .collect();
+    let tf = inside.join("transforms.json");
+    std::fs::write(
+        &tf,
+        serde_json::to_string(&transforms::to_json(&rel)).unwrap(),
+    )
+    .unwrap();
+    let params = ImportParams {
+        mesh: Some(inside.join("mesh.obj")),
+        pairing: Pairing {
+            filtered_dir: Some(inside.join("filtered")),
+            rename: None,
+        },
+        white_reference: Some((
+            inside.join("white/unfiltered.png"),
+            inside.join("white/filtered.png"),
+        )),
+        ..base.clone()
+    };
+    let got = import(&PoseSource::Transforms(tf), &inside, &params).unwrap();
+    assert!(got.copied.is_empty());
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&got.capture_json).unwrap()).unwrap();
+    assert_eq!(doc["mesh"], "mesh.obj");
+    assert_eq!(doc["views"][0]["unfiltered"], "unfiltered/000.png");
+    assert_eq!(doc["views"][0]["filtered"], "filtered/000.png");
+    assert_eq!(doc["white_reference"]["filtered"], "white/filtered.png");
+    assert_eq!(got.capture.views.len(), orig.views.len());
 }
 
 #[test]

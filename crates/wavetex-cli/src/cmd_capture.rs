@@ -2,12 +2,17 @@
 //! validates a capture (every check `build` makes, `wavetex_capture::checks`), unwraps it onto
 //! the atlas and prints a summary and the warnings (text, or one JSON object with `--json`).
 //! All the work is in `wavetex_capture` (`summary`, `dump`); this module only formats. Also the
-//! capture-reading options every command that reads a capture takes ([`ReadArgs`]).
+//! capture-reading options every command that reads a capture takes ([`ReadArgs`]), and
+//! `wavetex capture import`: camera poses of COLMAP (text model) or nerfstudio / instant-ngp
+//! (`transforms.json`) to a `capture.json` (the work is in `wavetex_capture::import`).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use clap::{Args, Subcommand};
+use clap::{ArgGroup, Args, Subcommand, ValueEnum};
+use wavetex_capture::import::{
+    directional_light, import, point_light, ImportParams, LightFrame, Pairing, PoseSource,
+};
 use wavetex_capture::mask::object_masks;
 use wavetex_capture::roundtrip::round_trip;
 use wavetex_capture::{dump, summary, unwrap, Capture, ReadParams, UnwrapParams, Warning};
@@ -60,10 +65,184 @@ pub enum CaptureCommand {
         #[command(flatten)]
         read: ReadArgs,
     },
+    /// Write a capture.json from the camera poses of COLMAP or nerfstudio / instant-ngp.
+    Import(ImportArgs),
+}
+
+/// The frame of `--light-position` / `--light-direction`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LightFrameArg {
+    /// World coordinates (the mesh's frame): one light for every view.
+    World,
+    /// Camera coordinates (OpenCV axes: x right, y down, z forward): a light moving with the
+    /// camera, as on a turntable where the object turns.
+    Camera,
+}
+
+/// `wavetex capture import`.
+#[derive(Debug, Args)]
+#[command(group(ArgGroup::new("source").required(true).args(["transforms", "colmap"])))]
+#[command(group(ArgGroup::new("light").required(true).args(["light_position", "light_direction"])))]
+#[command(group(ArgGroup::new("pair").required(true).multiple(true).args(["filtered_dir", "filtered_rename"])))]
+#[command(group(ArgGroup::new("gain").required(true).args(["white_unfiltered", "filtered_gain"])))]
+pub struct ImportArgs {
+    /// nerfstudio / instant-ngp transforms.json (OpenGL camera-to-world per frame).
+    #[arg(long, value_name = "FILE")]
+    pub transforms: Option<PathBuf>,
+    /// COLMAP text model folder (cameras.txt, images.txt; `colmap model_converter
+    /// --output_type TXT` converts a binary one).
+    #[arg(long, value_name = "DIR")]
+    pub colmap: Option<PathBuf>,
+    /// Folder of the COLMAP images (default: the first of DIR/images, DIR/../images,
+    /// DIR/../../images that exists).
+    #[arg(long, value_name = "DIR", requires = "colmap")]
+    pub images: Option<PathBuf>,
+    /// Object mesh (OBJ or PLY) in the frame of the poses.
+    #[arg(long, value_name = "FILE")]
+    pub mesh: PathBuf,
+    /// Point light position X,Y,Z (frame: --light-frame).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_triple, allow_hyphen_values = true)]
+    pub light_position: Option<[f64; 3]>,
+    /// Directional light: direction X,Y,Z toward the light (frame: --light-frame).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_triple, allow_hyphen_values = true)]
+    pub light_direction: Option<[f64; 3]>,
+    /// Light intensity R,G,B (or one number for all three).
+    #[arg(long, value_name = "R,G,B", value_parser = parse_triple, default_value = "1")]
+    pub light_intensity: [f64; 3],
+    /// Frame of the light's position or direction.
+    #[arg(long, value_enum, default_value_t = LightFrameArg::World)]
+    pub light_frame: LightFrameArg,
+    /// Folder of the filtered (cross-polarized) images, named as the unfiltered ones.
+    #[arg(long, value_name = "DIR")]
+    pub filtered_dir: Option<PathBuf>,
+    /// File-name rule FROM=TO: the filtered image's name is the unfiltered one's with its last
+    /// FROM replaced by TO (e.g. `_u=_f`); combines with --filtered-dir.
+    #[arg(long, value_name = "FROM=TO", value_parser = parse_rename)]
+    pub filtered_rename: Option<(String, String)>,
+    /// White-reference image without filters (with --white-filtered).
+    #[arg(long, value_name = "FILE", requires = "white_filtered")]
+    pub white_unfiltered: Option<PathBuf>,
+    /// White-reference image through the filters.
+    #[arg(long, value_name = "FILE", requires = "white_unfiltered")]
+    pub white_filtered: Option<PathBuf>,
+    /// Diffuse gain R,G,B instead of a white reference.
+    #[arg(long, value_name = "R,G,B", value_parser = parse_triple)]
+    pub filtered_gain: Option<[f64; 3]>,
+    /// Pixel encoding of the integer images.
+    #[arg(long, value_parser = ["srgb", "linear"], default_value = "srgb")]
+    pub encoding: String,
+    /// Copy the mesh and images into the capture folder (default: capture.json names them by
+    /// relative paths).
+    #[arg(long)]
+    pub copy: bool,
+    /// Capture folder to write capture.json into (created if missing).
+    #[arg(short, long, value_name = "CAPTURE_DIR")]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub read: ReadArgs,
+}
+
+/// `X,Y,Z` (or one number for all three) as three finite numbers.
+fn parse_triple(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| {
+            t.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| format!("{t:?} is not a finite number"))
+        })
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [x] => Ok([*x; 3]),
+        [x, y, z] => Ok([*x, *y, *z]),
+        _ => Err(format!(
+            "expected 3 comma-separated numbers, got {}",
+            v.len()
+        )),
+    }
+}
+
+/// `FROM=TO` with a non-empty FROM.
+fn parse_rename(s: &str) -> Result<(String, String), String> {
+    match s.split_once('=') {
+        Some((from, to)) if !from.is_empty() => Ok((from.into(), to.into())),
+        _ => Err("expected FROM=TO with a non-empty FROM".into()),
+    }
+}
+
+fn import_cmd(a: ImportArgs) -> anyhow::Result<()> {
+    let source = match (a.transforms, a.colmap) {
+        (Some(t), _) => PoseSource::Transforms(t),
+        (None, Some(model)) => {
+            let images = match a.images {
+                Some(i) => i,
+                None => ["images", "../images", "../../images"]
+                    .iter()
+                    .map(|r| model.join(r))
+                    .find(|p| p.is_dir())
+                    .ok_or_else(|| {
+                        anyhow::anyhow!(
+                            "{}: no images folder found beside the model (images, ../images, \
+                             ../../images); give --images DIR",
+                            model.display()
+                        )
+                    })?,
+            };
+            PoseSource::Colmap { model, images }
+        }
+        (None, None) => anyhow::bail!("give --transforms FILE or --colmap DIR"),
+    };
+    let light = match (a.light_position, a.light_direction) {
+        (Some(p), _) => point_light(p, a.light_intensity),
+        (None, Some(d)) => directional_light(d, a.light_intensity)
+            .ok_or_else(|| anyhow::anyhow!("--light-direction: zero direction"))?,
+        (None, None) => anyhow::bail!("give --light-position X,Y,Z or --light-direction X,Y,Z"),
+    };
+    if a.light_intensity.iter().any(|&x| x < 0.0) {
+        anyhow::bail!("--light-intensity: must not be negative");
+    }
+    if let Some(g) = a.filtered_gain {
+        if g.iter().any(|&x| x <= 0.0) {
+            anyhow::bail!("--filtered-gain: must be positive");
+        }
+    }
+    let params = ImportParams {
+        mesh: Some(a.mesh),
+        light: Some(light),
+        light_frame: match a.light_frame {
+            LightFrameArg::World => LightFrame::World,
+            LightFrameArg::Camera => LightFrame::Camera,
+        },
+        pairing: Pairing {
+            filtered_dir: a.filtered_dir,
+            rename: a.filtered_rename,
+        },
+        white_reference: a.white_unfiltered.zip(a.white_filtered),
+        filtered_gain: a.filtered_gain,
+        encoding: a.encoding,
+        copy_files: a.copy,
+        allow_outside_paths: a.read.allow_outside_paths,
+    };
+    let got = import(&source, &a.out, &params)?;
+    print_warnings(&got.capture_json, &got.capture.warnings);
+    println!(
+        "wrote {} ({} views{})",
+        got.capture_json.display(),
+        got.capture.views.len(),
+        if got.copied.is_empty() {
+            String::new()
+        } else {
+            format!(", {} files copied", got.copied.len())
+        }
+    );
+    Ok(())
 }
 
 pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
     match cmd {
+        CaptureCommand::Import(a) => import_cmd(a),
         CaptureCommand::Check {
             dir,
             json,

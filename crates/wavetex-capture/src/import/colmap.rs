@@ -96,9 +96,13 @@ pub fn parse_cameras(file: &Path, text: &str) -> Result<HashMap<u64, Intrinsics>
                 "expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS...",
             ));
         }
-        let id: u64 = toks[0]
-            .parse()
-            .map_err(|_| ImportError::parse(file, &at, format!("CAMERA_ID {:?} is not an integer", toks[0])))?;
+        let id: u64 = toks[0].parse().map_err(|_| {
+            ImportError::parse(
+                file,
+                &at,
+                format!("CAMERA_ID {:?} is not an integer", toks[0]),
+            )
+        })?;
         let model = toks[1];
         let side = |t: &str, what: &str| -> Result<u32, ImportError> {
             match t.parse::<u32>() {
@@ -106,7 +110,10 @@ pub fn parse_cameras(file: &Path, text: &str) -> Result<HashMap<u64, Intrinsics>
                 _ => Err(ImportError::invalid(
                     file,
                     &at,
-                    format!("{what} {t:?} is not a whole number in 1..={}", crate::spec::MAX_IMAGE_SIDE),
+                    format!(
+                        "{what} {t:?} is not a whole number in 1..={}",
+                        crate::spec::MAX_IMAGE_SIDE
+                    ),
                 )),
             }
         };
@@ -122,8 +129,11 @@ pub fn parse_cameras(file: &Path, text: &str) -> Result<HashMap<u64, Intrinsics>
             "OPENCV" => (8, 4, false),
             "FULL_OPENCV" => (12, 4, false),
             "FOV" => (5, 4, false),
-            "SIMPLE_RADIAL_FISHEYE" | "RADIAL_FISHEYE" | "OPENCV_FISHEYE"
-            | "THIN_PRISM_FISHEYE" | "RAD_TAN_THIN_PRISM_FISHEYE" => {
+            "SIMPLE_RADIAL_FISHEYE"
+            | "RADIAL_FISHEYE"
+            | "OPENCV_FISHEYE"
+            | "THIN_PRISM_FISHEYE"
+            | "RAD_TAN_THIN_PRISM_FISHEYE" => {
                 return Err(ImportError::unsupported(
                     file,
                     &at,
@@ -145,7 +155,10 @@ pub fn parse_cameras(file: &Path, text: &str) -> Result<HashMap<u64, Intrinsics>
             return Err(ImportError::parse(
                 file,
                 &at,
-                format!("camera {id}: model {model} takes {count} parameters, got {}", p.len()),
+                format!(
+                    "camera {id}: model {model} takes {count} parameters, got {}",
+                    p.len()
+                ),
             ));
         }
         if let Some(k) = (dist_from..count).find(|&k| p[k] != 0.0) {
@@ -182,7 +195,11 @@ pub fn parse_cameras(file: &Path, text: &str) -> Result<HashMap<u64, Intrinsics>
             cy: cy - 0.5,
         };
         if out.insert(id, intr).is_some() {
-            return Err(ImportError::invalid(file, &at, format!("camera {id} defined twice")));
+            return Err(ImportError::invalid(
+                file,
+                &at,
+                format!("camera {id} defined twice"),
+            ));
         }
     }
     Ok(out)
@@ -225,11 +242,19 @@ pub fn parse_images(
                 ),
             ));
         }
-        let cam_id: u64 = toks[8]
-            .parse()
-            .map_err(|_| ImportError::parse(file, &at, format!("CAMERA_ID {:?} is not an integer", toks[8])))?;
+        let cam_id: u64 = toks[8].parse().map_err(|_| {
+            ImportError::parse(
+                file,
+                &at,
+                format!("CAMERA_ID {:?} is not an integer", toks[8]),
+            )
+        })?;
         let intr = cams.get(&cam_id).ok_or_else(|| {
-            ImportError::invalid(file, &at, format!("CAMERA_ID {cam_id} is not in cameras.txt"))
+            ImportError::invalid(
+                file,
+                &at,
+                format!("CAMERA_ID {cam_id} is not in cameras.txt"),
+            )
         })?;
         // A NAME may hold spaces: it is the rest of the line.
         let name = toks[9..].join(" ");

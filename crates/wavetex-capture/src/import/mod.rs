@@ -26,7 +26,7 @@ pub mod transforms;
 use std::path::{Component, Path, PathBuf};
 
 use nalgebra::Matrix3;
-use wavetex_geometry::{Camera, Light};
+pub use wavetex_geometry::{Camera, Light};
 
 use crate::spec::{CameraDoc, CaptureDoc, LightDoc, ViewDoc, WhiteDoc, FORMAT};
 use crate::{Capture, CaptureError, ReadParams};
@@ -76,8 +76,28 @@ pub enum ImportError {
     #[error("{0}")]
     Options(String),
     /// The written capture does not open (the message names `capture.json` and the field).
+    /// A file named by the import lies outside the capture folder, and neither copying nor
+    /// outside paths are allowed.
+    #[error(
+        "{}: lies outside the capture folder {}; copy it in (--copy, ImportParams::copy_files) \
+         or allow outside paths (--allow-outside-paths)",
+        path.display(), dir.display()
+    )]
+    Outside {
+        /// The file.
+        path: PathBuf,
+        /// The capture folder.
+        dir: PathBuf,
+    },
+    /// The written capture does not open (the message names `capture.json` and the field).
     #[error("the imported capture does not validate: {0}")]
-    Capture(#[from] CaptureError),
+    Capture(CaptureError),
+}
+
+impl From<CaptureError> for ImportError {
+    fn from(e: CaptureError) -> Self {
+        ImportError::Capture(e)
+    }
 }
 
 impl ImportError {
@@ -199,7 +219,10 @@ impl Pairing {
         };
         let dir = match &self.filtered_dir {
             Some(d) => d.clone(),
-            None => unfiltered.parent().map(Path::to_path_buf).unwrap_or_default(),
+            None => unfiltered
+                .parent()
+                .map(Path::to_path_buf)
+                .unwrap_or_default(),
         };
         let f = dir.join(name);
         if f == unfiltered {
@@ -285,9 +308,9 @@ pub fn import(
         .mesh
         .as_ref()
         .ok_or_else(|| ImportError::Options("no mesh given (--mesh FILE)".into()))?;
-    let light = params.light.ok_or_else(|| {
-        ImportError::Options("no light given (--light-position X,Y,Z)".into())
-    })?;
+    let light = params
+        .light
+        .ok_or_else(|| ImportError::Options("no light given (--light-position X,Y,Z)".into()))?;
     if params.white_reference.is_none() && params.filtered_gain.is_none() {
         return Err(ImportError::Options(
             "give a white reference (--white-unfiltered, --white-filtered) or a gain \
@@ -301,9 +324,9 @@ pub fn import(
     let mut copied = Vec::new();
     let mut place = |src: &Path, sub: &str| -> Result<String, ImportError> {
         if params.copy_files {
-            let name = src.file_name().ok_or_else(|| {
-                ImportError::Options(format!("{}: no file name", src.display()))
-            })?;
+            let name = src
+                .file_name()
+                .ok_or_else(|| ImportError::Options(format!("{}: no file name", src.display())))?;
             let rel = Path::new(sub).join(name);
             let dst = out_dir.join(&rel);
             if let Some(d) = dst.parent() {
@@ -315,7 +338,14 @@ pub fn import(
             copied.push(dst);
             Ok(path_string(&rel))
         } else {
-            relative_to(src, out_dir)
+            let rel = relative_to(src, out_dir)?;
+            if rel.starts_with("..") && !params.allow_outside_paths {
+                return Err(ImportError::Outside {
+                    path: src.to_path_buf(),
+                    dir: out_dir.to_path_buf(),
+                });
+            }
+            Ok(rel)
         }
     };
     let mesh_rel = place(mesh, "")?;
@@ -331,18 +361,27 @@ pub fn import(
         let filtered = params.pairing.filtered(&v.image)?;
         let view_light = match (params.light_frame, light) {
             (LightFrame::World, l) => l,
-            (LightFrame::Camera, Light::Point {
-                position,
-                intensity,
-            }) => Light::Point {
+            (
+                LightFrame::Camera,
+                Light::Point {
+                    position,
+                    intensity,
+                },
+            ) => Light::Point {
                 position: v.camera.world_to_camera.inverse_transform_point(&position),
                 intensity,
             },
-            (LightFrame::Camera, Light::Directional {
-                direction,
-                intensity,
-            }) => Light::Directional {
-                direction: v.camera.world_to_camera.inverse_transform_unit_vector(&direction),
+            (
+                LightFrame::Camera,
+                Light::Directional {
+                    direction,
+                    intensity,
+                },
+            ) => Light::Directional {
+                direction: v
+                    .camera
+                    .world_to_camera
+                    .inverse_transform_unit_vector(&direction),
                 intensity,
             },
         };
@@ -462,4 +501,22 @@ pub(crate) fn check_unique(file: &Path, views: &[PoseView]) -> Result<(), Import
         return Err(ImportError::invalid(file, "", "no views"));
     }
     Ok(())
+}
+
+/// A point light at `position` (world or camera frame, [`LightFrame`]) of radiant `intensity`.
+pub fn point_light(position: [f64; 3], intensity: [f64; 3]) -> Light {
+    Light::Point {
+        position: nalgebra::Point3::from(position),
+        intensity,
+    }
+}
+
+/// A directional light toward `direction` (normalized), or `None` for a zero or non-finite one.
+pub fn directional_light(direction: [f64; 3], intensity: [f64; 3]) -> Option<Light> {
+    let v = nalgebra::Vector3::from(direction);
+    let n = v.norm();
+    (n.is_finite() && n > 0.0).then(|| Light::Directional {
+        direction: nalgebra::Unit::new_normalize(v),
+        intensity,
+    })
 }

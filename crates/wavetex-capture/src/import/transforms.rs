@@ -159,7 +159,9 @@ fn frame_camera(
     let side = |key: &str| -> Result<Option<u32>, ImportError> {
         match num(key)? {
             None => Ok(None),
-            Some(x) if x >= 1.0 && x.fract() == 0.0 && x <= f64::from(crate::spec::MAX_IMAGE_SIDE) => {
+            Some(x)
+                if x >= 1.0 && x.fract() == 0.0 && x <= f64::from(crate::spec::MAX_IMAGE_SIDE) =>
+            {
                 Ok(Some(x as u32))
             }
             Some(x) => Err(ImportError::invalid(
@@ -219,16 +221,21 @@ fn frame_camera(
     let rows = m
         .as_array()
         .filter(|r| r.len() == 4 || r.len() == 3)
-        .ok_or_else(|| ImportError::invalid(file, &at, "expected a 4x4 matrix (4 rows of 4 numbers)"))?;
+        .ok_or_else(|| {
+            ImportError::invalid(file, &at, "expected a 4x4 matrix (4 rows of 4 numbers)")
+        })?;
     let mut c2w = Matrix4::identity();
     for (i, r) in rows.iter().enumerate() {
-        let r = r
-            .as_array()
-            .filter(|r| r.len() == 4)
-            .ok_or_else(|| ImportError::invalid(file, format!("{at}[{i}]"), "expected 4 numbers"))?;
+        let r = r.as_array().filter(|r| r.len() == 4).ok_or_else(|| {
+            ImportError::invalid(file, format!("{at}[{i}]"), "expected 4 numbers")
+        })?;
         for (j, x) in r.iter().enumerate() {
             c2w[(i, j)] = x.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
-                ImportError::invalid(file, format!("{at}[{i}][{j}]"), format!("expected a finite number, got {x}"))
+                ImportError::invalid(
+                    file,
+                    format!("{at}[{i}][{j}]"),
+                    format!("expected a finite number, got {x}"),
+                )
             })?;
         }
     }
@@ -270,7 +277,9 @@ pub fn to_json(views: &[(String, Camera)]) -> Value {
         .map(|(path, c)| {
             let flip = Matrix4::from_diagonal(&nalgebra::Vector4::new(1.0, -1.0, -1.0, 1.0));
             let m = c.world_to_camera.inverse().to_homogeneous() * flip;
-            let rows: Vec<Vec<f64>> = (0..4).map(|i| (0..4).map(|j| m[(i, j)]).collect()).collect();
+            let rows: Vec<Vec<f64>> = (0..4)
+                .map(|i| (0..4).map(|j| m[(i, j)]).collect())
+                .collect();
             json!({
                 "file_path": path,
                 "fl_x": c.fx,
