@@ -170,16 +170,16 @@ fn transforms_malformed() {
         s.contains("frames[0].fl_x") && s.contains("camera_angle_x"),
         "{s}"
     );
-    let s = transforms_err(&format!(
-        r#"{{"fl_x": 10, "w": 4, "h": 4, "frames": [{{"file_path": "a.png", "transform_matrix": [[2,0,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]}}]}}"#
-    ));
+    let s = transforms_err(
+        r#"{"fl_x": 10, "w": 4, "h": 4, "frames": [{"file_path": "a.png", "transform_matrix": [[2,0,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]}]}"#,
+    );
     assert!(
         s.contains("frames[0].transform_matrix: not a rigid pose"),
         "{s}"
     );
-    let s = transforms_err(&format!(
-        r#"{{"fl_x": 10, "w": 4, "h": 4, "frames": [{{"file_path": "a.png", "transform_matrix": [[1,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]}}]}}"#
-    ));
+    let s = transforms_err(
+        r#"{"fl_x": 10, "w": 4, "h": 4, "frames": [{"file_path": "a.png", "transform_matrix": [[1,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]}]}"#,
+    );
     assert!(
         s.contains("frames[0].transform_matrix[0]: expected 4 numbers"),
         "{s}"
@@ -331,7 +331,7 @@ fn fixture_import_round_trip() {
                     .join(format!("{}.png", v.name))
                     .to_string_lossy()
                     .into_owned(),
-                v.camera.clone(),
+                v.camera,
             )
         })
         .collect();
@@ -359,7 +359,7 @@ fn fixture_import_round_trip() {
     let named: Vec<(String, Camera)> = orig
         .views
         .iter()
-        .map(|v| (format!("{}.png", v.name), v.camera.clone()))
+        .map(|v| (format!("{}.png", v.name), v.camera))
         .collect();
     let (ct, it) = colmap::to_text(&named);
     std::fs::write(model.join("cameras.txt"), ct).unwrap();
@@ -452,7 +452,7 @@ fn fixture_import_round_trip() {
     std::fs::copy(fx.join("mesh.obj"), inside.join("mesh.obj")).unwrap();
     let rel: Vec<(String, Camera)> = named
         .iter()
-        .map(|(n, c)| (format!("unfiltered/{n}"), c.clone()))
+        .map(|(n, c)| (format!("unfiltered/{n}"), *c))
         .collect();
     let tf = inside.join("transforms.json");
     std::fs::write(

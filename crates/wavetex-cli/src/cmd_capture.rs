@@ -66,7 +66,7 @@ pub enum CaptureCommand {
         read: ReadArgs,
     },
     /// Write a capture.json from the camera poses of COLMAP or nerfstudio / instant-ngp.
-    Import(ImportArgs),
+    Import(Box<ImportArgs>),
 }
 
 /// The frame of `--light-position` / `--light-direction`.
@@ -242,7 +242,7 @@ fn import_cmd(a: ImportArgs) -> anyhow::Result<()> {
 
 pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
     match cmd {
-        CaptureCommand::Import(a) => import_cmd(a),
+        CaptureCommand::Import(a) => import_cmd(*a),
         CaptureCommand::Check {
             dir,
             json,

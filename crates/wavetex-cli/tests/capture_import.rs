@@ -44,7 +44,7 @@ fn import_colmap_and_transforms() {
     for v in &orig.views {
         let n = format!("{}.png", v.name);
         std::fs::copy(fx.join("unfiltered").join(&n), proj.join("images").join(&n)).unwrap();
-        named.push((n, v.camera.clone()));
+        named.push((n, v.camera));
     }
     let (ct, it) = colmap::to_text(&named);
     std::fs::write(model.join("cameras.txt"), ct).unwrap();
@@ -52,7 +52,7 @@ fn import_colmap_and_transforms() {
     let tf = proj.join("transforms.json");
     let rel: Vec<(String, Camera)> = named
         .iter()
-        .map(|(n, c)| (format!("images/{n}"), c.clone()))
+        .map(|(n, c)| (format!("images/{n}"), *c))
         .collect();
     std::fs::write(&tf, transforms::to_json(&rel).to_string()).unwrap();
 

@@ -106,7 +106,7 @@ pub fn parse_cameras(file: &Path, text: &str) -> Result<HashMap<u64, Intrinsics>
         let model = toks[1];
         let side = |t: &str, what: &str| -> Result<u32, ImportError> {
             match t.parse::<u32>() {
-                Ok(v) if v >= 1 && v <= crate::spec::MAX_IMAGE_SIDE => Ok(v),
+                Ok(v) if (1..=crate::spec::MAX_IMAGE_SIDE).contains(&v) => Ok(v),
                 _ => Err(ImportError::invalid(
                     file,
                     &at,
