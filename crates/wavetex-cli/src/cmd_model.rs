@@ -57,9 +57,23 @@ pub enum SpecularArg {
     Ggx,
 }
 
-/// The shading options (normals, specular lobe) shared by `build`, `eval` and `fit`.
+/// How diffuse and specular reflection are separated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SeparationArg {
+    /// The filtered photographs (crossed circular polarizers) are the diffuse (the paper's).
+    Circular,
+    /// Dichromatic model from the unfiltered photographs and the light's colour (Sato).
+    Color,
+    /// From the unfiltered photographs' least bright views per texel (Nishino).
+    Multiview,
+}
+
+/// The shading options (separation, normals, specular lobe) shared by `build`, `eval` and `fit`.
 #[derive(Debug, Args)]
 pub struct ShadingArgs {
+    /// Diffuse/specular separation: the polarizer's, or from the unfiltered photographs alone.
+    #[arg(long, value_enum, default_value = "circular")]
+    pub separation: SeparationArg,
     /// Specular lobe fitted and stored in the file.
     #[arg(long, value_enum, default_value = "ts")]
     pub specular: SpecularArg,
@@ -92,6 +106,11 @@ impl ShadingArgs {
             (None, NormalsArg::Photometric) => wavetex::NormalSource::Photometric,
         };
         p.normal_step = self.normal_step;
+        p.separation = match self.separation {
+            SeparationArg::Circular => wavetex::Separation::Circular,
+            SeparationArg::Color => wavetex::Separation::Color,
+            SeparationArg::Multiview => wavetex::Separation::Multiview,
+        };
         if !(self.coat_ior == 0.0 || (1.0..=4.0).contains(&self.coat_ior)) {
             anyhow::bail!(
                 "--coat-ior: 0 (no coat) or a refractive index in [1, 4], got {}",

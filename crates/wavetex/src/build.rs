@@ -39,6 +39,7 @@ use crate::sections::{
 use crate::surface::{
     decode_params_surface, encode_params_surface, encode_surface, surface_weights, SurfaceParams,
 };
+use crate::separation::{separate, Separated, Separation, SeparationInput, SeparationParams};
 use crate::Error;
 
 /// Options of [`build`]; `Default` gives the command line's defaults.
@@ -94,6 +95,10 @@ pub struct BuildParams {
     pub normal_estimate: NormalParams,
     /// Settings of baking normals from a finer mesh.
     pub normal_bake: BakeParams,
+    /// How diffuse and specular are separated (`--separation`; [`crate::separation`]).
+    pub separation: Separation,
+    /// Settings of the unfiltered-only separations.
+    pub separation_params: SeparationParams,
 }
 
 impl Default for BuildParams {
@@ -121,6 +126,8 @@ impl Default for BuildParams {
             normal_step: 0.04,
             normal_estimate: NormalParams::default(),
             normal_bake: BakeParams::default(),
+            separation: Separation::default(),
+            separation_params: SeparationParams::default(),
         }
     }
 }
@@ -582,6 +589,7 @@ pub fn build(
         atlas,
         diffuse,
         specular,
+        unfiltered,
         weight,
         ..
     } = u;
@@ -608,6 +616,32 @@ pub fn build(
             .collect();
         per_view.concat()
     });
+    // 3a. Separation without polarizers (issue #17): replace the filtered photographs' split
+    // by one from the unfiltered observations alone, before anything uses the diffuse.
+    let (diffuse, specular) = match params.separation {
+        Separation::Circular => (diffuse, specular),
+        method => {
+            let lights: Vec<wavetex_geometry::Light> = conds.iter().map(|c| c.light).collect();
+            let Separated {
+                diffuse, specular, ..
+            } = stages.run(progress, "separation", 1, || {
+                separate(
+                    &SeparationInput {
+                        unfiltered: &unfiltered,
+                        weight: &weight,
+                        lit: &lit,
+                        positions: atlas.texel_positions(),
+                        normals: atlas.texel_normals(),
+                        lights: &lights,
+                    },
+                    method,
+                    &params.separation_params,
+                )
+            })?;
+            (diffuse, specular)
+        }
+    };
+    drop(unfiltered);
     // 4. Fit.
     let views: Vec<ViewCondition> = conds
         .iter()

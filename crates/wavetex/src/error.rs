@@ -21,6 +21,9 @@ pub enum Error {
     /// Reflectance fitting rejected its input.
     #[error(transparent)]
     Fit(#[from] wavetex_reflectance::FitError),
+    /// A separation without polarizers could not be made.
+    #[error(transparent)]
+    Separation(#[from] crate::separation::SeparationError),
     /// Writing the evaluation report failed.
     #[error(transparent)]
     Report(#[from] crate::report::ReportError),

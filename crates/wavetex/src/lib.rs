@@ -30,6 +30,7 @@ pub mod rate;
 pub mod report;
 pub mod residual;
 pub mod sections;
+pub mod separation;
 pub mod surface;
 #[cfg(feature = "synth")]
 pub mod synth;
@@ -40,5 +41,6 @@ pub use error::Error;
 pub use model::{Layout, Meta, Model, RenderOptions, Rendered, ResidualMode};
 pub use normalmap::{BakeParams, NormalSource};
 pub use progress::{NoProgress, Progress};
+pub use separation::{Separation, SeparationParams};
 pub use wavetex_codec::Limits;
 pub use wavetex_reflectance::SpecularModel;
