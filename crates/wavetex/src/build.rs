@@ -36,10 +36,10 @@ use crate::residual::{encode_residual, ResidualParams, ResidualStats, TexelViews
 use crate::sections::{
     decode_params, encode_atlas, encode_atlas_classes, encode_conditions, encode_params, ParamSteps,
 };
+use crate::separation::{separate, Separated, Separation, SeparationInput, SeparationParams};
 use crate::surface::{
     decode_params_surface, encode_params_surface, encode_surface, surface_weights, SurfaceParams,
 };
-use crate::separation::{separate, Separated, Separation, SeparationInput, SeparationParams};
 use crate::Error;
 
 /// Options of [`build`]; `Default` gives the command line's defaults.

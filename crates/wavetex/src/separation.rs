@@ -83,7 +83,7 @@ pub struct SeparationParams {
 impl Default for SeparationParams {
     fn default() -> Self {
         Self {
-            percentile: 0.25,
+            percentile: 0.5,
             min_cos: 0.15,
             min_angle_deg: 3.0,
             max_ambiguous_fraction: 0.5,
@@ -159,10 +159,16 @@ pub struct Separated {
 fn check(params: &SeparationParams) -> Result<(), SeparationError> {
     let bad = |field, message: String| Err(SeparationError::BadParam { field, message });
     if !(params.percentile.is_finite() && (0.0..=1.0).contains(&params.percentile)) {
-        return bad("percentile", format!("must be in [0, 1], got {}", params.percentile));
+        return bad(
+            "percentile",
+            format!("must be in [0, 1], got {}", params.percentile),
+        );
     }
     if !(params.min_cos.is_finite() && (0.0..1.0).contains(&params.min_cos)) {
-        return bad("min_cos", format!("must be in [0, 1), got {}", params.min_cos));
+        return bad(
+            "min_cos",
+            format!("must be in [0, 1), got {}", params.min_cos),
+        );
     }
     if !(params.min_angle_deg.is_finite() && (0.0..90.0).contains(&params.min_angle_deg)) {
         return bad(
@@ -214,7 +220,9 @@ fn albedos(input: &SeparationInput<'_>, params: &SeparationParams) -> Vec<Option
             let mut r: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
             for v in 0..nv {
                 let k = v * nt + t;
-                if input.weight[k] <= 0.0 || !input.lit[k] || cos_light(input, v, t) < params.min_cos
+                if input.weight[k] <= 0.0
+                    || !input.lit[k]
+                    || cos_light(input, v, t) < params.min_cos
                 {
                     continue;
                 }
@@ -334,36 +342,32 @@ pub fn separate(
         }
     }
     let mut diffuse = input.unfiltered.clone();
-    diffuse
-        .data
-        .par_iter_mut()
-        .enumerate()
-        .for_each(|(k, d)| {
-            let v = k / nt;
-            let t = k % nt;
-            let Some(a) = kd[t] else { return };
-            if !splittable(input, k, v, t) {
-                return; // unobserved, or no direct light: all diffuse
+    diffuse.data.par_iter_mut().enumerate().for_each(|(k, d)| {
+        let v = k / nt;
+        let t = k % nt;
+        let Some(a) = kd[t] else { return };
+        if !splittable(input, k, v, t) {
+            return; // unobserved, or no direct light: all diffuse
+        }
+        let u = input.unfiltered.data[k].map(f64::from);
+        let est = match (&colours, ambiguous[t]) {
+            (Some(col), false) => {
+                let c = col[v];
+                let x = [u[0] / c[0], u[1] / c[1], u[2] / c[2]];
+                let body = dichromatic_body(x, a);
+                [body[0] * c[0], body[1] * c[1], body[2] * c[2]]
             }
-            let u = input.unfiltered.data[k].map(f64::from);
-            let est = match (&colours, ambiguous[t]) {
-                (Some(col), false) => {
-                    let c = col[v];
-                    let x = [u[0] / c[0], u[1] / c[1], u[2] / c[2]];
-                    let body = dichromatic_body(x, a);
-                    [body[0] * c[0], body[1] * c[1], body[2] * c[2]]
-                }
-                _ => {
-                    let s = shading(input, v, t);
-                    [a[0] * s[0], a[1] * s[1], a[2] * s[2]]
-                }
-            };
-            // Specular only adds light: clamp it at zero, keep diffuse + specular = unfiltered.
-            for c in 0..3 {
-                let spec = (u[c] - est[c]).max(0.0);
-                d[c] = (u[c] - spec) as f32;
+            _ => {
+                let s = shading(input, v, t);
+                [a[0] * s[0], a[1] * s[1], a[2] * s[2]]
             }
-        });
+        };
+        // Specular only adds light: clamp it at zero, keep diffuse + specular = unfiltered.
+        for c in 0..3 {
+            let spec = (u[c] - est[c]).max(0.0);
+            d[c] = (u[c] - spec) as f32;
+        }
+    });
     let mut specular = input.unfiltered.clone();
     specular
         .data
@@ -442,12 +446,17 @@ mod tests {
             let sp = s.specular.get(2, 0);
             assert!((sp[0] - 0.5).abs() < 0.03, "{m:?}: specular {sp:?}");
             assert!((sp[2] - 0.4).abs() < 0.03, "{m:?}: specular {sp:?}");
-            // Other views: diffuse equals the observation.
+            // Other views: no specular, the diffuse is kd * light * cos.
             for v in [0, 5, 7] {
                 let d = s.diffuse.get(v, 0);
                 let sp = s.specular.get(v, 0);
                 assert!(sp.iter().all(|&x| x.abs() < 0.02), "{m:?} view {v}: {sp:?}");
-                assert!(d[0] > 0.3, "{m:?} view {v}: {d:?}");
+                let cos = (10.0 + 8.0 * v as f64).to_radians().cos();
+                let want = (kd[0] * cos) as f32;
+                assert!(
+                    (d[0] - want).abs() < 0.01,
+                    "{m:?} view {v}: {d:?}, want {want}"
+                );
             }
         }
     }
@@ -471,12 +480,19 @@ mod tests {
     #[test]
     fn colour_rejects_a_light_without_colour() {
         let e = run([0.6, 0.3, 0.1], [1.0, 0.0, 1.0], Separation::Color).unwrap_err();
-        assert!(matches!(e, SeparationError::LightColour { view: 0, .. }), "{e}");
+        assert!(
+            matches!(e, SeparationError::LightColour { view: 0, .. }),
+            "{e}"
+        );
     }
 
     #[test]
     fn names_parse() {
-        for m in [Separation::Circular, Separation::Color, Separation::Multiview] {
+        for m in [
+            Separation::Circular,
+            Separation::Color,
+            Separation::Multiview,
+        ] {
             assert_eq!(m.name().parse::<Separation>(), Ok(m));
         }
         assert!("linear".parse::<Separation>().is_err());

@@ -17,6 +17,7 @@ fn capture(dir: &std::path::Path) -> Capture {
     p.rings = 10;
     p.heldout = false;
     p.seed = 7;
+    p.materials.ks = [0.3, 0.3, 0.3];
     synthesize(dir, &p).expect("synthesize");
     Capture::open(dir).expect("open synthetic capture")
 }
@@ -49,7 +50,8 @@ fn errors(a: &Built, truth: &Built) -> (f64, f64) {
         for c in 0..3 {
             let t = f64::from(et.diffuse.data[k][c]);
             err_d += (f64::from(ea.diffuse.data[k][c]) - t).powi(2);
-            err_s += (f64::from(ea.specular.data[k][c]) - f64::from(et.specular.data[k][c])).powi(2);
+            err_s +=
+                (f64::from(ea.specular.data[k][c]) - f64::from(et.specular.data[k][c])).powi(2);
             sum += t * t;
             n += 1;
         }
@@ -63,14 +65,45 @@ fn unfiltered_separations_recover_the_diffuse() {
     let dir = tempfile::tempdir().expect("tempdir");
     let cap = capture(dir.path());
     let truth = built(&cap, Separation::Circular);
-    // The unwrapped observations are the same in every build: only the split differs.
-    for (method, bound) in [(Separation::Multiview, 0.12), (Separation::Color, 0.12)] {
+    // Not separating at all (every unfiltered value called diffuse) errs by the specular's RMS;
+    // the capture's highlights must make that large enough to tell a separation from none.
+    let et = &truth.encoder;
+    let (mut none, mut sum) = (0.0, 0.0);
+    for k in 0..et.diffuse.data.len() {
+        if et.weight[k] > 0.0 && et.lit[k] {
+            for c in 0..3 {
+                none += f64::from(et.specular.data[k][c]).powi(2);
+                sum += f64::from(et.diffuse.data[k][c]).powi(2);
+            }
+        }
+    }
+    let none = (none / sum).sqrt();
+    eprintln!("no separation: relative diffuse RMSE {none:.4}");
+    assert!(
+        none > 0.1,
+        "the capture's highlights are too weak to test: {none:.4}"
+    );
+    // Each separation must remove at least a quarter of that error (measured: multiview 0.090,
+    // color 0.095 against 0.146 for none; the rest is mostly Lambertian shading with the mesh's
+    // normals, which the circular split does not need).
+    let bound = 0.75 * none;
+    for method in [Separation::Multiview, Separation::Color] {
         let b = built(&cap, method);
-        assert_eq!(b.encoder.weight, truth.encoder.weight, "{method:?}: weights");
+        // The unwrapped observations are the same in every build: only the split differs.
+        assert_eq!(
+            b.encoder.weight, truth.encoder.weight,
+            "{method:?}: weights"
+        );
         let (ed, es) = errors(&b, &truth);
         eprintln!("{method:?}: relative diffuse RMSE {ed:.4}, specular {es:.4}");
-        assert!(ed < bound, "{method:?}: relative diffuse RMSE {ed:.4} >= {bound}");
-        assert!(es < bound, "{method:?}: relative specular RMSE {es:.4} >= {bound}");
+        assert!(
+            ed < bound,
+            "{method:?}: relative diffuse RMSE {ed:.4} >= {bound:.4}"
+        );
+        assert!(
+            es < bound,
+            "{method:?}: relative specular RMSE {es:.4} >= {bound:.4}"
+        );
         // diffuse + specular is the unfiltered observation, as in the circular split.
         for k in (0..b.encoder.diffuse.data.len()).step_by(97) {
             for c in 0..3 {
@@ -80,23 +113,6 @@ fn unfiltered_separations_recover_the_diffuse() {
             }
         }
     }
-    // A split that ignores the highlights (all unfiltered light called diffuse) must fail the
-    // same bound, or the test could not tell a separation from none.
-    let mut none = 0.0;
-    let mut sum = 0.0;
-    let et = &truth.encoder;
-    for k in 0..et.diffuse.data.len() {
-        if et.weight[k] > 0.0 && et.lit[k] {
-            for c in 0..3 {
-                let t = f64::from(et.diffuse.data[k][c]);
-                none += f64::from(et.specular.data[k][c]).powi(2);
-                sum += t * t;
-            }
-        }
-    }
-    let none = (none / sum).sqrt();
-    eprintln!("no separation: relative diffuse RMSE {none:.4}");
-    assert!(none > 0.12, "the capture's highlights are too weak to test: {none:.4}");
 }
 
 #[test]
@@ -114,6 +130,9 @@ fn unfiltered_separations_are_deterministic_across_thread_counts() {
                     .install(|| built(&cap, method).bytes)
             })
             .collect();
-        assert!(files[0] == files[1], "{method:?}: files differ between 1 and 3 threads");
+        assert!(
+            files[0] == files[1],
+            "{method:?}: files differ between 1 and 3 threads"
+        );
     }
 }
