@@ -1,10 +1,12 @@
 //! `wavetex build`: a capture in, the bytes of a `.wtex` model out.
 //!
 //! Stages: mesh coding (everything downstream uses the decoded, quantized mesh, exactly as the
-//! decoder will) -> unwrapping onto the atlas -> cast shadows -> reflectance fit -> parameter
-//! coding (the residual is taken against the DECODED parameters) -> residual per texel-view ->
-//! unobserved texel-views filled along the view axis (they are never displayed, so they are made
-//! as cheap to code as possible: the fill interpolates between the texel's observed views) ->
+//! decoder will) -> unwrapping onto the atlas -> cast shadows -> (`--separation color|multiview`:
+//! diffuse and specular re-split from the unfiltered views, [`crate::separation`]) ->
+//! reflectance fit -> parameter coding (the residual is taken against the DECODED parameters) ->
+//! residual per texel-view -> unobserved texel-views filled along the view axis (they are never
+//! displayed, so they are made as cheap to code as possible: the fill interpolates between the
+//! texel's observed views) ->
 //! residual coding -> container. The bytes are then decoded into a [`Model`] so that every figure
 //! the build reports is a figure of what a user's decoder gets.
 
