@@ -1,10 +1,12 @@
 //! `wavetex build`: a capture in, the bytes of a `.wtex` model out.
 //!
 //! Stages: mesh coding (everything downstream uses the decoded, quantized mesh, exactly as the
-//! decoder will) -> unwrapping onto the atlas -> cast shadows -> reflectance fit -> parameter
-//! coding (the residual is taken against the DECODED parameters) -> residual per texel-view ->
-//! unobserved texel-views filled along the view axis (they are never displayed, so they are made
-//! as cheap to code as possible: the fill interpolates between the texel's observed views) ->
+//! decoder will) -> unwrapping onto the atlas -> cast shadows -> (`--separation color|multiview`:
+//! diffuse and specular re-split from the unfiltered views, [`crate::separation`]) ->
+//! reflectance fit -> parameter coding (the residual is taken against the DECODED parameters) ->
+//! residual per texel-view -> unobserved texel-views filled along the view axis (they are never
+//! displayed, so they are made as cheap to code as possible: the fill interpolates between the
+//! texel's observed views) ->
 //! residual coding -> container. The bytes are then decoded into a [`Model`] so that every figure
 //! the build reports is a figure of what a user's decoder gets.
 
@@ -36,6 +38,7 @@ use crate::residual::{encode_residual, ResidualParams, ResidualStats, TexelViews
 use crate::sections::{
     decode_params, encode_atlas, encode_atlas_classes, encode_conditions, encode_params, ParamSteps,
 };
+use crate::separation::{separate, Separated, Separation, SeparationInput, SeparationParams};
 use crate::surface::{
     decode_params_surface, encode_params_surface, encode_surface, surface_weights, SurfaceParams,
 };
@@ -94,6 +97,10 @@ pub struct BuildParams {
     pub normal_estimate: NormalParams,
     /// Settings of baking normals from a finer mesh.
     pub normal_bake: BakeParams,
+    /// How diffuse and specular are separated (`--separation`; [`crate::separation`]).
+    pub separation: Separation,
+    /// Settings of the unfiltered-only separations.
+    pub separation_params: SeparationParams,
 }
 
 impl Default for BuildParams {
@@ -121,6 +128,8 @@ impl Default for BuildParams {
             normal_step: 0.04,
             normal_estimate: NormalParams::default(),
             normal_bake: BakeParams::default(),
+            separation: Separation::default(),
+            separation_params: SeparationParams::default(),
         }
     }
 }
@@ -582,6 +591,7 @@ pub fn build(
         atlas,
         diffuse,
         specular,
+        unfiltered,
         weight,
         ..
     } = u;
@@ -608,6 +618,32 @@ pub fn build(
             .collect();
         per_view.concat()
     });
+    // 3a. Separation without polarizers (issue #17): replace the filtered photographs' split
+    // by one from the unfiltered observations alone, before anything uses the diffuse.
+    let (diffuse, specular) = match params.separation {
+        Separation::Circular => (diffuse, specular),
+        method => {
+            let lights: Vec<wavetex_geometry::Light> = conds.iter().map(|c| c.light).collect();
+            let Separated {
+                diffuse, specular, ..
+            } = stages.run(progress, "separation", 1, || {
+                separate(
+                    &SeparationInput {
+                        unfiltered: &unfiltered,
+                        weight: &weight,
+                        lit: &lit,
+                        positions: atlas.texel_positions(),
+                        normals: atlas.texel_normals(),
+                        lights: &lights,
+                    },
+                    method,
+                    &params.separation_params,
+                )
+            })?;
+            (diffuse, specular)
+        }
+    };
+    drop(unfiltered);
     // 4. Fit.
     let views: Vec<ViewCondition> = conds
         .iter()
