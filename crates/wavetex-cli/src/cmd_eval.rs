@@ -24,7 +24,7 @@ pub struct EvalArgs {
     #[arg(long, value_delimiter = ',', default_value = "0.4,2,10,26,50,100")]
     pub keep: Vec<f64>,
     /// Wavelet.
-    #[arg(long, default_value = "db4")]
+    #[arg(long, default_value = "db4", long_help = wavetex_wavelet::WAVELET_NAMES)]
     pub wavelet: String,
     /// Residual components to code.
     #[arg(long, value_enum)]
@@ -144,7 +144,8 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
             args.keep
         );
     }
-    wavetex_wavelet::Wavelet::from_name(&args.wavelet)?;
+    wavetex_wavelet::Wavelet::from_name(&args.wavelet)
+        .map_err(|e| anyhow::anyhow!("--wavelet {}: {e}", args.wavelet))?;
     let mut p = EvalParams {
         keeps: args.keep.clone(),
         heldout: args.heldout.clone(),

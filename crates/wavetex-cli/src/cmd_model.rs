@@ -137,8 +137,8 @@ pub struct BuildArgs {
     /// Percentage of residual wavelet coefficients to keep.
     #[arg(long, default_value_t = 2.0)]
     pub keep: f64,
-    /// Wavelet (haar, db1..db38, sym2..sym20, coif1..coif17, bior4.4).
-    #[arg(long, default_value = "db4")]
+    /// Wavelet.
+    #[arg(long, default_value = "db4", long_help = wavetex_wavelet::WAVELET_NAMES)]
     pub wavelet: String,
     /// Force one patch size (texels per square side) for every triangle pair.
     #[arg(long)]

@@ -4,7 +4,7 @@
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum WaveletError {
     /// The wavelet name is not one of the supported filter banks (unsupported input).
-    #[error("unsupported wavelet `{0}` (expected haar, db1..db38, sym2..sym20, coif1..coif17, bior*/rbio*)")]
+    #[error("unsupported wavelet `{0}` (expected {names})", names = crate::WAVELET_NAMES)]
     UnknownWavelet(String),
     /// An argument is inconsistent (shape/length mismatch, bad axis, ...).
     #[error("invalid input: {0}")]

@@ -31,6 +31,12 @@ pub mod raht;
 pub mod select;
 mod wavelet;
 
+/// The wavelet names [`Wavelet::from_name`] accepts, as the error and the command-line help
+/// list them.
+pub const WAVELET_NAMES: &str = "haar, db1..db38, sym2..sym20, coif1..coif17, bior1.1..bior6.8 \
+     and rbio1.1..rbio6.8 (the PyWavelets set: bior/rbio 1.1, 1.3, 1.5, 2.2, 2.4, 2.6, 2.8, 3.1, \
+     3.3, 3.5, 3.7, 3.9, 4.4, 5.5, 6.8)";
+
 pub use dwt1d::{dwt, dwt_len, idwt, idwt_len};
 pub use error::WaveletError;
 pub use float::Float;
