@@ -27,8 +27,8 @@ pub struct EvalArgs {
     #[arg(long, default_value = "db4", long_help = wavetex_wavelet::WAVELET_NAMES)]
     pub wavelet: String,
     /// Residual components to code.
-    #[arg(long, value_enum)]
-    pub residual: Option<ResidualArg>,
+    #[arg(long, value_enum, default_value = "unfiltered")]
+    pub residual: ResidualArg,
     /// Transform layout of the residual and the parameter maps.
     #[arg(long, value_enum, default_value = "surface")]
     pub layout: LayoutArg,
@@ -155,12 +155,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     p.build.wavelet = args.wavelet.clone();
     p.build.layout = args.layout.into();
     args.normals.apply(&mut p.build)?;
-    if let Some(r) = args.residual {
-        p.build.residual = match r {
-            ResidualArg::Separate => wavetex::ResidualMode::Separate,
-            ResidualArg::Unfiltered => wavetex::ResidualMode::Unfiltered,
-        };
-    }
+    p.build.residual = args.residual.into();
     if let Some(list) = &args.codec {
         p.codecs = wavetex::table1::Codec::parse_list(list)?;
     }
@@ -202,13 +197,37 @@ pub enum LobeArg {
 }
 
 /// `wavetex synth`.
+/// Procedural shapes of `synth`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ShapeArg {
+    /// A sphere of radius 0.5.
+    Sphere,
+    /// A torus standing on the turntable.
+    Torus,
+    /// A sphere with smooth low-frequency bumps.
+    Blob,
+    /// The blob with fine bumps a coarse mesh cannot follow (try with --mesh-faces).
+    Bumpy,
+}
+
+impl From<ShapeArg> for Shape {
+    fn from(a: ShapeArg) -> Self {
+        match a {
+            ShapeArg::Sphere => Shape::Sphere,
+            ShapeArg::Torus => Shape::Torus,
+            ShapeArg::Blob => Shape::Blob,
+            ShapeArg::Bumpy => Shape::Bumpy,
+        }
+    }
+}
+
 #[derive(Debug, Args)]
 pub struct SynthArgs {
     /// Output capture folder.
     pub output: PathBuf,
     /// Procedural shape (ignored with --mesh).
-    #[arg(long, default_value = "blob")]
-    pub shape: Shape,
+    #[arg(long, value_enum, default_value = "blob")]
+    pub shape: ShapeArg,
     /// Mesh file (OBJ/PLY) instead of a procedural shape.
     #[arg(long)]
     pub mesh: Option<PathBuf>,
@@ -253,7 +272,7 @@ pub fn synth_cmd(a: SynthArgs) -> anyhow::Result<()> {
         anyhow::bail!("--views must be positive and --size in 8..=4096");
     }
     let mut p = SynthParams {
-        shape: a.shape,
+        shape: a.shape.into(),
         mesh_file: a.mesh.clone(),
         views: a.views,
         mesh_faces: a.mesh_faces,

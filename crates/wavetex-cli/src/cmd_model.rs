@@ -20,6 +20,15 @@ pub enum ResidualArg {
     Unfiltered,
 }
 
+impl From<ResidualArg> for ResidualMode {
+    fn from(a: ResidualArg) -> Self {
+        match a {
+            ResidualArg::Separate => ResidualMode::Separate,
+            ResidualArg::Unfiltered => ResidualMode::Unfiltered,
+        }
+    }
+}
+
 /// How the residual and the parameter maps are transformed.
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum LayoutArg {
@@ -144,8 +153,8 @@ pub struct BuildArgs {
     #[arg(long)]
     pub patch_size: Option<u32>,
     /// Residual components to code.
-    #[arg(long, value_enum)]
-    pub residual: Option<ResidualArg>,
+    #[arg(long, value_enum, default_value = "unfiltered")]
+    pub residual: ResidualArg,
     /// Transform layout of the residual and the parameter maps.
     #[arg(long, value_enum, default_value = "surface")]
     pub layout: LayoutArg,
@@ -195,12 +204,7 @@ impl BuildArgs {
             flatten_weak_sigma: !self.keep_weak_sigma,
             ..BuildParams::default()
         };
-        if let Some(r) = self.residual {
-            p.residual = match r {
-                ResidualArg::Separate => ResidualMode::Separate,
-                ResidualArg::Unfiltered => ResidualMode::Unfiltered,
-            };
-        }
+        p.residual = self.residual.into();
         self.normals.apply(&mut p)?;
         Ok(p)
     }
