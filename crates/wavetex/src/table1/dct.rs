@@ -15,7 +15,7 @@ use wavetex_codec::quant::Quantizer;
 use wavetex_wavelet::{keep_count, select_largest_pooled};
 
 use super::{
-    gather, read_classes, read_header, read_step, read_stream, scatter, write_classes,
+    expect_end, gather, read_classes, read_header, read_step, read_stream, scatter, write_classes,
     write_header, write_stream, DecodeInput, Encoded, Residual, Table1Params,
 };
 use crate::residual::{classes, TexelViews};
@@ -162,12 +162,7 @@ pub fn decode(bytes: &[u8], input: &DecodeInput<'_>) -> Result<Vec<TexelViews>, 
         transform(&mut b, [nv, c.size, c.size], true);
         scatter(input.atlas, c, &b, &mut comps);
     }
-    if r.remaining() != 0 {
-        return Err(Error::corrupt(format!(
-            "{WHAT}: {} trailing bytes",
-            r.remaining()
-        )));
-    }
+    expect_end(&r, WHAT)?;
     Ok(comps)
 }
 

@@ -17,8 +17,8 @@ use wavetex_codec::quant::Quantizer;
 use wavetex_wavelet::{keep_count, select_largest_pooled};
 
 use super::{
-    flat_coder, gather, read_classes, read_header, read_step, read_stream, scatter, write_classes,
-    write_header, write_stream, DecodeInput, Encoded, Residual, Table1Params,
+    expect_end, flat_coder, gather, read_classes, read_header, read_step, read_stream, scatter,
+    write_classes, write_header, write_stream, DecodeInput, Encoded, Residual, Table1Params,
 };
 use crate::residual::{classes, dyadic_levels, TexelViews};
 use crate::Error;
@@ -245,12 +245,7 @@ pub fn decode(bytes: &[u8], input: &DecodeInput<'_>) -> Result<Vec<TexelViews>, 
         }
         scatter(input.atlas, c, &blocks, &mut comps);
     }
-    if r.remaining() != 0 {
-        return Err(Error::corrupt(format!(
-            "{WHAT}: {} trailing bytes",
-            r.remaining()
-        )));
-    }
+    expect_end(&r, WHAT)?;
     Ok(comps)
 }
 

@@ -508,6 +508,14 @@ fn scatter(atlas: &Atlas, class: &Class, blocks: &[f32], comps: &mut [TexelViews
     crate::residual::scatter_class(atlas, class, blocks, comps)
 }
 
+/// Refuses bytes left after a section's last stream.
+fn expect_end(r: &ByteReader<'_>, what: &str) -> Result<(), Error> {
+    match r.remaining() {
+        0 => Ok(()),
+        n => Err(Error::corrupt(format!("{what}: {n} trailing bytes"))),
+    }
+}
+
 /// Reads the class table `u32 count`, per class `u32 size`, `u32 patches` and checks it against
 /// the atlas.
 fn read_classes(r: &mut ByteReader<'_>, atlas: &Atlas, what: &str) -> Result<Vec<Class>, Error> {

@@ -28,9 +28,9 @@ use wavetex_codec::bytes::{ByteReader, ByteWriter};
 use wavetex_codec::coeff::CoeffCoder;
 
 use super::{
-    flat_coder, gather, quantize, quantize_one, read_classes, read_header, read_step, read_stream,
-    scatter, top_eigen, write_classes, write_header, write_stream, DecodeInput, Encoded, Residual,
-    Table1Params,
+    expect_end, flat_coder, gather, quantize, quantize_one, read_classes, read_header, read_step,
+    read_stream, scatter, top_eigen, write_classes, write_header, write_stream, DecodeInput,
+    Encoded, Residual, Table1Params,
 };
 use crate::residual::{classes, Class, TexelViews};
 use crate::Error;
@@ -431,11 +431,6 @@ pub fn decode(
         }
         scatter(input.atlas, c, &blocks, &mut comps);
     }
-    if r.remaining() != 0 {
-        return Err(Error::corrupt(format!(
-            "{WHAT}: {} trailing bytes",
-            r.remaining()
-        )));
-    }
+    expect_end(&r, WHAT)?;
     Ok(comps)
 }

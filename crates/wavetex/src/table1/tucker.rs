@@ -28,8 +28,9 @@ use rayon::prelude::*;
 use wavetex_codec::bytes::{ByteReader, ByteWriter};
 
 use super::{
-    flat_coder, quantize, quantize_one, read_header, read_step, read_stream, row_band_coder,
-    top_eigen, write_header, write_stream, DecodeInput, Encoded, Residual, Table1Params,
+    expect_end, flat_coder, quantize, quantize_one, read_header, read_step, read_stream,
+    row_band_coder, top_eigen, write_header, write_stream, DecodeInput, Encoded, Residual,
+    Table1Params,
 };
 use crate::residual::{classes, from_opponent, to_opponent, TexelViews};
 use crate::Error;
@@ -461,11 +462,6 @@ pub fn decode(
         }
         out.push(comp);
     }
-    if r.remaining() != 0 {
-        return Err(Error::corrupt(format!(
-            "{WHAT}: {} trailing bytes",
-            r.remaining()
-        )));
-    }
+    expect_end(&r, WHAT)?;
     Ok(out)
 }
