@@ -29,6 +29,8 @@ pub struct EvalArgs {
     /// Residual components to code.
     #[arg(long, value_enum, default_value = "unfiltered")]
     pub residual: ResidualArg,
+    #[command(flatten)]
+    pub domain: crate::cmd_model::DomainArgs,
     /// Transform layout of the residual and the parameter maps.
     #[arg(long, value_enum, default_value = "surface")]
     pub layout: LayoutArg,
@@ -156,6 +158,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     p.build.layout = args.layout.into();
     args.normals.apply(&mut p.build)?;
     p.build.residual = args.residual.into();
+    args.domain.apply(&mut p.build)?;
     if let Some(list) = &args.codec {
         p.codecs = wavetex::table1::Codec::parse_list(list)?;
     }

@@ -29,6 +29,46 @@ impl From<ResidualArg> for ResidualMode {
     }
 }
 
+/// The units the residual is coded in.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum DomainArg {
+    /// sRGB-encoded differences against the model's own value: the quantizer is uniform in the
+    /// units images are scored and seen in (`wavetex-model/5`).
+    Srgb,
+    /// Linear radiance, as the photographs are unwrapped (the files of earlier versions).
+    Linear,
+}
+
+/// How the residual is coded (`build` and `eval`).
+#[derive(Debug, Args)]
+pub struct DomainArgs {
+    /// Units the residual is coded in.
+    #[arg(long, value_enum, default_value = "srgb")]
+    pub residual_domain: DomainArg,
+    /// With --residual-domain srgb: a linear pedestal under the model's value (0 to 1); it
+    /// caps how much more a dark texel-view weighs than a bright one.
+    #[arg(long, default_value_t = wavetex::BuildParams::default().display_pedestal)]
+    pub display_pedestal: f32,
+}
+
+impl DomainArgs {
+    /// Sets the residual domain of `p`.
+    pub fn apply(&self, p: &mut BuildParams) -> anyhow::Result<()> {
+        if !(0.0..=1.0).contains(&self.display_pedestal) {
+            anyhow::bail!(
+                "--display-pedestal: must be in [0, 1], got {}",
+                self.display_pedestal
+            );
+        }
+        p.residual_domain = match self.residual_domain {
+            DomainArg::Srgb => wavetex::ResidualDomain::Srgb,
+            DomainArg::Linear => wavetex::ResidualDomain::Linear,
+        };
+        p.display_pedestal = self.display_pedestal;
+        Ok(())
+    }
+}
+
 /// How the residual and the parameter maps are transformed.
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum LayoutArg {
@@ -155,6 +195,8 @@ pub struct BuildArgs {
     /// Residual components to code.
     #[arg(long, value_enum, default_value = "unfiltered")]
     pub residual: ResidualArg,
+    #[command(flatten)]
+    pub domain: DomainArgs,
     /// Transform layout of the residual and the parameter maps.
     #[arg(long, value_enum, default_value = "surface")]
     pub layout: LayoutArg,
@@ -205,6 +247,7 @@ impl BuildArgs {
             ..BuildParams::default()
         };
         p.residual = self.residual.into();
+        self.domain.apply(&mut p)?;
         self.normals.apply(&mut p)?;
         Ok(p)
     }

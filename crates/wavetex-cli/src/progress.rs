@@ -55,4 +55,14 @@ impl Progress for Bars {
             eprintln!("  {stage:<12} {seconds:>8.2} s");
         }
     }
+    fn warn(&self, message: &str) {
+        if self.quiet {
+            return;
+        }
+        let line = format!("warning: {message}");
+        match self.current.lock().ok().as_ref().and_then(|c| c.as_ref()) {
+            Some(bar) => bar.suspend(|| eprintln!("{line}")),
+            None => eprintln!("{line}"),
+        }
+    }
 }

@@ -227,6 +227,34 @@ fn warnings_are_printed_and_in_the_json() {
 }
 
 #[test]
+fn eval_prints_the_capture_warnings_and_keeps_them_in_the_report() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cap = synth(tmp.path());
+    let file = cap.join("capture.json");
+    let mut v = read_json(&file);
+    v["views"][4]["light"]["intensity"] = json!(0.0);
+    write_json(&file, &v);
+    let out_dir = tmp.path().join("report");
+    let out = ok(&["eval", s(&cap), "--keep", "2", "-o", s(&out_dir)]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("warning:") && err.contains("views[4].light.intensity"),
+        "{err}"
+    );
+    let report = read_json(&out_dir.join("report.json"));
+    let warnings = report["warnings"].as_array().expect("warnings in report.json");
+    assert!(
+        warnings.iter().any(|w| w
+            .as_str()
+            .is_some_and(|w| w.contains("capture.json: views[4].light.intensity"))),
+        "{warnings:?}"
+    );
+    // --quiet prints only errors.
+    let out = ok(&["eval", s(&cap), "--keep", "2", "-o", s(&out_dir), "--quiet"]);
+    assert!(out.stderr.is_empty(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
 fn render_writes_a_manifest_last_and_runs_clean_stale_temporaries() {
     let tmp = tempfile::tempdir().unwrap();
     let cap = synth(tmp.path());

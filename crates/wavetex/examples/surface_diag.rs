@@ -111,6 +111,12 @@ fn main() {
             if std::env::var("NOFLAT").is_ok() {
                 p.flatten_weak_sigma = false;
             }
+            if std::env::var("SRGB").is_ok() {
+                p.residual_domain = wavetex::ResidualDomain::Srgb;
+            }
+            if let Ok(v) = std::env::var("PED") {
+                p.display_pedestal = v.parse().unwrap();
+            }
             if std::env::var("NOPRIOR").is_ok() {
                 p.residual_prior = false;
             }

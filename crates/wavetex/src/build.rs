@@ -23,20 +23,21 @@ use wavetex_codec::mesh::{encode_mesh, MeshParams};
 use wavetex_geometry::AtlasParams;
 use wavetex_reflectance::{
     fit, FitInput, FitParams, FitReport, Layout as ObsLayout, NormalInput, NormalParams,
-    SpecularModel, TexelGraph, ViewCondition,
+    TexelGraph, ViewCondition,
 };
 use wavetex_render::Condition;
 
+use crate::display::{reference_texels, to_display, ResidualDomain, Shadows};
 use crate::model::{
-    lit_mask, mesh_from_decoded, model_texels, tags, Layout, Meta, Model, ResidualMode,
-    MODEL_FORMAT, MODEL_FORMAT_MESH_NORMALS,
+    format_for, lit_mask, mesh_from_decoded, model_texels, tags, Layout, Meta, Model, ResidualMode,
 };
 use crate::normalmap::{shading_normals, NormalStage, StageNormals};
 pub use crate::normalmap::{BakeParams, NormalSource, NormalsReport};
 use crate::progress::{Progress, Stages};
 use crate::residual::{encode_residual, ResidualParams, ResidualStats, TexelViews};
 use crate::sections::{
-    decode_params, encode_atlas, encode_atlas_classes, encode_conditions, encode_params, ParamSteps,
+    decode_conditions, decode_params, encode_atlas, encode_atlas_classes, encode_conditions,
+    encode_params, ParamSteps,
 };
 use crate::separation::{separate, Separated, Separation, SeparationInput, SeparationParams};
 use crate::surface::{
@@ -76,6 +77,12 @@ pub struct BuildParams {
     pub layout: Layout,
     /// Grid bits per axis of the surface transform's octree ([`Layout::Surface`]).
     pub surface_grid_bits: u32,
+    /// Units the residual is coded in ([`crate::display`]; `--residual-domain`). Only the
+    /// unfiltered residual has a display domain: with [`ResidualMode::Separate`] the residual
+    /// stays linear.
+    pub residual_domain: ResidualDomain,
+    /// Pedestal of the display domain ([`crate::display::to_display`]), linear units in [0, 1].
+    pub display_pedestal: f32,
     /// Take the residual against a re-solve of each view pulled toward the decoded model
     /// ([`model_prior_residual`]) instead of against the plain unwrapping.
     pub residual_prior: bool,
@@ -120,6 +127,8 @@ impl Default for BuildParams {
             unwrap_solve: SolveParams::default(),
             layout: Layout::Surface,
             surface_grid_bits: SurfaceParams::default().grid_bits,
+            residual_domain: ResidualDomain::Srgb,
+            display_pedestal: DEFAULT_DISPLAY_PEDESTAL,
             residual_prior: true,
             residual_solve: SolveParams::default(),
             residual_rounding: SurfaceParams::default().rounding,
@@ -506,18 +515,24 @@ pub fn model_prior_residual(
 }
 
 /// Codes residual components: unobserved texel-views filled along the view axis
-/// ([`fill_unobserved`]; `circular` for a full turntable turn), then the wavelet coder at
-/// `params`' keep, wavelet and step ratio.
+/// ([`fill_unobserved`]; `circular` for a full turntable turn), with a `display_reference`
+/// taken to display units first ([`to_display`]; the fill then continues display values: filled
+/// in linear units and then taken to display units, the fill measured 10% worse on spot-36's
+/// input views at equal keep), then the wavelet coder at `params`' keep, wavelet and step ratio.
 pub fn code_residual(
     atlas: &wavetex_geometry::Atlas,
     components: &[TexelViews],
     weight: &[f32],
     surface_weights: &[f32],
     circular: bool,
+    display_reference: Option<&TexelViews>,
     params: &BuildParams,
 ) -> Result<(Vec<u8>, ResidualStats), Error> {
     let mut filled = components.to_vec();
     for r in &mut filled {
+        if let Some(reference) = display_reference {
+            to_display(r, reference, params.display_pedestal);
+        }
         fill_unobserved(r, weight, circular);
     }
     let refs: Vec<&TexelViews> = filled.iter().collect();
@@ -569,6 +584,21 @@ pub fn residual_unwrap_params(params: &BuildParams) -> UnwrapParams {
     }
 }
 
+/// Default [`BuildParams::display_pedestal`]: measured on six captures (docs/RESULTS.md, "The
+/// residual in display units"): 0 gains most at high rates on the path-traced captures but costs
+/// at the lowest rates and in relit views on the synthetic ones; 0.08 and 0.15 keep most of the
+/// gain, 0.15 with the smaller losses.
+pub const DEFAULT_DISPLAY_PEDESTAL: f32 = 0.15;
+
+/// The residual's coded units for `params`: [`BuildParams::residual_domain`], linear for the
+/// separate components.
+fn effective_domain(params: &BuildParams) -> ResidualDomain {
+    match params.residual {
+        ResidualMode::Unfiltered => params.residual_domain,
+        ResidualMode::Separate => ResidualDomain::Linear,
+    }
+}
+
 /// Builds a model of `capture`.
 pub fn build(
     capture: &Capture,
@@ -598,15 +628,19 @@ pub fn build(
     let atlas = &atlas;
     let nt = atlas.texel_count;
     // 3. Cast shadows per view.
-    let conds: Vec<Condition> = capture
-        .views
-        .iter()
-        .map(|v| Condition {
-            camera_center: v.camera.center(),
-            light: v.light,
-            turntable_deg: v.turntable_deg,
-        })
-        .collect();
+    // As the decoder sees them: COND holds `f32`, and the display domain's reference values
+    // (`crate::display`) must be the decoder's to the bit.
+    let conds: Vec<Condition> = decode_conditions(&encode_conditions(
+        &capture
+            .views
+            .iter()
+            .map(|v| Condition {
+                camera_center: v.camera.center(),
+                light: v.light,
+                turntable_deg: v.turntable_deg,
+            })
+            .collect::<Vec<_>>(),
+    )?)?;
     let lit: Vec<bool> = stages.run(progress, "shadows", nv as u64, || {
         let per_view: Vec<Vec<bool>> = conds
             .par_iter()
@@ -792,20 +826,36 @@ pub fn build(
         }
     });
     let circular = is_full_turn(capture);
+    let cond_bytes = encode_conditions(&conds)?;
+    let domain = effective_domain(params);
     let (resid_bytes, resid_stats) = stages.run(progress, "wavelet", 1, || {
-        code_residual(atlas, &residual, &weight, &surface_w, circular, params)
+        if domain == ResidualDomain::Srgb {
+            // The reference the decoder will compute: the decoded mesh, atlas, parameters and
+            // conditions (`conds` went through COND's f32 above, and `lit` was tested on them).
+            let reference =
+                reference_texels(&mesh, atlas, &decoded, &conds, Shadows::Given(&lit));
+            return code_residual(
+                atlas,
+                &residual,
+                &weight,
+                &surface_w,
+                circular,
+                Some(&reference),
+                params,
+            );
+        }
+        code_residual(atlas, &residual, &weight, &surface_w, circular, None, params)
     })?;
     // 7. Container.
     let (w, h) = capture.image_size();
     let lobe = params.fit.specular;
     let meta = Meta {
-        format: if normal_bytes.is_some() || lobe != SpecularModel::TorranceSparrow {
-            MODEL_FORMAT.into()
-        } else {
-            MODEL_FORMAT_MESH_NORMALS.into()
-        },
+        format: format_for(normal_bytes.is_some(), lobe, domain).into(),
         specular: lobe,
         normal_map: normal_bytes.is_some(),
+        residual_domain: domain,
+        shadow_resolution: (domain != ResidualDomain::Linear).then_some(params.shadow_resolution),
+        display_pedestal: (domain != ResidualDomain::Linear).then_some(params.display_pedestal),
         wavelet: params.wavelet.clone(),
         keep: params.keep,
         patch_size: params.patch_size,
@@ -837,7 +887,7 @@ pub fn build(
         None => encode_atlas(&mesh, &atlas.layout())?,
     };
     c.push(tags::ATLAS, atlas_bytes);
-    c.push(tags::COND, encode_conditions(&conds)?);
+    c.push(tags::COND, cond_bytes);
     c.push(tags::PARAMS, param_bytes);
     if let Some(b) = normal_bytes {
         c.push(tags::NORMALS, b);

@@ -395,6 +395,7 @@ pub fn separate_residual_rmse(
         &enc.weight,
         &surface_w,
         is_full_turn(capture),
+        None,
         &params,
     )?;
     let nv = enc.diffuse.n_views;
@@ -753,6 +754,15 @@ mod run {
         progress: &dyn Progress,
     ) -> Result<(EvalReport, ReportFiles), Error> {
         let capture = Capture::open_with(dir, &params.read)?;
+        let capture_file = capture_json(dir);
+        let warnings: Vec<String> = capture
+            .warnings
+            .iter()
+            .map(|w| format!("{}: {w}", capture_file.display()))
+            .collect();
+        for w in &warnings {
+            progress.warn(w);
+        }
         let targets = load_targets(dir, &capture, params)?;
         let mut keeps = params.keeps.clone();
         keeps.sort_by(f64::total_cmp);
@@ -850,6 +860,7 @@ mod run {
         let report = EvalReport {
             capture: dir.display().to_string(),
             summary: summary_json,
+            warnings,
             model_only: model_only.as_ref().map(|m| m.input),
             model_only_novel: model_only.as_ref().and_then(|m| m.novel),
             model_only_relit: model_only.as_ref().and_then(|m| m.relit),

@@ -18,6 +18,7 @@
 pub mod build;
 #[cfg(all(feature = "report", feature = "synth"))]
 pub mod demo;
+pub mod display;
 mod error;
 pub mod eval;
 pub mod export;
@@ -37,6 +38,7 @@ pub mod synth;
 pub mod table1;
 
 pub use build::{build, BuildParams, BuildReport, Built};
+pub use display::ResidualDomain;
 pub use error::Error;
 pub use model::{Layout, Meta, Model, RenderOptions, Rendered, ResidualMode};
 pub use normalmap::{BakeParams, NormalSource};

@@ -20,6 +20,9 @@ use wavetex_geometry::{Atlas, Camera, Light, Mesh};
 use wavetex_reflectance::{Parameters, SpecularModel};
 use wavetex_render::{Condition, ModelView};
 
+use crate::display::{
+    from_display, reference_texels, ResidualDomain, Shadows, REFERENCE_VIEWS_IN_FLIGHT,
+};
 use crate::residual::{decode_residual, TexelViews};
 use crate::sections::{decode_atlas_with, decode_conditions, decode_params, MAX_VIEWS};
 use crate::surface::{
@@ -50,6 +53,25 @@ pub const MODEL_FORMAT: &str = "wavetex-model/4";
 /// The format of a model with the mesh normals and the Torrance–Sparrow lobe: unchanged from
 /// before, so such files stay readable by older decoders.
 pub const MODEL_FORMAT_MESH_NORMALS: &str = "wavetex-model/3";
+/// The format of a model whose residual is coded in display units (`Meta::residual_domain`
+/// `srgb`, [`crate::display`]); otherwise as [`MODEL_FORMAT`]. Older decoders refuse it instead
+/// of adding display-unit values to linear radiance.
+pub const MODEL_FORMAT_DISPLAY: &str = "wavetex-model/5";
+
+/// The `format` a model with these properties is written as: the oldest that holds it.
+pub fn format_for(normal_map: bool, lobe: SpecularModel, domain: ResidualDomain) -> &'static str {
+    if domain != ResidualDomain::Linear {
+        MODEL_FORMAT_DISPLAY
+    } else if normal_map || lobe != SpecularModel::TorranceSparrow {
+        MODEL_FORMAT
+    } else {
+        MODEL_FORMAT_MESH_NORMALS
+    }
+}
+
+/// Largest shadow-map resolution a file may ask the decoder for (`Meta::shadow_resolution`:
+/// a map of `r x r` `f32`, 64 MiB at the limit).
+pub const MAX_SHADOW_RESOLUTION: u32 = 4096;
 
 /// Which residual the file codes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -103,9 +125,20 @@ pub struct Meta {
     /// Torrance–Sparrow).
     #[serde(default)]
     pub specular: SpecularModel,
-    /// Whether the file holds a normal map (`NRML`; `wavetex-model/4` only).
+    /// Whether the file holds a normal map (`NRML`; `wavetex-model/4` and `/5`).
     #[serde(default)]
     pub normal_map: bool,
+    /// The units of `RESD` ([`crate::display`]; `wavetex-model/5` only, absent = linear).
+    #[serde(default, skip_serializing_if = "ResidualDomain::is_linear")]
+    pub residual_domain: ResidualDomain,
+    /// Shadow-map resolution of the display domain's reference values (with
+    /// `residual_domain: srgb`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shadow_resolution: Option<u32>,
+    /// Pedestal of the display domain ([`crate::display::to_display`]; with
+    /// `residual_domain: srgb`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub display_pedestal: Option<f32>,
     /// Texel count of the atlas.
     pub texels: usize,
     /// Captured views.
@@ -217,8 +250,19 @@ impl Model {
                 what: format!("META section: {e}"),
             })
         })?;
+        if (meta.format == MODEL_FORMAT_DISPLAY) != (meta.residual_domain != ResidualDomain::Linear)
+        {
+            return Err(section_error(
+                "META",
+                Error::corrupt(format!(
+                    "format {:?} with residual_domain {}: the display domain is \
+                     {MODEL_FORMAT_DISPLAY:?}'s, and only its",
+                    meta.format, meta.residual_domain
+                )),
+            ));
+        }
         let has_normals = match meta.format.as_str() {
-            MODEL_FORMAT => meta.normal_map,
+            MODEL_FORMAT | MODEL_FORMAT_DISPLAY => meta.normal_map,
             MODEL_FORMAT_MESH_NORMALS => {
                 if meta.normal_map || meta.specular != SpecularModel::TorranceSparrow {
                     return Err(section_error(
@@ -234,8 +278,8 @@ impl Model {
             _ => {
                 return Err(Error::Codec(wavetex_codec::CodecError::Corrupt {
                     what: format!(
-                        "META section: format {:?}, expected {MODEL_FORMAT:?} or \
-                         {MODEL_FORMAT_MESH_NORMALS:?}",
+                        "META section: format {:?}, expected {MODEL_FORMAT_DISPLAY:?}, \
+                         {MODEL_FORMAT:?} or {MODEL_FORMAT_MESH_NORMALS:?}",
                         meta.format
                     ),
                 }))
@@ -301,7 +345,7 @@ impl Model {
             params.normals = decode_normals_surface(&atlas, c.require(&tags::NORMALS)?, w)
                 .map_err(|e| section_error("NRML", e))?;
         }
-        let residual = match &weights {
+        let mut residual = match &weights {
             None => decode_residual(&atlas, resd, &meta.wavelet, conditions.len()),
             Some(w) => decode_surface(&atlas, resd, w, &meta.wavelet, conditions.len()),
         }
@@ -315,6 +359,50 @@ impl Model {
                     meta.residual
                 )),
             ));
+        }
+        if meta.residual_domain == ResidualDomain::Srgb {
+            let resolution = meta
+                .shadow_resolution
+                .filter(|r| (1..=MAX_SHADOW_RESOLUTION).contains(r))
+                .ok_or_else(|| {
+                    section_error(
+                        "META",
+                        Error::corrupt(format!(
+                            "residual_domain srgb needs a shadow_resolution of 1 to \
+                             {MAX_SHADOW_RESOLUTION}, the file gives {:?}",
+                            meta.shadow_resolution
+                        )),
+                    )
+                })?;
+            if meta.residual != ResidualMode::Unfiltered {
+                return Err(section_error(
+                    "META",
+                    Error::corrupt("residual_domain srgb codes the unfiltered residual only"),
+                ));
+            }
+            let pedestal = meta
+                .display_pedestal
+                .filter(|p| (0.0..=1.0).contains(p))
+                .ok_or_else(|| {
+                    section_error(
+                        "META",
+                        Error::corrupt(format!(
+                            "residual_domain srgb needs a display_pedestal in [0, 1], the file \
+                             gives {:?}",
+                            meta.display_pedestal
+                        )),
+                    )
+                })?;
+            let reference = reference_texels(
+                &mesh,
+                &atlas,
+                &params,
+                &conditions,
+                Shadows::Compute(resolution),
+            );
+            for r in &mut residual {
+                from_display(r, &reference, pedestal);
+            }
         }
         let sections = c
             .sections
@@ -385,7 +473,16 @@ fn reserve_for_meta(
     budget.reserve(
         format!("a model of {texels} texels, {views} views and {components} residual components"),
         decode_estimate(texels, views, components),
-    )
+    )?;
+    if meta.residual_domain != ResidualDomain::Linear {
+        // The display domain's reference: shadow maps of the captured lights, a few at a time.
+        let r = u64::from(meta.shadow_resolution.unwrap_or(0).min(MAX_SHADOW_RESOLUTION));
+        budget.reserve(
+            format!("{REFERENCE_VIEWS_IN_FLIGHT} shadow maps of {r} x {r}"),
+            REFERENCE_VIEWS_IN_FLIGHT as u64 * r * r * 4,
+        )?;
+    }
+    Ok(())
 }
 
 /// Names the section whose decoder failed, so a user learns which part of the file is damaged.

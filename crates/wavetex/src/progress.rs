@@ -8,6 +8,9 @@ pub trait Progress: Sync {
     fn advance(&self, n: u64);
     /// The current stage ended after `seconds`.
     fn end(&self, stage: &str, seconds: f64);
+    /// Something accepted that looks like a mistake (a capture warning, already naming its
+    /// file and field). The default ignores it; the CLI prints it unless `--quiet`.
+    fn warn(&self, _message: &str) {}
 }
 
 /// Ignores all progress events.

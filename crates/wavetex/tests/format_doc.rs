@@ -98,7 +98,10 @@ fn a_built_file_decodes_by_the_documented_layout() {
 
     // META is JSON with the documented keys.
     let meta: serde_json::Value = serde_json::from_slice(get("META")).unwrap();
-    assert_eq!(meta["format"], "wavetex-model/3");
+    assert_eq!(meta["format"], "wavetex-model/5");
+    assert_eq!(meta["residual_domain"], "srgb");
+    assert_eq!(meta["shadow_resolution"], 1024);
+    assert!((meta["display_pedestal"].as_f64().unwrap() - 0.15).abs() < 1e-6);
     assert_eq!(meta["layout"], "patches");
     let views = meta["views"].as_u64().unwrap() as usize;
     assert_eq!(views, cap.views.len());
@@ -245,7 +248,8 @@ fn a_normal_map_file_is_as_documented() {
         ["META", "MESH", "ATLS", "COND", "PARM", "NRML", "RESD"]
     );
     let meta: serde_json::Value = serde_json::from_slice(&c.sections[0].data).unwrap();
-    assert_eq!(meta["format"], "wavetex-model/4");
+    assert_eq!(meta["format"], "wavetex-model/5");
+    assert_eq!(meta["normal_map"], true);
     assert_eq!(meta["layout"], "surface");
     // NRML: u8 grid_bits, f32 step, then the tree stream.
     let nrml = &c.sections[5].data;

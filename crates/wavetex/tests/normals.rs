@@ -10,7 +10,7 @@ use std::sync::OnceLock;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use wavetex::eval::{heldout_targets, is_relit, score, Target};
-use wavetex::model::{MODEL_FORMAT, MODEL_FORMAT_MESH_NORMALS};
+use wavetex::model::{MODEL_FORMAT, MODEL_FORMAT_DISPLAY, MODEL_FORMAT_MESH_NORMALS};
 use wavetex::surface::{
     decode_normals_surface, encode_normals_surface, normal_from_slopes, normal_slopes,
     surface_weights,
@@ -169,7 +169,9 @@ fn relit_and_model_only(f: &Fixture, m: &Model) -> (f64, f64) {
 #[test]
 fn fine_normals_beat_the_mesh_normals_on_a_coarse_mesh() {
     let f = fixture();
-    assert_eq!(f.mesh_normals.model.meta.format, MODEL_FORMAT_MESH_NORMALS);
+    // The default residual is in display units (`/5`), with or without a normal map.
+    assert_eq!(f.mesh_normals.model.meta.format, MODEL_FORMAT_DISPLAY);
+    assert!(!f.mesh_normals.model.meta.normal_map);
     assert!(f.mesh_normals.model.params.normals.is_empty());
     let (relit_mesh, alone_mesh) = relit_and_model_only(f, &f.mesh_normals.model);
     let fine = f.dir.path().join("fine.obj");
@@ -179,7 +181,8 @@ fn fine_normals_beat_the_mesh_normals_on_a_coarse_mesh() {
     );
     for source in [NormalSource::Baked(fine), NormalSource::Photometric] {
         let b = build(&f.capture, &params(source.clone()), &NoProgress).expect("build");
-        assert_eq!(b.model.meta.format, MODEL_FORMAT);
+        assert_eq!(b.model.meta.format, MODEL_FORMAT_DISPLAY);
+        assert!(b.model.meta.normal_map);
         assert!(b.model.sections.iter().any(|s| s.0 == "NRML"));
         assert_eq!(b.model.params.normals.len(), b.model.atlas.texel_count);
         let report = b.report.normals.as_ref().expect("normal report");
@@ -294,6 +297,8 @@ fn the_ggx_lobe_is_stored_and_decoded() {
     let f = fixture();
     let mut p = params(NormalSource::Mesh);
     p.fit.specular = wavetex::SpecularModel::Ggx;
+    // A linear residual, so that the file is the oldest format with another lobe.
+    p.residual_domain = wavetex::ResidualDomain::Linear;
     let b = build(&f.capture, &p, &NoProgress).expect("build");
     assert_eq!(b.model.meta.format, MODEL_FORMAT, "another lobe needs /4");
     assert_eq!(b.model.meta.specular, wavetex::SpecularModel::Ggx);

@@ -56,6 +56,7 @@ fn made_up_report() -> EvalReport {
     EvalReport {
         capture: "made-up/test-capture <&>".into(),
         summary: serde_json::json!({"views": 12, "image": [64, 48], "note": "TEST INPUT"}),
+        warnings: vec!["made-up/capture.json: views[3].filtered: a <warning> for the test".into()],
         model_only: Some(ImageScore::from_rmse8(14.0)),
         model_only_novel: None,
         model_only_relit: None,
@@ -202,6 +203,11 @@ fn writes_every_file_and_json_round_trips() {
         "capture not escaped"
     );
     assert!(!html.contains("test-capture <&>"));
+    assert!(
+        html.contains("views[3].filtered: a &lt;warning&gt; for the test"),
+        "capture warning missing or not escaped"
+    );
+    assert_eq!(v["warnings"][0], report.warnings[0].as_str());
     // Every point appears in the table with its byte count.
     for p in &report.points {
         assert!(html.contains(&format!("<td>{}</td>", p.bytes)));
@@ -272,6 +278,7 @@ fn empty_report_still_writes_plots_and_page() {
     let report = EvalReport {
         capture: "empty".into(),
         summary: serde_json::Value::Null,
+        warnings: vec![],
         model_only: None,
         model_only_novel: None,
         model_only_relit: None,

@@ -77,6 +77,13 @@ pub(crate) fn index_html(report: &EvalReport, plot_files: &[&str], grids: &[Grid
          data: <a href=\"report.json\">report.json</a></p>\n"
     );
 
+    if !report.warnings.is_empty() {
+        h.push_str("<h2>Capture warnings</h2>\n<ul class=\"warnings\">\n");
+        for w in &report.warnings {
+            let _ = writeln!(h, "<li>{}</li>", escape(w));
+        }
+        h.push_str("</ul>\n");
+    }
     h.push_str("<h2>Headline figures</h2>\n<div class=\"cards\">\n");
     if let Some(m) = &report.model_only {
         let _ = writeln!(

@@ -58,6 +58,10 @@ pub struct EvalReport {
     pub capture: String,
     /// Free-form capture summary (views, image size, texels, ...).
     pub summary: serde_json::Value,
+    /// The capture's warnings (`wavetex_capture::Warning`, as `FILE: FIELD: MESSAGE`), the
+    /// same that `capture check` prints; empty when there are none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
     /// The reflection model alone (no residual) scored against the input views.
     pub model_only: Option<ImageScore>,
     /// The reflection model alone against the held-out novel views.
