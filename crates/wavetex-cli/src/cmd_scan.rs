@@ -1,6 +1,7 @@
 //! Geometry acquisition commands (all work in `wavetex_scan`; this module parses and prints):
 //! `wavetex scan align SCANS_DIR -o aligned.json`, `wavetex scan merge SCANS_DIR --poses
-//! aligned.json -o mesh.ply` and `wavetex calibrate calib.json -o camera.json`.
+//! aligned.json -o mesh.ply`, `wavetex mesh simplify IN -o OUT --faces N` and
+//! `wavetex calibrate calib.json -o camera.json`.
 
 use std::path::{Path, PathBuf};
 
@@ -18,6 +19,75 @@ pub enum ScanCommand {
     Align(AlignArgs),
     /// Fuse aligned scans into one watertight mesh (TSDF + marching tetrahedra), written as PLY.
     Merge(MergeArgs),
+}
+
+/// `wavetex mesh ...`.
+#[derive(Debug, Subcommand)]
+pub enum MeshCommand {
+    /// Simplify a mesh to about N triangles (quadric-error edge collapse, meshoptimizer):
+    /// topology kept, open borders locked, vertices kept on the input surface.
+    Simplify(SimplifyArgs),
+}
+
+/// `wavetex mesh simplify`.
+#[derive(Debug, Args)]
+pub struct SimplifyArgs {
+    /// Input mesh (OBJ or PLY).
+    pub input: PathBuf,
+    /// Output mesh: OBJ when the name ends in .obj, otherwise binary PLY.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Target number of triangles.
+    #[arg(long, default_value_t = wavetex_scan::simplify::SimplifyParams::default().faces)]
+    pub faces: usize,
+    /// Let open-border vertices move (by default they stay, keeping an open mesh's outline).
+    #[arg(long)]
+    pub free_border: bool,
+}
+
+pub fn mesh_run(cmd: MeshCommand) -> anyhow::Result<()> {
+    match cmd {
+        MeshCommand::Simplify(a) => simplify_cmd(a),
+    }
+}
+
+fn simplify_cmd(a: SimplifyArgs) -> anyhow::Result<()> {
+    use wavetex_scan::simplify::{simplify, SimplifyParams};
+    let input = wavetex_geometry::Mesh::load(&a.input)?;
+    let mesh = wavetex_scan::merge::TriMesh {
+        positions: input.positions.clone(),
+        triangles: input.triangles.clone(),
+    };
+    let params = SimplifyParams {
+        faces: a.faces,
+        lock_border: !a.free_border,
+        ..SimplifyParams::default()
+    };
+    let out = simplify(&mesh, &params, &a.input)?;
+    let is_obj = a
+        .output
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+    if is_obj {
+        let m = wavetex_geometry::Mesh::from_triangles(
+            out.mesh.positions.clone(),
+            out.mesh.triangles.clone(),
+        )
+        .with_context(|| format!("{}: simplified mesh", a.input.display()))?;
+        wavetex::io::write_obj_atomic(&a.output, &m)?;
+    } else {
+        wavetex_scan::io::write_ply_mesh(&a.output, &out.mesh.positions, &out.mesh.triangles)?;
+    }
+    println!(
+        "{} -> {} triangles ({} vertices, {} open edges, error {:.5}) -> {}",
+        mesh.triangles.len(),
+        out.mesh.triangles.len(),
+        out.mesh.positions.len(),
+        out.mesh.open_edges(),
+        out.error,
+        a.output.display()
+    );
+    Ok(())
 }
 
 /// `wavetex scan merge`.

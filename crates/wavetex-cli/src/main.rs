@@ -45,6 +45,9 @@ enum Command {
     Scan(cmd_scan::ScanCommand),
     /// Calibrate a camera from checkerboard photographs.
     Calibrate(cmd_scan::CalibrateArgs),
+    /// Mesh tools: simplify a merged scan to a capture mesh.
+    #[command(subcommand)]
+    Mesh(cmd_scan::MeshCommand),
 }
 
 fn main() -> std::process::ExitCode {
@@ -61,6 +64,7 @@ fn main() -> std::process::ExitCode {
         Command::Demo(a) => cmd_eval::demo_cmd(a),
         Command::Scan(c) => cmd_scan::run(c),
         Command::Calibrate(a) => cmd_scan::calibrate_cmd(a),
+        Command::Mesh(c) => cmd_scan::mesh_run(c),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

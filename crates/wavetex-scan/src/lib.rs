@@ -13,6 +13,7 @@ pub mod io;
 pub mod kdtree;
 pub mod merge;
 pub mod relate;
+pub mod simplify;
 pub mod synth;
 pub mod truth;
 

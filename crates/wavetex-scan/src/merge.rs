@@ -8,6 +8,16 @@
 //! closed. The surface is extracted with marching tetrahedra (six tetrahedra per cube around the
 //! same diagonal, so neighbouring cubes split their shared faces the same way); vertices on the
 //! same grid edge are shared, so the mesh is watertight and has one layer where scans overlap.
+//!
+//! Where no scan saw the surface (the underside of a turntable object seen from above, the
+//! belly between the legs) the unknown-inside rule closes the surface along the boundary of the
+//! carved space: a hull that hangs centimetres off the object. Those vertices are known exactly
+//! (their grid edge joins an unknown voxel to a carved one, no measurement on either end), so
+//! they are then *faired*: moved, with the observed vertices held, to the smoothest surface
+//! spanning the hole (discrete membrane: each unseen vertex the mean of its neighbours, Gauss-
+//! Seidel in vertex order, so the result does not depend on the thread count). The mesh stays
+//! watertight (connectivity is unchanged). Closed components with no observed vertex at all
+//! (space no scan looked at, enclosed by carving) are dropped.
 
 use std::collections::HashMap;
 
@@ -30,6 +40,8 @@ pub struct MergeParams {
     pub max_voxels: usize,
     /// Voxels no scan said anything about count as inside (closes unseen regions).
     pub unknown_inside: bool,
+    /// Sweeps of membrane fairing over the vertices no scan observed (0: keep the carved hull).
+    pub fair_unseen_sweeps: usize,
 }
 
 impl Default for MergeParams {
@@ -40,6 +52,7 @@ impl Default for MergeParams {
             padding: 3,
             max_voxels: 64_000_000,
             unknown_inside: true,
+            fair_unseen_sweeps: 2000,
         }
     }
 }
@@ -64,6 +77,19 @@ impl TriMesh {
             }
         }
         count.values().filter(|&&c| c != 2).count()
+    }
+
+    /// Directed edges with no reverse edge of another triangle (0: the surface is closed and
+    /// consistently oriented, even where more than two triangles meet at an edge).
+    pub fn boundary_edges(&self) -> usize {
+        let mut count: HashMap<(u32, u32), i64> = HashMap::new();
+        for t in &self.triangles {
+            for e in 0..3 {
+                let (a, b) = (t[e], t[(e + 1) % 3]);
+                *count.entry((a.min(b), a.max(b))).or_default() += if a < b { 1 } else { -1 };
+            }
+        }
+        count.values().map(|c| c.unsigned_abs() as usize).sum()
     }
 }
 
@@ -169,9 +195,11 @@ pub fn merge(
     let (nx, ny) = (dims.x, dims.y);
     let unknown_inside = params.unknown_inside;
     let mut sdf = vec![0.0f32; total];
+    let mut measured = vec![false; total];
     sdf.par_chunks_mut(nx * ny)
+        .zip(measured.par_chunks_mut(nx * ny))
         .enumerate()
-        .for_each(|(k, slab)| {
+        .for_each(|(k, (slab, seen))| {
             for j in 0..ny {
                 for i in 0..nx {
                     let x = Point3::from(lo + Vector3::new(i as f64, j as f64, k as f64) * voxel);
@@ -223,6 +251,8 @@ pub fn merge(
                         sum += (s / mu).min(1.0);
                         wsum += 1.0;
                     }
+                    // Within some scan's truncation band (not merely seen as free space).
+                    seen[j * nx + i] = !carved && wsum > 0.0 && sum < wsum;
                     slab[j * nx + i] = if carved {
                         1.0
                     } else if wsum > 0.0 {
@@ -235,11 +265,102 @@ pub fn merge(
                 }
             }
         });
-    Ok(extract(&sdf, dims.x, dims.y, dims.z, lo, voxel))
+    let (mut mesh, observed) = extract(&sdf, &measured, dims.x, dims.y, dims.z, lo, voxel);
+    if unknown_inside && params.fair_unseen_sweeps > 0 {
+        mesh = fair_unseen(mesh, &observed, params.fair_unseen_sweeps);
+    }
+    Ok(mesh)
 }
 
-/// Marching tetrahedra on the grid (`value > 0` outside).
-fn extract(sdf: &[f32], nx: usize, ny: usize, nz: usize, lo: Vector3<f64>, voxel: f64) -> TriMesh {
+/// Moves the unobserved vertices to the membrane spanning the observed ones (see the module
+/// docs) and drops closed components without any observed vertex.
+fn fair_unseen(mesh: TriMesh, observed: &[bool], sweeps: usize) -> TriMesh {
+    let n = mesh.positions.len();
+    let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for t in &mesh.triangles {
+        for e in 0..3 {
+            let (a, b) = (t[e], t[(e + 1) % 3]);
+            adj[a as usize].push(b);
+            adj[b as usize].push(a);
+        }
+    }
+    for a in &mut adj {
+        a.sort_unstable();
+        a.dedup();
+    }
+    // Components (breadth first in vertex order) and whether each has an observed vertex.
+    let mut comp = vec![u32::MAX; n];
+    let mut anchored = Vec::new();
+    for start in 0..n {
+        if comp[start] != u32::MAX {
+            continue;
+        }
+        let c = anchored.len() as u32;
+        let mut any = false;
+        let mut stack = vec![start];
+        comp[start] = c;
+        while let Some(v) = stack.pop() {
+            any |= observed[v];
+            for &w in &adj[v] {
+                if comp[w as usize] == u32::MAX {
+                    comp[w as usize] = c;
+                    stack.push(w as usize);
+                }
+            }
+        }
+        anchored.push(any);
+    }
+    let mut positions = mesh.positions;
+    let free: Vec<usize> = (0..n)
+        .filter(|&v| !observed[v] && anchored[comp[v] as usize] && !adj[v].is_empty())
+        .collect();
+    for _ in 0..sweeps {
+        let mut moved = 0.0f64;
+        for &v in &free {
+            let mut c = Vector3::zeros();
+            for &w in &adj[v] {
+                c += positions[w as usize].coords;
+            }
+            let p = Point3::from(c / adj[v].len() as f64);
+            moved = moved.max((p - positions[v]).norm());
+            positions[v] = p;
+        }
+        if moved < 1e-7 {
+            break;
+        }
+    }
+    // Drop unanchored components, renumbering the kept vertices in order.
+    let mut remap = vec![u32::MAX; n];
+    let mut kept = Vec::with_capacity(n);
+    for v in 0..n {
+        if anchored[comp[v] as usize] {
+            remap[v] = kept.len() as u32;
+            kept.push(positions[v]);
+        }
+    }
+    let triangles = mesh
+        .triangles
+        .iter()
+        .filter(|t| anchored[comp[t[0] as usize] as usize])
+        .map(|t| t.map(|v| remap[v as usize]))
+        .collect();
+    TriMesh {
+        positions: kept,
+        triangles,
+    }
+}
+
+/// Marching tetrahedra on the grid (`value > 0` outside); also whether each vertex lies on a grid
+/// edge with a measured voxel at either end (observed by some scan).
+fn extract(
+    sdf: &[f32],
+    measured: &[bool],
+    nx: usize,
+    ny: usize,
+    nz: usize,
+    lo: Vector3<f64>,
+    voxel: f64,
+) -> (TriMesh, Vec<bool>) {
     const CORNER: [[usize; 3]; 8] = [
         [0, 0, 0],
         [1, 0, 0],
@@ -268,6 +389,7 @@ fn extract(sdf: &[f32], nx: usize, ny: usize, nz: usize, lo: Vector3<f64>, voxel
     };
     let mut verts: HashMap<(usize, usize), u32> = HashMap::new();
     let mut positions = Vec::new();
+    let mut observed = Vec::new();
     let mut triangles = Vec::new();
     let mut vertex = |a: usize, b: usize, positions: &mut Vec<Point3<f64>>| -> u32 {
         let key = (a.min(b), a.max(b));
@@ -276,6 +398,7 @@ fn extract(sdf: &[f32], nx: usize, ny: usize, nz: usize, lo: Vector3<f64>, voxel
             let t = (va / (va - vb)).clamp(0.0, 1.0);
             let p = pos(a) + (pos(b) - pos(a)) * t;
             positions.push(p);
+            observed.push(measured[a] || measured[b]);
             (positions.len() - 1) as u32
         })
     };
@@ -332,10 +455,14 @@ fn extract(sdf: &[f32], nx: usize, ny: usize, nz: usize, lo: Vector3<f64>, voxel
             }
         }
     }
-    TriMesh {
-        positions,
-        triangles,
-    }
+    drop(vertex);
+    (
+        TriMesh {
+            positions,
+            triangles,
+        },
+        observed,
+    )
 }
 
 /// Closest distance from `p` to triangle `(a, b, c)` (Ericson, Real-Time Collision Detection).

@@ -38,6 +38,30 @@ fn synthetic_merge_is_watertight_and_on_the_surface() {
     );
     assert!(med <= 0.002, "median {med}");
     assert!(p95 <= 0.01, "p95 {p95}");
+    // The unseen caps: fairing moves them from the carved hull to the membrane across the hole,
+    // which on this convex shape is closer to the surface, and keeps the mesh watertight.
+    let caps = |m: &wavetex_scan::merge::TriMesh| -> Vec<f64> {
+        m.positions
+            .iter()
+            .filter(|p| p.y.abs() >= 0.4)
+            .map(|p| (p.coords.norm() - radius(&p.coords.normalize())).abs())
+            .collect()
+    };
+    let hull = merge(
+        &scans,
+        &truth,
+        &sensor,
+        0.02,
+        &MergeParams {
+            fair_unseen_sweeps: 0,
+            ..MergeParams::default()
+        },
+    )
+    .expect("merges");
+    assert_eq!(hull.open_edges(), 0);
+    let (faired, unfaired) = (pct(&caps(&mesh), 0.95), pct(&caps(&hull), 0.95));
+    println!("synthetic caps p95: faired {faired:.5}, hull {unfaired:.5}");
+    assert!(faired < unfaired, "faired {faired} hull {unfaired}");
     // An empty input is an error, not an empty mesh.
     assert!(merge(&[], &[], &sensor, 0.02, &MergeParams::default()).is_err());
 }
@@ -78,6 +102,8 @@ fn spot_scans_merge() {
     let (med, p95) = (pct(&d, 0.5), pct(&d, 0.95));
     println!("spot-scans merge: median {med:.5} p95 {p95:.5}");
     assert!(med <= 0.001, "median {med}");
-    // The 3 mm p95 target is not reached yet (docs/GEOMETRY.md); this bounds today's figure.
-    assert!(p95 <= 0.015, "p95 {p95}");
+    // The 3 mm p95 target is not reached: 9% of the reference's area is farther than a pixel
+    // footprint from every scan point (the belly and hooves, never seen from above), and the
+    // faired fill there is 1-4 cm off (docs/GEOMETRY.md). This bounds today's figure (7.0 mm).
+    assert!(p95 <= 0.0075, "p95 {p95}");
 }
