@@ -133,6 +133,10 @@ pub struct CalibrateArgs {
     /// Also write each calibration image undistorted (same fx, fy, cx, cy) into this folder.
     #[arg(long)]
     pub undistort: Option<PathBuf>,
+    /// Hold the tangential distortion (p1, p2) at 0, for a lens known to have none (they trade
+    /// off against the principal point).
+    #[arg(long)]
+    pub no_tangential: bool,
 }
 
 fn scans_json(p: &Path) -> PathBuf {
@@ -247,7 +251,11 @@ fn merge_cmd(a: MergeArgs) -> anyhow::Result<()> {
 }
 
 pub fn calibrate_cmd(a: CalibrateArgs) -> anyhow::Result<()> {
-    let cal = calibrate(&a.calib, &CalibParams::default())?;
+    let params = CalibParams {
+        tangential: !a.no_tangential,
+        ..CalibParams::default()
+    };
+    let cal = calibrate(&a.calib, &params)?;
     for w in &cal.warnings {
         eprintln!("warning: {w}");
     }

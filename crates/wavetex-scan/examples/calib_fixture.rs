@@ -18,6 +18,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         params.symmetric_half = a[0].parse()?;
         params.undistorted_rounds = a[1].parse()?;
     }
+    if std::env::var_os("NO_TANGENTIAL").is_some() {
+        params.tangential = false;
+    }
+    if let Ok(v) = std::env::var("ITER") {
+        params.max_iterations = v.parse()?;
+    }
     let cal = calibrate(&dir.join("calib.json"), &params)?;
     for w in &cal.warnings {
         println!("warning: {w}");

@@ -45,6 +45,8 @@ pub struct CalibParams {
     pub undistorted_rounds: usize,
     /// Levenberg-Marquardt iterations at most.
     pub max_iterations: usize,
+    /// Estimate tangential distortion (p1, p2); otherwise they stay 0.
+    pub tangential: bool,
 }
 
 impl Default for CalibParams {
@@ -60,6 +62,7 @@ impl Default for CalibParams {
             min_corners: 12,
             undistorted_rounds: 2,
             max_iterations: 100,
+            tangential: true,
         }
     }
 }
@@ -774,7 +777,13 @@ fn project_board(x: &[f64], pose: &[f64], (obj, img): &Obs, out: &mut [f64]) {
 type Obs = (Vec<Point2<f64>>, Vec<Point2<f64>>);
 
 /// Levenberg-Marquardt over intrinsics, distortion and board poses.
-fn refine(intr: &mut [f64; NI], poses: &mut [[f64; 6]], obs: &[Obs], iterations: usize) -> f64 {
+fn refine(
+    intr: &mut [f64; NI],
+    poses: &mut [[f64; 6]],
+    obs: &[Obs],
+    iterations: usize,
+    free: &[bool; NI],
+) -> f64 {
     let nb = poses.len();
     let np = NI + 6 * nb;
     let cost = |intr: &[f64; NI], poses: &[[f64; 6]]| -> f64 {
@@ -800,7 +809,7 @@ fn refine(intr: &mut [f64; NI], poses: &mut [[f64; 6]], obs: &[Obs], iterations:
                 let mut jp = DMatrix::<f64>::zeros(2 * npts, 6);
                 let mut rp = vec![0.0; 2 * npts];
                 let mut rm = vec![0.0; 2 * npts];
-                for c in 0..NI {
+                for c in (0..NI).filter(|&c| free[c]) {
                     let h = 1e-6 * intr[c].abs().max(1e-2);
                     let mut a = *intr;
                     a[c] += h;
@@ -844,6 +853,10 @@ fn refine(intr: &mut [f64; NI], poses: &mut [[f64; 6]], obs: &[Obs], iterations:
             let mut a = h.clone();
             for k in 0..np {
                 a[(k, k)] += lambda * h[(k, k)].max(1e-12);
+            }
+            // Held parameters: an identity row, so their step is exactly 0.
+            for c in (0..NI).filter(|&c| !free[c]) {
+                a[(c, c)] = 1.0;
             }
             let Some(ch) = a.cholesky() else {
                 lambda *= 10.0;
@@ -995,7 +1008,8 @@ pub fn calibrate(path: &Path, params: &CalibParams) -> Result<Calibration> {
         })
         .collect::<Result<_>>()?;
     let mut intr = [fx, fy, cx, cy, 0.0, 0.0, 0.0, 0.0];
-    let mut total = refine(&mut intr, &mut poses, &obs, params.max_iterations);
+    let free = [true, true, true, true, true, true, params.tangential, params.tangential];
+    let mut total = refine(&mut intr, &mut poses, &obs, params.max_iterations, &free);
     // Corners refined again in the undistorted image (straight edges, so the point-symmetry
     // estimate is not pulled by the lens' curvature), then the whole model again.
     for _ in 0..params.undistorted_rounds {
@@ -1028,7 +1042,7 @@ pub fn calibrate(path: &Path, params: &CalibParams) -> Result<Calibration> {
                     *p = Point2::new(a, b);
                 }
             });
-        total = refine(&mut intr, &mut poses, &obs, params.max_iterations);
+        total = refine(&mut intr, &mut poses, &obs, params.max_iterations, &free);
     }
     let corners: usize = obs.iter().map(|o| o.0.len()).sum();
     if !total.is_finite() || intr.iter().any(|v| !v.is_finite()) {

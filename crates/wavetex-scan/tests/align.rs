@@ -214,7 +214,7 @@ fn scans_json_errors_name_the_field() {
 }
 
 fn shared() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/spot-scans");
+    let dir = shared_root().join("fixtures/spot-scans");
     if dir.join("scans.json").exists() {
         Some(dir)
     } else {
@@ -236,4 +236,11 @@ fn spot_scans_fixture_meets_targets() {
     assert!(result.warnings.is_empty(), "{:?}", result.warnings);
     let poses: Vec<_> = result.scans.iter().map(|s| s.pose).collect();
     check_targets(&poses, &truth.poses, "spot-scans");
+}
+
+/// The shared fixtures: `$WAVETEX_SHARED` when set, otherwise `../shared` beside the repository.
+fn shared_root() -> std::path::PathBuf {
+    std::env::var_os("WAVETEX_SHARED")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"))
 }

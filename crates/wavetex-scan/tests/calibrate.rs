@@ -149,7 +149,7 @@ fn undistorted_image_follows_the_pinhole_model() {
 
 #[test]
 fn spot_scans_boards() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/spot-scans");
+    let dir = shared_root().join("fixtures/spot-scans");
     if !dir.join("calib.json").exists() {
         eprintln!(
             "skipped: {} not found (shared fixtures absent)",
@@ -178,8 +178,39 @@ fn spot_scans_boards() {
     assert_eq!(cal.images.iter().filter(|i| i.found).count(), 20);
     assert!(fx_err.abs() <= 0.001, "fx {}", c.fx);
     assert!(cal.rmse_px < 0.1, "rmse {}", cal.rmse_px);
-    // Not yet reached on this set (reported in docs/GEOMETRY.md): cx, cy within 0.1 px, k1
-    // within 0.002. These bound today's figures.
-    assert!((c.cx - t.cx).abs() <= 0.6 && (c.cy - t.cy).abs() <= 0.6);
-    assert!((c.k1 - t.k1).abs() <= 0.03);
+    // Not reached on this set (docs/GEOMETRY.md): cx, cy within 0.1 px, k1 within 0.002. With
+    // p1, p2 estimated the principal point trades off against them (-0.44 / -0.24 px); k1 and
+    // k2 trade off along a valley the corners' 0.05 px radial bias picks a point of (+0.022).
+    // These bound today's figures.
+    assert!((c.cx - t.cx).abs() <= 0.5 && (c.cy - t.cy).abs() <= 0.3);
+    assert!((c.k1 - t.k1).abs() <= 0.025);
+    // Without tangential terms (this lens has none) cx is met, cy nearly.
+    let cal = calibrate(
+        &dir.join("calib.json"),
+        &CalibParams {
+            tangential: false,
+            ..CalibParams::default()
+        },
+    )
+    .expect("calibrates");
+    let c = &cal.camera;
+    println!(
+        "spot-scans without p1, p2: fx {:+.4}% cx {:+.3} cy {:+.3} k1 {:+.5}",
+        100.0 * (c.fx - t.fx) / t.fx,
+        c.cx - t.cx,
+        c.cy - t.cy,
+        c.k1 - t.k1
+    );
+    assert_eq!((c.p1, c.p2), (0.0, 0.0));
+    assert!(((c.fx - t.fx) / t.fx).abs() <= 0.001, "fx {}", c.fx);
+    assert!((c.cx - t.cx).abs() <= 0.1, "cx {}", c.cx);
+    assert!((c.cy - t.cy).abs() <= 0.2, "cy {}", c.cy);
+    assert!((c.k1 - t.k1).abs() <= 0.025, "k1 {}", c.k1);
+}
+
+/// The shared fixtures: `$WAVETEX_SHARED` when set, otherwise `../shared` beside the repository.
+fn shared_root() -> std::path::PathBuf {
+    std::env::var_os("WAVETEX_SHARED")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"))
 }

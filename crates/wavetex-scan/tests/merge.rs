@@ -68,7 +68,7 @@ fn synthetic_merge_is_watertight_and_on_the_surface() {
 
 #[test]
 fn spot_scans_merge() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/spot-scans");
+    let dir = shared_root().join("fixtures/spot-scans");
     if !dir.join("scans.json").exists() {
         eprintln!(
             "skipped: {} not found (shared fixtures absent)",
@@ -106,4 +106,11 @@ fn spot_scans_merge() {
     // footprint from every scan point (the belly and hooves, never seen from above), and the
     // faired fill there is 1-4 cm off (docs/GEOMETRY.md). This bounds today's figure (7.0 mm).
     assert!(p95 <= 0.0075, "p95 {p95}");
+}
+
+/// The shared fixtures: `$WAVETEX_SHARED` when set, otherwise `../shared` beside the repository.
+fn shared_root() -> std::path::PathBuf {
+    std::env::var_os("WAVETEX_SHARED")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"))
 }
