@@ -76,7 +76,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     (q.x - u, q.y - v)
                 })
                 .collect();
-            let rms = (res.iter().map(|r| r.0 * r.0 + r.1 * r.1).sum::<f64>() / res.len() as f64).sqrt();
+            let rms =
+                (res.iter().map(|r| r.0 * r.0 + r.1 * r.1).sum::<f64>() / res.len() as f64).sqrt();
             if rms < best.0 {
                 best = (rms, res, name);
             }
@@ -100,9 +101,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             radial[b].1 += 1;
         }
     }
-    println!("all: mean ({:+.4}, {:+.4}) px over {n} corners", sx / n as f64, sy / n as f64);
+    println!(
+        "all: mean ({:+.4}, {:+.4}) px over {n} corners",
+        sx / n as f64,
+        sy / n as f64
+    );
     for (b, (s, k)) in radial.iter().enumerate() {
-        println!("radius {}-{} px: mean radial error {:+.4} px ({k})", b * 40, b * 40 + 40, s / (*k).max(1) as f64);
+        println!(
+            "radius {}-{} px: mean radial error {:+.4} px ({k})",
+            b * 40,
+            b * 40 + 40,
+            s / (*k).max(1) as f64
+        );
     }
     Ok(())
 }

@@ -36,7 +36,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let mesh = merge(&scans, &truth.poses, &file.sensor, spacing, &params)?;
     let reference = wavetex_geometry::Mesh::load(&dir.join("reference.obj"))?;
-    let d = distances_to_mesh(&mesh.positions, &reference.positions, &reference.triangles, 24);
+    let d = distances_to_mesh(
+        &mesh.positions,
+        &reference.positions,
+        &reference.triangles,
+        24,
+    );
     let world: Vec<_> = scans
         .iter()
         .zip(&truth.poses)
@@ -54,7 +59,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         mesh.triangles.len(),
         mesh.open_edges()
     );
-    println!("all: median {:.5} p95 {:.5} max {:.5}", pct(&d, 0.5), pct(&d, 0.95), pct(&d, 1.0));
+    println!(
+        "all: median {:.5} p95 {:.5} max {:.5}",
+        pct(&d, 0.5),
+        pct(&d, 0.95),
+        pct(&d, 1.0)
+    );
     for lim in [1.0, 2.0, 3.0] {
         let obs: Vec<f64> = d
             .iter()
@@ -88,8 +98,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let k = ((area / total_area * 400_000.0).sqrt().ceil() as usize).max(1);
         for i in 0..k {
             for j in 0..k - i {
-                let (u, v) = ((i as f64 + 1.0 / 3.0) / k as f64, (j as f64 + 1.0 / 3.0) / k as f64);
-                samples.push((a + (b - a) * u + (c - a) * v, area / (k * (k + 1) / 2) as f64));
+                let (u, v) = (
+                    (i as f64 + 1.0 / 3.0) / k as f64,
+                    (j as f64 + 1.0 / 3.0) / k as f64,
+                );
+                samples.push((
+                    a + (b - a) * u + (c - a) * v,
+                    area / (k * (k + 1) / 2) as f64,
+                ));
             }
         }
     }
@@ -121,7 +137,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for b in 0..bins {
         let y0 = ylo + (yhi - ylo) * b as f64 / bins as f64;
         let y1 = ylo + (yhi - ylo) * (b + 1) as f64 / bins as f64;
-        let all = mesh.positions.iter().filter(|p| p.y >= y0 && p.y < y1).count();
+        let all = mesh
+            .positions
+            .iter()
+            .filter(|p| p.y >= y0 && p.y < y1)
+            .count();
         let f = far
             .iter()
             .filter(|&&i| mesh.positions[i].y >= y0 && mesh.positions[i].y < y1)

@@ -1,7 +1,8 @@
 //! Aligns and merges the shared `spot-scans` fixture and measures the surface against
-//! `reference.obj`: `cargo run --release -p wavetex-scan --example merge_fixture [DIR] [VOXEL]`.
+//! `reference.obj`: `cargo run --release -p wavetex-scan --example merge_fixture [DIR] [VOXEL]`
+//! (`OUT=mesh.ply` also writes the merged mesh, in the truth frame).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use wavetex_scan::merge::{distances_to_mesh, merge, MergeParams};
@@ -47,6 +48,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let mesh = merge(&scans, &poses, &file.sensor, result.spacing, &params)?;
     let secs = t0.elapsed().as_secs_f64();
+    if let Some(out) = std::env::var_os("OUT") {
+        wavetex_scan::io::write_ply_mesh(Path::new(&out), &mesh.positions, &mesh.triangles)?;
+    }
     let reference = wavetex_geometry::Mesh::load(&dir.join("reference.obj"))?;
     let d = distances_to_mesh(
         &mesh.positions,

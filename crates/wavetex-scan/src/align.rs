@@ -132,46 +132,61 @@ pub struct Prepared {
 
 /// Normals by PCA over the `k` nearest points, oriented towards the sensor origin.
 pub fn estimate_normals(points: &[Point3<f64>], tree: &KdTree, k: usize) -> Vec<Vector3<f64>> {
+    normals_and_spacing(points, tree, k).0
+}
+
+/// [`estimate_normals`] and, from the same neighbour queries, each point's distance to its
+/// nearest other point (one k-nearest query per point instead of two).
+fn normals_and_spacing(
+    points: &[Point3<f64>],
+    tree: &KdTree,
+    k: usize,
+) -> (Vec<Vector3<f64>>, Vec<f64>) {
     points
         .par_iter()
         .map_init(Vec::new, |nb, p| {
-            tree.k_nearest(p, k, nb);
-            if nb.len() < 3 {
-                return Vector3::zeros();
-            }
-            let mut c = Vector3::zeros();
-            for &(i, _) in nb.iter() {
-                c += points[i].coords;
-            }
-            c /= nb.len() as f64;
-            let mut cov = Matrix3::zeros();
-            for &(i, _) in nb.iter() {
-                let d = points[i].coords - c;
-                cov += d * d.transpose();
-            }
-            let eig = cov.symmetric_eigen();
-            let (mut imin, mut imid) = (0, 1);
-            for j in 0..3 {
-                if eig.eigenvalues[j] < eig.eigenvalues[imin] {
-                    imin = j;
-                }
-            }
-            for j in 0..3 {
-                if j != imin && (imid == imin || eig.eigenvalues[j] < eig.eigenvalues[imid]) {
-                    imid = j;
-                }
-            }
-            // A line-like neighbourhood has no defined plane.
-            if eig.eigenvalues[imid] <= 1e-12 || !eig.eigenvalues[imin].is_finite() {
-                return Vector3::zeros();
-            }
-            let mut n: Vector3<f64> = eig.eigenvectors.column(imin).into();
-            if n.dot(&p.coords) > 0.0 {
-                n = -n;
-            }
-            n.normalize()
+            tree.k_nearest(p, k.max(2), nb);
+            let nearest = nb.get(1).map_or(0.0, |e| e.1.sqrt());
+            (normal_of(points, p, &nb[..nb.len().min(k)]), nearest)
         })
-        .collect()
+        .unzip()
+}
+
+fn normal_of(points: &[Point3<f64>], p: &Point3<f64>, nb: &[(usize, f64)]) -> Vector3<f64> {
+    if nb.len() < 3 {
+        return Vector3::zeros();
+    }
+    let mut c = Vector3::zeros();
+    for &(i, _) in nb.iter() {
+        c += points[i].coords;
+    }
+    c /= nb.len() as f64;
+    let mut cov = Matrix3::zeros();
+    for &(i, _) in nb.iter() {
+        let d = points[i].coords - c;
+        cov += d * d.transpose();
+    }
+    let eig = cov.symmetric_eigen();
+    let (mut imin, mut imid) = (0, 1);
+    for j in 0..3 {
+        if eig.eigenvalues[j] < eig.eigenvalues[imin] {
+            imin = j;
+        }
+    }
+    for j in 0..3 {
+        if j != imin && (imid == imin || eig.eigenvalues[j] < eig.eigenvalues[imid]) {
+            imid = j;
+        }
+    }
+    // A line-like neighbourhood has no defined plane.
+    if eig.eigenvalues[imid] <= 1e-12 || !eig.eigenvalues[imin].is_finite() {
+        return Vector3::zeros();
+    }
+    let mut n: Vector3<f64> = eig.eigenvectors.column(imin).into();
+    if n.dot(&p.coords) > 0.0 {
+        n = -n;
+    }
+    n.normalize()
 }
 
 /// Builds the tree, normals and samples of one scan.
@@ -185,15 +200,7 @@ pub fn prepare(scan: &Scan, params: &AlignParams) -> Result<Prepared> {
         });
     }
     let tree = KdTree::new(&scan.points);
-    let normals = estimate_normals(&scan.points, &tree, params.normal_k);
-    let mut nn: Vec<f64> = scan
-        .points
-        .par_iter()
-        .map_init(Vec::new, |nb, p| {
-            tree.k_nearest(p, 2, nb);
-            nb.get(1).map_or(0.0, |e| e.1.sqrt())
-        })
-        .collect();
+    let (normals, mut nn) = normals_and_spacing(&scan.points, &tree, params.normal_k);
     let mid = nn.len() / 2;
     nn.select_nth_unstable_by(mid, f64::total_cmp);
     let spacing = nn[mid];

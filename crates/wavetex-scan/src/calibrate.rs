@@ -1008,7 +1008,16 @@ pub fn calibrate(path: &Path, params: &CalibParams) -> Result<Calibration> {
         })
         .collect::<Result<_>>()?;
     let mut intr = [fx, fy, cx, cy, 0.0, 0.0, 0.0, 0.0];
-    let free = [true, true, true, true, true, true, params.tangential, params.tangential];
+    let free = [
+        true,
+        true,
+        true,
+        true,
+        true,
+        true,
+        params.tangential,
+        params.tangential,
+    ];
     let mut total = refine(&mut intr, &mut poses, &obs, params.max_iterations, &free);
     // Corners refined again in the undistorted image (straight edges, so the point-symmetry
     // estimate is not pulled by the lens' curvature), then the whole model again.

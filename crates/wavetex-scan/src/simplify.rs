@@ -53,10 +53,8 @@ pub fn simplify(mesh: &TriMesh, params: &SimplifyParams, source: &Path) -> Resul
     if params.faces < 4 {
         return Err(invalid(
             "faces",
-            format!(
-            "{}: at least 4 triangles are needed",
-            params.faces
-        )));
+            format!("{}: at least 4 triangles are needed", params.faces),
+        ));
     }
     if !(params.max_error.is_finite() && params.max_error > 0.0) {
         return Err(invalid(
@@ -68,7 +66,11 @@ pub fn simplify(mesh: &TriMesh, params: &SimplifyParams, source: &Path) -> Resul
         return Err(invalid("triangles", "the mesh has no triangles".into()));
     }
     let n = mesh.positions.len();
-    if let Some(t) = mesh.triangles.iter().find(|t| t.iter().any(|&v| v as usize >= n)) {
+    if let Some(t) = mesh
+        .triangles
+        .iter()
+        .find(|t| t.iter().any(|&v| v as usize >= n))
+    {
         return Err(invalid(
             "triangles",
             format!("triangle {t:?} names a vertex past the {n} vertices"),
@@ -132,11 +134,12 @@ pub fn simplify(mesh: &TriMesh, params: &SimplifyParams, source: &Path) -> Resul
         return Err(invalid(
             "faces",
             format!(
-            "simplifying {} triangles toward {} left {}",
-            mesh.triangles.len(),
-            params.faces,
-            triangles.len()
-        )));
+                "simplifying {} triangles toward {} left {}",
+                mesh.triangles.len(),
+                params.faces,
+                triangles.len()
+            ),
+        ));
     }
     let scale = meshopt::simplify_scale_decoder(&verts) as f64;
     Ok(Simplified {

@@ -53,7 +53,12 @@ fn simplified_merge_keeps_the_shape() {
         assert!(t[0] != t[1] && t[1] != t[2] && t[0] != t[2]);
     }
     // Input vertices to the simplified surface, and simplified triangle centres to the input.
-    let to_coarse = distances_to_mesh(&fine.positions, &out.mesh.positions, &out.mesh.triangles, 24);
+    let to_coarse = distances_to_mesh(
+        &fine.positions,
+        &out.mesh.positions,
+        &out.mesh.triangles,
+        24,
+    );
     let to_fine = distances_to_mesh(&centroids(&out.mesh), &fine.positions, &fine.triangles, 24);
     let h = to_coarse
         .iter()
