@@ -32,7 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let sq = set.checkerboard.square_m;
     let params = CalibParams::default();
     let (mut sx, mut sy, mut n) = (0.0, 0.0, 0usize);
-    let mut radial = vec![(0.0f64, 0usize); 6];
+    let mut radial = [(0.0f64, 0usize); 6];
     for (k, file) in set.images.iter().enumerate() {
         let m = &c["boards"][k]["board_to_camera"];
         let mut t = Matrix4::zeros();

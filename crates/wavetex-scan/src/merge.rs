@@ -455,7 +455,6 @@ fn extract(
             }
         }
     }
-    drop(vertex);
     (
         TriMesh {
             positions,
