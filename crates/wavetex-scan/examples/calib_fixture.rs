@@ -12,7 +12,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from("../shared/fixtures/spot-scans"));
     let mut params = CalibParams::default();
-    // Optional: symmetric_half undistorted_rounds (to compare refinement settings).
+    // Optional: symmetric_half undistorted_rounds (to compare refinement settings); environment:
+    // NO_TANGENTIAL, MIN_CORNERS, JUNCTION_RADIUS (also the border margin - 1), ITER.
     let a: Vec<String> = std::env::args().skip(2).collect();
     if a.len() >= 2 {
         params.symmetric_half = a[0].parse()?;
@@ -20,6 +21,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if std::env::var_os("NO_TANGENTIAL").is_some() {
         params.tangential = false;
+    }
+    if let Ok(v) = std::env::var("MIN_CORNERS") {
+        params.min_corners = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("JUNCTION_RADIUS") {
+        params.junction_radius = v.parse()?;
     }
     if let Ok(v) = std::env::var("ITER") {
         params.max_iterations = v.parse()?;
