@@ -79,10 +79,11 @@ fn simplify_cmd(a: SimplifyArgs) -> anyhow::Result<()> {
         wavetex_scan::io::write_ply_mesh(&a.output, &out.mesh.positions, &out.mesh.triangles)?;
     }
     println!(
-        "{} -> {} triangles ({} vertices, {} open edges, error {:.5}) -> {}",
+        "{} -> {} triangles ({} vertices, {} boundary edges, {} edges not shared by exactly two triangles, error {:.5}) -> {}",
         mesh.triangles.len(),
         out.mesh.triangles.len(),
         out.mesh.positions.len(),
+        out.mesh.boundary_edges(),
         out.mesh.open_edges(),
         out.error,
         a.output.display()
