@@ -104,7 +104,7 @@ impl std::fmt::Display for Summary {
             self.patch_size,
             classes.join(", ")
         )?;
-        writeln!(f, "texels                      {}", self.texels)?;
+        writeln!(f, "texels (capture mesh)       {}", self.texels)?;
         writeln!(
             f,
             "texels per object pixel     {:.2}",

@@ -254,21 +254,38 @@ pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
             if !json {
                 print_warnings(&dir, &capture.warnings);
             }
-            let mut params = UnwrapParams::default();
-            params.atlas.patch_size = patch_size;
+            // The atlas settings of `build` (and `fit`), so the counts agree with theirs.
+            let build = wavetex::BuildParams {
+                patch_size,
+                ..wavetex::BuildParams::default()
+            };
+            let params: UnwrapParams = wavetex::build::unwrap_params(&build);
             let unwrapped = unwrap(&capture, &params);
             let masks = object_masks(&capture)?;
             let rt = round_trip(&capture, &unwrapped, &masks);
             let s = summary::summarize(&capture, &unwrapped, rt.mean_object_pixels);
+            // A model's atlas is built on the mesh as the file codes it (positions quantized),
+            // whose triangle footprints, and so patch sizes, can differ slightly: the texel
+            // count that `build`, `fit` and `inspect` report.
+            let (_, coded) =
+                wavetex::build::code_mesh(&capture.mesh, wavetex::build::auto_mesh_bits(&capture))?;
+            let model_texels =
+                wavetex_geometry::Atlas::build(&coded, &capture.cameras(), &params.atlas)
+                    .texel_count;
             if json {
                 let mut v = serde_json::to_value(&s)?;
                 if let Some(o) = v.as_object_mut() {
+                    o.insert("model_texels".into(), model_texels.into());
                     o.insert("round_trip_rmse_srgb8".into(), rt.rmse_srgb8.into());
                     o.insert("warnings".into(), serde_json::to_value(&capture.warnings)?);
                 }
                 println!("{}", serde_json::to_string(&v)?);
             } else {
                 println!("{s}");
+                println!(
+                    "texels (model)              {model_texels} (the atlas on the mesh as a \
+                     model file codes it: what build, fit and inspect count)"
+                );
                 println!(
                     "round-trip RMSE             {:.3} (8-bit sRGB, object pixels)",
                     rt.rmse_srgb8

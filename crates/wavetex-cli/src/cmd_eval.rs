@@ -268,6 +268,25 @@ pub struct SynthArgs {
     /// Noise seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Replace an existing capture folder (one holding a capture.json): the new capture is
+    /// written beside it and takes its place, so nothing of the old one is left.
+    #[arg(long)]
+    pub force: bool,
+    /// Print nothing but errors.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Whether `dir` exists and holds anything.
+fn non_empty(dir: &std::path::Path) -> anyhow::Result<bool> {
+    match std::fs::read_dir(dir) {
+        Ok(mut it) => Ok(it.next().is_some()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
+        Err(e) if e.kind() == std::io::ErrorKind::NotADirectory || dir.is_file() => {
+            anyhow::bail!("{}: exists and is not a folder", dir.display())
+        }
+        Err(e) => Err(anyhow::Error::new(e).context(format!("reading {}", dir.display()))),
+    }
 }
 
 pub fn synth_cmd(a: SynthArgs) -> anyhow::Result<()> {
@@ -296,12 +315,67 @@ pub fn synth_cmd(a: SynthArgs) -> anyhow::Result<()> {
     p.effects.quantize8 = a.eight_bit;
     p.effects.exposure = a.exposure;
     p.effects.leak = a.leak;
-    let out = synthesize(&a.output, &p)?;
-    println!("capture: {}", out.capture_json.display());
-    if let Some(h) = out.heldout_json {
-        println!("held-out views: {}", h.display());
+    let out = if !non_empty(&a.output)? {
+        synthesize(&a.output, &p)?
+    } else if !a.force {
+        anyhow::bail!(
+            "{}: the folder exists and is not empty; synth writes only into a new or empty \
+             folder (--force replaces an earlier capture folder)",
+            a.output.display()
+        );
+    } else if !a.output.join("capture.json").is_file() {
+        anyhow::bail!(
+            "{}: --force replaces only a capture folder, and this one holds no capture.json; \
+             nothing was removed",
+            a.output.display()
+        );
+    } else {
+        replace_capture(&a.output, &p)?
+    };
+    if !a.quiet {
+        println!("capture: {}", out.capture_json.display());
+        if let Some(h) = out.heldout_json {
+            println!("held-out views: {}", h.display());
+        }
     }
     Ok(())
+}
+
+/// Synthesizes into a new folder beside `dir`, then swaps it in for `dir` (renames: the old
+/// folder moves aside and is removed only once the new one is in place).
+fn replace_capture(
+    dir: &std::path::Path,
+    p: &SynthParams,
+) -> anyhow::Result<wavetex::synth::SynthOutput> {
+    let parent = wavetex::io::parent_dir(dir);
+    let fresh = tempfile::Builder::new()
+        .prefix(".wavetex-tmp-synth")
+        .tempdir_in(parent)
+        .with_context(|| format!("creating a folder in {}", parent.display()))?;
+    synthesize(fresh.path(), p)?;
+    let old = tempfile::Builder::new()
+        .prefix(".wavetex-tmp-old")
+        .tempdir_in(parent)
+        .with_context(|| format!("creating a folder in {}", parent.display()))?;
+    let aside = old.path().join("capture");
+    std::fs::rename(dir, &aside).with_context(|| format!("moving {} aside", dir.display()))?;
+    let fresh = fresh.keep();
+    if let Err(e) = std::fs::rename(&fresh, dir) {
+        // Put the old capture back; the new one stays in its temporary folder.
+        let _ = std::fs::rename(&aside, dir);
+        return Err(anyhow::Error::new(e).context(format!(
+            "moving the new capture {} to {}",
+            fresh.display(),
+            dir.display()
+        )));
+    }
+    drop(old); // removes the old capture
+               // The paths of the output name the final folder.
+    Ok(wavetex::synth::SynthOutput {
+        dir: dir.to_path_buf(),
+        capture_json: dir.join("capture.json"),
+        heldout_json: Some(dir.join("heldout.json")).filter(|h| h.is_file()),
+    })
 }
 
 /// `wavetex demo`.

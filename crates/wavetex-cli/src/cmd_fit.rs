@@ -20,6 +20,9 @@ pub struct FitArgs {
     /// Print the summary as JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Print nothing but errors (the maps and summary.json are still written).
+    #[arg(long, conflicts_with = "json")]
+    pub quiet: bool,
     #[command(flatten)]
     pub normals: crate::cmd_model::ShadingArgs,
     #[command(flatten)]
@@ -89,12 +92,17 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
     let file = wavetex::eval::capture_json(&args.capture);
     let capture = Capture::open_with(&file, &args.read.params())
         .with_context(|| format!("opening capture {}", args.capture.display()))?;
-    crate::cmd_capture::print_warnings(&args.capture, &capture.warnings);
+    if !args.quiet {
+        crate::cmd_capture::print_warnings(&args.capture, &capture.warnings);
+    }
     wavetex::io::clean_stale_temps(&args.dump)?;
     let mut params = FitDumpParams::default();
     args.normals.apply(&mut params.build)?;
     let summary = fit_dump(&capture, &args.dump, &params)
         .with_context(|| format!("fitting {}", args.capture.display()))?;
+    if args.quiet {
+        return Ok(());
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use wavetex::model::Model;
+use wavetex::sequence::{PlannedView, SequenceParams};
 use wavetex::{BuildParams, RenderOptions, ResidualMode};
 use wavetex_capture::spec::load_views_with;
 use wavetex_capture::Capture;
@@ -356,7 +357,8 @@ pub enum FormatArg {
 pub struct RenderArgs {
     /// Model file.
     pub model: PathBuf,
-    /// A JSON file with a `views[]` array in the capture schema (capture.json, heldout.json).
+    /// The views: a JSON file with a `views[]` array in the capture schema (capture.json,
+    /// heldout.json), or a capture folder (its capture.json).
     #[arg(long)]
     pub views: PathBuf,
     /// Output folder.
@@ -371,6 +373,34 @@ pub struct RenderArgs {
     /// Composite over black instead of leaving the background transparent.
     #[arg(long)]
     pub black: bool,
+    /// Render N views around the turntable instead of the listed ones: the first listed view's
+    /// camera (distance, elevation, intrinsics) turned by 360/N degrees per frame about the
+    /// axis recovered from the model's captured cameras; named orbit_000, orbit_001, ...
+    #[arg(long, value_name = "N")]
+    pub orbit: Option<u32>,
+    /// Image size WIDTHxHEIGHT (e.g. 512x512); the intrinsics are scaled (same field of view).
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Light azimuth in degrees about the turntable axis, measured from each view's camera
+    /// azimuth (0: on the camera's side; positive: the way the capture turns). Default: the
+    /// view's own light's.
+    #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
+    pub light_azimuth: Option<f64>,
+    /// Light elevation in degrees above the turntable plane through the object centre
+    /// (positive: toward the image top). Default: the view's own light's.
+    #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
+    pub light_elevation: Option<f64>,
+    /// Also encode the frames, in order, into this MP4 file (H.264 through ffmpeg, which must be
+    /// on PATH).
+    #[arg(long, value_name = "FILE")]
+    pub mp4: Option<PathBuf>,
+    /// Frames per second of the MP4.
+    #[arg(long, default_value_t = 24, value_parser = clap::value_parser!(u32).range(1..=240))]
+    pub fps: u32,
+    /// Antialiasing: sub-samples per pixel axis.
+    #[arg(long, default_value_t = RenderOptions::default().samples_per_axis,
+          value_parser = clap::value_parser!(u32).range(1..=8))]
+    pub samples: u32,
     /// Refuse views of more pixels than this (the rasterizer holds 16 samples of 21 bytes per
     /// pixel: 2^23 pixels take about 2.8 GB).
     #[arg(long, default_value_t = RENDER_MAX_VIEW_PIXELS)]
@@ -378,12 +408,75 @@ pub struct RenderArgs {
     /// Most memory decoding the model may take (as `inspect --max-memory`).
     #[arg(long, value_parser = parse_memory, default_value = "1G")]
     pub max_memory: u64,
+    /// Print nothing but errors.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// Default of `render --max-view-pixels`: 2^23 (e.g. 4096 x 2048).
 pub const RENDER_MAX_VIEW_PIXELS: u64 = 1 << 23;
 
+/// Parses `--size`: `512x512` (also `512X512`).
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let t = s.trim();
+    let (w, h) = t
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("{s:?} is not WIDTHxHEIGHT (e.g. 512x512)"))?;
+    let dim = |d: &str| -> Result<u32, String> {
+        match d.trim().parse::<u32>() {
+            Ok(v) if (1..=65_536).contains(&v) => Ok(v),
+            _ => Err(format!("{s:?}: {d:?} is not a size from 1 to 65536")),
+        }
+    };
+    Ok((dim(w)?, dim(h)?))
+}
+
+/// A views document given as a capture folder means its capture.json (said on standard error
+/// unless `quiet`).
+fn views_file(path: &std::path::Path, quiet: bool) -> anyhow::Result<PathBuf> {
+    if path.is_dir() {
+        let file = path.join("capture.json");
+        if !file.is_file() {
+            anyhow::bail!(
+                "--views {}: a folder without a capture.json; give a views document \
+                 (capture.json, heldout.json) or a capture folder",
+                path.display()
+            );
+        }
+        if !quiet {
+            eprintln!(
+                "--views {} is a folder: rendering the views of {}",
+                path.display(),
+                file.display()
+            );
+        }
+        return Ok(file);
+    }
+    Ok(path.to_path_buf())
+}
+
+/// ffmpeg on PATH, or an error saying what to do.
+fn find_ffmpeg() -> anyhow::Result<PathBuf> {
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    std::env::split_paths(&path)
+        .map(|d| d.join("ffmpeg"))
+        .find(|p| p.is_file())
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "--mp4: ffmpeg is not on PATH (install it, e.g. `apt-get install ffmpeg`, or \
+                 leave out --mp4 and encode the frames yourself); nothing was rendered"
+            )
+        })
+}
+
 pub fn render(args: RenderArgs) -> anyhow::Result<()> {
+    let ffmpeg = match &args.mp4 {
+        Some(_) if args.format == FormatArg::Exr => {
+            anyhow::bail!("--mp4: needs PNG frames (--format png8 or png16), not exr")
+        }
+        Some(_) => Some(find_ffmpeg()?),
+        None => None,
+    };
     let model = Model::open_with(&args.model, &limits_for(args.max_memory))
         .with_context(|| format!("reading model {}", args.model.display()))?;
     // The views document's names were checked as file names when it was read, its view sizes
@@ -392,9 +485,44 @@ pub fn render(args: RenderArgs) -> anyhow::Result<()> {
         max_view_pixels: args.max_view_pixels,
         ..wavetex_capture::ReadParams::default()
     };
-    let views = load_views_with(&args.views, &read)?;
+    let views_path = views_file(&args.views, args.quiet)?;
+    let listed: Vec<PlannedView> = load_views_with(&views_path, &read)?
+        .into_iter()
+        .map(|v| PlannedView {
+            name: v.name,
+            camera: v.camera,
+            light: v.light,
+            turntable_deg: v.turntable_deg,
+        })
+        .collect();
+    let params = SequenceParams {
+        orbit: args.orbit,
+        size: args.size,
+        light_azimuth: args.light_azimuth,
+        light_elevation: args.light_elevation,
+    };
+    let views = wavetex::sequence::plan_views(&model, &listed, &params, &views_path)?;
+    // Resized and orbit views are checked against the same pixel limit as listed ones.
+    if let Some(v) = views
+        .iter()
+        .find(|v| v.camera.pixel_count() as u64 > args.max_view_pixels)
+    {
+        anyhow::bail!(
+            "--size: {}x{} is {} pixels, over --max-view-pixels {}",
+            v.camera.width,
+            v.camera.height,
+            v.camera.pixel_count(),
+            args.max_view_pixels
+        );
+    }
     let mut out = wavetex::io::OutputDir::open(&args.output)?;
-    match render_into(&model, &views, &args, &mut out) {
+    let result = render_into(&model, &views, &args, &mut out).and_then(|frames| {
+        match (&args.mp4, &ffmpeg) {
+            (Some(mp4), Some(ffmpeg)) => encode_mp4(ffmpeg, &frames, mp4, args.fps, args.quiet),
+            _ => Ok(()),
+        }
+    });
+    match result {
         Ok(()) => {
             let format = match args.format {
                 FormatArg::Png8 => "png8",
@@ -405,11 +533,17 @@ pub fn render(args: RenderArgs) -> anyhow::Result<()> {
                 "format": "wavetex-render/1",
                 "model": args.model.display().to_string(),
                 "model_bytes": model.file_bytes,
-                "views": args.views.display().to_string(),
+                "views": views_path.display().to_string(),
                 "options": {
                     "format": format,
                     "residual": !args.no_residual,
                     "black": args.black,
+                    "samples_per_axis": args.samples,
+                    "orbit": args.orbit,
+                    "size": args.size.map(|(w, h)| format!("{w}x{h}")),
+                    "light_azimuth_deg": args.light_azimuth,
+                    "light_elevation_deg": args.light_elevation,
+                    "mp4": args.mp4.as_ref().map(|p| p.display().to_string()),
                 },
             }))?;
             Ok(())
@@ -421,16 +555,17 @@ pub fn render(args: RenderArgs) -> anyhow::Result<()> {
     }
 }
 
-/// Renders every view of `views` into `out` (one file per view, written atomically).
+/// Renders every view into `out` (one file per view, written atomically); the files in order.
 fn render_into(
     model: &Model,
-    views: &[wavetex_capture::spec::ViewSpec],
+    views: &[PlannedView],
     args: &RenderArgs,
     out: &mut wavetex::io::OutputDir,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Vec<PathBuf>> {
     use std::io::Write;
     let opts = RenderOptions {
         residual: !args.no_residual,
+        samples_per_axis: args.samples,
         ..RenderOptions::default()
     };
     let ext = if args.format == FormatArg::Exr {
@@ -438,6 +573,7 @@ fn render_into(
     } else {
         "png"
     };
+    let mut files = Vec::with_capacity(views.len());
     for (i, v) in views.iter().enumerate() {
         let t = std::time::Instant::now();
         let img = model.render(&v.camera, &v.light, v.turntable_deg, &opts);
@@ -451,12 +587,72 @@ fn render_into(
                 FormatArg::Exr => wavetex::io::write_rendered_exr(path, &img, args.black),
             },
         )?;
-        writeln!(
-            std::io::stdout().lock(),
-            "{} ({:.0} ms)",
-            path.display(),
-            t.elapsed().as_secs_f64() * 1000.0
-        )?;
+        if !args.quiet {
+            writeln!(
+                std::io::stdout().lock(),
+                "{} ({:.0} ms)",
+                path.display(),
+                t.elapsed().as_secs_f64() * 1000.0
+            )?;
+        }
+        files.push(path);
+    }
+    Ok(files)
+}
+
+/// Encodes `frames` (PNG files, in order) into `mp4` with ffmpeg (H.264, yuv420p, even
+/// dimensions), written atomically: ffmpeg writes into a temporary folder, the bytes then go
+/// through the workspace's atomic writer.
+fn encode_mp4(
+    ffmpeg: &std::path::Path,
+    frames: &[PathBuf],
+    mp4: &std::path::Path,
+    fps: u32,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    let tmp = tempfile::tempdir().context("--mp4: a temporary folder")?;
+    // Numbered links (copies where a link fails) so ffmpeg reads any frame names in order.
+    for (k, f) in frames.iter().enumerate() {
+        let link = tmp.path().join(format!("{k:06}.png"));
+        if std::fs::hard_link(f, &link).is_err() {
+            std::fs::copy(f, &link)
+                .with_context(|| format!("--mp4: copying {} for ffmpeg", f.display()))?;
+        }
+    }
+    let target = tmp.path().join("out.mp4");
+    let run = std::process::Command::new(ffmpeg)
+        .args(["-nostdin", "-y", "-loglevel", "error", "-framerate"])
+        .arg(fps.to_string())
+        .arg("-i")
+        .arg(tmp.path().join("%06d.png"))
+        .args([
+            "-vf",
+            "pad=ceil(iw/2)*2:ceil(ih/2)*2",
+            "-c:v",
+            "libx264",
+            "-pix_fmt",
+            "yuv420p",
+        ])
+        .arg(&target)
+        .output()
+        .with_context(|| format!("--mp4: running {}", ffmpeg.display()))?;
+    if !run.status.success() {
+        anyhow::bail!(
+            "--mp4: ffmpeg failed ({}): {}",
+            run.status,
+            String::from_utf8_lossy(&run.stderr).trim()
+        );
+    }
+    let bytes =
+        std::fs::read(&target).with_context(|| format!("--mp4: reading {}", target.display()))?;
+    wavetex::io::write_atomic(mp4, &bytes)?;
+    if !quiet {
+        println!(
+            "{} ({} frames, {} bytes)",
+            mp4.display(),
+            frames.len(),
+            bytes.len()
+        );
     }
     Ok(())
 }

@@ -9,6 +9,7 @@ mod cmd_eval;
 mod cmd_fit;
 mod cmd_model;
 mod cmd_scan;
+mod cmd_view;
 mod progress;
 
 /// Photographs of a real object in, a small renderable appearance model out.
@@ -30,6 +31,8 @@ enum Command {
     Build(cmd_model::BuildArgs),
     /// Render views of a model.
     Render(cmd_model::RenderArgs),
+    /// View a model in the browser: a local server on 127.0.0.1 rendering each frame.
+    View(cmd_view::ViewArgs),
     /// Show a model file's sections and options.
     Inspect(cmd_model::InspectArgs),
     /// Export a model as glTF 2.0 (.glb): mesh, UV layout, base colour and roughness textures.
@@ -57,6 +60,7 @@ fn main() -> std::process::ExitCode {
         Command::Fit(a) => cmd_fit::run(a),
         Command::Build(a) => cmd_model::build(a),
         Command::Render(a) => cmd_model::render(a),
+        Command::View(a) => cmd_view::run(a),
         Command::Inspect(a) => cmd_model::inspect(a),
         Command::Export(a) => cmd_model::export(a),
         Command::Eval(a) => cmd_eval::eval_cmd(a),

@@ -26,7 +26,8 @@ pub use error::{CameraError, GeometryError};
 pub use light::Light;
 pub use mesh::Mesh;
 pub use raster::{
-    coverage_counts, is_visible, is_visible_with, rasterize, Raster, RasterParams, Sample,
+    coverage_counts, is_visible, is_visible_with, rasterize, rasterize_depth, Raster, RasterParams,
+    Sample,
 };
 pub use sampling::{bilinear_gather, texels_to_pixels, visible_texels, SampleMatrix};
 pub use shadow::{ShadowMap, ShadowParams};

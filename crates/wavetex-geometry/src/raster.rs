@@ -348,7 +348,20 @@ pub(crate) fn scan(
     n: u32,
     perspective: bool,
 ) -> Buffers {
-    scan_impl(tris, width, height, n, perspective, None)
+    scan_impl(tris, width, height, n, perspective, None, false)
+}
+
+/// [`scan`] keeping the depth buffer alone (shadow maps): the same samples, the same depth
+/// arithmetic and test, so the depths are bit-identical to [`scan`]'s; the triangle,
+/// barycentric and facing buffers are neither filled nor allocated.
+pub(crate) fn scan_depth(
+    tris: &[ScreenTri],
+    width: u32,
+    height: u32,
+    n: u32,
+    perspective: bool,
+) -> Vec<f32> {
+    scan_impl(tris, width, height, n, perspective, None, true).depth
 }
 
 fn scan_impl(
@@ -358,14 +371,16 @@ fn scan_impl(
     n: u32,
     perspective: bool,
     counts: Option<&mut [u32]>,
+    depth_only: bool,
 ) -> Buffers {
     let spp = (n * n) as usize;
     let total = width as usize * height as usize * spp;
+    let full = if depth_only { 0 } else { total };
     let mut buf = Buffers {
-        tri: vec![u32::MAX; total],
-        bary: vec![[0.0; 3]; total],
+        tri: vec![u32::MAX; full],
+        bary: vec![[0.0; 3]; full],
         depth: vec![f32::INFINITY; total],
-        front: vec![false; total],
+        front: vec![false; full],
     };
     const BAND: u32 = 16;
     let band_len = BAND as usize * width as usize * spp;
@@ -396,6 +411,30 @@ fn scan_impl(
         Some(c) => c,
         None => &mut dummy,
     };
+    if depth_only {
+        buf.depth
+            .par_chunks_mut(band_len)
+            .enumerate()
+            .for_each(|(band, depth)| {
+                let mut out = BandOut {
+                    tri: &mut [],
+                    bary: &mut [],
+                    depth,
+                    front: &mut [],
+                    counts: None,
+                    y0: band as u32 * band_rows,
+                    y1: ((band as u32 + 1) * BAND).min(height) * n,
+                    n,
+                    spp,
+                    row_pixels: width as usize,
+                    col_off: &col_off,
+                };
+                for &k in &band_lists[band] {
+                    out.draw::<false>(&setups[k as usize]);
+                }
+            });
+        return buf;
+    }
     let count_chunks: Vec<Option<&mut [u32]>> = if counting {
         counts.chunks_mut(band_len).map(Some).collect()
     } else {
@@ -425,7 +464,7 @@ fn scan_impl(
                 col_off: &col_off,
             };
             for &k in &band_lists[band] {
-                out.draw(&setups[k as usize]);
+                out.draw::<true>(&setups[k as usize]);
             }
         });
     buf
@@ -548,7 +587,9 @@ impl Edge {
 }
 
 impl BandOut<'_> {
-    fn draw(&mut self, su: &Setup) {
+    /// Draws one triangle into the band; `FULL = false` keeps the depth alone (the other
+    /// buffers are empty then).
+    fn draw<const FULL: bool>(&mut self, su: &Setup) {
         let ya = su.y0.max(self.y0);
         let yb = su.y1.min(self.y1.saturating_sub(1));
         if ya > yb || self.y1 == 0 {
@@ -610,6 +651,9 @@ impl BandOut<'_> {
                 }
                 if d32 < self.depth[idx] {
                     self.depth[idx] = d32;
+                    if !FULL {
+                        continue;
+                    }
                     self.tri[idx] = su.id;
                     self.front[idx] = su.front;
                     let a = &su.attr;
@@ -637,11 +681,20 @@ pub fn coverage_counts(mesh: &Mesh, camera: &Camera, params: &RasterParams) -> V
         n,
         true,
         Some(&mut counts),
+        false,
     );
     counts
 }
 
 /// Rasterizes `mesh` into `camera`'s image (see the module doc for conventions).
+/// The depth buffer of [`rasterize`] alone (bit-identical to its [`Raster::depths`]), without
+/// the other per-sample buffers: for shadow maps.
+pub fn rasterize_depth(mesh: &Mesh, camera: &Camera, params: &RasterParams) -> Vec<f32> {
+    let n = params.samples_per_axis.max(1);
+    let tris = prepare_perspective(mesh, camera, n, params.near.max(1e-12));
+    scan_depth(&tris, camera.width, camera.height, n, true)
+}
+
 pub fn rasterize(mesh: &Mesh, camera: &Camera, params: &RasterParams) -> Raster {
     let n = params.samples_per_axis.max(1);
     let tris = prepare_perspective(mesh, camera, n, params.near.max(1e-12));

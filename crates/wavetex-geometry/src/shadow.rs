@@ -11,7 +11,7 @@ use nalgebra::{Point3, Vector3};
 use crate::camera::Camera;
 use crate::light::Light;
 use crate::mesh::Mesh;
-use crate::raster::{rasterize, scan, RasterParams, ScreenTri};
+use crate::raster::{rasterize_depth, scan_depth, RasterParams, ScreenTri};
 
 /// Parameters of [`ShadowMap::build`].
 #[derive(Debug, Clone, PartialEq)]
@@ -79,7 +79,7 @@ impl ShadowMap {
                     center + Vector3::z() * r
                 };
                 let cam = Camera::look_at(res, res, f, position, target, Vector3::y());
-                let raster = rasterize(
+                let depth = rasterize_depth(
                     mesh,
                     &cam,
                     &RasterParams {
@@ -90,7 +90,7 @@ impl ShadowMap {
                 ShadowMap {
                     light: *light,
                     res,
-                    depth: raster.depths().to_vec(),
+                    depth,
                     proj: Projection::Perspective(cam),
                     params: params.clone(),
                 }
@@ -130,11 +130,11 @@ impl ShadowMap {
                         }
                     })
                     .collect();
-                let buf = scan(&tris, res, res, 1, false);
+                let depth = scan_depth(&tris, res, res, 1, false);
                 ShadowMap {
                     light: *light,
                     res,
-                    depth: buf.depth,
+                    depth,
                     proj,
                     params: params.clone(),
                 }

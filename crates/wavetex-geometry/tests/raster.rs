@@ -363,3 +363,33 @@ fn near_plane_clipping() {
         }
     }
 }
+
+#[test]
+fn depth_only_rasterization_is_bit_identical() {
+    let mut rng = ChaCha8Rng::seed_from_u64(29);
+    let meshes = [
+        uv_sphere(Point3::origin(), 1.0, 24, 12),
+        cube(Point3::new(0.2, 0.0, -0.1), 0.7),
+    ];
+    for mesh in &meshes {
+        for n in [1, 2, 3] {
+            let eye = Point3::new(
+                rng.random_range(-4.0..4.0),
+                rng.random_range(-4.0..4.0),
+                rng.random_range(2.0..5.0),
+            );
+            let cam = Camera::look_at(53, 41, 45.0, eye, Point3::origin(), Vector3::y());
+            let params = RasterParams {
+                samples_per_axis: n,
+                ..Default::default()
+            };
+            let full = rasterize(mesh, &cam, &params);
+            let depth = wavetex_geometry::rasterize_depth(mesh, &cam, &params);
+            assert_eq!(depth.len(), full.depths().len());
+            assert!(depth.iter().any(|d| d.is_finite()), "nothing drawn");
+            for (a, b) in depth.iter().zip(full.depths()) {
+                assert_eq!(a.to_bits(), b.to_bits());
+            }
+        }
+    }
+}

@@ -7,11 +7,14 @@
 //! - [`relight`]: the residual for a condition, blended from the captured ones and transferred
 //!   to a moved light ([`add_residual`]).
 //! - [`interp`]: which captured views to blend, with what weights ([`residual_weights`]).
+//! - [`orbit`]: the turntable of a capture recovered from its cameras ([`Turntable`]): cameras
+//!   and lights at an azimuth and elevation about its axis, for sequences and the viewer.
 //! - [`raster`]: texel values to an image with sub-pixel coverage ([`render_texel_values`]).
 //! - [`surface`]: the generic antialiased surface renderer ([`render_surface`], used by
 //!   synthesis): rasterize with sub-pixel coverage, shade each covered sub-sample, average.
 
 pub mod interp;
+pub mod orbit;
 pub mod raster;
 pub mod relight;
 pub mod surface;
@@ -19,6 +22,7 @@ pub mod texels;
 pub mod view;
 
 pub use interp::{residual_weights, Condition, ViewWeights};
+pub use orbit::{framing_camera, resize_camera, Turntable};
 pub use raster::{render_texel_values, Rendered};
 pub use relight::{add_residual, same_light_geometry, transfer_factors, ResidualViews};
 pub use surface::{render_surface, RenderParams, SurfaceHit, SurfaceImage};

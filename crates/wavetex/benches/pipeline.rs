@@ -86,6 +86,68 @@ fn benches(c: &mut Criterion) {
             })
         });
     }
+    // Timing splits of the 2 x 2 case: shadow test, model shading, rasterization, splat.
+    let opts = RenderOptions {
+        samples_per_axis: 2,
+        shadow_resolution: 512,
+        ..RenderOptions::default()
+    };
+    let cond = wavetex_render::Condition {
+        camera_center: cam.center(),
+        light: v.light,
+        turntable_deg: v.turntable_deg,
+    };
+    g.bench_function("split_512_2x2_lit_mask_shadow512", |b| {
+        b.iter(|| one.install(|| model.lit_mask(&v.light, 512).len()))
+    });
+    let lit = model.lit_mask(&v.light, 512);
+    g.bench_function("split_512_2x2_model_texels", |b| {
+        b.iter(|| {
+            one.install(|| {
+                wavetex::model::model_texels(&model.atlas, &model.params, &cond, &lit)
+                    .0
+                    .len()
+            })
+        })
+    });
+    g.bench_function("split_512_2x2_texel_values", |b| {
+        b.iter(|| one.install(|| model.texel_values(&cond, &opts).len()))
+    });
+    let raster_params = wavetex_geometry::RasterParams {
+        samples_per_axis: 2,
+        ..wavetex_geometry::RasterParams::default()
+    };
+    g.bench_function("split_512_2x2_rasterize", |b| {
+        b.iter(|| {
+            one.install(|| {
+                wavetex_geometry::rasterize(&model.mesh, &cam, &raster_params)
+                    .triangles()
+                    .len()
+            })
+        })
+    });
+    let raster = wavetex_geometry::rasterize(&model.mesh, &cam, &raster_params);
+    let texels = model.texel_values(&cond, &opts);
+    g.bench_function("split_512_2x2_texels_to_pixels", |b| {
+        b.iter(|| {
+            one.install(|| {
+                wavetex_geometry::texels_to_pixels(&model.atlas, &raster, &texels)
+                    .1
+                    .len()
+            })
+        })
+    });
+    // What the viewer adds to a frame: the 8-bit PNG over black it serves.
+    let frame = model.render(&cam, &v.light, v.turntable_deg, &opts);
+    g.bench_function("viewer_png_encode_512", |b| {
+        b.iter(|| {
+            one.install(|| {
+                wavetex::io::encode_rendered_png(&frame, false, true)
+                    .map(|p| p.len())
+                    .unwrap_or(0)
+            })
+        })
+    });
     g.finish();
 }
 

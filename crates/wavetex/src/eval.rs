@@ -457,13 +457,18 @@ mod run {
     }
 
     /// Stage 1: the capture's views and the held-out views (`params.heldout`, else
-    /// `heldout.json` beside the capture, if any).
+    /// `heldout.json` in the capture folder, if any; `dir` is the folder or its capture.json).
     fn load_targets(dir: &Path, capture: &Capture, params: &EvalParams) -> Result<Targets, Error> {
         let inputs = capture_targets(capture)?;
-        let heldout_file = params
-            .heldout
-            .clone()
-            .or_else(|| Some(dir.join("heldout.json")).filter(|p| p.is_file()));
+        let heldout_file = params.heldout.clone().or_else(|| {
+            // `dir` may be the capture folder or its capture.json.
+            let folder = if dir.is_file() {
+                crate::io::parent_dir(dir)
+            } else {
+                dir
+            };
+            Some(folder.join("heldout.json")).filter(|p| p.is_file())
+        });
         let held = match &heldout_file {
             Some(f) => heldout_targets_with(f, capture, &params.read)?,
             None => Vec::new(),

@@ -173,6 +173,24 @@ pub fn write_png_atomic(
     depth: PngDepth,
     codes: &[u16],
 ) -> Result<(), Error> {
+    let buf = encode_png(width, height, channels, depth, codes).map_err(|(field, why)| {
+        if field == "channels" {
+            Error::invalid(path, field, why)
+        } else {
+            Error::encode(path, why)
+        }
+    })?;
+    write_atomic(path, &buf)
+}
+
+/// The PNG file of `codes` (as [`write_png_atomic`] writes it), or the failing field and why.
+fn encode_png(
+    width: u32,
+    height: u32,
+    channels: u8,
+    depth: PngDepth,
+    codes: &[u16],
+) -> Result<Vec<u8>, (&'static str, String)> {
     use image::{ExtendedColorType, ImageEncoder};
     let color = match (channels, depth) {
         (1, PngDepth::Eight) => ExtendedColorType::L8,
@@ -181,13 +199,7 @@ pub fn write_png_atomic(
         (1, PngDepth::Sixteen) => ExtendedColorType::L16,
         (3, PngDepth::Sixteen) => ExtendedColorType::Rgb16,
         (4, PngDepth::Sixteen) => ExtendedColorType::Rgba16,
-        _ => {
-            return Err(Error::invalid(
-                path,
-                "channels",
-                format!("{channels} channels"),
-            ))
-        }
+        _ => return Err(("channels", format!("{channels} channels"))),
     };
     let raw: Vec<u8> = match depth {
         PngDepth::Eight => codes.iter().map(|&c| c.min(255) as u8).collect(),
@@ -197,8 +209,8 @@ pub fn write_png_atomic(
     let mut buf = Vec::new();
     image::codecs::png::PngEncoder::new(&mut buf)
         .write_image(&raw, width, height, color)
-        .map_err(|e| Error::encode(path, e.to_string()))?;
-    write_atomic(path, &buf)
+        .map_err(|e| ("image", e.to_string()))?;
+    Ok(buf)
 }
 
 /// Writes a mesh as Wavefront OBJ (positions and triangles, 1-based indices).
@@ -229,6 +241,17 @@ pub fn write_rendered_png(
     sixteen: bool,
     black: bool,
 ) -> Result<(), Error> {
+    let buf = encode_rendered_png(img, sixteen, black).map_err(|e| Error::encode(path, e))?;
+    write_atomic(path, &buf)
+}
+
+/// The PNG file [`write_rendered_png`] writes, in memory (the viewer serves it), or why the
+/// encoder failed.
+pub fn encode_rendered_png(
+    img: &crate::Rendered,
+    sixteen: bool,
+    black: bool,
+) -> Result<Vec<u8>, String> {
     let top = if sixteen { 65535.0 } else { 255.0 };
     let channels = if black { 3 } else { 4 };
     let mut codes = Vec::with_capacity(img.rgb.len() * channels as usize);
@@ -246,7 +269,7 @@ pub fn write_rendered_png(
     } else {
         PngDepth::Eight
     };
-    write_png_atomic(path, img.width, img.height, channels, depth, &codes)
+    encode_png(img.width, img.height, channels, depth, &codes).map_err(|(_, why)| why)
 }
 
 /// Writes a rendered view as linear float OpenEXR (premultiplied RGBA, or RGB over black).

@@ -32,6 +32,7 @@ pub mod report;
 pub mod residual;
 pub mod sections;
 pub mod separation;
+pub mod sequence;
 pub mod surface;
 #[cfg(feature = "synth")]
 pub mod synth;
