@@ -13,7 +13,7 @@ use crate::checks::{check_capture, Warning};
 use crate::image::ImageRgb;
 use crate::separate::white_gain;
 use crate::source::{ReadParams, Root};
-use crate::spec::{parse_capture_with, Encoding, GainSource, ViewSpec};
+use crate::spec::{parse_capture_with, Encoding, GainSource, SeparationKind, ViewSpec};
 use crate::CaptureError;
 
 /// One view of a capture with its decoded images.
@@ -29,8 +29,13 @@ pub struct View {
     pub turntable_deg: Option<f64>,
     /// Unfiltered image (diffuse + specular), linear RGB.
     pub unfiltered: ImageRgb,
-    /// Filtered image (diffuse, scaled by the filters), linear RGB.
-    pub filtered: ImageRgb,
+    /// The view's separation kind.
+    pub separation: SeparationKind,
+    /// Filtered image through crossed polarizers (diffuse, scaled by the filters), linear RGB;
+    /// `None` for kind `none`.
+    pub filtered: Option<ImageRgb>,
+    /// Image through parallel linear polarizers (kind `linear`, when given), linear RGB.
+    pub parallel: Option<ImageRgb>,
     /// Path of the unfiltered image file (its object mask is found beside it, [`crate::mask`]);
     /// empty for a capture made in memory.
     pub unfiltered_path: PathBuf,
@@ -51,6 +56,11 @@ pub struct Capture {
     pub gain_source: GainSource,
     /// Linear RGB behind the object (`capture.json`'s optional `background`, else black).
     pub background: [f32; 3],
+    /// The document's separation kind (each view has its own, [`View::separation`]).
+    pub separation: SeparationKind,
+    /// Transmission axis of the camera's crossed linear polarizer in the image, degrees from
+    /// +x toward +y (`analyzer_deg`; kind `linear`).
+    pub analyzer_deg: f64,
     /// Views in capture order.
     pub views: Vec<View>,
     /// What looked wrong but did not stop the capture ([`crate::checks`]), in a fixed order.
@@ -92,7 +102,10 @@ pub fn read_image(
     })
 }
 
-/// Reads both images of a view with the default [`ReadParams`], unconfined (a caller that
+/// A view's decoded images: unfiltered, and the filtered and parallel ones it has.
+pub type ViewImages = (ImageRgb, Option<ImageRgb>, Option<ImageRgb>);
+
+/// Reads the images of a view with the default [`ReadParams`], unconfined (a caller that
 /// confines uses [`read_view_images_with`]), and checks their sizes against the camera.
 /// `index` is the view's position in `views[]` of `file` (for error paths).
 pub fn read_view_images(
@@ -100,7 +113,7 @@ pub fn read_view_images(
     index: usize,
     spec: &ViewSpec,
     encoding: Encoding,
-) -> Result<(ImageRgb, ImageRgb), CaptureError> {
+) -> Result<ViewImages, CaptureError> {
     read_view_images_with(
         file,
         index,
@@ -111,7 +124,7 @@ pub fn read_view_images(
     )
 }
 
-/// Reads both images of a view (confined by `root`, capped by `params`) and checks their sizes
+/// Reads the images of a view (confined by `root`, capped by `params`) and checks their sizes
 /// against the camera. `index` is the view's position in `views[]` of `file` (for error paths).
 pub fn read_view_images_with(
     file: &Path,
@@ -120,7 +133,7 @@ pub fn read_view_images_with(
     encoding: Encoding,
     params: &ReadParams,
     root: &Root,
-) -> Result<(ImageRgb, ImageRgb), CaptureError> {
+) -> Result<ViewImages, CaptureError> {
     let read = |path: &Path, field: &str| -> Result<ImageRgb, CaptureError> {
         let json_path = format!("views[{index}].{field}");
         let img = read_image(file, &json_path, path, encoding, params, root)?;
@@ -139,10 +152,18 @@ pub fn read_view_images_with(
         }
         Ok(img)
     };
-    Ok((
-        read(&spec.unfiltered, "unfiltered")?,
-        read(&spec.filtered, "filtered")?,
-    ))
+    let unfiltered = read(&spec.unfiltered, "unfiltered")?;
+    let filtered = spec
+        .filtered
+        .as_deref()
+        .map(|p| read(p, "filtered"))
+        .transpose()?;
+    let parallel = spec
+        .parallel
+        .as_deref()
+        .map(|p| read(p, "parallel"))
+        .transpose()?;
+    Ok((unfiltered, filtered, parallel))
 }
 
 impl Capture {
@@ -207,7 +228,7 @@ impl Capture {
             return Err(mesh_error("mesh has no valid triangle".into()));
         }
         // Decode in parallel; collecting in order keeps the first error deterministic.
-        let images: Vec<Result<(ImageRgb, ImageRgb), CaptureError>> = spec
+        let images: Vec<Result<ViewImages, CaptureError>> = spec
             .views
             .par_iter()
             .enumerate()
@@ -215,20 +236,23 @@ impl Capture {
             .collect();
         let mut views = Vec::with_capacity(spec.views.len());
         for (v, imgs) in spec.views.iter().zip(images) {
-            let (unfiltered, filtered) = imgs?;
+            let (unfiltered, filtered, parallel) = imgs?;
             views.push(View {
                 name: v.name.clone(),
                 camera: v.camera,
                 light: v.light,
                 turntable_deg: v.turntable_deg,
                 unfiltered,
+                separation: v.separation,
                 filtered,
+                parallel,
                 unfiltered_path: v.unfiltered.clone(),
             });
         }
         let mut white = None;
         let gain = match &spec.gain {
             GainSource::Given(g) => *g,
+            GainSource::Unused => [1.0; 3],
             GainSource::WhiteReference {
                 unfiltered,
                 filtered,
@@ -260,10 +284,26 @@ impl Capture {
             gain,
             gain_source: spec.gain,
             background: spec.background.map(|b| b as f32),
+            separation: spec.separation,
+            analyzer_deg: spec.analyzer_deg,
             views,
             warnings,
             root: root.dir().map(Path::to_path_buf),
         })
+    }
+
+    /// The separation kind shared by every view, or `None` when the views differ.
+    pub fn uniform_separation(&self) -> Option<SeparationKind> {
+        let first = self.views.first().map_or(self.separation, |v| v.separation);
+        self.views
+            .iter()
+            .all(|v| v.separation == first)
+            .then_some(first)
+    }
+
+    /// The first view without a filtered photograph (kind `none`), if any.
+    pub fn first_unfiltered_only(&self) -> Option<usize> {
+        self.views.iter().position(|v| v.filtered.is_none())
     }
 
     /// Gain as `f32`.

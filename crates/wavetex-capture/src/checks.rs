@@ -181,7 +181,12 @@ pub fn check_capture(
             usable += 1;
         }
         out.extend(un);
-        out.extend(content_warning(format!("{p}.filtered"), &v.filtered));
+        if let Some(f) = &v.filtered {
+            out.extend(content_warning(format!("{p}.filtered"), f));
+        }
+        if let Some(f) = &v.parallel {
+            out.extend(content_warning(format!("{p}.parallel"), f));
+        }
         let intensity = v.light.intensity();
         if let Some(k) = intensity.iter().position(|&x| x == 0.0) {
             out.push(Warning {

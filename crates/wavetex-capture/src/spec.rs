@@ -5,6 +5,12 @@
 //! Shape errors (missing field, wrong type) come from serde with the JSON path of the field;
 //! semantic errors (non-rigid pose, non-positive focal length, unknown light type, ...) are found
 //! here and carry the same kind of path, e.g. `views[3].camera.fx`.
+//!
+//! The separation kind ([`SeparationKind`]: `circular`, `linear` or `none`; `separation` of the
+//! document, overridden per view) says which images a view has: `circular` and `linear` need
+//! `filtered` (through crossed polarizers), `linear` may add `parallel` (parallel polarizers),
+//! `none` has the unfiltered photograph alone. A document without `separation` reads as before
+//! (`circular`).
 
 use std::path::{Path, PathBuf};
 
@@ -33,6 +39,47 @@ pub enum Encoding {
     Linear,
 }
 
+/// How a view's diffuse and specular reflection can be told apart: which filters were in front of
+/// the light and the camera (`separation` in `capture.json`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SeparationKind {
+    /// Crossed circular polarizers: `filtered` is the diffuse up to the white-reference gain.
+    #[default]
+    Circular,
+    /// Crossed linear polarizers (`filtered`), optionally also a photograph through parallel
+    /// linear polarizers (`parallel`).
+    Linear,
+    /// No filters: the unfiltered photograph alone (`filtered` absent).
+    None,
+}
+
+impl SeparationKind {
+    /// The spelling in `capture.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SeparationKind::Circular => "circular",
+            SeparationKind::Linear => "linear",
+            SeparationKind::None => "none",
+        }
+    }
+
+    /// Parses the spelling of `capture.json` (`None` for an unknown word).
+    pub fn parse(s: &str) -> Option<SeparationKind> {
+        match s {
+            "circular" => Some(SeparationKind::Circular),
+            "linear" => Some(SeparationKind::Linear),
+            "none" => Some(SeparationKind::None),
+            _ => None,
+        }
+    }
+
+    /// Whether views of this kind have a filtered (crossed-polarizer) photograph.
+    pub fn has_filtered(self) -> bool {
+        self != SeparationKind::None
+    }
+}
+
 /// Where the diffuse gain comes from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum GainSource {
@@ -45,6 +92,9 @@ pub enum GainSource {
     },
     /// `filtered_gain` given in the JSON.
     Given([f64; 3]),
+    /// Neither: a capture whose views are all of kind `none` has no filtered photograph to
+    /// scale (the gain is 1).
+    Unused,
 }
 
 /// One validated view: camera, light and the paths (resolved against the capture folder) of its images.
@@ -58,8 +108,12 @@ pub struct ViewSpec {
     pub light: Light,
     /// Unfiltered image path.
     pub unfiltered: PathBuf,
-    /// Filtered image path.
-    pub filtered: PathBuf,
+    /// The view's separation kind (its own `separation`, else the document's).
+    pub separation: SeparationKind,
+    /// Filtered (crossed polarizers) image path; `None` for kind `none`.
+    pub filtered: Option<PathBuf>,
+    /// Parallel-polarizer image path (kind `linear` only, optional).
+    pub parallel: Option<PathBuf>,
     /// Turntable angle in degrees, if given.
     pub turntable_deg: Option<f64>,
 }
@@ -80,6 +134,13 @@ pub struct CaptureSpec {
     /// Linear RGB radiance behind the object (`background`; black when not given): what a
     /// rendering is composited over where it does not cover a pixel fully, when scored.
     pub background: [f64; 3],
+    /// The document's separation kind (`separation`, default circular); each view may
+    /// override it ([`ViewSpec::separation`]).
+    pub separation: SeparationKind,
+    /// Angle of the camera-side linear polarizer's transmission axis in the image for the
+    /// crossed photographs, degrees from the image's +x axis toward +y (`analyzer_deg`, default
+    /// 0; meaningful for kind `linear`).
+    pub analyzer_deg: f64,
     /// Views in capture order (never empty).
     pub views: Vec<ViewSpec>,
     /// What looked wrong in the document but did not stop it (duplicate keys, a single view).
@@ -107,6 +168,13 @@ pub struct CaptureDoc {
     /// Linear RGB behind the object (default black).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub background: Option<Vec<f64>>,
+    /// `"circular"` (default), `"linear"` or `"none"` ([`SeparationKind`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub separation: Option<String>,
+    /// Transmission axis of the camera's polarizer for the crossed (`filtered`) photographs,
+    /// degrees from the image's +x axis toward +y (kind `linear`; default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub analyzer_deg: Option<f64>,
     /// The views.
     pub views: Vec<ViewDoc>,
 }
@@ -124,6 +192,9 @@ pub struct WhiteDoc {
 /// A document holding only `views[]` (`heldout.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ViewsDoc {
+    /// Separation kind of the views that do not give their own (default circular).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub separation: Option<String>,
     /// The views.
     pub views: Vec<ViewDoc>,
 }
@@ -140,8 +211,15 @@ pub struct ViewDoc {
     pub light: LightDoc,
     /// Unfiltered image path.
     pub unfiltered: String,
-    /// Filtered image path.
-    pub filtered: String,
+    /// Filtered (crossed polarizers) image path; absent for kind `none`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filtered: Option<String>,
+    /// Parallel-polarizer image path (kind `linear` only, optional).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parallel: Option<String>,
+    /// This view's separation kind, overriding the document's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub separation: Option<String>,
     /// Turntable angle in degrees.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub turntable_deg: Option<f64>,
@@ -468,6 +546,32 @@ pub fn parse_capture_with(file: &Path, params: &ReadParams) -> Result<CaptureSpe
             ))
         }
     };
+    let separation = parse_kind(file, "separation", raw.separation.as_deref())?
+        .unwrap_or_default();
+    if raw.mesh.is_empty() {
+        return Err(CaptureError::invalid(file, "mesh", "empty mesh path"));
+    }
+    let background = match &raw.background {
+        Some(b) => non_negative3(file, "background", b)?,
+        None => [0.0; 3],
+    };
+    let views = validate_views(file, &dir, raw.views, separation, params)?;
+    let analyzer_deg = match raw.analyzer_deg {
+        None => 0.0,
+        Some(a) => {
+            let a = finite(file, "analyzer_deg", a)?;
+            if !views.iter().any(|v| v.separation == SeparationKind::Linear) {
+                return Err(CaptureError::invalid(
+                    file,
+                    "analyzer_deg",
+                    "given, but no view has separation \"linear\" (the angle is that of the \
+                     crossed linear polarizer on the camera)",
+                ));
+            }
+            a
+        }
+    };
+    let any_filtered = views.iter().any(|v| v.filtered.is_some());
     let gain = match (&raw.white_reference, &raw.filtered_gain) {
         (Some(w), _) => GainSource::WhiteReference {
             unfiltered: dir.join(non_empty_path(
@@ -482,22 +586,16 @@ pub fn parse_capture_with(file: &Path, params: &ReadParams) -> Result<CaptureSpe
             )?),
         },
         (None, Some(g)) => GainSource::Given(positive3(file, "filtered_gain", g)?),
+        (None, None) if !any_filtered => GainSource::Unused,
         (None, None) => {
             return Err(CaptureError::invalid(
                 file,
                 "white_reference",
-                "neither `white_reference` nor `filtered_gain` is given; one is required",
+                "neither `white_reference` nor `filtered_gain` is given; one is required \
+                 (only a capture with separation \"none\" has no filtered photograph to scale)",
             ))
         }
     };
-    if raw.mesh.is_empty() {
-        return Err(CaptureError::invalid(file, "mesh", "empty mesh path"));
-    }
-    let background = match &raw.background {
-        Some(b) => non_negative3(file, "background", b)?,
-        None => [0.0; 3],
-    };
-    let views = validate_views(file, &dir, raw.views, params)?;
     if views.len() == 1 {
         warnings.push(Warning {
             field: "views".into(),
@@ -513,9 +611,31 @@ pub fn parse_capture_with(file: &Path, params: &ReadParams) -> Result<CaptureSpe
         encoding,
         gain,
         background,
+        separation,
+        analyzer_deg,
         views,
         warnings,
     })
+}
+
+/// Parses an optional separation kind at `json_path`.
+fn parse_kind(
+    file: &Path,
+    json_path: &str,
+    s: Option<&str>,
+) -> Result<Option<SeparationKind>, CaptureError> {
+    match s {
+        None => Ok(None),
+        Some(s) => SeparationKind::parse(s).map(Some).ok_or_else(|| {
+            CaptureError::unsupported(
+                file,
+                json_path,
+                format!(
+                    "unknown separation {s:?}, expected \"circular\", \"linear\" or \"none\""
+                ),
+            )
+        }),
+    }
 }
 
 /// Reads and validates the `views[]` of a document with the capture view schema (`heldout.json`)
@@ -530,7 +650,8 @@ pub fn load_views_with(file: &Path, params: &ReadParams) -> Result<Vec<ViewSpec>
     check_view_count(file, &value, params)?;
     let raw: ViewsDoc = from_value(file, value)?;
     let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
-    validate_views(file, &dir, raw.views, params)
+    let kind = parse_kind(file, "separation", raw.separation.as_deref())?.unwrap_or_default();
+    validate_views(file, &dir, raw.views, kind, params)
 }
 
 /// Refuses more than `params.max_views` (at most [`crate::source::MAX_VIEWS`]) views before the
@@ -572,6 +693,7 @@ fn validate_views(
     file: &Path,
     dir: &Path,
     raw: Vec<ViewDoc>,
+    kind: SeparationKind,
     params: &ReadParams,
 ) -> Result<Vec<ViewSpec>, CaptureError> {
     if raw.is_empty() {
@@ -632,13 +754,64 @@ fn validate_views(
             &format!("{p}.unfiltered"),
             &v.unfiltered,
         )?);
-        let filtered = dir.join(non_empty_path(file, &format!("{p}.filtered"), &v.filtered)?);
+        let own = parse_kind(file, &format!("{p}.separation"), v.separation.as_deref())?;
+        let separation = own.unwrap_or(kind);
+        let declared = if own.is_some() {
+            format!("{p}.separation")
+        } else {
+            "separation".to_string()
+        };
+        let filtered = match (&v.filtered, separation.has_filtered()) {
+            (Some(f), true) => Some(dir.join(non_empty_path(file, &format!("{p}.filtered"), f)?)),
+            (None, true) => {
+                return Err(CaptureError::invalid(
+                    file,
+                    format!("{p}.filtered"),
+                    format!(
+                        "missing with {declared} {:?}: the crossed-polarizer photograph is \
+                         required (declare \"separation\": \"none\" for a view without \
+                         filters, and build it with --separation color or multiview)",
+                        separation.name()
+                    ),
+                ))
+            }
+            (Some(_), false) => {
+                return Err(CaptureError::invalid(
+                    file,
+                    format!("{p}.filtered"),
+                    format!(
+                        "given with {declared} \"none\" (a view without filters); remove it \
+                         or declare the view's polarizers (\"circular\" or \"linear\")"
+                    ),
+                ))
+            }
+            (None, false) => None,
+        };
+        let parallel = match (&v.parallel, separation) {
+            (None, _) => None,
+            (Some(f), SeparationKind::Linear) => {
+                Some(dir.join(non_empty_path(file, &format!("{p}.parallel"), f)?))
+            }
+            (Some(_), other) => {
+                return Err(CaptureError::invalid(
+                    file,
+                    format!("{p}.parallel"),
+                    format!(
+                        "a parallel-polarizer photograph belongs to separation \"linear\", \
+                         but {declared} is {:?}",
+                        other.name()
+                    ),
+                ))
+            }
+        };
         out.push(ViewSpec {
             name: v.name,
             camera,
             light,
             unfiltered,
+            separation,
             filtered,
+            parallel,
             turntable_deg: v.turntable_deg,
         });
     }

@@ -1,5 +1,9 @@
 //! Unwrapping: for every view and atlas texel, an observation (RGB) and a weight, for the diffuse
-//! (`gain * filtered`) and unfiltered images, and specular = unfiltered - diffuse.
+//! (`gain * filtered`) and unfiltered images, and specular = unfiltered - diffuse. A view with a
+//! parallel-polarizer photograph (kind `linear`) takes the two-image form instead, specular =
+//! `gain/2 * (parallel - filtered)` (see `docs/CAPTURE.md`); a view without a filtered photograph
+//! (kind `none`) has diffuse = unfiltered and specular 0 until a separation from the unfiltered
+//! views replaces them.
 //!
 //! Per view: rasterize the mesh with `samples_per_axis^2` sub-samples per pixel, build the
 //! geometry crate's [`SampleMatrix`] `A` (pixels x texels, row sum = coverage), take the plain
@@ -272,7 +276,18 @@ fn solve_image(
 struct ViewResult {
     diffuse: Vec<Rgb>,
     unfiltered: Vec<Rgb>,
+    /// `gain/2 * (parallel - filtered)` where the view has a parallel image.
+    specular: Option<Vec<Rgb>>,
     weight: Vec<f32>,
+}
+
+/// `gain * img`, the diffuse scale of a filtered (or parallel) image.
+fn scaled(img: &ImageRgb, gain: [f32; 3]) -> ImageRgb {
+    let mut out = img.clone();
+    for p in &mut out.data {
+        *p = crate::separate::diffuse(gain, *p);
+    }
+    out
 }
 
 fn unwrap_view(
@@ -300,7 +315,8 @@ fn unwrap_view(
                 return 0.0;
             }
             let p = (y * w + x) as usize;
-            if view.unfiltered.valid[p] && view.filtered.valid[p] {
+            let ok = |img: &Option<ImageRgb>| img.as_ref().is_none_or(|i| i.valid[p]);
+            if view.unfiltered.valid[p] && ok(&view.filtered) && ok(&view.parallel) {
                 1.0
             } else {
                 0.0
@@ -308,17 +324,26 @@ fn unwrap_view(
         })
         .collect();
     let observed: Vec<bool> = weight.iter().map(|&x| x > 0.0).collect();
-    let mut diffuse_img = view.filtered.clone();
-    for p in &mut diffuse_img.data {
-        *p = crate::separate::diffuse(gain, *p);
-    }
-    let (diffuse, unfiltered) = rayon::join(
-        || solve_image(atlas, cam, &a, &diffuse_img, &observed, params, None),
-        || solve_image(atlas, cam, &a, &view.unfiltered, &observed, params, None),
-    );
+    let solve = |img: &ImageRgb| solve_image(atlas, cam, &a, img, &observed, params, None);
+    let (diffuse, unfiltered) = match &view.filtered {
+        Some(f) => rayon::join(|| solve(&scaled(f, gain)), || solve(&view.unfiltered)),
+        None => {
+            let u = solve(&view.unfiltered);
+            (u.clone(), u)
+        }
+    };
+    // Two-image form: (gain * parallel - gain * filtered) / 2, both through the same solve.
+    let specular = view.parallel.as_ref().map(|p| {
+        solve(&scaled(p, gain))
+            .iter()
+            .zip(&diffuse)
+            .map(|(xp, d)| std::array::from_fn(|c| 0.5 * (xp[c] - d[c])))
+            .collect()
+    });
     ViewResult {
         diffuse,
         unfiltered,
+        specular,
         weight,
     }
 }
@@ -356,13 +381,18 @@ pub fn solve_with_prior(
     let (raster, a) = view_operator(mesh, atlas, cam, params.samples_per_axis);
     let visible = visible_texels(atlas, cam, &raster);
     let gain = capture.gain_f32();
-    let diffuse = prior.diffuse.map(|pd| {
-        let mut img = v.filtered.clone();
-        for p in &mut img.data {
-            *p = crate::separate::diffuse(gain, *p);
-        }
-        solve_image(atlas, cam, &a, &img, &visible, params, Some(pd))
-    });
+    let diffuse = match (prior.diffuse, &v.filtered) {
+        (Some(pd), Some(f)) => Some(solve_image(
+            atlas,
+            cam,
+            &a,
+            &scaled(f, gain),
+            &visible,
+            params,
+            Some(pd),
+        )),
+        _ => None,
+    };
     let unfiltered = solve_image(
         atlas,
         cam,
@@ -429,6 +459,11 @@ fn unwrap_views(
     let mut specular = unfiltered.clone();
     for (s, d) in specular.data.iter_mut().zip(&diffuse.data) {
         *s = crate::separate::specular(*s, *d);
+    }
+    for (v, r) in results.iter().enumerate() {
+        if let Some(sp) = &r.specular {
+            specular.view_mut(v).copy_from_slice(sp);
+        }
     }
     Unwrapped {
         atlas,

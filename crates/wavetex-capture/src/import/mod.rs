@@ -390,7 +390,9 @@ pub fn import(
             camera: CameraDoc::from(&v.camera),
             light: LightDoc::from(&view_light),
             unfiltered: place(&v.image, "unfiltered")?,
-            filtered: place(&filtered, "filtered")?,
+            filtered: Some(place(&filtered, "filtered")?),
+            parallel: None,
+            separation: None,
             turntable_deg: None,
         });
     }
@@ -401,6 +403,8 @@ pub fn import(
         white_reference,
         filtered_gain: params.filtered_gain.map(|g| g.to_vec()),
         background: None,
+        separation: None,
+        analyzer_deg: None,
         views: docs,
     };
     let capture_json = out_dir.join("capture.json");
