@@ -34,6 +34,10 @@ pub struct Summary {
     pub texels: usize,
     /// Fraction of texel-views observed (weight > 0).
     pub observed_fraction: f64,
+    /// Separation kind of the views (`circular`, `linear`, `none`, or `mixed`).
+    pub separation: String,
+    /// Views with a parallel-polarizer photograph.
+    pub parallel_views: usize,
     /// Diffuse gain per channel.
     pub gain: [f64; 3],
     /// Fraction of observed specular channel values that are negative.
@@ -69,6 +73,15 @@ pub fn summarize(capture: &Capture, unwrapped: &Unwrapped, mean_object_pixels: f
         patch_size,
         texels: unwrapped.atlas.texel_count,
         observed_fraction: unwrapped.observed_fraction(),
+        separation: capture
+            .uniform_separation()
+            .map_or("mixed", |k| k.name())
+            .to_string(),
+        parallel_views: capture
+            .views
+            .iter()
+            .filter(|v| v.parallel.is_some())
+            .count(),
         gain: capture.gain,
         negative_specular_fraction: unwrapped.negative_specular_fraction(),
         texels_per_object_pixel: if mean_object_pixels > 0.0 {
@@ -115,6 +128,18 @@ impl std::fmt::Display for Summary {
             "observed texel-views        {:.1}%",
             100.0 * self.observed_fraction
         )?;
+        let kind = match (self.separation.as_str(), self.parallel_views) {
+            ("circular", _) => "circular (crossed circular polarizers)".to_string(),
+            ("linear", 0) => "linear (crossed linear polarizers)".to_string(),
+            ("linear", n) => {
+                format!("linear (crossed linear polarizers; parallel in {n} views)")
+            }
+            ("none", _) => {
+                "none (unfiltered only: build with --separation color or multiview)".to_string()
+            }
+            (other, _) => format!("{other} (views of different kinds)"),
+        };
+        writeln!(f, "separation                  {kind}")?;
         writeln!(
             f,
             "gain (r, g, b)              {:.4}, {:.4}, {:.4}",

@@ -221,6 +221,17 @@ impl From<ShapeArg> for Shape {
     }
 }
 
+/// Filters of `synth`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum FilterArg {
+    /// Crossed circular polarizers (the paper's).
+    Circular,
+    /// Crossed linear polarizers (Shibata's; add --parallel for a parallel pair too).
+    Linear,
+    /// No filters: unfiltered photographs only.
+    None,
+}
+
 #[derive(Debug, Args)]
 pub struct SynthArgs {
     /// Output capture folder.
@@ -262,6 +273,20 @@ pub struct SynthArgs {
     /// Fraction of the specular reflection leaking through the filters.
     #[arg(long, default_value_t = 0.0)]
     pub leak: f64,
+    /// Filters in front of the light and the camera (the diffuse's Fresnel polarization is
+    /// modelled: linear filters pass 1 + P cos 2phi of it, circular ones all of it).
+    #[arg(long, value_enum, default_value = "circular")]
+    pub filter: FilterArg,
+    /// Refractive index of the object's surface (degree of polarization of the diffuse).
+    #[arg(long, default_value_t = wavetex::polarization::DEFAULT_IOR)]
+    pub ior: f64,
+    /// Transmission axis of the camera's crossed linear polarizer, degrees from the image's
+    /// +x axis toward +y.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub analyzer_deg: f64,
+    /// With --filter linear: also photograph through parallel linear polarizers.
+    #[arg(long)]
+    pub parallel: bool,
     /// Noise seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -293,6 +318,14 @@ pub fn synth_cmd(a: SynthArgs) -> anyhow::Result<()> {
     p.effects.quantize8 = a.eight_bit;
     p.effects.exposure = a.exposure;
     p.effects.leak = a.leak;
+    p.filter = match a.filter {
+        FilterArg::Circular => wavetex::polarization::Filter::Circular,
+        FilterArg::Linear => wavetex::polarization::Filter::Linear,
+        FilterArg::None => wavetex::polarization::Filter::None,
+    };
+    p.ior = a.ior;
+    p.analyzer_deg = a.analyzer_deg;
+    p.parallel = a.parallel;
     let out = synthesize(&a.output, &p)?;
     println!("capture: {}", out.capture_json.display());
     if let Some(h) = out.heldout_json {
@@ -329,6 +362,60 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
         println!("synthetic capture: {}", out.capture.display());
         println!("report:            {}", out.files.index.display());
         println!("demo finished in {:.1} s", t.elapsed().as_secs_f64());
+    }
+    Ok(())
+}
+
+/// `wavetex separation-report`.
+#[derive(Debug, Args)]
+pub struct SeparationReportArgs {
+    /// Synthetic capture folder (with `truth.json` and its true diffuse images).
+    pub capture: PathBuf,
+    /// Separations to compare, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "circular,linear,color,multiview")]
+    pub methods: Vec<String>,
+    /// Build every method to this file size (bytes; bisection on keep) instead of at --keep.
+    #[arg(long)]
+    pub target_bytes: Option<usize>,
+    /// Keep percentage without --target-bytes.
+    #[arg(long, default_value_t = 2.0)]
+    pub keep: f64,
+    /// Refractive index for --separation linear's correction (0: Shibata's plain split).
+    #[arg(long, default_value_t = wavetex::polarization::DEFAULT_IOR)]
+    pub diffuse_ior: f64,
+    /// Also write the report as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub read: crate::cmd_capture::ReadArgs,
+}
+
+pub fn separation_report_cmd(a: SeparationReportArgs) -> anyhow::Result<()> {
+    use wavetex::sepreport::{separation_report, write_report, SepReportParams};
+    let capture = wavetex_capture::Capture::open_with(&a.capture, &a.read.params())?;
+    let methods = a
+        .methods
+        .iter()
+        .map(|m| m.parse::<wavetex::Separation>())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| anyhow::anyhow!("--methods: {e}"))?;
+    if !(a.diffuse_ior == 0.0 || (a.diffuse_ior > 1.0 && a.diffuse_ior <= 4.0)) {
+        anyhow::bail!(
+            "--diffuse-ior: 0 (no correction) or a refractive index in (1, 4], got {}",
+            a.diffuse_ior
+        );
+    }
+    let mut params = SepReportParams {
+        methods,
+        target_bytes: a.target_bytes,
+        ..SepReportParams::default()
+    };
+    params.build.keep = a.keep;
+    params.build.separation_params.linear_ior = a.diffuse_ior;
+    let report = separation_report(&capture, &params, &wavetex::NoProgress)?;
+    print!("{report}");
+    if let Some(p) = &a.json {
+        write_report(p, &report)?;
     }
     Ok(())
 }

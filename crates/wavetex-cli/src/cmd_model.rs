@@ -71,6 +71,9 @@ pub enum SpecularArg {
 pub enum SeparationArg {
     /// The filtered photographs (crossed circular polarizers) are the diffuse (the paper's).
     Circular,
+    /// Crossed linear polarizers (Shibata's; two-image form with parallel photographs),
+    /// corrected for the diffuse's Fresnel polarization (--diffuse-ior).
+    Linear,
     /// Dichromatic model from the unfiltered photographs and the light's colour (Sato).
     Color,
     /// From the unfiltered photographs' least bright views per texel (Nishino).
@@ -80,9 +83,14 @@ pub enum SeparationArg {
 /// The shading options (separation, normals, specular lobe) shared by `build`, `eval` and `fit`.
 #[derive(Debug, Args)]
 pub struct ShadingArgs {
-    /// Diffuse/specular separation: the polarizer's, or from the unfiltered photographs alone.
-    #[arg(long, value_enum, default_value = "circular")]
-    pub separation: SeparationArg,
+    /// Diffuse/specular separation: the polarizers' (default: the capture's `separation` kind),
+    /// or from the unfiltered photographs alone.
+    #[arg(long, value_enum)]
+    pub separation: Option<SeparationArg>,
+    /// With --separation linear: refractive index of the surface for the correction of the
+    /// diffuse reflection's Fresnel polarization; 0 for Shibata's plain split.
+    #[arg(long, default_value_t = wavetex::polarization::DEFAULT_IOR)]
+    pub diffuse_ior: f64,
     /// Specular lobe fitted and stored in the file.
     #[arg(long, value_enum, default_value = "ts")]
     pub specular: SpecularArg,
@@ -115,11 +123,19 @@ impl ShadingArgs {
             (None, NormalsArg::Photometric) => wavetex::NormalSource::Photometric,
         };
         p.normal_step = self.normal_step;
-        p.separation = match self.separation {
+        p.separation = self.separation.map(|s| match s {
             SeparationArg::Circular => wavetex::Separation::Circular,
+            SeparationArg::Linear => wavetex::Separation::Linear,
             SeparationArg::Color => wavetex::Separation::Color,
             SeparationArg::Multiview => wavetex::Separation::Multiview,
-        };
+        });
+        if !(self.diffuse_ior == 0.0 || (self.diffuse_ior > 1.0 && self.diffuse_ior <= 4.0)) {
+            anyhow::bail!(
+                "--diffuse-ior: 0 (no correction) or a refractive index in (1, 4], got {}",
+                self.diffuse_ior
+            );
+        }
+        p.separation_params.linear_ior = self.diffuse_ior;
         if !(self.coat_ior == 0.0 || (1.0..=4.0).contains(&self.coat_ior)) {
             anyhow::bail!(
                 "--coat-ior: 0 (no coat) or a refractive index in [1, 4], got {}",

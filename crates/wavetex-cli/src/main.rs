@@ -38,6 +38,9 @@ enum Command {
     Eval(cmd_eval::EvalArgs),
     /// Write a synthetic capture with known ground truth.
     Synth(cmd_eval::SynthArgs),
+    /// Each separation's diffuse error against a synthetic capture's truth, by viewing angle,
+    /// and the input RMSE of its build.
+    SeparationReport(cmd_eval::SeparationReportArgs),
     /// Run the whole method on an embedded synthetic capture and write a report.
     Demo(cmd_eval::DemoArgs),
     /// Range scans: align them into one frame, merge them into one mesh.
@@ -59,6 +62,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(a) => cmd_eval::eval_cmd(a),
         Command::Synth(a) => cmd_eval::synth_cmd(a),
         Command::Demo(a) => cmd_eval::demo_cmd(a),
+        Command::SeparationReport(a) => cmd_eval::separation_report_cmd(a),
         Command::Scan(c) => cmd_scan::run(c),
         Command::Calibrate(a) => cmd_scan::calibrate_cmd(a),
     };

@@ -17,6 +17,7 @@ use serde::Serialize;
 use serde_json::json;
 use wavetex_capture::solve::SolveParams;
 use wavetex_capture::unwrap::{unwrap_mesh, UnwrapParams, Unwrapped};
+use wavetex_capture::spec::SeparationKind;
 use wavetex_capture::Capture;
 use wavetex_codec::container::Container;
 use wavetex_codec::mesh::{encode_mesh, MeshParams};
@@ -38,7 +39,10 @@ use crate::residual::{encode_residual, ResidualParams, ResidualStats, TexelViews
 use crate::sections::{
     decode_params, encode_atlas, encode_atlas_classes, encode_conditions, encode_params, ParamSteps,
 };
-use crate::separation::{separate, Separated, Separation, SeparationInput, SeparationParams};
+use crate::separation::{
+    correct_linear, separate, LinearInput, Separated, Separation, SeparationInput,
+    SeparationParams,
+};
 use crate::surface::{
     decode_params_surface, encode_params_surface, encode_surface, surface_weights, SurfaceParams,
 };
@@ -97,8 +101,10 @@ pub struct BuildParams {
     pub normal_estimate: NormalParams,
     /// Settings of baking normals from a finer mesh.
     pub normal_bake: BakeParams,
-    /// How diffuse and specular are separated (`--separation`; [`crate::separation`]).
-    pub separation: Separation,
+    /// How diffuse and specular are separated (`--separation`; [`crate::separation`]); `None`
+    /// follows the capture's kind (circular or linear; a capture of kind `none` must choose
+    /// color or multiview).
+    pub separation: Option<Separation>,
     /// Settings of the unfiltered-only separations.
     pub separation_params: SeparationParams,
 }
@@ -128,7 +134,7 @@ impl Default for BuildParams {
             normal_step: 0.04,
             normal_estimate: NormalParams::default(),
             normal_bake: BakeParams::default(),
-            separation: Separation::default(),
+            separation: None,
             separation_params: SeparationParams::default(),
         }
     }
@@ -569,6 +575,56 @@ pub fn residual_unwrap_params(params: &BuildParams) -> UnwrapParams {
     }
 }
 
+/// The separation a build of `capture` with `params` uses: `params.separation`, else the one of
+/// the capture's kind. Refused where it needs filtered photographs a view lacks (kind `none`),
+/// naming the view, and where the kinds of the views differ without a choice.
+pub fn separation_method(capture: &Capture, params: &BuildParams) -> Result<Separation, Error> {
+    let file = capture.source.join("capture.json");
+    let method = match params.separation {
+        Some(m) => m,
+        None => match capture.uniform_separation() {
+            Some(kind) => Separation::for_kind(kind).ok_or_else(|| {
+                Error::invalid(
+                    &file,
+                    "separation",
+                    "the capture has separation \"none\" (no filtered photographs): build it \
+                     with --separation color or --separation multiview",
+                )
+            })?,
+            None => {
+                return Err(Error::invalid(
+                    &file,
+                    "views[].separation",
+                    "the views have different separation kinds; choose one with --separation \
+                     (color or multiview use the unfiltered photographs alone)",
+                ))
+            }
+        },
+    };
+    if let Some(i) = capture.first_unfiltered_only() {
+        if method.needs_filtered() {
+            return Err(Error::invalid(
+                &file,
+                format!("views[{i}].filtered"),
+                format!(
+                    "absent (separation \"none\"), but --separation {} reads the filtered \
+                     photographs: use --separation color or --separation multiview",
+                    method.name()
+                ),
+            ));
+        }
+        if params.residual == ResidualMode::Separate {
+            return Err(Error::invalid(
+                &file,
+                format!("views[{i}].filtered"),
+                "absent (separation \"none\"), but --residual separate codes the diffuse \
+                 residual against the filtered photographs: use --residual unfiltered",
+            ));
+        }
+    }
+    Ok(method)
+}
+
 /// Builds a model of `capture`.
 pub fn build(
     capture: &Capture,
@@ -577,6 +633,7 @@ pub fn build(
 ) -> Result<Built, Error> {
     let mut stages = Stages::default();
     let nv = capture.views.len();
+    let method = separation_method(capture, params)?;
     // 1. Mesh: code it, and continue with exactly what the decoder will see.
     let mesh_bits = params.mesh_bits.unwrap_or_else(|| auto_mesh_bits(capture));
     let (mesh_bytes, mesh) =
@@ -618,10 +675,35 @@ pub fn build(
             .collect();
         per_view.concat()
     });
-    // 3a. Separation without polarizers (issue #17): replace the filtered photographs' split
-    // by one from the unfiltered observations alone, before anything uses the diffuse.
-    let (diffuse, specular) = match params.separation {
+    // 3a. Separation (issue #17): the polarizers' split as unwrapped, corrected (linear), or
+    // replaced by one from the unfiltered observations alone, before anything uses the diffuse.
+    let (diffuse, specular) = match method {
         Separation::Circular => (diffuse, specular),
+        Separation::Linear => {
+            let (mut diffuse, mut specular) = (diffuse, specular);
+            let cameras = capture.cameras();
+            let linear_views: Vec<bool> = capture
+                .views
+                .iter()
+                .map(|v| v.separation == SeparationKind::Linear)
+                .collect();
+            stages.run(progress, "separation", 1, || {
+                correct_linear(
+                    &LinearInput {
+                        weight: &weight,
+                        positions: atlas.texel_positions(),
+                        normals: atlas.texel_normals(),
+                        cameras: &cameras,
+                        linear_views: &linear_views,
+                        analyzer_deg: capture.analyzer_deg,
+                    },
+                    params.separation_params.linear_ior,
+                    &mut diffuse,
+                    &mut specular,
+                )
+            });
+            (diffuse, specular)
+        }
         method => {
             let lights: Vec<wavetex_geometry::Light> = conds.iter().map(|c| c.light).collect();
             let Separated {

@@ -25,12 +25,14 @@ pub mod fitdump;
 pub mod io;
 pub mod model;
 pub mod normalmap;
+pub mod polarization;
 pub mod progress;
 pub mod rate;
 pub mod report;
 pub mod residual;
 pub mod sections;
 pub mod separation;
+pub mod sepreport;
 pub mod surface;
 #[cfg(feature = "synth")]
 pub mod synth;

@@ -1,10 +1,22 @@
-//! Diffuse/specular separations that need no polarizer (issue #17, the paper's Table 1 rows of
-//! Nishino's viewpoint-based and Sato's colour-based separations).
+//! Diffuse/specular separations (issue #17, the paper's Table 1 rows: circular and linear
+//! polarizers, Nishino's viewpoint-based and Sato's colour-based separations).
 //!
-//! The circular-polarizer separation ([`Separation::Circular`], the default) takes the diffuse
-//! reflection from the filtered photographs. The two others use only the UNFILTERED photographs,
-//! after unwrapping, and replace the unwrapped `diffuse` and `specular` by an estimate from
-//! `unfiltered` alone, before the reflectance fit:
+//! The polarizer separations take the diffuse reflection from the filtered (crossed-polarizer)
+//! photographs, `I_d = gain * I_crossed`, as unwrapping does
+//! ([`wavetex_capture::unwrap`]; with a parallel-polarizer photograph the specular is
+//! `gain/2 * (I_parallel - I_crossed)`, else `I_unfiltered - I_d`):
+//!
+//! - [`Separation::Circular`] (the paper's): that split as it is.
+//! - [`Separation::Linear`] (Shibata's crossed linear polarizers): the same split, then, unless
+//!   [`SeparationParams::linear_ior`] is 0, corrected for the diffuse reflection's own partial
+//!   linear polarization ([`crate::polarization`]): per texel-view the crossed analyzer passed
+//!   `1 + P(theta) cos 2 phi` of the diffuse (`theta` the exit angle from the mesh normal, `phi`
+//!   the angle between the plane of emission and the analyzer's axis, `analyzer_deg` of the
+//!   capture), so the diffuse is divided by it and the difference moved back to the specular.
+//!
+//! The two others use only the UNFILTERED photographs, after unwrapping, and replace the
+//! unwrapped `diffuse` and `specular` by an estimate from `unfiltered` alone, before the
+//! reflectance fit:
 //!
 //! - [`Separation::Multiview`]: per texel, the albedo is a robust low percentile
 //!   ([`SeparationParams::percentile`]) over its observed, lit views of the ratio
@@ -36,6 +48,8 @@ pub enum Separation {
     /// Crossed circular polarizers: the filtered photographs are the diffuse (the paper's).
     #[default]
     Circular,
+    /// Crossed linear polarizers (Shibata's), corrected for the diffuse's Fresnel polarization.
+    Linear,
     /// Sato's dichromatic separation from the unfiltered photographs and the light's colour.
     Color,
     /// Nishino-style viewpoint separation from the unfiltered photographs.
@@ -47,8 +61,27 @@ impl Separation {
     pub fn name(self) -> &'static str {
         match self {
             Separation::Circular => "circular",
+            Separation::Linear => "linear",
             Separation::Color => "color",
             Separation::Multiview => "multiview",
+        }
+    }
+}
+
+impl Separation {
+    /// Whether the separation reads the filtered (crossed-polarizer) photographs.
+    pub fn needs_filtered(self) -> bool {
+        matches!(self, Separation::Circular | Separation::Linear)
+    }
+
+    /// The separation that matches a capture's kind (`none` has none: it needs `color` or
+    /// `multiview`, chosen by the user).
+    pub fn for_kind(kind: wavetex_capture::spec::SeparationKind) -> Option<Separation> {
+        use wavetex_capture::spec::SeparationKind as K;
+        match kind {
+            K::Circular => Some(Separation::Circular),
+            K::Linear => Some(Separation::Linear),
+            K::None => None,
         }
     }
 }
@@ -58,6 +91,7 @@ impl std::str::FromStr for Separation {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "circular" => Ok(Separation::Circular),
+            "linear" => Ok(Separation::Linear),
             "color" | "colour" => Ok(Separation::Color),
             "multiview" => Ok(Separation::Multiview),
             other => Err(SeparationError::Unknown(other.to_string())),
@@ -78,6 +112,9 @@ pub struct SeparationParams {
     /// Largest fraction of texels (with an albedo) whose colour is too close to the light's
     /// before [`Separation::Color`] is refused.
     pub max_ambiguous_fraction: f64,
+    /// Refractive index of the surface for [`Separation::Linear`]'s correction of the diffuse
+    /// reflection's Fresnel polarization; 0 turns the correction off (plain Shibata).
+    pub linear_ior: f64,
 }
 
 impl Default for SeparationParams {
@@ -87,6 +124,7 @@ impl Default for SeparationParams {
             min_cos: 0.15,
             min_angle_deg: 3.0,
             max_ambiguous_fraction: 0.5,
+            linear_ior: crate::polarization::DEFAULT_IOR,
         }
     }
 }
@@ -95,7 +133,7 @@ impl Default for SeparationParams {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SeparationError {
     /// The option named no known separation.
-    #[error("unknown separation {0:?} (expected circular, color or multiview)")]
+    #[error("unknown separation {0:?} (expected circular, linear, color or multiview)")]
     Unknown(String),
     /// A setting is out of range.
     #[error("separation setting {field}: {message}")]
@@ -174,6 +212,16 @@ fn check(params: &SeparationParams) -> Result<(), SeparationError> {
         return bad(
             "min_angle_deg",
             format!("must be in [0, 90), got {}", params.min_angle_deg),
+        );
+    }
+    if !(params.linear_ior == 0.0 || (params.linear_ior.is_finite() && params.linear_ior > 1.0))
+    {
+        return bad(
+            "linear_ior",
+            format!(
+                "0 (no correction) or a refractive index above 1, got {}",
+                params.linear_ior
+            ),
         );
     }
     if !(params.max_ambiguous_fraction.is_finite()
@@ -386,6 +434,74 @@ pub fn separate(
     })
 }
 
+/// What [`correct_linear`] works on.
+pub struct LinearInput<'a> {
+    /// Weight per texel-view (0 = unobserved).
+    pub weight: &'a [f32],
+    /// Texel positions (object frame, as the fit uses them).
+    pub positions: &'a [nalgebra::Point3<f64>],
+    /// Texel normals.
+    pub normals: &'a [nalgebra::Vector3<f64>],
+    /// Camera of each view.
+    pub cameras: &'a [wavetex_geometry::Camera],
+    /// Which views were photographed through crossed linear polarizers (the others are left).
+    pub linear_views: &'a [bool],
+    /// The camera polarizer's transmission axis in the image, degrees from +x toward +y.
+    pub analyzer_deg: f64,
+}
+
+/// The correction factor `1 + P cos 2 phi` of texel `t` in view `v` (1 where the texel faces
+/// away from the camera).
+pub fn linear_factor(input: &LinearInput<'_>, ior: f64, view: usize, texel: usize) -> f64 {
+    let cam = &input.cameras[view];
+    let n = input.normals[texel];
+    let to_cam = (cam.center() - input.positions[texel]).normalize();
+    if n.dot(&to_cam) <= 0.0 {
+        return 1.0;
+    }
+    let a = input.analyzer_deg.to_radians();
+    let axis = cam
+        .world_to_camera
+        .rotation
+        .inverse_transform_vector(&nalgebra::Vector3::new(a.cos(), a.sin(), 0.0));
+    let e = crate::polarization::emission(&n, &to_cam, &axis);
+    let p = crate::polarization::diffuse_dop(ior, e.theta);
+    crate::polarization::crossed(crate::polarization::Filter::Linear, p, e.cos_2phi)
+        .map_or(1.0, |r| r.diffuse)
+}
+
+/// [`Separation::Linear`]'s correction (module doc): in every observed texel-view of a linear
+/// view, the diffuse is divided by what the crossed analyzer passed of it, and the specular
+/// takes the difference, so diffuse + specular is unchanged. `ior` 0 leaves everything.
+pub fn correct_linear(
+    input: &LinearInput<'_>,
+    ior: f64,
+    diffuse: &mut TexelViews,
+    specular: &mut TexelViews,
+) {
+    if ior == 0.0 {
+        return;
+    }
+    let nt = diffuse.n_texels;
+    diffuse
+        .data
+        .par_iter_mut()
+        .zip(specular.data.par_iter_mut())
+        .enumerate()
+        .for_each(|(k, (d, s))| {
+            let (v, t) = (k / nt, k % nt);
+            if input.weight[k] <= 0.0 || !input.linear_views[v] {
+                return;
+            }
+            let f = linear_factor(input, ior, v, t) as f32;
+            for c in 0..3 {
+                let nd = d[c] / f;
+                s[c] += d[c] - nd;
+                d[c] = nd;
+            }
+        });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -490,11 +606,12 @@ mod tests {
     fn names_parse() {
         for m in [
             Separation::Circular,
+            Separation::Linear,
             Separation::Color,
             Separation::Multiview,
         ] {
             assert_eq!(m.name().parse::<Separation>(), Ok(m));
         }
-        assert!("linear".parse::<Separation>().is_err());
+        assert!("shibata".parse::<Separation>().is_err());
     }
 }

@@ -27,7 +27,7 @@ fn built(cap: &Capture, separation: Separation) -> Built {
         cap,
         &BuildParams {
             keep: 2.0,
-            separation,
+            separation: Some(separation),
             ..BuildParams::default()
         },
         &NoProgress,

@@ -3,10 +3,16 @@
 //!
 //! [`SynthParams`] picks a procedural [`shapes::Shape`] (or a mesh file), the turntable
 //! [`scene::Rig`], the [`scene::Materials`] and the [`scene::Effects`] the method's models cannot
-//! represent. [`synthesize`] renders every view (unfiltered = diffuse + specular, filtered =
-//! transmittance x (diffuse + leak x specular)), the white reference, the object masks, held-out
-//! novel and relit views, and writes `capture.json`, `heldout.json` and `truth.json`.
-//! Deterministic for a seed: the noise of view `k` comes from its own seeded stream.
+//! represent, and the filters ([`Filter`]: crossed circular or linear polarizers, or none).
+//! [`synthesize`] renders every view (unfiltered = diffuse + specular, filtered =
+//! transmittance x (R_d x diffuse + leak x specular) with `R_d` the crossed filters' response to
+//! the diffuse's Fresnel polarization ([`crate::polarization`]: 1 for circular, `1 + P cos 2 phi`
+//! for linear); with `parallel`, also transmittance x (`(2 - R_d)` x diffuse + 2 x specular)), the
+//! white reference, the object masks, held-out novel and relit views, and writes `capture.json`
+//! (its `separation` the filter's kind), `heldout.json` and `truth.json`, and the true diffuse
+//! of every captured view (`truth/diffuse/NAME.png`, no noise, 16-bit) for
+//! [`crate::sepreport`]. Deterministic for a seed: the noise of view `k` comes from its own
+//! seeded stream.
 
 pub mod scene;
 pub mod shapes;
@@ -29,6 +35,7 @@ pub use scene::{Effects, Lobe, Materials, Pattern, Rig};
 pub use shapes::Shape;
 
 use crate::io::{srgb_encode, write_png_atomic, PngDepth};
+use crate::polarization::{crossed, diffuse_dop, emission, Filter};
 use crate::Error;
 
 /// Everything `synthesize` needs; `Default` is the demo's capture.
@@ -55,6 +62,15 @@ pub struct SynthParams {
     pub effects: Effects,
     /// Per-channel transmittance of the crossed filters (the white reference measures it).
     pub transmittance: [f64; 3],
+    /// The filters in front of the light and the camera (`--filter`).
+    pub filter: Filter,
+    /// Refractive index of the object's surface (the diffuse's Fresnel polarization).
+    pub ior: f64,
+    /// Transmission axis of the camera's crossed linear polarizer, degrees from the image's +x
+    /// toward +y ([`Filter::Linear`]).
+    pub analyzer_deg: f64,
+    /// Also photograph through parallel linear polarizers ([`Filter::Linear`] only).
+    pub parallel: bool,
     /// Write held-out novel (halfway angles) and relit (light turned 25 degrees) views.
     pub heldout: bool,
     /// Sub-samples per pixel side (antialiasing).
@@ -75,6 +91,10 @@ impl Default for SynthParams {
             materials: Materials::default(),
             effects: Effects::default(),
             transmittance: [0.7, 0.75, 0.72],
+            filter: Filter::Circular,
+            ior: crate::polarization::DEFAULT_IOR,
+            analyzer_deg: 0.0,
+            parallel: false,
             heldout: true,
             samples_per_axis: 4,
             seed: 1,
@@ -102,10 +122,12 @@ struct Condition {
     heldout: bool,
 }
 
-/// Linear radiance images of one condition (premultiplied by coverage): diffuse, specular.
+/// Linear radiance images of one condition (premultiplied by coverage): diffuse, specular, and
+/// the diffuse times the crossed filters' response to its polarization.
 struct Layers {
     diffuse: Vec<[f32; 3]>,
     specular: Vec<[f32; 3]>,
+    crossed_diffuse: Vec<[f32; 3]>,
 }
 
 fn build_mesh(params: &SynthParams) -> Result<Mesh, Error> {
@@ -177,7 +199,13 @@ fn render_layers(mesh: &Mesh, params: &SynthParams, cond: &Condition) -> Layers 
     let rp = RenderParams {
         samples_per_axis: params.samples_per_axis,
     };
-    let shade = |hit: &SurfaceHit| -> [[f32; 3]; 2] {
+    let a = params.analyzer_deg.to_radians();
+    let analyzer = cond
+        .camera
+        .world_to_camera
+        .rotation
+        .inverse_transform_vector(&Vector3::new(a.cos(), a.sin(), 0.0));
+    let shade = |hit: &SurfaceHit| -> [[f32; 3]; 3] {
         let p = hit.position;
         let n: Vector3<f64> = hit.normal;
         let (l, e) = cond.light.incident(&p);
@@ -207,11 +235,27 @@ fn render_layers(mesh: &Mesh, params: &SynthParams, cond: &Condition) -> Layers 
                 }
             }
         };
-        [d.map(|x| x as f32), s.map(|x| x as f32)]
+        let r = match params.filter {
+            Filter::Linear => {
+                let e = emission(&n, &v, &analyzer);
+                crossed(Filter::Linear, diffuse_dop(params.ior, e.theta), e.cos_2phi)
+                    .map_or(1.0, |r| r.diffuse)
+            }
+            _ => 1.0,
+        };
+        [
+            d.map(|x| x as f32),
+            s.map(|x| x as f32),
+            d.map(|x| (x * r) as f32),
+        ]
     };
     let img = render_surface(mesh, &cond.camera, &rp, &shade);
-    let [diffuse, specular] = img.layers;
-    Layers { diffuse, specular }
+    let [diffuse, specular, crossed_diffuse] = img.layers;
+    Layers {
+        diffuse,
+        specular,
+        crossed_diffuse,
+    }
 }
 
 /// Sensor model: exposure, noise, then the transfer curve into integer code values.
@@ -236,15 +280,42 @@ fn to_codes(lin: &[[f32; 3]], fx: &Effects, rng: &mut ChaCha8Rng) -> Vec<u16> {
 pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error> {
     let mesh = build_mesh(params)?;
     let conds = conditions(params);
+    if !(params.ior.is_finite() && params.ior > 1.0) {
+        return Err(Error::option(
+            "ior",
+            format!("must be a refractive index above 1, got {}", params.ior),
+        ));
+    }
+    if !params.analyzer_deg.is_finite() {
+        return Err(Error::option("analyzer-deg", "not finite"));
+    }
+    if params.parallel && params.filter != Filter::Linear {
+        return Err(Error::option(
+            "parallel",
+            "parallel-polarizer photographs need --filter linear",
+        ));
+    }
+    let has_filtered = params.filter != Filter::None;
     for sub in [
         "unfiltered",
         "filtered",
+        "parallel",
         "mask",
         "white",
+        "truth/diffuse",
         "heldout/unfiltered",
         "heldout/filtered",
+        "heldout/parallel",
         "heldout/mask",
     ] {
+        let wanted = match sub {
+            "filtered" | "heldout/filtered" | "white" => has_filtered,
+            "parallel" | "heldout/parallel" => params.parallel,
+            _ => true,
+        };
+        if !wanted {
+            continue;
+        }
         std::fs::create_dir_all(dir.join(sub)).map_err(|e| Error::io(dir.join(sub), e))?;
     }
     let depth = if params.effects.quantize8 {
@@ -266,17 +337,26 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
                 .zip(&layers.specular)
                 .map(|(d, s)| [d[0] + s[0], d[1] + s[1], d[2] + s[2]])
                 .collect();
+            let l = fx.leak as f32;
+            // Crossed filters: the diffuse as the analyzer passes it, the leaking specular.
             let fil: Vec<[f32; 3]> = layers
-                .diffuse
+                .crossed_diffuse
                 .iter()
                 .zip(&layers.specular)
-                .map(|(d, s)| {
-                    let l = fx.leak as f32;
-                    [
-                        t[0] as f32 * (d[0] + l * s[0]),
-                        t[1] as f32 * (d[1] + l * s[1]),
-                        t[2] as f32 * (d[2] + l * s[2]),
-                    ]
+                .map(|(d, s)| std::array::from_fn(|c| t[c] as f32 * (d[c] + l * s[c])))
+                .collect();
+            // Parallel linear filters: the other half of the diffuse's polarization, and the
+            // polarized specular passed whole (twice a depolarized reflection's share).
+            let par: Vec<[f32; 3]> = (0..layers.diffuse.len())
+                .map(|i| {
+                    let (d, dc, s) = (
+                        layers.diffuse[i],
+                        layers.crossed_diffuse[i],
+                        layers.specular[i],
+                    );
+                    std::array::from_fn(|c| {
+                        t[c] as f32 * (2.0 * d[c] - dc[c] + (2.0 - l) * s[c])
+                    })
                 })
                 .collect();
             let mut rng = ChaCha8Rng::seed_from_u64(
@@ -284,6 +364,8 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
             );
             let prefix = if cond.heldout { "heldout/" } else { "" };
             let unf_codes = to_codes(&unf, &fx, &mut rng);
+            // Drawn in the same order whatever the filter, so the unfiltered photographs of a
+            // scene are the same for every filter.
             let fil_codes = to_codes(&fil, &fx, &mut rng);
             write_png_atomic(
                 &dir.join(format!("{prefix}unfiltered/{}.png", cond.name)),
@@ -293,14 +375,43 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
                 depth,
                 &unf_codes,
             )?;
-            write_png_atomic(
-                &dir.join(format!("{prefix}filtered/{}.png", cond.name)),
-                size,
-                size,
-                3,
-                depth,
-                &fil_codes,
-            )?;
+            if has_filtered {
+                write_png_atomic(
+                    &dir.join(format!("{prefix}filtered/{}.png", cond.name)),
+                    size,
+                    size,
+                    3,
+                    depth,
+                    &fil_codes,
+                )?;
+            }
+            if params.parallel {
+                let par_codes = to_codes(&par, &fx, &mut rng);
+                write_png_atomic(
+                    &dir.join(format!("{prefix}parallel/{}.png", cond.name)),
+                    size,
+                    size,
+                    3,
+                    depth,
+                    &par_codes,
+                )?;
+            }
+            if !cond.heldout {
+                // The true diffuse as the unfiltered camera sees it: exposure, no noise.
+                let clean = Effects {
+                    noise: 0.0,
+                    quantize8: false,
+                    ..fx
+                };
+                write_png_atomic(
+                    &dir.join(format!("truth/diffuse/{}.png", cond.name)),
+                    size,
+                    size,
+                    3,
+                    PngDepth::Sixteen,
+                    &to_codes(&layers.diffuse, &clean, &mut rng),
+                )?;
+            }
             // Mask: 255 where the pixel centre sees the object (like the fixtures' masks).
             let centre = render_surface(
                 &mesh,
@@ -343,22 +454,24 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
         exposure: 1.0,
         ..fx
     };
-    write_png_atomic(
-        &dir.join("white/unfiltered.png"),
-        size,
-        size,
-        3,
-        depth,
-        &to_codes(&w_unf, &clean, &mut rng),
-    )?;
-    write_png_atomic(
-        &dir.join("white/filtered.png"),
-        size,
-        size,
-        3,
-        depth,
-        &to_codes(&w_fil, &clean, &mut rng),
-    )?;
+    if has_filtered {
+        write_png_atomic(
+            &dir.join("white/unfiltered.png"),
+            size,
+            size,
+            3,
+            depth,
+            &to_codes(&w_unf, &clean, &mut rng),
+        )?;
+        write_png_atomic(
+            &dir.join("white/filtered.png"),
+            size,
+            size,
+            3,
+            depth,
+            &to_codes(&w_fil, &clean, &mut rng),
+        )?;
+    }
     // Mesh, JSON documents.
     let written = shapes::capture_mesh(&mesh, params.mesh_faces)?;
     let mesh_path = dir.join("mesh.obj");
@@ -373,19 +486,27 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
         camera: CameraDoc::from(&c.camera),
         light: LightDoc::from(&c.light),
         unfiltered: format!("{prefix}unfiltered/{}.png", c.name),
-        filtered: format!("{prefix}filtered/{}.png", c.name),
+        filtered: has_filtered.then(|| format!("{prefix}filtered/{}.png", c.name)),
+        parallel: params
+            .parallel
+            .then(|| format!("{prefix}parallel/{}.png", c.name)),
+        separation: None,
         turntable_deg: Some(c.deg),
     };
+    // Circular is the format's default: its captures read as they always did.
+    let kind = (params.filter != Filter::Circular).then(|| params.filter.name().to_string());
     let capture = CaptureDoc {
         format: FORMAT.into(),
         mesh: "mesh.obj".into(),
         encoding: Some("srgb".into()),
-        white_reference: Some(WhiteDoc {
+        white_reference: has_filtered.then(|| WhiteDoc {
             unfiltered: "white/unfiltered.png".into(),
             filtered: "white/filtered.png".into(),
         }),
         filtered_gain: None,
         background: None,
+        separation: kind.clone(),
+        analyzer_deg: (params.filter == Filter::Linear).then_some(params.analyzer_deg),
         views: conds
             .iter()
             .filter(|c| !c.heldout)
@@ -396,6 +517,7 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
     crate::io::write_json_atomic(&capture_json, &capture)?;
     let heldout_json = if params.heldout {
         let views = ViewsDoc {
+            separation: kind.clone(),
             views: conds
                 .iter()
                 .filter(|c| c.heldout)
@@ -423,6 +545,9 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
         "params": params,
         "filtered_gain": t.map(|x| 1.0 / x),
         "ks": mats.ks,
+        "filter": params.filter.name(),
+        "ior": params.ior,
+        "diffuse_images": "truth/diffuse/{name}.png",
         "kd_vertices": kd_vertices,
         "sigma_vertices": sigma_vertices,
     });
