@@ -180,21 +180,28 @@ fn truth_texels(
     built: &Built,
     params: &BuildParams,
 ) -> wavetex_geometry::TexelViews {
-    // A capture whose only photographs are the truth: unwrapping it gives the truth per texel.
+    // The capture with the truth in place of the crossed-polarizer photographs (gain 1), each
+    // with the validity of the image it replaces: unwrapping solves it over exactly the pixels
+    // and texels the build solved the separated diffuse over.
     let views: Vec<View> = capture
         .views
         .iter()
         .zip(truth)
-        .map(|(v, t)| View {
-            name: v.name.clone(),
-            camera: v.camera,
-            light: v.light,
-            turntable_deg: v.turntable_deg,
-            unfiltered: t.clone(),
-            separation: SeparationKind::None,
-            filtered: None,
-            parallel: None,
-            unfiltered_path: PathBuf::new(),
+        .map(|(v, t)| {
+            let mut img = t.clone();
+            img.valid
+                .clone_from(&v.filtered.as_ref().unwrap_or(&v.unfiltered).valid);
+            View {
+                name: v.name.clone(),
+                camera: v.camera,
+                light: v.light,
+                turntable_deg: v.turntable_deg,
+                unfiltered: v.unfiltered.clone(),
+                separation: SeparationKind::Circular,
+                filtered: Some(img),
+                parallel: v.parallel.clone(),
+                unfiltered_path: PathBuf::new(),
+            }
         })
         .collect();
     let cap = Capture {
@@ -202,16 +209,16 @@ fn truth_texels(
         encoding: capture.encoding,
         mesh: capture.mesh.clone(),
         gain: [1.0; 3],
-        gain_source: wavetex_capture::spec::GainSource::Unused,
+        gain_source: wavetex_capture::spec::GainSource::Given([1.0; 3]),
         background: capture.background,
-        separation: SeparationKind::None,
+        separation: SeparationKind::Circular,
         analyzer_deg: capture.analyzer_deg,
         views,
         warnings: Vec::new(),
         root: capture.root.clone(),
     };
     let u = unwrap_mesh(&cap, &built.model.mesh, &unwrap_params(params), &|| {});
-    u.unfiltered
+    u.diffuse
 }
 
 /// Diffuse errors of `built` against `truth` (overall, per band).

@@ -10,7 +10,7 @@
 //! for linear); with `parallel`, also transmittance x (`(2 - R_d)` x diffuse + 2 x specular)), the
 //! white reference, the object masks, held-out novel and relit views, and writes `capture.json`
 //! (its `separation` the filter's kind), `heldout.json` and `truth.json`, and the true diffuse
-//! of every captured view (`truth/diffuse/NAME.png`, no noise, 16-bit) for
+//! of every captured view (`truth/diffuse/NAME.exr`, linear float, no noise) for
 //! [`crate::sepreport`]. Deterministic for a seed: the noise of view `k` comes from its own
 //! seeded stream.
 
@@ -397,19 +397,19 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
                 )?;
             }
             if !cond.heldout {
-                // The true diffuse as the unfiltered camera sees it: exposure, no noise.
-                let clean = Effects {
-                    noise: 0.0,
-                    quantize8: false,
-                    ..fx
+                // The true diffuse as the unfiltered camera sees it (exposure, no noise), in
+                // linear float: unclipped where the photographs would saturate.
+                let e = fx.exposure as f32;
+                let truth = crate::Rendered {
+                    width: size,
+                    height: size,
+                    rgb: layers.diffuse.iter().map(|d| d.map(|x| x * e)).collect(),
+                    alpha: vec![1.0; layers.diffuse.len()],
                 };
-                write_png_atomic(
-                    &dir.join(format!("truth/diffuse/{}.png", cond.name)),
-                    size,
-                    size,
-                    3,
-                    PngDepth::Sixteen,
-                    &to_codes(&layers.diffuse, &clean, &mut rng),
+                crate::io::write_rendered_exr(
+                    &dir.join(format!("truth/diffuse/{}.exr", cond.name)),
+                    &truth,
+                    true,
                 )?;
             }
             // Mask: 255 where the pixel centre sees the object (like the fixtures' masks).
@@ -547,7 +547,7 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
         "ks": mats.ks,
         "filter": params.filter.name(),
         "ior": params.ior,
-        "diffuse_images": "truth/diffuse/{name}.png",
+        "diffuse_images": "truth/diffuse/{name}.exr",
         "kd_vertices": kd_vertices,
         "sigma_vertices": sigma_vertices,
     });
