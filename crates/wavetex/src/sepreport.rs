@@ -179,18 +179,23 @@ fn truth_texels(
     truth: &[wavetex_capture::ImageRgb],
     built: &Built,
     params: &BuildParams,
+    method: Separation,
 ) -> wavetex_geometry::TexelViews {
     // The capture with the truth in place of the crossed-polarizer photographs (gain 1), each
-    // with the validity of the image it replaces: unwrapping solves it over exactly the pixels
-    // and texels the build solved the separated diffuse over.
+    // with the validity of the image the method's diffuse came from (the filtered photograph
+    // for a polarizer separation, else the unfiltered one): unwrapping solves it over exactly the
+    // pixels and texels the build solved the separated diffuse over.
     let views: Vec<View> = capture
         .views
         .iter()
         .zip(truth)
         .map(|(v, t)| {
             let mut img = t.clone();
-            img.valid
-                .clone_from(&v.filtered.as_ref().unwrap_or(&v.unfiltered).valid);
+            let source = match (&v.filtered, method.needs_filtered()) {
+                (Some(f), true) => f,
+                _ => &v.unfiltered,
+            };
+            img.valid.clone_from(&source.valid);
             View {
                 name: v.name.clone(),
                 camera: v.camera,
@@ -325,7 +330,7 @@ pub fn separation_report(
                 within_tolerance: None,
             },
             Ok((built, within)) => {
-                let tt = truth_texels(capture, &truth, &built, &bp);
+                let tt = truth_texels(capture, &truth, &built, &bp, m);
                 let (all, bands) = errors(capture, &built, &tt, params.bands_deg);
                 let rmse = score(&built.model, &targets, &RenderOptions::default())?
                     .0

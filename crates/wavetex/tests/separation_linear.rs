@@ -1,0 +1,142 @@
+//! Linear and circular polarizers on the same synthetic scene (issue #17): `synth --filter`
+//! writes captures whose `separation` kind and images read back as declared, and on a sphere
+//! (a grazing-view band at its rim) `--separation linear`, which undoes the diffuse reflection's
+//! Fresnel polarization, recovers the true diffuse better than treating the crossed linear
+//! photographs as circular ones; circular polarizers make that error vanish at grazing views.
+
+use wavetex::polarization::Filter;
+use wavetex::sepreport::{separation_report, MethodReport, SepReportParams};
+use wavetex::synth::{synthesize, Shape, SynthParams};
+use wavetex::{build, BuildParams, NoProgress, Separation};
+use wavetex_capture::spec::SeparationKind;
+use wavetex_capture::Capture;
+
+fn scene(filter: Filter, parallel: bool) -> SynthParams {
+    let mut p = SynthParams {
+        shape: Shape::Sphere,
+        rings: 12,
+        views: 8,
+        heldout: false,
+        filter,
+        parallel,
+        seed: 3,
+        ..SynthParams::default()
+    };
+    p.rig.size = 40;
+    p
+}
+
+fn report(cap: &Capture) -> Vec<MethodReport> {
+    separation_report(
+        cap,
+        &SepReportParams {
+            methods: vec![Separation::Circular, Separation::Linear],
+            ..SepReportParams::default()
+        },
+        &NoProgress,
+    )
+    .expect("report")
+    .methods
+}
+
+#[test]
+fn synth_filters_round_trip_through_the_capture_format() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (filter, parallel, kind) in [
+        (Filter::Circular, false, SeparationKind::Circular),
+        (Filter::Linear, true, SeparationKind::Linear),
+        (Filter::None, false, SeparationKind::None),
+    ] {
+        let dir = tmp.path().join(filter.name());
+        synthesize(&dir, &scene(filter, parallel)).expect("synthesize");
+        let cap = Capture::open(&dir).expect("open");
+        assert_eq!(cap.separation, kind);
+        assert_eq!(cap.uniform_separation(), Some(kind));
+        for v in &cap.views {
+            assert_eq!(v.separation, kind);
+            assert_eq!(v.filtered.is_some(), kind != SeparationKind::None);
+            assert_eq!(v.parallel.is_some(), parallel);
+        }
+        let text = std::fs::read_to_string(dir.join("capture.json")).unwrap();
+        // The default kind is not written: a circular capture reads as it always did.
+        assert_eq!(text.contains("\"separation\""), kind != SeparationKind::Circular);
+        if kind == SeparationKind::None {
+            // No filtered photographs: the polarizer separations are refused, naming the field.
+            let e = build(&cap, &BuildParams::default(), &NoProgress).unwrap_err();
+            assert!(e.to_string().contains("--separation color"), "{e}");
+            let e = build(
+                &cap,
+                &BuildParams {
+                    separation: Some(Separation::Linear),
+                    ..BuildParams::default()
+                },
+                &NoProgress,
+            )
+            .unwrap_err();
+            assert!(e.to_string().contains("views[0].filtered"), "{e}");
+        }
+    }
+}
+
+#[test]
+fn linear_separation_beats_treating_linear_filters_as_circular() {
+    let tmp = tempfile::tempdir().unwrap();
+    let lin_dir = tmp.path().join("linear");
+    let circ_dir = tmp.path().join("circular");
+    synthesize(&lin_dir, &scene(Filter::Linear, false)).expect("synthesize");
+    synthesize(&circ_dir, &scene(Filter::Circular, false)).expect("synthesize");
+    let lin = report(&Capture::open(&lin_dir).expect("open"));
+    let circ = report(&Capture::open(&circ_dir).expect("open"));
+    let (as_circular, linear) = (&lin[0], &lin[1]);
+    let all = |m: &MethodReport| m.all.expect("ran").rmse;
+    let grazing = |m: &MethodReport| m.bands[2];
+    eprintln!(
+        "linear filters: as circular {:.4} (>80: {:.4}), linear {:.4} (>80: {:.4}); circular filters {:.4} (>80: {:.4})",
+        all(as_circular),
+        grazing(as_circular).rmse,
+        all(linear),
+        grazing(linear).rmse,
+        all(&circ[0]),
+        grazing(&circ[0]).rmse
+    );
+    assert!(grazing(as_circular).texel_views > 100, "no grazing band");
+    assert!(all(linear) < 0.5 * all(as_circular));
+    assert!(grazing(linear).rmse < grazing(as_circular).rmse);
+    // Circular filters pass the polarized part of the diffuse: nearly no error at grazing views,
+    // far below the crossed linear filters' (the paper's argument).
+    assert!(grazing(&circ[0]).rmse < 0.1 * grazing(as_circular).rmse);
+    // The error of the plain crossed-linear split grows toward grazing views.
+    assert!(as_circular.bands[0].relative < as_circular.bands[2].relative);
+}
+
+#[test]
+fn the_parallel_image_gives_the_same_split_in_the_ideal_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let one = tmp.path().join("one");
+    let two = tmp.path().join("two");
+    synthesize(&one, &scene(Filter::Linear, false)).expect("synthesize");
+    synthesize(&two, &scene(Filter::Linear, true)).expect("synthesize");
+    let params = BuildParams {
+        separation: Some(Separation::Linear),
+        ..BuildParams::default()
+    };
+    let a = build(&Capture::open(&one).unwrap(), &params, &NoProgress).expect("build");
+    let b = build(&Capture::open(&two).unwrap(), &params, &NoProgress).expect("build");
+    // gain/2 (I_par - I_crossed) = I_unfiltered - gain I_crossed without noise: the same
+    // specular up to the 16-bit quantization of three images.
+    let (mut se, mut ss, mut n) = (0.0f64, 0.0f64, 0usize);
+    for k in 0..a.encoder.weight.len() {
+        if a.encoder.weight[k] <= 0.0 || b.encoder.weight[k] <= 0.0 {
+            continue;
+        }
+        for c in 0..3 {
+            let (x, y) = (a.encoder.specular.data[k][c], b.encoder.specular.data[k][c]);
+            se += f64::from(x - y).powi(2);
+            ss += f64::from(x).powi(2);
+            n += 1;
+        }
+    }
+    assert!(n > 1000);
+    let rel = (se / ss).sqrt();
+    assert!(rel < 0.02, "two-image specular differs by {rel:.4} (relative)");
+}
