@@ -546,8 +546,7 @@ pub fn parse_capture_with(file: &Path, params: &ReadParams) -> Result<CaptureSpe
             ))
         }
     };
-    let separation = parse_kind(file, "separation", raw.separation.as_deref())?
-        .unwrap_or_default();
+    let separation = parse_kind(file, "separation", raw.separation.as_deref())?.unwrap_or_default();
     if raw.mesh.is_empty() {
         return Err(CaptureError::invalid(file, "mesh", "empty mesh path"));
     }
@@ -630,9 +629,7 @@ fn parse_kind(
             CaptureError::unsupported(
                 file,
                 json_path,
-                format!(
-                    "unknown separation {s:?}, expected \"circular\", \"linear\" or \"none\""
-                ),
+                format!("unknown separation {s:?}, expected \"circular\", \"linear\" or \"none\""),
             )
         }),
     }

@@ -52,7 +52,11 @@ fn a_document_without_separation_reads_as_circular() {
     assert_eq!(s.analyzer_deg, 0.0);
     for v in &s.views {
         assert_eq!(v.separation, SeparationKind::Circular);
-        assert!(v.filtered.as_ref().unwrap().ends_with(format!("filtered/{}.png", v.name)));
+        assert!(v
+            .filtered
+            .as_ref()
+            .unwrap()
+            .ends_with(format!("filtered/{}.png", v.name)));
         assert!(v.parallel.is_none());
     }
 }
@@ -64,10 +68,20 @@ fn each_kind_needs_its_images_and_errors_name_the_field() {
     // circular without a filtered photo
     let mut d = doc(vec![view("000"), view("001"), view("002"), view("003")]);
     d["views"][3].as_object_mut().unwrap().remove("filtered");
-    refused(dir, &d, "views[3].filtered", &["missing", "\"circular\"", "--separation color"]);
+    refused(
+        dir,
+        &d,
+        "views[3].filtered",
+        &["missing", "\"circular\"", "--separation color"],
+    );
     // linear likewise, declared per view
     d["views"][3]["separation"] = json!("linear");
-    refused(dir, &d, "views[3].filtered", &["views[3].separation", "\"linear\""]);
+    refused(
+        dir,
+        &d,
+        "views[3].filtered",
+        &["views[3].separation", "\"linear\""],
+    );
     // none: no filtered photo, and one given is refused
     d["views"][3]["separation"] = json!("none");
     let s = parse(dir, &d).unwrap();
@@ -80,11 +94,20 @@ fn each_kind_needs_its_images_and_errors_name_the_field() {
     // parallel only with linear
     let mut d = doc(vec![view("000")]);
     d["views"][0]["parallel"] = json!("parallel/000.png");
-    refused(dir, &d, "views[0].parallel", &["\"linear\"", "\"circular\""]);
+    refused(
+        dir,
+        &d,
+        "views[0].parallel",
+        &["\"linear\"", "\"circular\""],
+    );
     d["separation"] = json!("linear");
     let s = parse(dir, &d).unwrap();
     assert_eq!(s.separation, SeparationKind::Linear);
-    assert!(s.views[0].parallel.as_ref().unwrap().ends_with("parallel/000.png"));
+    assert!(s.views[0]
+        .parallel
+        .as_ref()
+        .unwrap()
+        .ends_with("parallel/000.png"));
     d["views"][0]["parallel"] = json!("");
     refused(dir, &d, "views[0].parallel", &["empty path"]);
     // unknown kinds
@@ -102,7 +125,9 @@ fn each_kind_needs_its_images_and_errors_name_the_field() {
     assert_eq!(parse(dir, &d).unwrap().analyzer_deg, 30.0);
     let text = serde_json::to_string(&d).unwrap().replace("30.0", "NaN");
     std::fs::write(dir.join("capture.json"), text).unwrap();
-    let e = parse_capture(&dir.join("capture.json")).unwrap_err().to_string();
+    let e = parse_capture(&dir.join("capture.json"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("analyzer_deg"), "{e}");
 }
 

@@ -372,7 +372,11 @@ pub struct SeparationReportArgs {
     /// Synthetic capture folder (with `truth.json` and its true diffuse images).
     pub capture: PathBuf,
     /// Separations to compare, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "circular,linear,color,multiview")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "circular,linear,color,multiview"
+    )]
     pub methods: Vec<String>,
     /// Build every method to this file size (bytes; bisection on keep) instead of at --keep.
     #[arg(long)]

@@ -16,8 +16,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
 use wavetex_capture::solve::SolveParams;
-use wavetex_capture::unwrap::{unwrap_mesh, UnwrapParams, Unwrapped};
 use wavetex_capture::spec::SeparationKind;
+use wavetex_capture::unwrap::{unwrap_mesh, UnwrapParams, Unwrapped};
 use wavetex_capture::Capture;
 use wavetex_codec::container::Container;
 use wavetex_codec::mesh::{encode_mesh, MeshParams};
@@ -40,8 +40,7 @@ use crate::sections::{
     decode_params, encode_atlas, encode_atlas_classes, encode_conditions, encode_params, ParamSteps,
 };
 use crate::separation::{
-    correct_linear, separate, LinearInput, Separated, Separation, SeparationInput,
-    SeparationParams,
+    correct_linear, separate, LinearInput, Separated, Separation, SeparationInput, SeparationParams,
 };
 use crate::surface::{
     decode_params_surface, encode_params_surface, encode_surface, surface_weights, SurfaceParams,

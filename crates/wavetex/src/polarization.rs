@@ -243,9 +243,10 @@ mod tests {
             let r = crossed(Filter::Linear, p, c2).expect("linear");
             assert!((out - r.diffuse).abs() < 1e-12, "psi {psi}: {out} vs {r:?}");
             // Parallel analyzer: turned by 90 degrees.
-            let out_par = apply(&linear_polarizer(std::f64::consts::FRAC_PI_2), &partial(p, psi))
-                [0]
-                / ref_out;
+            let out_par = apply(
+                &linear_polarizer(std::f64::consts::FRAC_PI_2),
+                &partial(p, psi),
+            )[0] / ref_out;
             assert!((out_par - parallel_linear(p, c2).diffuse).abs() < 1e-12);
             // Circular analyzer (QWP at 0, linear polarizer at 45 degrees): independent of psi.
             let qwp = quarter_wave(0.0);
@@ -264,7 +265,10 @@ mod tests {
         assert!(apply(&lp, &polarized_v)[0].abs() < 1e-12);
         let polarized_h = apply(&lp, &unpolarized);
         let par = apply(&lp, &polarized_h)[0] / ref_out;
-        assert!((par - parallel_linear(0.3, 0.2).specular).abs() < 1e-12, "{par}");
+        assert!(
+            (par - parallel_linear(0.3, 0.2).specular).abs() < 1e-12,
+            "{par}"
+        );
         let qwp = quarter_wave(0.0);
         let lp45 = linear_polarizer(std::f64::consts::FRAC_PI_4);
         let one_hand = [1.0, 0.0, 0.0, 1.0];
@@ -273,8 +277,14 @@ mod tests {
         let b = apply(&lp45, &apply(&qwp, &other))[0];
         assert!(a.abs() < 1e-12 || b.abs() < 1e-12, "{a} {b}");
         assert!((a + b - 1.0).abs() < 1e-12);
-        assert_eq!(crossed(Filter::Linear, p, 1.0).map(|r| r.specular), Some(0.0));
-        assert_eq!(crossed(Filter::Circular, p, 1.0).map(|r| r.specular), Some(0.0));
+        assert_eq!(
+            crossed(Filter::Linear, p, 1.0).map(|r| r.specular),
+            Some(0.0)
+        );
+        assert_eq!(
+            crossed(Filter::Circular, p, 1.0).map(|r| r.specular),
+            Some(0.0)
+        );
         assert!(crossed(Filter::None, p, 1.0).is_none());
     }
 

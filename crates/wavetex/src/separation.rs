@@ -214,8 +214,7 @@ fn check(params: &SeparationParams) -> Result<(), SeparationError> {
             format!("must be in [0, 90), got {}", params.min_angle_deg),
         );
     }
-    if !(params.linear_ior == 0.0 || (params.linear_ior.is_finite() && params.linear_ior > 1.0))
-    {
+    if !(params.linear_ior == 0.0 || (params.linear_ior.is_finite() && params.linear_ior > 1.0)) {
         return bad(
             "linear_ior",
             format!(

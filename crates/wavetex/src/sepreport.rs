@@ -277,7 +277,11 @@ fn errors(
             to_deg,
             texel_views: a[2] as usize,
             rmse: if n > 0.0 { (a[0] / n).sqrt() } else { 0.0 },
-            relative: if a[1] > 0.0 { (a[0] / a[1]).sqrt() } else { 0.0 },
+            relative: if a[1] > 0.0 {
+                (a[0] / a[1]).sqrt()
+            } else {
+                0.0
+            },
         }
     };
     let per: Vec<BandError> = (0..3)
@@ -314,8 +318,14 @@ pub fn separation_report(
             ..params.build.clone()
         };
         let result = match params.target_bytes {
-            Some(n) => build_to_target(capture, &bp, RateTarget::Bytes(n), &params.rate, &NoProgress)
-                .map(|(b, r)| (b, Some(r.within_tolerance))),
+            Some(n) => build_to_target(
+                capture,
+                &bp,
+                RateTarget::Bytes(n),
+                &params.rate,
+                &NoProgress,
+            )
+            .map(|(b, r)| (b, Some(r.within_tolerance))),
             None => build(capture, &bp, &NoProgress).map(|b| (b, None)),
         };
         let report = match result {
@@ -399,7 +409,12 @@ impl std::fmt::Display for SeparationReport {
         let cell = |b: &BandError| {
             format!(
                 "{:>18}",
-                format!("{:.4} ({:.1}%; {})", b.rmse, 100.0 * b.relative, b.texel_views)
+                format!(
+                    "{:.4} ({:.1}%; {})",
+                    b.rmse,
+                    100.0 * b.relative,
+                    b.texel_views
+                )
             )
         };
         for m in &self.methods {

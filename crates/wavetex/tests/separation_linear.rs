@@ -59,7 +59,10 @@ fn synth_filters_round_trip_through_the_capture_format() {
         }
         let text = std::fs::read_to_string(dir.join("capture.json")).unwrap();
         // The default kind is not written: a circular capture reads as it always did.
-        assert_eq!(text.contains("\"separation\""), kind != SeparationKind::Circular);
+        assert_eq!(
+            text.contains("\"separation\""),
+            kind != SeparationKind::Circular
+        );
         if kind == SeparationKind::None {
             // No filtered photographs: the polarizer separations are refused, naming the field.
             let e = build(&cap, &BuildParams::default(), &NoProgress).unwrap_err();
@@ -138,5 +141,8 @@ fn the_parallel_image_gives_the_same_split_in_the_ideal_model() {
     }
     assert!(n > 1000);
     let rel = (se / ss).sqrt();
-    assert!(rel < 0.02, "two-image specular differs by {rel:.4} (relative)");
+    assert!(
+        rel < 0.02,
+        "two-image specular differs by {rel:.4} (relative)"
+    );
 }

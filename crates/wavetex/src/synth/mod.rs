@@ -354,9 +354,7 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
                         layers.crossed_diffuse[i],
                         layers.specular[i],
                     );
-                    std::array::from_fn(|c| {
-                        t[c] as f32 * (2.0 * d[c] - dc[c] + (2.0 - l) * s[c])
-                    })
+                    std::array::from_fn(|c| t[c] as f32 * (2.0 * d[c] - dc[c] + (2.0 - l) * s[c]))
                 })
                 .collect();
             let mut rng = ChaCha8Rng::seed_from_u64(
