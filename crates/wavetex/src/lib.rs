@@ -26,12 +26,14 @@ pub mod fitdump;
 pub mod io;
 pub mod model;
 pub mod normalmap;
+pub mod polarization;
 pub mod progress;
 pub mod rate;
 pub mod report;
 pub mod residual;
 pub mod sections;
 pub mod separation;
+pub mod sepreport;
 pub mod sequence;
 pub mod surface;
 #[cfg(feature = "synth")]
