@@ -33,7 +33,7 @@ fn check_gain(fixture: &str) {
     }
     for v in &cap.views {
         assert_eq!(v.unfiltered.width, v.camera.width);
-        assert_eq!(v.filtered.height, v.camera.height);
+        assert_eq!(v.filtered.as_ref().map(|f| f.height), Some(v.camera.height));
     }
 }
 

@@ -413,7 +413,10 @@ fn fixture_import_round_trip() {
             };
             assert!((pa - pb).norm() < 1e-6, "{}: light {pa} vs {pb}", a.name);
             assert_eq!(a.unfiltered.data, b.unfiltered.data);
-            assert_eq!(a.filtered.data, b.filtered.data);
+            assert_eq!(
+                a.filtered.as_ref().map(|i| &i.data),
+                b.filtered.as_ref().map(|i| &i.data)
+            );
         }
         assert_eq!(cap.gain, orig.gain);
         eprintln!("fixture import {k}: largest camera difference {worst:e}");

@@ -110,7 +110,9 @@ fn synthetic_capture() -> Capture {
                 },
                 turntable_deg: None,
                 unfiltered: img,
-                filtered,
+                separation: wavetex_capture::spec::SeparationKind::Circular,
+                filtered: Some(filtered),
+                parallel: None,
                 unfiltered_path: std::path::PathBuf::new(),
             }
         })
@@ -122,6 +124,8 @@ fn synthetic_capture() -> Capture {
         gain: [2.0; 3],
         gain_source: GainSource::Given([2.0; 3]),
         background: [0.0; 3],
+        separation: wavetex_capture::spec::SeparationKind::Circular,
+        analyzer_deg: 0.0,
         views,
         warnings: Vec::new(),
         root: None,

@@ -49,6 +49,7 @@ pub struct EvalArgs {
     /// of its own), pca (per patch, Eigen-Texture), pca-class (one basis per
     /// patch size class), tucker (N-mode SVD over views x texels x colour), tucker-class (one per patch size class), dct (3-D per patch),
     /// laplacian (pyramid per patch sequence). One curve per codec in report.json and the plots.
+    /// The builds then code a linear residual (--residual-domain linear), as every codec does.
     #[arg(long)]
     pub codec: Option<String>,
     /// With --codec: also code the unwrapped images themselves without a reflection model (as

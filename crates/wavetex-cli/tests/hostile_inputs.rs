@@ -242,7 +242,9 @@ fn eval_prints_the_capture_warnings_and_keeps_them_in_the_report() {
         "{err}"
     );
     let report = read_json(&out_dir.join("report.json"));
-    let warnings = report["warnings"].as_array().expect("warnings in report.json");
+    let warnings = report["warnings"]
+        .as_array()
+        .expect("warnings in report.json");
     assert!(
         warnings.iter().any(|w| w
             .as_str()
@@ -251,7 +253,11 @@ fn eval_prints_the_capture_warnings_and_keeps_them_in_the_report() {
     );
     // --quiet prints only errors.
     let out = ok(&["eval", s(&cap), "--keep", "2", "-o", s(&out_dir), "--quiet"]);
-    assert!(out.stderr.is_empty(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]

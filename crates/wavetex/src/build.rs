@@ -913,8 +913,7 @@ pub fn build(
         if domain == ResidualDomain::Srgb {
             // The reference the decoder will compute: the decoded mesh, atlas, parameters and
             // conditions (`conds` went through COND's f32 above, and `lit` was tested on them).
-            let reference =
-                reference_texels(&mesh, atlas, &decoded, &conds, Shadows::Given(&lit));
+            let reference = reference_texels(&mesh, atlas, &decoded, &conds, Shadows::Given(&lit));
             return code_residual(
                 atlas,
                 &residual,
@@ -925,7 +924,9 @@ pub fn build(
                 params,
             );
         }
-        code_residual(atlas, &residual, &weight, &surface_w, circular, None, params)
+        code_residual(
+            atlas, &residual, &weight, &surface_w, circular, None, params,
+        )
     })?;
     // 7. Container.
     let (w, h) = capture.image_size();

@@ -109,7 +109,11 @@ pub fn reference_texels(
     // A few views at a time, so that the shadow maps in flight stay bounded whatever the
     // thread count (the decoder's memory estimate counts them).
     if let Shadows::Given(lit) = shadows {
-        assert_eq!(lit.len(), conditions.len() * nt, "one shadow test per texel-view");
+        assert_eq!(
+            lit.len(),
+            conditions.len() * nt,
+            "one shadow test per texel-view"
+        );
     }
     for (k, (chunk, rows)) in conditions
         .chunks(REFERENCE_VIEWS_IN_FLIGHT)
@@ -183,7 +187,10 @@ mod tests {
             assert!(y > prev, "not increasing at {x}");
             prev = y;
             let back = srgb_decode(y);
-            assert!((back - x).abs() <= 1e-6 + 1e-5 * x.abs(), "{x} -> {y} -> {back}");
+            assert!(
+                (back - x).abs() <= 1e-6 + 1e-5 * x.abs(),
+                "{x} -> {y} -> {back}"
+            );
         }
         // Continuous at the knee, and the standard values.
         let below = srgb_encode(LINEAR_KNEE);
@@ -223,11 +230,18 @@ mod tests {
         let mut r = linear.clone();
         to_display(&mut r, &reference, 0.0);
         // The same linear error weighs more on a dark texel than on a bright one.
-        assert!(r.data[3][1].abs() > 5.0 * r.data[5][1].abs(), "{:?}", r.data);
+        assert!(
+            r.data[3][1].abs() > 5.0 * r.data[5][1].abs(),
+            "{:?}",
+            r.data
+        );
         from_display(&mut r, &reference, 0.0);
         for (a, b) in r.data.iter().zip(&linear.data) {
             for c in 0..3 {
-                assert!((a[c] - b[c]).abs() <= 2e-6 + 1e-5 * b[c].abs(), "{a:?} vs {b:?}");
+                assert!(
+                    (a[c] - b[c]).abs() <= 2e-6 + 1e-5 * b[c].abs(),
+                    "{a:?} vs {b:?}"
+                );
             }
         }
     }

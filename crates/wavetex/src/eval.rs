@@ -793,10 +793,15 @@ mod run {
             .collect();
         for &keep in &keeps {
             let t = std::time::Instant::now();
-            let build_params = BuildParams {
+            let mut build_params = BuildParams {
                 keep,
                 ..params.build.clone()
             };
+            if !params.codecs.is_empty() || params.raw {
+                // Table 1 compares codecs on one residual: every codec of `crate::table1`
+                // codes the linear residual, so the build's own does too.
+                build_params.residual_domain = crate::ResidualDomain::Linear;
+            }
             let built = build(&capture, &build_params, progress)?;
             let build_s = t.elapsed().as_secs_f64();
             let t = std::time::Instant::now();

@@ -472,17 +472,25 @@ fn reserve_for_meta(
     Limits::check_count("views", views, MAX_VIEWS as u64, "the format's MAX_VIEWS")?;
     budget.reserve(
         format!("a model of {texels} texels, {views} views and {components} residual components"),
-        decode_estimate(texels, views, components),
-    )?;
-    if meta.residual_domain != ResidualDomain::Linear {
-        // The display domain's reference: shadow maps of the captured lights, a few at a time.
-        let r = u64::from(meta.shadow_resolution.unwrap_or(0).min(MAX_SHADOW_RESOLUTION));
-        budget.reserve(
-            format!("{REFERENCE_VIEWS_IN_FLIGHT} shadow maps of {r} x {r}"),
-            REFERENCE_VIEWS_IN_FLIGHT as u64 * r * r * 4,
-        )?;
+        meta_decode_estimate(meta, components),
+    )
+}
+
+/// [`decode_estimate`] for the counts of `meta`, plus, for a residual in display units
+/// ([`crate::display`]), the shadow maps its reference values are computed with
+/// ([`REFERENCE_VIEWS_IN_FLIGHT`] at a time); the reference values themselves fit in the
+/// residual decoder's transient share.
+pub fn meta_decode_estimate(meta: &Meta, components: u64) -> u64 {
+    let base = decode_estimate(meta.texels as u64, meta.views as u64, components);
+    if meta.residual_domain == ResidualDomain::Linear {
+        return base;
     }
-    Ok(())
+    let r = u64::from(
+        meta.shadow_resolution
+            .unwrap_or(0)
+            .min(MAX_SHADOW_RESOLUTION),
+    );
+    base.saturating_add(REFERENCE_VIEWS_IN_FLIGHT as u64 * r * r * 4)
 }
 
 /// Names the section whose decoder failed, so a user learns which part of the file is damaged.

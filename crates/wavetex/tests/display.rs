@@ -57,7 +57,10 @@ fn the_display_domain_is_written_as_format_5_and_linear_as_before() {
     let lin = build(&cap, &params(ResidualDomain::Linear, 2.0), &NoProgress).unwrap();
     assert_eq!(lin.model.meta.format, "wavetex-model/3");
     let meta = String::from_utf8_lossy(&lin.bytes);
-    assert!(!meta.contains("residual_domain"), "a linear file names no domain");
+    assert!(
+        !meta.contains("residual_domain"),
+        "a linear file names no domain"
+    );
     let srgb = build(&cap, &params(ResidualDomain::Srgb, 2.0), &NoProgress).unwrap();
     assert_eq!(srgb.model.meta.shadow_resolution, Some(1024));
     // Decoding again gives the same model.

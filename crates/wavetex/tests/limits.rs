@@ -12,7 +12,7 @@
 use std::sync::OnceLock;
 use std::time::Instant;
 
-use wavetex::model::{decode_estimate, Meta};
+use wavetex::model::{decode_estimate, meta_decode_estimate, Meta};
 use wavetex::synth::{synthesize, SynthParams};
 use wavetex::{build, BuildParams, Layout, Limits, Model, NoProgress, ResidualMode};
 use wavetex_capture::Capture;
@@ -178,8 +178,9 @@ fn atlas_bomb_with_agreeing_metadata_is_refused_before_allocating() {
     let bytes = model();
     let (bomb, texels) = atlas_bomb(bytes, 256, true);
     assert!(bomb.len() < 64 << 10, "a small file: {} bytes", bomb.len());
-    let views = meta_of(&Container::from_bytes(&bomb).expect("container")).views as u64;
-    let need = decode_estimate(texels, views, 1);
+    let meta = meta_of(&Container::from_bytes(&bomb).expect("container"));
+    assert_eq!(meta.texels as u64, texels, "the metadata agrees");
+    let need = meta_decode_estimate(&meta, 1);
     assert!(need > Limits::default().max_alloc, "the bomb asks {need} B");
     let t = Instant::now();
     let (res, peak) = measured(|| Model::from_bytes(&bomb));
@@ -307,7 +308,7 @@ fn normal_models_decode_within_their_estimate() {
         } else {
             1
         };
-        let model_est = decode_estimate(meta.texels as u64, meta.views as u64, comps);
+        let model_est = meta_decode_estimate(&meta, comps);
         let (res, peak) = measured(|| Model::from_bytes(&bytes));
         let m = res.expect("a normal model decodes");
         let mesh_est = wavetex_codec::mesh::decode_estimate(

@@ -24,7 +24,12 @@ fn built() -> &'static (tempfile::TempDir, Capture, Built) {
         p.rings = 8;
         synthesize(tmp.path(), &p).expect("synthesize");
         let cap = Capture::open(tmp.path()).expect("open");
-        let b = build(&cap, &BuildParams::default(), &NoProgress).expect("build");
+        // The Table 1 codecs code the linear residual (`eval --codec` builds so too).
+        let p = BuildParams {
+            residual_domain: wavetex::ResidualDomain::Linear,
+            ..BuildParams::default()
+        };
+        let b = build(&cap, &p, &NoProgress).expect("build");
         (tmp, cap, b)
     })
 }
