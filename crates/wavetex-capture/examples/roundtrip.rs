@@ -35,6 +35,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         use Silhouette::*;
         use UnwrapMethod::*;
         configs.extend([
+            (
+                d.atlas.texels_per_pixel,
+                None,
+                LeastSquares,
+                Exclude,
+                0.05,
+                8,
+            ),
+            (
+                d.atlas.texels_per_pixel,
+                None,
+                LeastSquares,
+                EstimateBackground,
+                0.05,
+                8,
+            ),
             (d.atlas.texels_per_pixel, None, Bilinear, Exclude, 0.05, 8),
             (0.444, None, LeastSquares, Exclude, 0.05, 8),
             (0.444, None, LeastSquares, Exclude, 0.02, 16),

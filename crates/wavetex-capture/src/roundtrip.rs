@@ -1,6 +1,7 @@
 //! Round-trip measurement: render each view's unwrapped unfiltered texels back through the
-//! [`SampleMatrix`] (plus the true input background for uncovered parts of pixels: a resampling
-//! diagnostic, not a model score) and compare with
+//! [`SampleMatrix`] (plus, for uncovered parts of pixels, the background the unwrapping fitted
+//! against: the declared one for [`Silhouette::Known`], else the input image itself, a
+//! resampling diagnostic, not a model score) and compare with
 //! the input over object pixels, as RMSE in 8-bit sRGB units (unrounded). This is the resampling
 //! floor that later compression sits on.
 
@@ -8,7 +9,7 @@ use rayon::prelude::*;
 
 use crate::capture::Capture;
 use crate::image::{linear_to_srgb, ImageRgb};
-use crate::unwrap::{view_operator, Unwrapped};
+use crate::unwrap::{view_operator, Silhouette, Unwrapped};
 
 /// Round-trip error of one view.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,8 +35,8 @@ pub struct RoundTrip {
     pub texels_per_object_pixel: f64,
 }
 
-/// Renders view `view` of the unwrapped unfiltered atlas back into its camera, with the input
-/// image as background where pixels are not fully covered.
+/// Renders view `view` of the unwrapped unfiltered atlas back into its camera, over the
+/// background the unwrapping used where pixels are not fully covered (see the module doc).
 pub fn render_unfiltered(capture: &Capture, unwrapped: &Unwrapped, view: usize) -> ImageRgb {
     let v = &capture.views[view];
     let (_, a) = view_operator(
@@ -49,7 +50,10 @@ pub fn render_unfiltered(capture: &Capture, unwrapped: &Unwrapped, view: usize) 
     a.apply(texels, &mut out.data);
     for (p, o) in out.data.iter_mut().enumerate() {
         let bgw = 1.0 - a.coverage(p);
-        let bg = v.unfiltered.data[p];
+        let bg = match unwrapped.params.silhouette {
+            Silhouette::Known(g) => g,
+            _ => v.unfiltered.data[p],
+        };
         for c in 0..3 {
             o[c] += bgw * bg[c];
         }

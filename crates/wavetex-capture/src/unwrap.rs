@@ -14,9 +14,10 @@
 //!
 //! with a few conjugate-gradient steps from `x0` over the texels visible in the view, so that
 //! rendering the atlas back reproduces the view. `m_p` marks pixels that carry a measurement: valid
-//! in the image and covered by the object; partially covered silhouette pixels either are excluded
-//! ([`Silhouette::Exclude`]) or have their unknown background `bg_p` estimated from the nearest
-//! uncovered pixels ([`Silhouette::EstimateBackground`]).
+//! in the image and covered by the object; partially covered silhouette pixels enter with the
+//! background `bg_p` the model is rendered over, the capture's declared one
+//! ([`Silhouette::CaptureBackground`], the default), or are excluded ([`Silhouette::Exclude`]), or
+//! have `bg_p` estimated from the nearest uncovered pixels ([`Silhouette::EstimateBackground`]).
 //!
 //! Weights: a texel-view has weight 1 when the texel is visible (used, front-facing, unoccluded,
 //! inside the image) and the pixel nearest its projection is valid (unsaturated) in both images,
@@ -43,16 +44,31 @@ pub enum UnwrapMethod {
     Bilinear,
 }
 
-/// Treatment of partially covered (silhouette) pixels in the least-squares fit. Measured on
-/// spot-36 (2.96 texels per object pixel, 16 solver steps): `Exclude` 2.40, `EstimateBackground`
-/// 2.48 RMSE, so `Exclude` is the default.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Treatment of partially covered (silhouette) pixels in the least-squares fit.
+///
+/// The default is [`Silhouette::CaptureBackground`]: a rendering of the model is composited over
+/// the capture's declared background where it covers a pixel only partly (that is how `eval`
+/// scores it), so the fit that makes the rendering reproduce the view uses the same forward model.
+/// Measured on spot-36 (`cargo run --release -p wavetex --example err_where -- CAPTURE 100`,
+/// default build, keep 100; docs/RESULTS.md "Silhouette pixels"): input RMSE 2.13 with
+/// [`Silhouette::Exclude`] (the partly covered pixels, 3.6% of the object's pixels, carried 61% of
+/// the squared error at RMSE 8.7), 1.90 with [`Silhouette::EstimateBackground`] (the photographs
+/// show a lit turntable behind the object's lower edge, which that estimate removes and a
+/// rendering over the declared black does not show), 1.42 with the declared background.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Silhouette {
     /// Only pixels with full coverage enter the fit.
     Exclude,
     /// Pixels with coverage > 0 enter the fit, with the background estimated as the mean of the
     /// uncovered pixels within a 5 x 5 window (excluded when there is none).
     EstimateBackground,
+    /// Pixels with coverage > 0 enter the fit over this background (linear RGB), so that
+    /// rendering the atlas over it reproduces the view, silhouette pixels included, whatever
+    /// else the photograph shows behind the object there.
+    Known([f32; 3]),
+    /// [`Silhouette::Known`] with the capture's declared `background` (black when not given):
+    /// the background the model is composited over when it is rendered and scored.
+    CaptureBackground,
 }
 
 /// Parameters of [`unwrap`].
@@ -70,6 +86,18 @@ pub struct UnwrapParams {
     pub atlas: AtlasParams,
 }
 
+impl UnwrapParams {
+    /// These parameters with [`Silhouette::CaptureBackground`] replaced by the capture's
+    /// declared background.
+    pub fn for_capture(&self, capture: &Capture) -> UnwrapParams {
+        let mut p = self.clone();
+        if p.silhouette == Silhouette::CaptureBackground {
+            p.silhouette = Silhouette::Known(capture.background);
+        }
+        p
+    }
+}
+
 /// The pipeline's atlas density: [`wavetex_geometry::atlas::DEFAULT_TEXELS_PER_PIXEL`] (one
 /// constant, also `AtlasParams::default()`'s).
 pub use wavetex_geometry::atlas::DEFAULT_TEXELS_PER_PIXEL;
@@ -80,7 +108,7 @@ impl Default for UnwrapParams {
             samples_per_axis: 4,
             method: UnwrapMethod::LeastSquares,
             solve: SolveParams::default(),
-            silhouette: Silhouette::Exclude,
+            silhouette: Silhouette::CaptureBackground,
             atlas: AtlasParams::default(),
         }
     }
@@ -215,6 +243,10 @@ fn solve_image(
     }
     let bg = match params.silhouette {
         Silhouette::EstimateBackground => estimate_background(img, a),
+        Silhouette::Known(g) => vec![Some(g); img.len()],
+        // Resolved to `Known` by every caller that has the capture ([`UnwrapParams::for_capture`]);
+        // black is the format's default background.
+        Silhouette::CaptureBackground => vec![Some([0.0; 3]); img.len()],
         Silhouette::Exclude => vec![None; img.len()],
     };
     let mut b = img.data.clone();
@@ -376,6 +408,7 @@ pub fn solve_with_prior(
     prior: ViewPrior<'_>,
     params: &UnwrapParams,
 ) -> (Option<Vec<Rgb>>, Vec<Rgb>) {
+    let params = &params.for_capture(capture);
     let v = &capture.views[view];
     let cam = &v.camera;
     let (raster, a) = view_operator(mesh, atlas, cam, params.samples_per_axis);
@@ -436,6 +469,8 @@ fn unwrap_views(
     params: &UnwrapParams,
     on_view: &(dyn Fn() + Sync),
 ) -> Unwrapped {
+    let resolved = params.for_capture(capture);
+    let params = &resolved;
     let gain = capture.gain_f32();
     let n_views = capture.views.len();
     let results: Vec<ViewResult> = capture

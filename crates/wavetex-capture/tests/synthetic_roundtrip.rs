@@ -123,7 +123,7 @@ fn synthetic_capture() -> Capture {
         mesh,
         gain: [2.0; 3],
         gain_source: GainSource::Given([2.0; 3]),
-        background: [0.0; 3],
+        background: BG,
         separation: wavetex_capture::spec::SeparationKind::Circular,
         analyzer_deg: 0.0,
         views,
@@ -165,6 +165,23 @@ fn sphere_round_trip_is_tight_and_least_squares_beats_bilinear() {
         "LS {} vs bilinear {}",
         rt_ls.rmse_srgb8,
         rt_bl.rmse_srgb8
+    );
+    // Silhouette pixels fitted over the declared background (the default) reproduce the views
+    // better than leaving them out of the fit.
+    let ex = unwrap(
+        &cap,
+        &UnwrapParams {
+            silhouette: wavetex_capture::Silhouette::Exclude,
+            ..UnwrapParams::default()
+        },
+    );
+    let rt_ex = round_trip(&cap, &ex, &masks);
+    println!("excluded silhouettes: LS rmse {:.3}", rt_ex.rmse_srgb8);
+    assert!(
+        rt_ls.rmse_srgb8 < 0.75 * rt_ex.rmse_srgb8,
+        "declared background {} vs excluded silhouettes {}",
+        rt_ls.rmse_srgb8,
+        rt_ex.rmse_srgb8
     );
     // A convex sphere seen from 8 directions around it: roughly 35-60% of texel-views observed.
     let f = ls.observed_fraction();
