@@ -70,16 +70,17 @@ pub struct AtlasParams {
 }
 
 /// Default atlas density (texels per pixel of each triangle's largest footprint). Chosen by the
-/// rate-distortion measurement of whole models (`docs/RESULTS.md`). On spot-36, 0.55, 0.6 and
-/// 0.67 give the same bytes at RMSE 5 within 1% (53.7, 53.6, 53.4 KB), but 0.67 (4.2 texels per
-/// object pixel, round trip 1.59) keeps the relit views where they were before the 1 x 1 class
-/// (6.06 at RMSE 5; 0.55: 6.18, and 0.2 worse at every keep) and lowers the floor (keep 100: 1.70,
-/// 0.55: 2.05). On the demo's synthetic capture 0.67 costs 9% more bytes than 0.55 at RMSE 4.9,
-/// for better novel and relit views. 0.444 meets the foundation issue's budget (2.96 texels per
-/// object pixel, round trip 2.52, or 2.40 with 16 solver steps) but costs about 5% more bytes at
-/// RMSE 5 on spot-36, and more solver steps cost bytes too (sharper per-view values fit and
-/// compress worse).
-pub const DEFAULT_TEXELS_PER_PIXEL: f64 = 0.67;
+/// rate-distortion measurement of whole models (`docs/RESULTS.md`, "Atlas density after the
+/// silhouette change"). Once the silhouette pixels are fitted (the unwrapping's
+/// `Silhouette::CaptureBackground`), the resampling floor no longer hides the texel density: on
+/// spot-36, 0.5 / 0.67 / 0.8 / 1.0 / 1.3 / 1.7 need 60.1 / 46.8 / 45.6 / 46.0 / 47.3 / 51.6 KB at
+/// input RMSE 3.3, spot-36-coarse at RMSE 4 - / 56.7 / 53.5 / 49.0 / 51.0 / 52.6 KB, and relit and
+/// novel views improve with density; 1.0 also gains on three synthetic captures of other shapes
+/// (the torus at RMSE 3.3: 17.9 -> 15.7 KB; spotmesh at 3.0: 42.3 -> 30.9 KB) and costs 4% on the
+/// noisy 8-bit one at RMSE 5 (more texels carry more noise). About 1.5x the texels of 0.67.
+/// Before the silhouette change 0.55, 0.6 and 0.67 gave the same bytes within 1% and 0.67 was
+/// kept for its relit views.
+pub const DEFAULT_TEXELS_PER_PIXEL: f64 = 1.0;
 
 impl Default for AtlasParams {
     fn default() -> Self {

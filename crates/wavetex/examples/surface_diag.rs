@@ -5,7 +5,7 @@
 //! prints bytes per section and the RMSE (8-bit sRGB over the object masks, rendered over black)
 //! of the input views, the held-out novel and relit views, and the model alone on the input views.
 //! Environment: `PSTEPS=kd,ks,sigma` (parameter steps), `PMUL` (factor on the default steps),
-//! `TPP` (atlas density), `GRID` (surface grid bits), `STEP` (step ratio), `RDZ` (residual
+//! `SMUL` (factor on the `K_s` and `sigma` steps only), `TPP` (atlas density), `GRID` (surface grid bits), `STEP` (step ratio), `RDZ` (residual
 //! quantizer rounding), `MB` (mesh bits), `SOLVE=iterations,lambda` (unwrapping solver),
 //! `NOPRIOR` (residual against the plain unwrapping), `RSOLVE=iterations,lambda` (its re-solve), `NOFLAT` (keep weak lobes' `sigma`).
 
@@ -87,6 +87,17 @@ fn main() {
                     ks: b.ks * k,
                     sigma: b.sigma * k,
                     specular_detail: false,
+                });
+            }
+            if let Ok(v) = std::env::var("SMUL") {
+                let k: f32 = v.parse().unwrap();
+                let b = p
+                    .param_steps
+                    .unwrap_or_else(|| wavetex::sections::ParamSteps::for_keep(keep));
+                p.param_steps = Some(wavetex::sections::ParamSteps {
+                    ks: b.ks * k,
+                    sigma: b.sigma * k,
+                    ..b
                 });
             }
             if let Ok(v) = std::env::var("TPP") {
