@@ -18,8 +18,21 @@
 //! ([`Silhouette::Exclude`]) or have their unknown background `bg_p` estimated from the nearest
 //! uncovered pixels ([`Silhouette::EstimateBackground`]).
 //!
+//! Saturated pixels: a pixel carries a measurement only where it is valid (unsaturated, finite)
+//! in every image of the view, and all the view's images are solved over those same pixels, so
+//! the split stays a per-pixel difference of images (with a parallel photograph,
+//! `gain/2 * (parallel - filtered)` equals `unfiltered - gain * filtered` wherever the
+//! polarization model holds). A texel is *tainted* in a view when an invalid pixel lies in its
+//! column of `A` or among the four pixels of its bilinear start; a tainted texel is unobserved,
+//! and the pixels whose rows hold one leave the data term, so that its start (the clipped codes)
+//! does not pull the values of its neighbours through the shared pixels. Without that, the
+//! specular of a sphere whose bright checker squares clip in the unfiltered photographs came out
+//! 29% off in the observed texel-views (against the same scene at half exposure; 5% with these
+//! masks), and the one- and two-image forms of `--separation linear` differed by 54%
+//! (`crates/wavetex/tests/separation_linear.rs`).
+//!
 //! Weights: a texel-view has weight 1 when the texel is visible (used, front-facing, unoccluded,
-//! inside the image) and the pixel nearest its projection is valid (unsaturated) in both images,
+//! inside the image), not tainted, and the pixel nearest its projection is valid in every image,
 //! else 0 (and its values are 0). Views run in parallel; each view's result depends only on its own
 //! inputs, so the output is identical for any thread count.
 
@@ -189,15 +202,85 @@ fn estimate_background(img: &ImageRgb, a: &SampleMatrix) -> Vec<Option<Rgb>> {
         .collect()
 }
 
+/// Which pixels and texels of one view carry a measurement ([`view_masks`]).
+struct ViewMasks {
+    /// Per pixel: valid (unsaturated, finite) in every image of the view.
+    valid: Vec<bool>,
+    /// Per pixel: used in the least-squares data term: valid, and no texel of its row is
+    /// [`ViewMasks::tainted`].
+    measured: Vec<bool>,
+    /// Per texel: its value depends on an invalid pixel (the pixel is in the texel's column of
+    /// `A`, or among the four pixels of its bilinear start).
+    tainted: Vec<bool>,
+}
+
+/// The masks of a view (module doc, "Saturated pixels"): one validity for all its images, so
+/// that every image is solved over the same pixels and the split (a per-pixel difference of
+/// images) stays linear; texels whose value would depend on a saturated pixel, and the rows that
+/// would couple them to their neighbours.
+fn view_masks(view: &View, atlas: &Atlas, a: &SampleMatrix) -> ViewMasks {
+    let cam = &view.camera;
+    let valid: Vec<bool> = (0..view.unfiltered.len())
+        .map(|p| {
+            let ok = |img: &Option<ImageRgb>| img.as_ref().is_none_or(|i| i.valid[p]);
+            view.unfiltered.valid[p] && ok(&view.filtered) && ok(&view.parallel)
+        })
+        .collect();
+    let mut tainted = vec![false; atlas.texel_count];
+    if valid.iter().all(|&v| v) {
+        return ViewMasks {
+            measured: valid.clone(),
+            valid,
+            tainted,
+        };
+    }
+    for p in (0..valid.len()).filter(|&p| !valid[p]) {
+        for &t in a.row(p).0 {
+            if let Some(x) = tainted.get_mut(t as usize) {
+                *x = true;
+            }
+        }
+    }
+    let (w, h) = (i64::from(cam.width), i64::from(cam.height));
+    for (t, flag) in tainted.iter_mut().enumerate() {
+        if *flag || !atlas.is_texel_used(t) {
+            continue;
+        }
+        let Some((u, v, _)) = cam.project(&atlas.texel_position(t)) else {
+            continue;
+        };
+        if !(u.is_finite() && v.is_finite()) || w == 0 || h == 0 {
+            continue;
+        }
+        // The bilinear start's four pixels, as `bilinear_gather` clamps them.
+        let x0 = u.clamp(0.0, (w - 1) as f64).floor() as i64;
+        let y0 = v.clamp(0.0, (h - 1) as f64).floor() as i64;
+        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+        *flag = [(x0, y0), (x1, y0), (x0, y1), (x1, y1)]
+            .iter()
+            .any(|&(x, y)| !valid[(y * w + x) as usize]);
+    }
+    let measured = (0..valid.len())
+        .map(|p| valid[p] && a.row(p).0.iter().all(|&t| !tainted[t as usize]))
+        .collect();
+    ViewMasks {
+        valid,
+        measured,
+        tainted,
+    }
+}
+
 /// Solves one image of one view; `values` is the linear image (already scaled by the gain when
-/// it is the diffuse one), `valid` its validity.
+/// it is the diffuse one), `measured` the pixels of the data term ([`ViewMasks::measured`]).
 /// With `prior`, the least-squares fit starts from and is pulled toward `prior` instead of the
 /// bilinear samples (see [`solve_with_prior`]).
+#[allow(clippy::too_many_arguments)]
 fn solve_image(
     atlas: &Atlas,
     camera: &Camera,
     a: &SampleMatrix,
     img: &ImageRgb,
+    measured: &[bool],
     visible: &[bool],
     params: &UnwrapParams,
     prior: Option<&[Rgb]>,
@@ -221,7 +304,7 @@ fn solve_image(
     let mask: Vec<bool> = (0..img.len())
         .map(|p| {
             let c = a.coverage(p);
-            if !img.valid[p] || c <= 0.0 {
+            if !measured[p] || c <= 0.0 {
                 return false;
             }
             if c >= 1.0 {
@@ -300,11 +383,12 @@ fn unwrap_view(
     let cam = &view.camera;
     let (raster, a) = view_operator(mesh, atlas, cam, params.samples_per_axis);
     let visible = visible_texels(atlas, cam, &raster);
-    // Weight: visible and the nearest pixel is valid in both images.
+    let masks = view_masks(view, atlas, &a);
+    // Weight: visible, untainted, and the nearest pixel is valid in every image.
     let (w, h) = (cam.width as i64, cam.height as i64);
     let weight: Vec<f32> = (0..atlas.texel_count)
         .map(|t| {
-            if !visible[t] {
+            if !visible[t] || masks.tainted[t] {
                 return 0.0;
             }
             let Some((u, v, _)) = cam.project(&atlas.texel_position(t)) else {
@@ -314,9 +398,7 @@ fn unwrap_view(
             if x < 0 || y < 0 || x >= w || y >= h {
                 return 0.0;
             }
-            let p = (y * w + x) as usize;
-            let ok = |img: &Option<ImageRgb>| img.as_ref().is_none_or(|i| i.valid[p]);
-            if view.unfiltered.valid[p] && ok(&view.filtered) && ok(&view.parallel) {
+            if masks.valid[(y * w + x) as usize] {
                 1.0
             } else {
                 0.0
@@ -324,7 +406,18 @@ fn unwrap_view(
         })
         .collect();
     let observed: Vec<bool> = weight.iter().map(|&x| x > 0.0).collect();
-    let solve = |img: &ImageRgb| solve_image(atlas, cam, &a, img, &observed, params, None);
+    let solve = |img: &ImageRgb| {
+        solve_image(
+            atlas,
+            cam,
+            &a,
+            img,
+            &masks.measured,
+            &observed,
+            params,
+            None,
+        )
+    };
     let (diffuse, unfiltered) = match &view.filtered {
         Some(f) => rayon::join(|| solve(&scaled(f, gain)), || solve(&view.unfiltered)),
         None => {
@@ -381,12 +474,14 @@ pub fn solve_with_prior(
     let (raster, a) = view_operator(mesh, atlas, cam, params.samples_per_axis);
     let visible = visible_texels(atlas, cam, &raster);
     let gain = capture.gain_f32();
+    let masks = view_masks(v, atlas, &a);
     let diffuse = match (prior.diffuse, &v.filtered) {
         (Some(pd), Some(f)) => Some(solve_image(
             atlas,
             cam,
             &a,
             &scaled(f, gain),
+            &masks.measured,
             &visible,
             params,
             Some(pd),
@@ -398,6 +493,7 @@ pub fn solve_with_prior(
         cam,
         &a,
         &v.unfiltered,
+        &masks.measured,
         &visible,
         params,
         Some(prior.unfiltered),

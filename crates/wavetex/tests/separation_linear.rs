@@ -113,8 +113,6 @@ fn linear_separation_beats_treating_linear_filters_as_circular() {
 }
 
 #[test]
-#[ignore = "fails (relative difference 0.54, not < 0.02): the two-image form and the \
-            Fresnel-corrected one-image form of `--separation linear` disagree; open in issue #17"]
 fn the_parallel_image_gives_the_same_split_in_the_ideal_model() {
     let tmp = tempfile::tempdir().unwrap();
     let one = tmp.path().join("one");
@@ -125,8 +123,23 @@ fn the_parallel_image_gives_the_same_split_in_the_ideal_model() {
         separation: Some(Separation::Linear),
         ..BuildParams::default()
     };
-    let a = build(&Capture::open(&one).unwrap(), &params, &NoProgress).expect("build");
-    let b = build(&Capture::open(&two).unwrap(), &params, &NoProgress).expect("build");
+    let cap_one = Capture::open(&one).unwrap();
+    let cap_two = Capture::open(&two).unwrap();
+    // The scene's unfiltered photographs clip where a bright checker channel plus its highlight
+    // passes 1 (the filtered and parallel ones, through t ~ 0.7, mostly do not): the case that
+    // made the two forms differ by 0.54 while unwrapping let the clipped codes into observed
+    // texel-views. Saturated pixels carry no measurement in either form.
+    let saturated: usize = cap_one
+        .views
+        .iter()
+        .map(|v| v.unfiltered.valid.iter().filter(|&&ok| !ok).count())
+        .sum();
+    assert!(
+        saturated > 50,
+        "{saturated} saturated pixels: the scene no longer clips"
+    );
+    let a = build(&cap_one, &params, &NoProgress).expect("build");
+    let b = build(&cap_two, &params, &NoProgress).expect("build");
     // gain/2 (I_par - I_crossed) = I_unfiltered - gain I_crossed without noise: the same
     // specular up to the 16-bit quantization of three images.
     let (mut se, mut ss, mut n) = (0.0f64, 0.0f64, 0usize);
@@ -147,4 +160,71 @@ fn the_parallel_image_gives_the_same_split_in_the_ideal_model() {
         rel < 0.02,
         "two-image specular differs by {rel:.4} (relative)"
     );
+}
+
+/// Saturated pixels carry no measurement: the texel-views unwrapping keeps as observed in a
+/// capture whose unfiltered photographs clip hold what the same scene photographed at half the
+/// exposure (nothing clipped) holds, doubled, not the clipped codes spread by the bilinear start
+/// and the least squares into the neighbouring texels. Measured on the one-image specular
+/// (`unfiltered - gain * filtered`, the small part, where clipping shows): before the masks of
+/// `unwrap::view_masks` 0.293 (least squares) and 0.090 (bilinear) relative to the truth's RMS.
+#[test]
+fn clipped_pixels_do_not_leak_into_observed_texel_views() {
+    use wavetex_capture::{UnwrapMethod, UnwrapParams};
+    let tmp = tempfile::tempdir().unwrap();
+    let mut caps = Vec::new();
+    for (name, exposure) in [("full", 1.0), ("half", 0.5)] {
+        let dir = tmp.path().join(name);
+        let mut p = scene(Filter::Linear, false);
+        p.effects.exposure = exposure;
+        synthesize(&dir, &p).expect("synthesize");
+        caps.push(Capture::open(&dir).expect("open"));
+    }
+    let saturated = |cap: &Capture| -> usize {
+        cap.views
+            .iter()
+            .map(|v| v.unfiltered.valid.iter().filter(|&&ok| !ok).count())
+            .sum()
+    };
+    let (sat_full, sat_half) = (saturated(&caps[0]), saturated(&caps[1]));
+    assert!(
+        sat_full > 50 && sat_half == 0,
+        "{sat_full} / {sat_half} saturated pixels"
+    );
+    // Bilinear: a texel's value is its four pixels, so an untainted one is exact up to the
+    // 16-bit quantization. Least squares: the rows next to clipped pixels are dropped at full
+    // exposure and kept at half, so the texels there lean more on their start (measured 0.053).
+    for (method, tolerance) in [
+        (UnwrapMethod::Bilinear, 0.01),
+        (UnwrapMethod::LeastSquares, 0.1),
+    ] {
+        let params = UnwrapParams {
+            method,
+            ..UnwrapParams::default()
+        };
+        let full = wavetex_capture::unwrap(&caps[0], &params);
+        let half = wavetex_capture::unwrap(&caps[1], &params);
+        assert_eq!(full.atlas.texel_count, half.atlas.texel_count);
+        let (mut se, mut ss, mut n) = (0.0f64, 0.0f64, 0usize);
+        for k in 0..full.weight.len() {
+            if full.weight[k] <= 0.0 {
+                continue;
+            }
+            assert!(
+                half.weight[k] > 0.0,
+                "texel-view {k} observed only where it clips"
+            );
+            for c in 0..3 {
+                let x = full.unfiltered.data[k][c] - full.diffuse.data[k][c];
+                let y = 2.0 * (half.unfiltered.data[k][c] - half.diffuse.data[k][c]);
+                se += f64::from(x - y).powi(2);
+                ss += f64::from(y).powi(2);
+                n += 1;
+            }
+        }
+        assert!(n > 1000);
+        let rel = (se / ss).sqrt();
+        eprintln!("{method:?}: observed specular against twice the half-exposure one: {rel:.4}");
+        assert!(rel < tolerance, "{method:?}: relative difference {rel:.4}");
+    }
 }
