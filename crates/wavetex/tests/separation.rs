@@ -18,6 +18,9 @@ fn capture(dir: &std::path::Path) -> Capture {
     p.heldout = false;
     p.seed = 7;
     p.materials.ks = [0.3, 0.3, 0.3];
+    // Highlights this strong clip at exposure 1, and texel-views next to clipped pixels are
+    // unobserved (`wavetex_capture::unwrap`, "Saturated pixels"): expose so that they do not.
+    p.effects.exposure = 0.5;
     synthesize(dir, &p).expect("synthesize");
     Capture::open(dir).expect("open synthetic capture")
 }
@@ -83,8 +86,9 @@ fn unfiltered_separations_recover_the_diffuse() {
         none > 0.1,
         "the capture's highlights are too weak to test: {none:.4}"
     );
-    // Each separation must remove at least a quarter of that error (measured: multiview 0.090,
-    // color 0.095 against 0.146 for none; the rest is mostly Lambertian shading with the mesh's
+    // Each separation must remove at least a quarter of that error (measured: multiview 0.080,
+    // color 0.072 against 0.206 for none; at exposure 1, before clipped texel-views were
+    // unobserved, 0.090 and 0.095 against 0.146; the rest is mostly Lambertian shading with the mesh's
     // normals, which the circular split does not need).
     let bound = 0.75 * none;
     for method in [Separation::Multiview, Separation::Color] {
