@@ -77,7 +77,7 @@ pub struct AtlasParams {
 /// input RMSE 3.3, spot-36-coarse at RMSE 4 - / 56.7 / 53.5 / 49.0 / 51.0 / 52.6 KB, and relit and
 /// novel views improve with density; 1.0 also gains on three synthetic captures of other shapes
 /// (the torus at RMSE 3.3: 17.9 -> 15.7 KB; spotmesh at 3.0: 42.3 -> 30.9 KB) and costs 4% on the
-/// noisy 8-bit one at RMSE 5 (more texels carry more noise). About 1.5x the texels of 0.67.
+/// noisy 8-bit one at RMSE 5 (more texels carry more noise). About 1.3x the texels of 0.67.
 /// Before the silhouette change 0.55, 0.6 and 0.67 gave the same bytes within 1% and 0.67 was
 /// kept for its relit views.
 pub const DEFAULT_TEXELS_PER_PIXEL: f64 = 1.0;
