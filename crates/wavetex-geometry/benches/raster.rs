@@ -90,7 +90,7 @@ fn benches(c: &mut Criterion) {
     c.bench_function("rasterize spot 512x512 2x2 (1 thread)", |b| {
         b.iter(|| one.install(|| rasterize(&mesh, &big, &p2)))
     });
-    // The density these figures were first measured at (the default is now the pipeline's 0.67).
+    // The density these figures were first measured at (the default is now the pipeline's 1.0).
     let tpp04 = AtlasParams {
         texels_per_pixel: 0.4,
         ..AtlasParams::default()
