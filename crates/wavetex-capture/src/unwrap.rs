@@ -63,7 +63,7 @@ pub enum UnwrapMethod {
 /// the capture's declared background where it covers a pixel only partly (that is how `eval`
 /// scores it), so the fit that makes the rendering reproduce the view uses the same forward model.
 /// Measured on spot-36 (`cargo run --release -p wavetex --example err_where -- CAPTURE 100`,
-/// default build, keep 100; docs/RESULTS.md "Silhouette pixels"): input RMSE 2.13 with
+/// default build at density 0.67, keep 100; docs/RESULTS.md "Silhouette pixels"): input RMSE 2.13 with
 /// [`Silhouette::Exclude`] (the partly covered pixels, 3.6% of the object's pixels, carried 61% of
 /// the squared error at RMSE 8.7), 1.90 with [`Silhouette::EstimateBackground`] (the photographs
 /// show a lit turntable behind the object's lower edge, which that estimate removes and a
