@@ -48,12 +48,13 @@ pub fn render_unfiltered(capture: &Capture, unwrapped: &Unwrapped, view: usize) 
     let texels = unwrapped.unfiltered.view(view);
     let mut out = v.unfiltered.clone();
     a.apply(texels, &mut out.data);
+    let declared = match unwrapped.params.silhouette {
+        Silhouette::Known(g) => Some(g),
+        _ => None,
+    };
     for (p, o) in out.data.iter_mut().enumerate() {
         let bgw = 1.0 - a.coverage(p);
-        let bg = match unwrapped.params.silhouette {
-            Silhouette::Known(g) => g,
-            _ => v.unfiltered.data[p],
-        };
+        let bg = declared.unwrap_or(v.unfiltered.data[p]);
         for c in 0..3 {
             o[c] += bgw * bg[c];
         }
