@@ -4,7 +4,8 @@
 //! or below the floor measured when it was written at the default density (1.59 at 4.22 texels
 //! per object pixel; the density is chosen by the model's rate-distortion), and the atlas must
 //! meet the foundation issue's target: at most 2.5 within 3 texels per object pixel (measured
-//! 2.40 at 2.96, density 0.444 with 16 conjugate-gradient steps).
+//! 2.40 at 2.96, density 0.444 with 16 conjugate-gradient steps; 2.25 at 2.92, density 0.42,
+//! since the silhouette fit and the shape pairing).
 
 use std::path::PathBuf;
 
@@ -52,13 +53,15 @@ fn spot36_round_trip_figures() {
     );
     // Within the budget of 3 texels per object pixel.
     let mut budget = UnwrapParams::default();
-    budget.atlas.texels_per_pixel = 0.444;
+    // (0.444 before the shape pairing, which takes about 3% more texels at a given density:
+    // 3.05 texels per object pixel at 0.43.)
+    budget.atlas.texels_per_pixel = 0.42;
     budget.solve.iterations = 16;
     budget.solve.lambda = 0.02;
     let lb = unwrap(&cap, &budget);
     let rt_b = round_trip(&cap, &lb, &object_masks(&cap).unwrap());
     println!(
-        "spot-36 round trip at density 0.444, 16 steps: least squares {:.3}, {:.2} texels per object pixel",
+        "spot-36 round trip at density 0.42, 16 steps: least squares {:.3}, {:.2} texels per object pixel",
         rt_b.rmse_srgb8, rt_b.texels_per_object_pixel
     );
     assert!(

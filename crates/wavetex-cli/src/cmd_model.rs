@@ -50,6 +50,12 @@ pub struct DomainArgs {
     /// caps how much more a dark texel-view weighs than a bright one.
     #[arg(long, default_value_t = wavetex::BuildParams::default().display_pedestal)]
     pub display_pedestal: f32,
+    /// Rate-distortion trade of the residual's quantization (layout surface), in squared
+    /// quantizer steps per bit: every coefficient is rounded to the step that --keep sets, and
+    /// each is lowered by one where the bits it saves are worth more; 0 keeps exactly the --keep%
+    /// largest coefficients (the paper's selection).
+    #[arg(long, default_value_t = wavetex::BuildParams::default().rdo_lambda)]
+    pub rdo_lambda: f64,
 }
 
 impl DomainArgs {
@@ -66,6 +72,10 @@ impl DomainArgs {
             DomainArg::Linear => wavetex::ResidualDomain::Linear,
         };
         p.display_pedestal = self.display_pedestal;
+        if !(self.rdo_lambda.is_finite() && (0.0..=100.0).contains(&self.rdo_lambda)) {
+            anyhow::bail!("--rdo-lambda: must be in [0, 100], got {}", self.rdo_lambda);
+        }
+        p.rdo_lambda = self.rdo_lambda;
         Ok(())
     }
 }

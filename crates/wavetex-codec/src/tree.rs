@@ -76,6 +76,20 @@ impl Model {
     }
 }
 
+/// `v` rounded to the nearest index (half away from zero), clamped to [`MAX_INDEX`]; 0 for a
+/// non-finite value.
+fn round_index(v: f32) -> i32 {
+    if !v.is_finite() {
+        return 0;
+    }
+    let a = (v.abs() + 0.5).floor().min(MAX_INDEX as f32) as i32;
+    if v < 0.0 {
+        -a
+    } else {
+        a
+    }
+}
+
 fn cap(q: i32) -> usize {
     (q.unsigned_abs() as usize).min(2)
 }
@@ -157,18 +171,64 @@ impl TreeCoder {
 
     /// Codes `q[row * cols + col]`; magnitudes must not exceed [`MAX_INDEX`].
     pub fn encode(&self, q: &[i32]) -> Result<Vec<u8>> {
-        let (rows, cols) = (self.rows(), self.cols());
-        if rows.checked_mul(cols) != Some(q.len()) {
-            return Err(CodecError::invalid(format!(
-                "tree coder: {} values for {rows} x {cols}",
-                q.len()
-            )));
-        }
+        self.check_len(q.len())?;
         if let Some(v) = q.iter().find(|v| v.unsigned_abs() > MAX_INDEX as u32) {
             return Err(CodecError::invalid(format!(
                 "tree coder: value {v} beyond the largest index {MAX_INDEX}"
             )));
         }
+        let mut q = q.to_vec();
+        Ok(self.code(&mut q, None))
+    }
+
+    /// Quantises `x` (values in quantiser steps: the reconstruction of index `k` is `k`) and codes
+    /// it, choosing each index by rate and distortion as HEVC encoders' RDOQ does: per value, in
+    /// coding order, the rounded index `k` and `k - 1` toward zero are compared by
+    /// `(x - k)^2 + lambda * bits`, the bits estimated from the adaptive contexts' state at that
+    /// point of the stream (greedy: the choice's effect on later contexts is not looked ahead).
+    /// `lambda` is in squared steps per bit; 0 gives plain rounding. The stream is what
+    /// [`TreeCoder::decode`] reads; the chosen indices are returned with it. Non-finite values
+    /// code as 0.
+    pub fn encode_rdo(&self, x: &[f32], lambda: f64) -> Result<(Vec<u8>, Vec<i32>)> {
+        self.check_len(x.len())?;
+        let mut q: Vec<i32> = x.iter().map(|&v| round_index(v)).collect();
+        let stream = self.code(&mut q, Some((x, lambda.max(0.0))));
+        Ok((stream, q))
+    }
+
+    fn check_len(&self, n: usize) -> Result<()> {
+        let (rows, cols) = (self.rows(), self.cols());
+        if rows.checked_mul(cols) != Some(n) {
+            return Err(CodecError::invalid(format!(
+                "tree coder: {n} values for {rows} x {cols}"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Bits of coding magnitude `a >= 1` (sign included) at the contexts' present state.
+    fn magnitude_cost(m: &Model, sig: usize, g: usize, cc: usize, a: u32) -> f64 {
+        let mut bits = m.sig[sig].cost(true) + 1.0 + m.gt1[g].cost(a > 1);
+        if a > 1 {
+            let rest = a - 2;
+            for (i, ctx) in m.unary[cc * UNARY..(cc + 1) * UNARY].iter().enumerate() {
+                let more = rest > i as u32;
+                bits += ctx.cost(more);
+                if !more {
+                    return bits;
+                }
+            }
+            // The Exp-Golomb escape at about one bit per prefix and suffix bit.
+            let k = 32 - (rest - UNARY as u32 + 1).leading_zeros();
+            bits += f64::from(2 * k - 1);
+        }
+        bits
+    }
+
+    /// The coding loop of [`TreeCoder::encode`] and [`TreeCoder::encode_rdo`] (with the values
+    /// and lambda): `q` holds the indices to code and, with `rdo`, receives the chosen ones.
+    fn code(&self, q: &mut [i32], rdo: Option<(&[f32], f64)>) -> Vec<u8> {
+        let (rows, cols) = (self.rows(), self.cols());
         let mut m = Model::new();
         let mut enc = Encoder::new();
         for c in 0..cols {
@@ -179,15 +239,35 @@ impl TreeCoder {
                 continue;
             }
             for r in 0..rows {
-                let v = q[r * cols + c];
+                let i = r * cols + c;
                 let (ctx, pc) = self.sig_ctx(q, r, c, cols);
+                let g = (cc * ROW_CLASSES + self.row_class[r] as usize) * 3 + pc;
+                if let Some((x, lambda)) = rdo {
+                    let k = q[i].unsigned_abs();
+                    if k >= 1 && k <= UNARY as u32 + 2 {
+                        let ax = f64::from(x[i].abs());
+                        let j = |a: u32| -> f64 {
+                            let d = ax - f64::from(a);
+                            let bits = if a == 0 {
+                                m.sig[ctx].cost(false)
+                            } else {
+                                Self::magnitude_cost(&m, ctx, g, cc, a)
+                            };
+                            d * d + lambda * bits
+                        };
+                        if j(k - 1) < j(k) {
+                            let a = (k - 1) as i32;
+                            q[i] = if x[i] < 0.0 { -a } else { a };
+                        }
+                    }
+                }
+                let v = q[i];
                 enc.bit(&mut m.sig[ctx], v != 0);
                 if v == 0 {
                     continue;
                 }
                 enc.bypass(v < 0);
                 let a = v.unsigned_abs();
-                let g = (cc * ROW_CLASSES + self.row_class[r] as usize) * 3 + pc;
                 enc.bit(&mut m.gt1[g], a > 1);
                 if a > 1 {
                     let rest = a - 2;
@@ -207,7 +287,7 @@ impl TreeCoder {
                 }
             }
         }
-        Ok(enc.finish())
+        enc.finish()
     }
 
     /// Decodes a stream written by [`TreeCoder::encode`] for the same shape.
@@ -421,5 +501,67 @@ mod tests {
             col_class: &[64],
         })
         .is_err());
+    }
+
+    #[test]
+    fn rdo_rounds_at_zero_lambda_and_trades_bits_for_distortion() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let (rows, cols) = (600, 12);
+        let (rp, rc, cp, cc) = shape(rows, cols);
+        let coder = TreeCoder::new(&TreeShape {
+            row_parent: &rp,
+            row_class: &rc,
+            col_parent: &cp,
+            col_class: &cc,
+        })
+        .unwrap();
+        // Laplacian values of scale 0.8 steps: most round to 0 or +-1, as wavelet details do.
+        let x: Vec<f32> = (0..rows * cols)
+            .map(|_| {
+                let u: f32 = rng.random_range(-1.0..1.0);
+                -u.signum() * (1.0 - u.abs()).max(1e-6).ln() * 0.8
+            })
+            .collect();
+        let dist = |q: &[i32]| -> f64 {
+            x.iter()
+                .zip(q)
+                .map(|(&v, &k)| (f64::from(v) - f64::from(k)).powi(2))
+                .sum()
+        };
+        let plain: Vec<i32> = x.iter().map(|&v| round_index(v)).collect();
+        let (s0, q0) = coder.encode_rdo(&x, 0.0).unwrap();
+        assert_eq!(q0, plain, "lambda 0 is rounding");
+        assert_eq!(s0, coder.encode(&plain).unwrap());
+        let (mut prev_len, mut prev_d) = (s0.len(), dist(&q0));
+        for lambda in [0.05, 0.2, 1.0] {
+            let (s, q) = coder.encode_rdo(&x, lambda).unwrap();
+            assert_eq!(
+                coder.decode(&s).unwrap(),
+                q,
+                "lambda {lambda}: the stream holds q"
+            );
+            for (k, (&a, &b)) in plain.iter().zip(&q).enumerate() {
+                assert!(
+                    b == a || (b.signum() * a.signum() >= 0 && a.abs() - b.abs() == 1),
+                    "lambda {lambda}, value {k}: {a} -> {b} (one step toward zero at most)"
+                );
+            }
+            let d = dist(&q);
+            assert!(
+                s.len() <= prev_len && d >= prev_d,
+                "lambda {lambda}: {prev_len} -> {} bytes, distortion {prev_d} -> {d}",
+                s.len()
+            );
+            // The trade is worth it at its own lambda: lower cost than rounding's.
+            let j = |d: f64, bytes: usize| d + lambda * 8.0 * bytes as f64;
+            assert!(
+                j(d, s.len()) < j(dist(&plain), s0.len()),
+                "lambda {lambda}: cost {} vs rounding's {}",
+                j(d, s.len()),
+                j(dist(&plain), s0.len())
+            );
+            (prev_len, prev_d) = (s.len(), d);
+        }
+        assert!(prev_len * 10 < s0.len() * 9, "{prev_len} vs {}", s0.len());
     }
 }

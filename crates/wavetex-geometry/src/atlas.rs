@@ -17,8 +17,10 @@
 //! shared vertices (`A`'s apex is the vertex opposite the shared edge, `P`/`Q` follow it in `A`'s
 //! winding) and both triangles map them to the same corners, so values are continuous across the
 //! diagonal. Otherwise (pairs of leftover triangles of one size class, or a triangle alone) every
-//! triangle uses apex = local vertex 0, `P` = 1, `Q` = 2, and a lone triangle's `B` half is unused
-//! (texel triangle `u32::MAX`, position and normal mirrored from `A` across the diagonal).
+//! triangle uses apex = local vertex 0, `P` = 1, `Q` = 2 under [`Pairing::Neighbours`], or under
+//! [`Pairing::Shape`] (the default) apex = its [`best_apex`] (the vertex whose corner the right
+//! angle distorts least) and `P`, `Q` the next two in its winding; a lone triangle's `B` half is
+//! unused (texel triangle `u32::MAX`, position and normal mirrored from `A` across the diagonal).
 //!
 //! The smallest class, `s = 1`, is one texel for two triangles: its centre `(0.5, 0.5)` lies on
 //! the diagonal, so it belongs to `A` and `B` reads it across the diagonal. A `1 x 1` patch
@@ -33,6 +35,16 @@
 //! the fewest free same-class neighbours). A triangle left over then joins a free neighbour of the
 //! nearest other class, and the pair takes the larger size; what is still left over is paired
 //! with the other leftovers of its class (except in class 1, where it stays alone).
+//!
+//! A join fixes each triangle's apex (opposite the shared edge), and the patch's right angle at a
+//! sharp corner stretches the texel grid: the map from texels to the surface is anisotropic
+//! (the ratio of its singular values, [`apex_anisotropy`]), so texels crowd along one direction
+//! and thin out along the other. Under [`Pairing::Shape`] a join is only made when the two
+//! triangles' anisotropies across the shared edge sum to at most [`JOIN_SLACK`] times the sum of
+//! their best ones (class 1 excepted in the same-class round: one texel has no direction), and the
+//! neighbours are tried in order of that sum; a triangle left unjoined takes its best apex. On
+//! spot-36-coarse the area-weighted median anisotropy falls from 2.55 to 1.93 (90th percentile
+//! 5.65 to 3.70; `examples/atlas_aniso`), on spot-36 from 1.69 to 1.38 (docs/RESULTS.md).
 //! Patches are ordered by size, then by `A`'s index. [`AtlasLayout`] (per patch: size, `A`, `B`)
 //! rebuilds the identical atlas from the mesh with [`Atlas::from_layout`].
 
@@ -67,6 +79,8 @@ pub struct AtlasParams {
     pub classes: Vec<u32>,
     /// Sub-samples per pixel axis used to measure footprints.
     pub footprint_samples: u32,
+    /// The pairing and corner rule. Default [`Pairing::Shape`].
+    pub pairing: Pairing,
 }
 
 /// Default atlas density (texels per pixel of each triangle's largest footprint). Chosen by the
@@ -89,6 +103,7 @@ impl Default for AtlasParams {
             texels_per_pixel: DEFAULT_TEXELS_PER_PIXEL,
             classes: vec![1, 2, 3, 4, 5, 6, 8, 12, 16],
             footprint_samples: 2,
+            pairing: Pairing::Shape,
         }
     }
 }
@@ -120,6 +135,69 @@ pub struct PatchLayout {
 pub struct AtlasLayout {
     /// Patches in atlas order.
     pub patches: Vec<PatchLayout>,
+    /// The corner rule of unjoined triangles (absent in a serialized layout: the old rule,
+    /// [`Pairing::Neighbours`]).
+    #[serde(default = "Pairing::legacy")]
+    pub pairing: Pairing,
+}
+
+/// How [`pair_layout`] joins triangles and how [`Atlas`] places an unjoined triangle's corners
+/// (module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pairing {
+    /// Any same-class neighbour; an unjoined triangle's apex is its local vertex 0. The rule of
+    /// every model file written before `Shape` (the run-coded atlas and the class-coded stream
+    /// with first byte 2).
+    Neighbours,
+    /// Joins that distort little, neighbours tried by distortion; an unjoined triangle's apex is
+    /// its [`best_apex`]. The default.
+    Shape,
+}
+
+impl Pairing {
+    /// [`Pairing::Neighbours`], the rule of layouts that do not say.
+    pub fn legacy() -> Pairing {
+        Pairing::Neighbours
+    }
+}
+
+/// Largest ratio of a join's anisotropy sum to the two triangles' best sum that
+/// [`Pairing::Shape`] accepts. On spot-36-coarse 1.1 / 1.25 / 1.5 give median anisotropies 1.83 /
+/// 1.93 / 2.08 and 477 / 524 / 573 joined pairs; 1.25 keeps most joins (a join is continuous across
+/// its diagonal) for most of the gain.
+pub const JOIN_SLACK: f64 = 1.25;
+
+/// Anisotropy (ratio of the singular values, at least 1) of the affine map that puts local vertex
+/// `apex` of triangle `t` on a patch's right-angle corner and the other two on the ends of its
+/// diagonal; infinite for a degenerate triangle.
+pub fn apex_anisotropy(mesh: &Mesh, t: usize, apex: usize) -> f64 {
+    let pts = mesh.triangle_points(t);
+    let a = pts[apex % 3];
+    let (e1, e2) = (pts[(apex + 1) % 3] - a, pts[(apex + 2) % 3] - a);
+    // Singular values squared of [e1 e2]: the eigenvalues of its Gram matrix.
+    let (g11, g12, g22) = (e1.dot(&e1), e1.dot(&e2), e2.dot(&e2));
+    let half_trace = (g11 + g22) / 2.0;
+    let det = (g11 * g22 - g12 * g12).max(0.0);
+    let disc = (half_trace * half_trace - det).max(0.0).sqrt();
+    let (l1, l2) = (half_trace + disc, half_trace - disc);
+    if !(l2 > 0.0 && l1.is_finite()) {
+        return f64::INFINITY;
+    }
+    (l1 / l2).sqrt()
+}
+
+/// The local vertex of triangle `t` whose placement on the patch's right angle distorts least
+/// ([`apex_anisotropy`]; ties to the lowest index).
+pub fn best_apex(mesh: &Mesh, t: usize) -> usize {
+    let mut best = (f64::INFINITY, 0);
+    for k in 0..3 {
+        let a = apex_anisotropy(mesh, t, k);
+        if a < best.0 {
+            best = (a, k);
+        }
+    }
+    best.1
 }
 
 /// Where a triangle lives in the atlas.
@@ -168,6 +246,7 @@ pub struct Atlas {
     mesh_neighbors: Vec<[u32; 3]>,
     footprints: Vec<f64>,
     classes: Option<TriangleClasses>,
+    pairing: Pairing,
 }
 
 /// Whether texel `(i, j)` of a size-`s` patch belongs to triangle `A`.
@@ -345,6 +424,7 @@ impl Atlas {
                     tri_b: p.tris[1],
                 })
                 .collect(),
+            pairing: self.pairing,
         }
     }
 
@@ -391,17 +471,26 @@ impl Atlas {
                     };
                 }
                 None => {
+                    let corners = |t: u32| -> [u8; 3] {
+                        match layout.pairing {
+                            Pairing::Neighbours => [0, 1, 2],
+                            Pairing::Shape => {
+                                let k = best_apex(mesh, t as usize) as u8;
+                                [k, (k + 1) % 3, (k + 2) % 3]
+                            }
+                        }
+                    };
                     tri_slots[a as usize] = TriSlot {
                         patch: k as u32,
                         slot: 0,
-                        corners: [0, 1, 2],
+                        corners: corners(a),
                         joined: false,
                     };
                     if b != u32::MAX {
                         tri_slots[b as usize] = TriSlot {
                             patch: k as u32,
                             slot: 1,
-                            corners: [0, 1, 2],
+                            corners: corners(b),
                             joined: false,
                         };
                     }
@@ -459,6 +548,7 @@ impl Atlas {
             mesh_neighbors,
             footprints: Vec::new(),
             classes: None,
+            pairing: layout.pairing,
         }
     }
 
@@ -720,6 +810,8 @@ pub struct TriangleClasses {
     pub sizes: Vec<u32>,
     /// Per triangle an index into `sizes`.
     pub class_of: Vec<u8>,
+    /// How [`pair_layout`] pairs them.
+    pub pairing: Pairing,
 }
 
 /// Chooses sizes and pairs triangles (see the module doc): [`plan_classes`] then [`pair_layout`].
@@ -764,6 +856,7 @@ pub fn plan_classes(footprints: &[f64], params: &AtlasParams) -> TriangleClasses
     TriangleClasses {
         sizes: classes,
         class_of,
+        pairing: params.pairing,
     }
 }
 
@@ -776,6 +869,24 @@ pub fn pair_layout(mesh: &Mesh, tc: &TriangleClasses) -> AtlasLayout {
     let classes = &tc.sizes;
     let class_of: Vec<usize> = tc.class_of.iter().map(|&c| usize::from(c)).collect();
     let nbrs = mesh.triangle_neighbors();
+    let shape = tc.pairing == Pairing::Shape;
+    // Under `Shape`: the anisotropy sum of joining `t` and its neighbour `n` (apexes opposite
+    // the shared edge), and whether it is within the slack of their best corners.
+    let best: Vec<f64> = if shape {
+        (0..nt)
+            .map(|t| apex_anisotropy(mesh, t, best_apex(mesh, t)))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let join_cost = |t: usize, n: usize| -> f64 {
+        let e = (0..3).find(|&e| nbrs[t][e] == n as u32).unwrap_or(0);
+        let (ta, tb) = (mesh.triangles[t], mesh.triangles[n]);
+        let (ga, gb) = (ta[(e + 1) % 3], ta[(e + 2) % 3]);
+        let apex_n = (0..3).find(|&k| tb[k] != ga && tb[k] != gb).unwrap_or(0);
+        apex_anisotropy(mesh, t, e) + apex_anisotropy(mesh, n, apex_n)
+    };
+    let acceptable = |t: usize, n: usize, cost: f64| cost <= JOIN_SLACK * (best[t] + best[n]);
     let mut mate = vec![u32::MAX; nt];
     let free_same = |t: usize, mate: &[u32]| -> usize {
         nbrs[t]
@@ -798,7 +909,19 @@ pub fn pair_layout(mesh: &Mesh, tc: &TriangleClasses) -> AtlasLayout {
         if mate[t] != u32::MAX {
             continue;
         }
-        let same = |n: usize| (class_of[n] == class_of[t]).then(|| free_same(n, &mate));
+        let same = |n: usize| {
+            if class_of[n] != class_of[t] {
+                return None;
+            }
+            if !shape {
+                return Some(free_same(n, &mate));
+            }
+            let cost = join_cost(t, n);
+            // By the cost in steps of 1/8, then by the free neighbours as before (ordering by
+            // the free neighbours first measured the same on jittered spheres).
+            ((class_of[t] == 0 && classes[0] == 1) || acceptable(t, n, cost))
+                .then(|| (cost * 8.0).min(1e6) as usize * 16 + free_same(n, &mate).min(15))
+        };
         if let Some(n) = best_free(t, &mate, &same) {
             mate[t] = n;
             mate[n as usize] = t as u32;
@@ -813,7 +936,9 @@ pub fn pair_layout(mesh: &Mesh, tc: &TriangleClasses) -> AtlasLayout {
         if mate[t] != u32::MAX {
             continue;
         }
-        let nearest = |n: usize| Some(class_of[n].abs_diff(class_of[t]));
+        let nearest = |n: usize| {
+            (!shape || acceptable(t, n, join_cost(t, n))).then(|| class_of[n].abs_diff(class_of[t]))
+        };
         if let Some(n) = best_free(t, &mate, &nearest) {
             mate[t] = n;
             mate[n as usize] = t as u32;
@@ -866,5 +991,8 @@ pub fn pair_layout(mesh: &Mesh, tc: &TriangleClasses) -> AtlasLayout {
         }
     }
     patches.sort_by_key(|p| (p.size, p.tri_a));
-    AtlasLayout { patches }
+    AtlasLayout {
+        patches,
+        pairing: tc.pairing,
+    }
 }

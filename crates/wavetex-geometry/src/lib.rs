@@ -19,7 +19,9 @@ pub mod sampling;
 pub mod shadow;
 pub mod texels;
 
-pub use atlas::{Atlas, AtlasLayout, AtlasParams, Patch, PatchLayout, TexelGraph, TriangleClasses};
+pub use atlas::{
+    Atlas, AtlasLayout, AtlasParams, Pairing, Patch, PatchLayout, TexelGraph, TriangleClasses,
+};
 pub use camera::Camera;
 pub use closest::{closest_on_triangle, ClosestPoint, Hit};
 pub use error::{CameraError, GeometryError};

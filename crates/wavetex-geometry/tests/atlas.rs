@@ -593,3 +593,131 @@ fn leftovers_join_a_neighbour_of_another_class() {
     let atlas = Atlas::from_layout(&mesh, &layout).unwrap();
     assert_eq!(atlas.joined_pair_count(), joined);
 }
+
+/// A uv sphere whose vertices are moved along the surface by up to `jitter` of the ring
+/// spacing (seeded): triangles of every shape, as a decimated scan has.
+fn irregular_sphere(seed: u64, jitter: f64) -> Mesh {
+    let base = uv_sphere(Point3::origin(), 1.0, 24, 12);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let step = std::f64::consts::PI / 12.0;
+    let positions = base
+        .positions
+        .iter()
+        .map(|p| {
+            let d = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            ) * (jitter * step);
+            Point3::from((p.coords + d).normalize())
+        })
+        .collect();
+    Mesh::from_triangles(positions, base.triangles.clone()).expect("jittered sphere")
+}
+
+/// Area-weighted mean of the texel map's anisotropy over the triangles.
+fn mean_anisotropy(mesh: &Mesh, atlas: &Atlas) -> f64 {
+    let (mut sum, mut area) = (0.0, 0.0);
+    for t in 0..mesh.triangles.len() {
+        let apex = atlas.triangle_slot(t).corners[0] as usize;
+        let a = mesh.triangle_area(t);
+        sum += a * wavetex_geometry::atlas::apex_anisotropy(mesh, t, apex);
+        area += a;
+    }
+    sum / area
+}
+
+#[test]
+fn anisotropy_of_known_triangles() {
+    use wavetex_geometry::atlas::{apex_anisotropy, best_apex};
+    let right = Mesh::from_triangles(
+        vec![
+            Point3::origin(),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(0.0, 1.0, 0.0),
+        ],
+        vec![[0, 1, 2]],
+    )
+    .unwrap();
+    // The right angle on the patch's right angle: an isometry up to scale.
+    assert!((apex_anisotropy(&right, 0, 0) - 1.0).abs() < 1e-12);
+    // A 45-degree corner there: edges (-1, 1) and (-1, 0), Gram matrix [[2, 1], [1, 1]] with
+    // eigenvalues (3 +- sqrt 5) / 2, so the singular values' ratio is (3 + sqrt 5) / 2 = 2.618.
+    let golden_sq = (3.0 + 5f64.sqrt()) / 2.0;
+    assert!((apex_anisotropy(&right, 0, 1) - golden_sq).abs() < 1e-12);
+    assert_eq!(best_apex(&right, 0), 0);
+    let h = 3f64.sqrt() / 2.0;
+    let equilateral = Mesh::from_triangles(
+        vec![
+            Point3::origin(),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(0.5, h, 0.0),
+        ],
+        vec![[0, 1, 2]],
+    )
+    .unwrap();
+    for k in 0..3 {
+        assert!((apex_anisotropy(&equilateral, 0, k) - 3f64.sqrt()).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn shape_pairing_lowers_the_distortion_and_round_trips() {
+    use wavetex_geometry::atlas::best_apex;
+    use wavetex_geometry::Pairing;
+    let cams = ring_cameras(6, 64, 60.0);
+    for seed in 0..3 {
+        let mesh = irregular_sphere(seed, 0.35);
+        let build = |pairing| {
+            Atlas::build(
+                &mesh,
+                &cams,
+                &AtlasParams {
+                    pairing,
+                    ..Default::default()
+                },
+            )
+        };
+        let (old, new) = (build(Pairing::Neighbours), build(Pairing::Shape));
+        let (a_old, a_new) = (mean_anisotropy(&mesh, &old), mean_anisotropy(&mesh, &new));
+        eprintln!(
+            "seed {seed}: mean anisotropy {a_old:.3} -> {a_new:.3}, joined {} -> {}, texels {} -> {}",
+            old.joined_pair_count(),
+            new.joined_pair_count(),
+            old.texel_count,
+            new.texel_count
+        );
+        assert!(a_new < 0.93 * a_old, "seed {seed}: {a_old} -> {a_new}");
+        for t in 0..mesh.triangles.len() {
+            let slot = new.triangle_slot(t);
+            if !slot.joined {
+                assert_eq!(
+                    slot.corners[0] as usize,
+                    best_apex(&mesh, t),
+                    "triangle {t}"
+                );
+            } else {
+                // A joined triangle's apex is opposite the edge it shares with its partner.
+                let p = new.patches[slot.patch as usize];
+                let other = p.tris[1 - slot.slot as usize];
+                let v = mesh.triangles[t];
+                let apex = v[slot.corners[0] as usize];
+                assert!(!mesh.triangles[other as usize].contains(&apex));
+            }
+        }
+        // The layout (with its rule) rebuilds the same atlas, through JSON too.
+        let json = serde_json::to_string(&new.layout()).unwrap();
+        let back: AtlasLayout = serde_json::from_str(&json).unwrap();
+        assert_eq!(back.pairing, Pairing::Shape);
+        let rebuilt = Atlas::from_layout(&mesh, &back).unwrap();
+        assert_eq!(rebuilt.texel_positions(), new.texel_positions());
+        assert_eq!(rebuilt.texel_barycentric(7), new.texel_barycentric(7));
+        // A layout written before the rule existed means the old corners.
+        let mut v: serde_json::Value = serde_json::to_value(old.layout()).unwrap();
+        v.as_object_mut().unwrap().remove("pairing");
+        let legacy: AtlasLayout = serde_json::from_value(v).unwrap();
+        assert_eq!(legacy.pairing, Pairing::Neighbours);
+        let rebuilt = Atlas::from_layout(&mesh, &legacy).unwrap();
+        assert_eq!(rebuilt.texel_positions(), old.texel_positions());
+    }
+}

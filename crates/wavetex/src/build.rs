@@ -98,6 +98,9 @@ pub struct BuildParams {
     /// Rounding offset of the residual quantizer in the surface layout
     /// ([`SurfaceParams::rounding`]).
     pub residual_rounding: f32,
+    /// Lagrange multiplier of the surface layout's rate-distortion optimized quantization of the
+    /// residual ([`SurfaceParams::rdo_lambda`]; 0: keep the `keep`% largest coefficients).
+    pub rdo_lambda: f64,
     /// Where the shading normals come from (`--normals`).
     pub normals: NormalSource,
     /// Quantizer step of the normal map's slopes ([`crate::surface::normal_slopes`]; 0.02 is
@@ -137,6 +140,7 @@ impl Default for BuildParams {
             residual_prior: true,
             residual_solve: SolveParams::default(),
             residual_rounding: SurfaceParams::default().rounding,
+            rdo_lambda: SurfaceParams::default().rdo_lambda,
             flatten_weak_sigma: true,
             normals: NormalSource::default(),
             normal_step: 0.04,
@@ -562,6 +566,7 @@ pub fn code_residual(
                 step_ratio: params.step_ratio,
                 grid_bits: params.surface_grid_bits,
                 rounding: params.residual_rounding,
+                rdo_lambda: params.rdo_lambda,
                 ..SurfaceParams::default()
             },
         ),

@@ -10,7 +10,7 @@ use wavetex_codec::container::{compress, decompress_bounded};
 use wavetex_codec::image::{ImageCodec, ImageParams};
 use wavetex_codec::rc::{Context, Decoder, Encoder};
 use wavetex_codec::Limits;
-use wavetex_geometry::{Atlas, AtlasLayout, Light, Mesh, PatchLayout, TriangleClasses};
+use wavetex_geometry::{Atlas, AtlasLayout, Light, Mesh, Pairing, PatchLayout, TriangleClasses};
 use wavetex_reflectance::{Parameters, TexelStatus};
 use wavetex_render::Condition;
 
@@ -44,8 +44,15 @@ fn get_varint(r: &mut ByteReader<'_>) -> Result<u64, Error> {
 
 /// Codes the atlas layout: per run of equal patch sizes `(size, count)`, then per patch the
 /// gap to the previous `A` triangle and how to find `B` (0..=2: across that edge of `A`;
-/// 3: none; 4: explicit index follows). zstd on top.
+/// 3: none; 4: explicit index follows). zstd on top. The stream has no corner rule, so it holds
+/// [`Pairing::Neighbours`] layouts only (the writer emits [`encode_atlas_classes`]).
 pub fn encode_atlas(mesh: &Mesh, layout: &AtlasLayout) -> Result<Vec<u8>, Error> {
+    if layout.pairing != Pairing::Neighbours {
+        return Err(Error::option(
+            "atlas",
+            "the run-coded atlas stream holds neighbour-paired layouts only; code the classes",
+        ));
+    }
     let nbrs = mesh.triangle_neighbors();
     let mut raw = Vec::new();
     let mut runs: Vec<(u32, u64)> = Vec::new();
@@ -108,14 +115,26 @@ pub fn decode_atlas_with(
     limits: &Limits,
 ) -> Result<Atlas, Error> {
     match data.first() {
-        Some(&ATLAS_CLASSES) => decode_atlas_classes(mesh, &data[1..], expected_texels, limits),
+        Some(&ATLAS_CLASSES) => decode_atlas_classes(
+            mesh,
+            &data[1..],
+            Pairing::Neighbours,
+            expected_texels,
+            limits,
+        ),
+        Some(&ATLAS_CLASSES_SHAPE) => {
+            decode_atlas_classes(mesh, &data[1..], Pairing::Shape, expected_texels, limits)
+        }
         _ => decode_atlas_runs(mesh, data, expected_texels, limits),
     }
 }
 
-/// First byte of a class-coded atlas stream ([`encode_atlas_classes`]); a run-coded stream
-/// ([`encode_atlas`]) is a zstd frame, whose first byte is `0x28`.
+/// First byte of a class-coded atlas stream ([`encode_atlas_classes`]) paired by
+/// [`Pairing::Neighbours`]; a run-coded stream ([`encode_atlas`]) is a zstd frame, whose first
+/// byte is `0x28`.
 pub const ATLAS_CLASSES: u8 = 2;
+/// First byte of a class-coded atlas stream paired by [`Pairing::Shape`] (what the writer emits).
+pub const ATLAS_CLASSES_SHAPE: u8 = 3;
 /// Largest contexts index of the class coder's distance bins.
 const CLASS_DIST_CTX: usize = 6;
 
@@ -144,7 +163,8 @@ impl ClassContexts {
 }
 
 /// Codes the atlas as its triangles' size classes (`wavetex_geometry::atlas::pair_layout` rebuilds
-/// the pairing from them): `u8 2`, varint class count, varint sizes, then per triangle in index
+/// the pairing from them): `u8 3` ([`Pairing::Shape`]; `2` for [`Pairing::Neighbours`]), varint
+/// class count, varint sizes, then per triangle in index
 /// order its class, range-coded against the class of its most recently coded neighbour (equal?
 /// larger? then the distance in unary). A layout is about 1 bit per triangle instead of the run
 /// coder's 3 (spot-36: ATLS 2,227 -> see docs/RESULTS.md).
@@ -152,7 +172,10 @@ pub fn encode_atlas_classes(mesh: &Mesh, tc: &TriangleClasses) -> Result<Vec<u8>
     Atlas::check_classes(mesh, tc)?;
     let n = tc.sizes.len();
     let nbrs = mesh.triangle_neighbors();
-    let mut out = vec![ATLAS_CLASSES];
+    let mut out = vec![match tc.pairing {
+        Pairing::Neighbours => ATLAS_CLASSES,
+        Pairing::Shape => ATLAS_CLASSES_SHAPE,
+    }];
     put_varint(&mut out, n as u64);
     for &s in &tc.sizes {
         put_varint(&mut out, u64::from(s));
@@ -201,12 +224,13 @@ fn read_unary(dec: &mut Decoder<'_>, ctx: &mut [Context], room: u8) -> u8 {
     v
 }
 
-/// Decodes a class-coded atlas ([`encode_atlas_classes`], without its first byte); the paired
-/// layout's texel count is checked against `limits.max_texels` and the metadata before the atlas
-/// is built.
+/// Decodes a class-coded atlas ([`encode_atlas_classes`], without its first byte, which told
+/// `pairing`); the paired layout's texel count is checked against `limits.max_texels` and the
+/// metadata before the atlas is built.
 fn decode_atlas_classes(
     mesh: &Mesh,
     data: &[u8],
+    pairing: Pairing,
     expected_texels: usize,
     limits: &Limits,
 ) -> Result<Atlas, Error> {
@@ -254,7 +278,11 @@ fn decode_atlas_classes(
             return Err(Error::corrupt("atlas section: class stream truncated"));
         }
     }
-    let tc = TriangleClasses { sizes, class_of };
+    let tc = TriangleClasses {
+        sizes,
+        class_of,
+        pairing,
+    };
     Atlas::check_classes(mesh, &tc)?;
     let layout = wavetex_geometry::atlas::pair_layout(mesh, &tc);
     let texels = layout
@@ -343,7 +371,13 @@ fn decode_atlas_runs(
             patches.push(PatchLayout { size, tri_a, tri_b });
         }
     }
-    Ok(Atlas::from_layout(mesh, &AtlasLayout { patches })?)
+    Ok(Atlas::from_layout(
+        mesh,
+        &AtlasLayout {
+            patches,
+            pairing: Pairing::Neighbours,
+        },
+    )?)
 }
 
 /// Codes the captured conditions: per view the camera centre, the light and the turntable angle
@@ -710,9 +744,28 @@ mod tests {
                     }
                 })
                 .collect();
-            let tc = TriangleClasses { sizes, class_of };
+            // The default pairing round-trips through its own first byte; the run coder, which
+            // has no corner rule, refuses it.
+            let shape = TriangleClasses {
+                sizes: sizes.clone(),
+                class_of: class_of.clone(),
+                pairing: Pairing::Shape,
+            };
+            let bytes = encode_atlas_classes(&mesh, &shape).expect("encode");
+            assert_eq!(bytes[0], ATLAS_CLASSES_SHAPE);
+            let layout = wavetex_geometry::atlas::pair_layout(&mesh, &shape);
+            let atlas = decode_atlas(&mesh, &bytes, texels(&layout)).expect("decode");
+            assert_eq!(atlas.layout(), layout, "{n_sizes} classes, shape pairing");
+            assert_eq!(atlas.classes(), Some(&shape));
+            assert!(encode_atlas(&mesh, &layout).is_err());
+            let tc = TriangleClasses {
+                sizes,
+                class_of,
+                pairing: Pairing::Neighbours,
+            };
             let layout = wavetex_geometry::atlas::pair_layout(&mesh, &tc);
             let bytes = encode_atlas_classes(&mesh, &tc).expect("encode");
+            assert_eq!(bytes[0], ATLAS_CLASSES);
             let atlas = decode_atlas(&mesh, &bytes, texels(&layout)).expect("decode");
             assert_eq!(atlas.layout(), layout, "{n_sizes} classes");
             assert_eq!(atlas.classes(), Some(&tc));
@@ -736,6 +789,7 @@ mod tests {
         let tc = TriangleClasses {
             sizes: vec![2, 4, 8],
             class_of: (0..nt).map(|t| (t % 3) as u8).collect(),
+            pairing: Pairing::Shape,
         };
         let layout = wavetex_geometry::atlas::pair_layout(&mesh, &tc);
         let bytes = encode_atlas_classes(&mesh, &tc).expect("encode");
@@ -751,6 +805,7 @@ mod tests {
         let bomb = TriangleClasses {
             sizes: vec![256],
             class_of: vec![0; nt],
+            pairing: Pairing::Shape,
         };
         let bl = wavetex_geometry::atlas::pair_layout(&mesh, &bomb);
         let bb = encode_atlas_classes(&mesh, &bomb).expect("encode bomb");

@@ -8,7 +8,11 @@
 //! without occlusion), so texels no camera faces take no part and cost no bits, and the transform is
 //! orthonormal in the norm that weights a texel by how often and how squarely it is seen.
 //!
-//! Coefficients are thinned to the `keep`% largest over the whole model, quantized with one step and
+//! The `keep`% largest coefficients over the whole model set one quantizer step (their smallest
+//! magnitude); every coefficient is rounded to it and then, in coding order, each index is weighed
+//! against one step toward zero by distortion plus `rdo_lambda` times its bits in the coder's
+//! present contexts (rate-distortion optimized quantization, [`TreeCoder::encode_rdo`]; with
+//! `rdo_lambda` 0, all but the `keep`% largest are zeroed, the paper's selection). The indices are
 //! coded by [`wavetex_codec::tree::TreeCoder`], whose contexts follow both trees (surface parent,
 //! view parent).
 //!
@@ -48,9 +52,20 @@ pub struct SurfaceParams {
     /// Grid bits per axis of the surface transform's octree.
     pub grid_bits: u32,
     /// Rounding offset of the quantizer (`0.5`: round to nearest; smaller widens the dead zone
-    /// of every bin, as video encoders' rounding offsets do).
+    /// of every bin, as video encoders' rounding offsets do). Without rate-distortion
+    /// optimization only.
     pub rounding: f32,
+    /// Lagrange multiplier of the rate-distortion optimized quantization, in squared steps per
+    /// bit ([`TreeCoder::encode_rdo`]); the step is still the `keep`% threshold times
+    /// `step_ratio`, but every coefficient is rounded to it and each index is weighed against
+    /// one step toward zero by its bits, instead of zeroing all but the `keep`% largest. 0 keeps
+    /// the largest `keep`% (the paper's selection). Default [`DEFAULT_RDO_LAMBDA`].
+    pub rdo_lambda: f64,
 }
+
+/// Default [`SurfaceParams::rdo_lambda`]; docs/RESULTS.md ("Rate-distortion optimized
+/// quantization") has the sweep.
+pub const DEFAULT_RDO_LAMBDA: f64 = 0.2;
 
 impl Default for SurfaceParams {
     fn default() -> Self {
@@ -62,6 +77,7 @@ impl Default for SurfaceParams {
             min_step: 1e-4,
             grid_bits: 12,
             rounding: 0.5,
+            rdo_lambda: DEFAULT_RDO_LAMBDA,
         }
     }
 }
@@ -250,12 +266,19 @@ pub fn encode_surface(
         rounding: params.rounding.clamp(0.0, 0.5),
         ..Quantizer::with_step(step)
     };
-    let mut q = vec![0i32; total];
-    for &i in &sel.indices {
-        q[i] = quant.quantize(coeffs[i]);
-    }
+    let (stream, q) = if params.rdo_lambda > 0.0 {
+        // Every coefficient is a candidate: rounded to the step, then each index weighed
+        // against one step toward zero by its bits in the coder's contexts.
+        let x: Vec<f32> = coeffs.iter().map(|&c| c / step).collect();
+        lay.coder()?.encode_rdo(&x, params.rdo_lambda)?
+    } else {
+        let mut q = vec![0i32; total];
+        for &i in &sel.indices {
+            q[i] = quant.quantize(coeffs[i]);
+        }
+        (lay.coder()?.encode(&q)?, q)
+    };
     let kept = q.iter().filter(|&&x| x != 0).count();
-    let stream = lay.coder()?.encode(&q)?;
     let mut out = Vec::with_capacity(stream.len() + 16);
     out.extend_from_slice(&(nv as u32).to_le_bytes());
     out.push(view_levels as u8);

@@ -112,10 +112,10 @@ fn a_built_file_decodes_by_the_documented_layout() {
     assert_eq!(u32_at(cond, 0) as usize, views);
     assert_eq!(cond.len(), 4 + 41 * views);
 
-    // ATLS, class-coded: byte 2, varint class count, ascending sizes; every patch of the decoded
-    // atlas has one of them.
+    // ATLS, class-coded: byte 3 (shape pairing), varint class count, ascending sizes; every
+    // patch of the decoded atlas has one of them.
     let atls = get("ATLS");
-    assert_eq!(atls[0], 2, "class-coded atlas stream");
+    assert_eq!(atls[0], 3, "class-coded atlas stream, shape pairing");
     let n_sizes = atls[1] as usize;
     assert!((1..128).contains(&n_sizes), "one-byte varint class count");
     let sizes: Vec<u32> = atls[2..2 + n_sizes].iter().map(|&x| u32::from(x)).collect();

@@ -116,7 +116,10 @@ fn atlas_bomb(bytes: &[u8], size: u64, meta_agrees: bool) -> (Vec<u8>, u64) {
     // The writer codes the atlas by its triangles' classes; the bomb rewrites the run-coded form
     // (which readers still accept) of the same layout.
     let model = Model::from_bytes(bytes).expect("the model decodes");
-    let runs = wavetex::sections::encode_atlas(&model.mesh, &model.atlas.layout()).expect("runs");
+    // The run-coded form has no corner rule; the bomb only needs the patch sizes.
+    let mut layout = model.atlas.layout();
+    layout.pairing = wavetex_geometry::Pairing::Neighbours;
+    let runs = wavetex::sections::encode_atlas(&model.mesh, &layout).expect("runs");
     let mut c = Container::from_bytes(bytes).expect("container");
     let atls = c
         .sections

@@ -295,3 +295,77 @@ fn the_model_prior_residual_has_less_energy_and_renders_the_input_views_better()
         "input RMSE at keep 0.35: prior {rmse_prior} vs plain {rmse_plain}"
     );
 }
+
+#[test]
+fn rate_distortion_quantization_beats_both_plain_selections() {
+    // The build's own residual (before coding): the three ways of quantizing it at one step.
+    let (_, _, b) = built();
+    let m = &b.model;
+    let w = weights(m);
+    let nv = m.conditions.len();
+    let comps: Vec<&TexelViews> = b.encoder.residual.iter().collect();
+    // Weighted squared error over the texel-views, the norm the transform is orthonormal in.
+    let sse = |bytes: &[u8]| -> f64 {
+        let dec = decode_surface(&m.atlas, bytes, &w, "db4", nv).expect("decode");
+        let mut e = 0.0f64;
+        for (a, d) in comps.iter().zip(&dec) {
+            for v in 0..nv {
+                for (t, &wt) in w.iter().enumerate() {
+                    let (x, y) = (a.get(v, t), d.get(v, t));
+                    for c in 0..3 {
+                        e += f64::from(wt) * f64::from(x[c] - y[c]).powi(2);
+                    }
+                }
+            }
+        }
+        e
+    };
+    let run = |lambda: f64| {
+        let (bytes, st) = encode_surface(
+            &m.atlas,
+            &comps,
+            &w,
+            &SurfaceParams {
+                keep_percent: 2.0,
+                rdo_lambda: lambda,
+                ..SurfaceParams::default()
+            },
+        )
+        .expect("encode");
+        let e = sse(&bytes);
+        eprintln!(
+            "lambda {lambda}: {} bytes, {} nonzero of {}, weighted SSE {e:.5}",
+            bytes.len(),
+            st.kept,
+            st.coefficients
+        );
+        (bytes.len(), st, e)
+    };
+    let (top_bytes, top, top_e) = run(0.0);
+    let (round_bytes, round, round_e) = run(1e-9);
+    let (rdo_bytes, rdo, rdo_e) = run(SurfaceParams::default().rdo_lambda);
+    // One step for all three: the keep% threshold.
+    assert_eq!(top.step, round.step);
+    assert_eq!(top.step, rdo.step);
+    // The paper's selection keeps at most keep% of the coefficients.
+    assert!(top.kept <= (0.02 * top.coefficients as f64).ceil() as usize);
+    // Rounding every coefficient keeps more and errs less, at more bytes; the rate term gives
+    // back bytes for a little of that error, and stays below the selection's error.
+    assert!(round.kept > top.kept && round_e < top_e && round_bytes > top_bytes);
+    assert!(rdo_bytes < round_bytes, "{rdo_bytes} vs {round_bytes}");
+    assert!(
+        rdo_e >= round_e && rdo_e < top_e,
+        "{rdo_e} vs {round_e} / {top_e}"
+    );
+    // At the default lambda the trade beats the selection's in its own units (squared steps
+    // per bit, against the weighted error divided by step^2).
+    let lambda = SurfaceParams::default().rdo_lambda;
+    let step2 = f64::from(top.step).powi(2);
+    let j = |e: f64, bytes: usize| e / step2 + lambda * 8.0 * bytes as f64;
+    assert!(
+        j(rdo_e, rdo_bytes) < j(top_e, top_bytes),
+        "{} vs {}",
+        j(rdo_e, rdo_bytes),
+        j(top_e, top_bytes)
+    );
+}

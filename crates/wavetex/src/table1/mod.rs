@@ -171,6 +171,10 @@ pub struct Table1Params {
     pub grid_bits: u32,
     /// Rounding offset of the surface layout's quantizer ([`SurfaceParams::rounding`]).
     pub rounding: f32,
+    /// The surface layout's rate-distortion optimized quantization ([`SurfaceParams::rdo_lambda`];
+    /// 0: the wrapped wavelet codec stores exactly the `keep`% largest coefficients, as the
+    /// paper's Table 1 compares codecs by the values they store).
+    pub rdo_lambda: f64,
     /// PCA: centre each patch's samples on its mean over the views and store the means
     /// (`false`, the default: an uncentred expansion, whose first eigenvector plays the mean's
     /// part and competes for the budget like the others; measured better at low rates, where the
@@ -193,6 +197,7 @@ impl Default for Table1Params {
             wavelet: s.wavelet,
             grid_bits: s.grid_bits,
             rounding: s.rounding,
+            rdo_lambda: s.rdo_lambda,
             pca_means: false,
             max_view_levels: 3,
             max_spatial_levels: 2,
@@ -209,6 +214,7 @@ impl Table1Params {
             wavelet: build.wavelet.clone(),
             grid_bits: build.surface_grid_bits,
             rounding: build.residual_rounding,
+            rdo_lambda: build.rdo_lambda,
             ..Self::default()
         }
     }
@@ -274,6 +280,7 @@ pub fn encode(codec: Codec, res: &Residual<'_>, params: &Table1Params) -> Result
                     rounding: params.rounding,
                     max_view_levels: params.max_view_levels,
                     min_step: params.min_step,
+                    rdo_lambda: params.rdo_lambda,
                 },
             )?;
             Ok(Encoded {
