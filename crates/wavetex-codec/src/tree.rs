@@ -390,6 +390,18 @@ mod tests {
         (rp, rc, cp, cc)
     }
 
+    /// The coder of [`shape`].
+    fn coder(rows: usize, cols: usize) -> TreeCoder {
+        let (rp, rc, cp, cc) = shape(rows, cols);
+        TreeCoder::new(&TreeShape {
+            row_parent: &rp,
+            row_class: &rc,
+            col_parent: &cp,
+            col_class: &cc,
+        })
+        .unwrap()
+    }
+
     #[test]
     fn round_trip_sparse_and_dense() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
@@ -399,14 +411,7 @@ mod tests {
             (1000, 24, 0.3),
             (50, 6, 0.0),
         ] {
-            let (rp, rc, cp, cc) = shape(rows, cols);
-            let coder = TreeCoder::new(&TreeShape {
-                row_parent: &rp,
-                row_class: &rc,
-                col_parent: &cp,
-                col_class: &cc,
-            })
-            .unwrap();
+            let coder = coder(rows, cols);
             let q: Vec<i32> = (0..rows * cols)
                 .map(|_| {
                     if rng.random_bool(density) {
@@ -469,14 +474,7 @@ mod tests {
 
     #[test]
     fn garbage_never_panics() {
-        let (rp, rc, cp, cc) = shape(200, 6);
-        let coder = TreeCoder::new(&TreeShape {
-            row_parent: &rp,
-            row_class: &rc,
-            col_parent: &cp,
-            col_class: &cc,
-        })
-        .unwrap();
+        let coder = coder(200, 6);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(77);
         for len in [0usize, 1, 4, 13, 200, 4000] {
             let junk: Vec<u8> = (0..len).map(|_| rng.random()).collect();
@@ -507,14 +505,7 @@ mod tests {
     fn rdo_rounds_at_zero_lambda_and_trades_bits_for_distortion() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
         let (rows, cols) = (600, 12);
-        let (rp, rc, cp, cc) = shape(rows, cols);
-        let coder = TreeCoder::new(&TreeShape {
-            row_parent: &rp,
-            row_class: &rc,
-            col_parent: &cp,
-            col_class: &cc,
-        })
-        .unwrap();
+        let coder = coder(rows, cols);
         // Laplacian values of scale 0.8 steps: most round to 0 or +-1, as wavelet details do.
         let x: Vec<f32> = (0..rows * cols)
             .map(|_| {
