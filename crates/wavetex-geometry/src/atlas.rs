@@ -860,8 +860,9 @@ pub fn plan_classes(footprints: &[f64], params: &AtlasParams) -> TriangleClasses
     }
 }
 
-/// Pairs the triangles of `mesh` given their classes (deterministic: the same classes give the
-/// same layout, which is how a decoder rebuilds an atlas from the classes alone). `classes` must
+/// Pairs the triangles of `mesh` given their classes, under the rule `tc.pairing` (module doc;
+/// deterministic: the same classes give the same layout, which is how a decoder rebuilds an atlas
+/// from the classes alone). `classes` must
 /// be valid for `mesh` (one entry per triangle, indices into non-empty `sizes`;
 /// [`Atlas::from_classes`] checks).
 pub fn pair_layout(mesh: &Mesh, tc: &TriangleClasses) -> AtlasLayout {

@@ -63,8 +63,8 @@ pub struct SurfaceParams {
     pub rdo_lambda: f64,
 }
 
-/// Default [`SurfaceParams::rdo_lambda`]; docs/RESULTS.md ("Rate-distortion optimized
-/// quantization") has the sweep.
+/// Default [`SurfaceParams::rdo_lambda`]; docs/RESULTS.md ("Shape-aware atlas pairing and
+/// rate-distortion optimized quantization") has the sweep.
 pub const DEFAULT_RDO_LAMBDA: f64 = 0.2;
 
 impl Default for SurfaceParams {
