@@ -20,12 +20,12 @@ fn bench(c: &mut Criterion) {
     g.bench_function("open", |b| b.iter(|| Capture::open(&dir).unwrap()));
     let cap = Capture::open(&dir).unwrap();
     g.bench_function("unwrap+separate", |b| {
-        b.iter(|| unwrap(&cap, &UnwrapParams::default()))
+        b.iter(|| unwrap(&cap, &UnwrapParams::default()).expect("unwrap"))
     });
     g.bench_function("open+unwrap+separate", |b| {
         b.iter(|| {
             let cap = Capture::open(&dir).unwrap();
-            unwrap(&cap, &UnwrapParams::default())
+            unwrap(&cap, &UnwrapParams::default()).expect("unwrap")
         })
     });
     g.finish();

@@ -77,10 +77,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let atlas = Atlas::build(&cap.mesh, &cap.cameras(), &p.atlas);
         let t_atlas = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let u = unwrap_with_atlas(&cap, atlas, &p);
+        let u = unwrap_with_atlas(&cap, atlas, &p).expect("unwrap");
         let dt = t.elapsed().as_secs_f64();
         let masks = object_masks(&cap)?;
-        let rt = round_trip(&cap, &u, &masks);
+        let rt = round_trip(&cap, &u, &masks).expect("round trip");
         let worst = rt.views.iter().map(|v| v.rmse_srgb8).fold(0.0, f64::max);
         println!(
             "tpp {tpp:4} patch {ps:?} {method:?} {sil:?} lambda {lambda} iters {iters}: texels {} texels/object px {:.2} rmse {:.3} (worst view {:.3}) observed {:.3} neg spec {:.4} atlas {t_atlas:.3} s unwrap {dt:.3} s",

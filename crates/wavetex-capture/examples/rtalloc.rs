@@ -103,8 +103,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let l = plan_layout(&cap.mesh, &fp, &ap);
         let atlas = Atlas::from_layout(&cap.mesh, &l)?;
         let hist = atlas.class_histogram();
-        let u = unwrap_with_atlas(&cap, atlas, &p);
-        let rt = round_trip(&cap, &u, &masks);
+        let u = unwrap_with_atlas(&cap, atlas, &p).expect("unwrap");
+        let rt = round_trip(&cap, &u, &masks).expect("round trip");
         println!(
             "{st:>8} density {lo:.3} tpp {:.3} rmse {:.3} classes {hist:?}",
             rt.texels_per_object_pixel, rt.rmse_srgb8

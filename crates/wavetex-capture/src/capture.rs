@@ -1,15 +1,21 @@
 //! [`Capture::open`]: parse and validate `capture.json`, load the mesh, decode every image (in
 //! parallel) to linear RGB with validity, check image sizes against the cameras and compute the gain.
+//! When the decoded images would take more than [`ReadParams::max_held_image_bytes`], each view
+//! is decoded, checked and dropped, and its [`View`] keeps only where its files are
+//! ([`ImageSource::Files`]); [`View::images`] decodes them again where they are used, so a
+//! build holds a few views' images at a time, not the capture's.
 //! Every file is read through [`Root::resolve`] (confined to the capture folder unless
 //! [`ReadParams::allow_outside_paths`]) under the caps of [`ReadParams`]; the whole-capture
 //! checks of [`crate::checks`] run last, so `capture check` refuses what `build` would.
 
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use rayon::prelude::*;
 use wavetex_geometry::{Camera, Light, Mesh};
 
-use crate::checks::{check_capture, Warning};
+use crate::checks::{check_capture, ViewContent, Warning};
 use crate::image::ImageRgb;
 use crate::separate::white_gain;
 use crate::source::{ReadParams, Root};
@@ -39,6 +45,76 @@ pub struct View {
     /// Path of the unfiltered image file (its object mask is found beside it, [`crate::mask`]);
     /// empty for a capture made in memory.
     pub unfiltered_path: PathBuf,
+    /// Whether the image fields above hold the images ([`ImageSource::Held`]) or are empty
+    /// placeholders for images read again by [`View::images`].
+    pub source: ImageSource,
+}
+
+/// Where a [`View`]'s images are.
+#[derive(Debug, Clone, Default)]
+pub enum ImageSource {
+    /// Decoded, in the view's image fields.
+    #[default]
+    Held,
+    /// In files, decoded again each time [`View::images`] is called; the view's image fields are
+    /// 0 x 0 placeholders (`filtered` and `parallel` are `Some` where the view has them).
+    Files(Arc<ViewFiles>),
+}
+
+/// What [`View::images`] needs to read a view's images again: the same document, confinement
+/// and caps as when the capture was opened.
+#[derive(Debug)]
+pub struct ViewFiles {
+    file: PathBuf,
+    index: usize,
+    spec: ViewSpec,
+    encoding: Encoding,
+    params: ReadParams,
+    root: Root,
+}
+
+impl View {
+    /// The view with its images: itself when they are held, else a copy with them decoded from
+    /// their files (checked against the camera again, errors naming `views[i].<field>`).
+    pub fn images(&self) -> Result<Cow<'_, View>, CaptureError> {
+        match &self.source {
+            ImageSource::Held => Ok(Cow::Borrowed(self)),
+            ImageSource::Files(f) => {
+                let (unfiltered, filtered, parallel) = read_view_images_with(
+                    &f.file, f.index, &f.spec, f.encoding, &f.params, &f.root,
+                )?;
+                Ok(Cow::Owned(View {
+                    name: self.name.clone(),
+                    camera: self.camera,
+                    light: self.light,
+                    turntable_deg: self.turntable_deg,
+                    unfiltered,
+                    separation: self.separation,
+                    filtered,
+                    parallel,
+                    unfiltered_path: self.unfiltered_path.clone(),
+                    source: ImageSource::Held,
+                }))
+            }
+        }
+    }
+
+    /// Whether the image fields hold the images (else [`View::images`] reads them).
+    pub fn images_held(&self) -> bool {
+        matches!(self.source, ImageSource::Held)
+    }
+}
+
+/// Bytes that the decoded images of `views` take: per pixel 12 (linear RGB `f32`) and 1
+/// (validity) for each image a view has.
+pub fn decoded_image_bytes(views: &[ViewSpec]) -> u64 {
+    views
+        .iter()
+        .map(|v| {
+            let images = 1 + u64::from(v.filtered.is_some()) + u64::from(v.parallel.is_some());
+            u64::from(v.camera.width) * u64::from(v.camera.height) * 13 * images
+        })
+        .sum()
 }
 
 /// A capture, read and validated.
@@ -68,6 +144,9 @@ pub struct Capture {
     /// The folder every file of the capture was confined to (resolved), `None` when outside
     /// paths were allowed or the capture was made in memory. Object masks are confined to it too.
     pub root: Option<PathBuf>,
+    /// Most bytes the views being unwrapped or re-solved at one time may take together
+    /// ([`crate::ReadParams::max_view_work_bytes`]; `u64::MAX`: one view per worker thread).
+    pub max_view_work_bytes: u64,
 }
 
 /// Reads one image named by field `json_path` of `file`: confined by `root`, capped by
@@ -227,16 +306,56 @@ impl Capture {
         if mesh.triangles.is_empty() {
             return Err(mesh_error("mesh has no valid triangle".into()));
         }
-        // Decode in parallel; collecting in order keeps the first error deterministic.
-        let images: Vec<Result<ViewImages, CaptureError>> = spec
+        // Decode in parallel; collecting in order keeps the first error deterministic. Over the
+        // budget, each view is decoded, checked and dropped: at most one view per thread is held.
+        // Not read at open at all (`read_images_at_open` off): placeholders where the view
+        // names an image, no content known.
+        let hold = params.read_images_at_open
+            && decoded_image_bytes(&spec.views) <= params.max_held_image_bytes;
+        let images: Vec<Result<(ViewImages, Option<ViewContent>), CaptureError>> = spec
             .views
             .par_iter()
             .enumerate()
-            .map(|(i, v)| read_view_images_with(file, i, v, spec.encoding, params, &root))
+            .map(|(i, v)| {
+                let empty = ImageRgb::new(0, 0);
+                if !params.read_images_at_open {
+                    let placeholders = (
+                        empty.clone(),
+                        v.filtered.as_ref().map(|_| empty.clone()),
+                        v.parallel.as_ref().map(|_| empty.clone()),
+                    );
+                    return Ok((placeholders, None));
+                }
+                let imgs = read_view_images_with(file, i, v, spec.encoding, params, &root)?;
+                let content = ViewContent::of(&imgs.0, imgs.1.as_ref(), imgs.2.as_ref());
+                if hold {
+                    return Ok((imgs, Some(content)));
+                }
+                let placeholders = (
+                    empty.clone(),
+                    imgs.1.as_ref().map(|_| empty.clone()),
+                    imgs.2.as_ref().map(|_| empty.clone()),
+                );
+                Ok((placeholders, Some(content)))
+            })
             .collect();
         let mut views = Vec::with_capacity(spec.views.len());
-        for (v, imgs) in spec.views.iter().zip(images) {
-            let (unfiltered, filtered, parallel) = imgs?;
+        let mut contents = Vec::with_capacity(spec.views.len());
+        for (i, (v, imgs)) in spec.views.iter().zip(images).enumerate() {
+            let ((unfiltered, filtered, parallel), content) = imgs?;
+            contents.push(content);
+            let source = if hold {
+                ImageSource::Held
+            } else {
+                ImageSource::Files(Arc::new(ViewFiles {
+                    file: file.to_path_buf(),
+                    index: i,
+                    spec: v.clone(),
+                    encoding: spec.encoding,
+                    params: params.clone(),
+                    root: root.clone(),
+                }))
+            };
             views.push(View {
                 name: v.name.clone(),
                 camera: v.camera,
@@ -247,6 +366,7 @@ impl Capture {
                 filtered,
                 parallel,
                 unfiltered_path: v.unfiltered.clone(),
+                source,
             });
         }
         let mut white = None;
@@ -275,6 +395,7 @@ impl Capture {
             file,
             &mesh,
             &views,
+            &contents,
             white.as_ref().map(|(u, f)| (u, f)),
         )?);
         Ok(Capture {
@@ -289,6 +410,7 @@ impl Capture {
             views,
             warnings,
             root: root.dir().map(Path::to_path_buf),
+            max_view_work_bytes: params.max_view_work_bytes,
         })
     }
 

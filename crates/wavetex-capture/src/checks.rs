@@ -71,8 +71,35 @@ pub fn image_content(img: &ImageRgb) -> ImageContent {
     }
 }
 
-fn content_warning(field: String, img: &ImageRgb) -> Option<Warning> {
-    let message = match image_content(img) {
+/// What each image of a view holds ([`image_content`]): the checks' input, so that a capture
+/// whose images are not held ([`crate::capture::ImageSource::Files`]) is checked as it is read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ViewContent {
+    /// The unfiltered image.
+    pub unfiltered: ImageContent,
+    /// The filtered image, when the view has one.
+    pub filtered: Option<ImageContent>,
+    /// The parallel-polarizer image, when the view has one.
+    pub parallel: Option<ImageContent>,
+}
+
+impl ViewContent {
+    /// Classifies a view's images.
+    pub fn of(
+        unfiltered: &ImageRgb,
+        filtered: Option<&ImageRgb>,
+        parallel: Option<&ImageRgb>,
+    ) -> ViewContent {
+        ViewContent {
+            unfiltered: image_content(unfiltered),
+            filtered: filtered.map(image_content),
+            parallel: parallel.map(image_content),
+        }
+    }
+}
+
+fn content_warning(field: String, content: ImageContent) -> Option<Warning> {
+    let message = match content {
         ImageContent::Usable => return None,
         ImageContent::Black => "all black: it carries no measurement of the object",
         ImageContent::Saturated => {
@@ -159,12 +186,14 @@ fn farthest_from_median(mesh: &Mesh) -> (usize, nalgebra::Point3<f64>) {
         .unwrap_or((0, med))
 }
 
-/// The checks of the module doc on a capture's mesh, views and white reference (`white`: the
-/// two white-reference images when the capture has them). `file` is the `capture.json`.
+/// The checks of the module doc on a capture's mesh, views (`contents`: what each view's images
+/// hold, in view order; `None` for a view not read yet) and white reference (`white`: the two white-reference images when the
+/// capture has them). `file` is the `capture.json`.
 pub fn check_capture(
     file: &std::path::Path,
     mesh: &Mesh,
     views: &[View],
+    contents: &[Option<ViewContent>],
     white: Option<(&ImageRgb, &ImageRgb)>,
 ) -> Result<Vec<Warning>, CaptureError> {
     let mut out = Vec::new();
@@ -173,19 +202,23 @@ pub fn check_capture(
     }
     let (centre, radius) = mesh.bounding_sphere();
     let mut usable = 0usize;
-    for (i, v) in views.iter().enumerate() {
+    for (i, (v, content)) in views.iter().zip(contents).enumerate() {
         let p = format!("views[{i}]");
-        let un = content_warning(format!("{p}.unfiltered"), &v.unfiltered);
         let lit = v.light.intensity().iter().any(|&x| x > 0.0);
+        // A view whose images were not read at open (`ReadParams::read_images_at_open` off)
+        // counts as usable: its content is not known.
+        let un = content.and_then(|c| content_warning(format!("{p}.unfiltered"), c.unfiltered));
         if un.is_none() && lit {
             usable += 1;
         }
         out.extend(un);
-        if let Some(f) = &v.filtered {
-            out.extend(content_warning(format!("{p}.filtered"), f));
-        }
-        if let Some(f) = &v.parallel {
-            out.extend(content_warning(format!("{p}.parallel"), f));
+        if let Some(c) = content {
+            if let Some(f) = c.filtered {
+                out.extend(content_warning(format!("{p}.filtered"), f));
+            }
+            if let Some(f) = c.parallel {
+                out.extend(content_warning(format!("{p}.parallel"), f));
+            }
         }
         let intensity = v.light.intensity();
         if let Some(k) = intensity.iter().position(|&x| x == 0.0) {
@@ -250,7 +283,7 @@ pub fn check_capture(
                     ),
                 });
             }
-            out.extend(content_warning(field.into(), img));
+            out.extend(content_warning(field.into(), image_content(img)));
         }
     }
     Ok(out)

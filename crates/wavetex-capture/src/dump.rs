@@ -149,8 +149,8 @@ pub fn dump(
                 "specular_atlas",
                 atlas_sheet(unwrapped, &layout, &abs_spec, v),
             ),
-            ("input", capture.views[v].unfiltered.clone()),
-            ("render", render_unfiltered(capture, unwrapped, v)),
+            ("input", capture.views[v].images()?.unfiltered.clone()),
+            ("render", render_unfiltered(capture, unwrapped, v)?),
         ];
         for (what, img) in files {
             let path = out.join(format!("{name}_{what}.png"));

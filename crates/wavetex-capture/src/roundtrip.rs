@@ -7,6 +7,8 @@
 
 use rayon::prelude::*;
 
+use crate::CaptureError;
+
 use crate::capture::Capture;
 use crate::image::{linear_to_srgb, ImageRgb};
 use crate::unwrap::{view_operator, Silhouette, Unwrapped};
@@ -37,8 +39,12 @@ pub struct RoundTrip {
 
 /// Renders view `view` of the unwrapped unfiltered atlas back into its camera, over the
 /// background the unwrapping used where pixels are not fully covered (see the module doc).
-pub fn render_unfiltered(capture: &Capture, unwrapped: &Unwrapped, view: usize) -> ImageRgb {
-    let v = &capture.views[view];
+pub fn render_unfiltered(
+    capture: &Capture,
+    unwrapped: &Unwrapped,
+    view: usize,
+) -> Result<ImageRgb, CaptureError> {
+    let v = capture.views[view].images()?;
     let (_, a) = view_operator(
         &capture.mesh,
         &unwrapped.atlas,
@@ -59,16 +65,20 @@ pub fn render_unfiltered(capture: &Capture, unwrapped: &Unwrapped, view: usize) 
             o[c] += bgw * bg[c];
         }
     }
-    out
+    Ok(out)
 }
 
 /// Measures the round trip of every view over `masks` (one per view, `width * height`).
-pub fn round_trip(capture: &Capture, unwrapped: &Unwrapped, masks: &[Vec<bool>]) -> RoundTrip {
-    let per: Vec<(ViewRoundTrip, f64, usize)> = (0..capture.views.len())
+pub fn round_trip(
+    capture: &Capture,
+    unwrapped: &Unwrapped,
+    masks: &[Vec<bool>],
+) -> Result<RoundTrip, CaptureError> {
+    let per: Vec<Result<(ViewRoundTrip, f64, usize), CaptureError>> = (0..capture.views.len())
         .into_par_iter()
         .map(|i| {
-            let v = &capture.views[i];
-            let r = render_unfiltered(capture, unwrapped, i);
+            let v = capture.views[i].images()?;
+            let r = render_unfiltered(capture, unwrapped, i)?;
             let empty = Vec::new();
             let mask = masks.get(i).unwrap_or(&empty);
             let (mut se, mut n) = (0.0f64, 0usize);
@@ -89,7 +99,7 @@ pub fn round_trip(capture: &Capture, unwrapped: &Unwrapped, masks: &[Vec<bool>])
             } else {
                 0.0
             };
-            (
+            Ok((
                 ViewRoundTrip {
                     name: v.name.clone(),
                     rmse_srgb8: rmse,
@@ -97,9 +107,10 @@ pub fn round_trip(capture: &Capture, unwrapped: &Unwrapped, masks: &[Vec<bool>])
                 },
                 se,
                 n,
-            )
+            ))
         })
         .collect();
+    let per = per.into_iter().collect::<Result<Vec<_>, _>>()?;
     let se: f64 = per.iter().map(|p| p.1).sum();
     let n: usize = per.iter().map(|p| p.2).sum();
     let mask_px: f64 = masks
@@ -107,7 +118,7 @@ pub fn round_trip(capture: &Capture, unwrapped: &Unwrapped, masks: &[Vec<bool>])
         .map(|m| m.iter().filter(|&&b| b).count() as f64)
         .sum::<f64>()
         / masks.len().max(1) as f64;
-    RoundTrip {
+    Ok(RoundTrip {
         views: per.into_iter().map(|p| p.0).collect(),
         rmse_srgb8: if n > 0 {
             (se / (3 * n) as f64).sqrt()
@@ -120,5 +131,5 @@ pub fn round_trip(capture: &Capture, unwrapped: &Unwrapped, masks: &[Vec<bool>])
         } else {
             0.0
         },
-    }
+    })
 }

@@ -58,6 +58,21 @@ pub struct ReadParams {
     pub max_json_bytes: u64,
     /// Mesh file size cap and the most corners of one polygon.
     pub mesh: MeshLoadParams,
+    /// Most bytes of decoded view images a capture holds
+    /// ([`crate::capture::decoded_image_bytes`]); over it, no view's images are held and each
+    /// view is decoded again where it is used ([`crate::View::images`]). Unlimited by default.
+    pub max_held_image_bytes: u64,
+    /// Decode every view's images when the capture is opened, so that a damaged image is an
+    /// error and a suspicious one a warning before any work (the default). Off, no view's
+    /// images are held or read at open: each view is first decoded where it is used (an error
+    /// then names its file) and the content checks are not made. For the processes of a
+    /// chunked build, each of which uses only its chunk's views (`wavetex capture check` makes
+    /// the checks once).
+    pub read_images_at_open: bool,
+    /// Most bytes the views being unwrapped or re-solved at one time may take together
+    /// ([`crate::unwrap::view_work_bytes`] each): fewer views are processed at once than
+    /// there are worker threads when they would take more (at least one). Unlimited by default.
+    pub max_view_work_bytes: u64,
 }
 
 impl Default for ReadParams {
@@ -70,6 +85,9 @@ impl Default for ReadParams {
             max_image_bytes: DEFAULT_MAX_IMAGE_BYTES,
             max_json_bytes: DEFAULT_MAX_JSON_BYTES,
             mesh: MeshLoadParams::default(),
+            max_held_image_bytes: u64::MAX,
+            read_images_at_open: true,
+            max_view_work_bytes: u64::MAX,
         }
     }
 }

@@ -46,6 +46,7 @@ use wavetex_geometry::{
 use crate::capture::{Capture, View};
 use crate::image::ImageRgb;
 use crate::solve::{solve_tikhonov, Rgb, SolveParams};
+use crate::CaptureError;
 pub use wavetex_geometry::TexelViews;
 
 /// How texel values are obtained from a view.
@@ -415,6 +416,9 @@ fn unwrap_view(
     let cam = &view.camera;
     let (raster, a) = view_operator(mesh, atlas, cam, params.samples_per_axis);
     let visible = visible_texels(atlas, cam, &raster);
+    // The raster (sub-samples per pixel: the largest array of a view) is done with; the solve
+    // needs only `A`.
+    drop(raster);
     let masks = view_masks(view, atlas, &a);
     // Weight: visible, untainted, and the nearest pixel is valid in every image.
     let (w, h) = (cam.width as i64, cam.height as i64);
@@ -500,12 +504,16 @@ pub fn solve_with_prior(
     view: usize,
     prior: ViewPrior<'_>,
     params: &UnwrapParams,
-) -> (Option<Vec<Rgb>>, Vec<Rgb>) {
+) -> Result<(Option<Vec<Rgb>>, Vec<Rgb>), CaptureError> {
     let params = &params.for_capture(capture);
-    let v = &capture.views[view];
+    let v = capture.views[view].images()?;
+    let v = v.as_ref();
     let cam = &v.camera;
     let (raster, a) = view_operator(mesh, atlas, cam, params.samples_per_axis);
     let visible = visible_texels(atlas, cam, &raster);
+    // The raster (sub-samples per pixel: the largest array of a view) is done with; the solve
+    // needs only `A`.
+    drop(raster);
     let gain = capture.gain_f32();
     let masks = view_masks(v, atlas, &a);
     let diffuse = match (prior.diffuse, &v.filtered) {
@@ -531,17 +539,21 @@ pub fn solve_with_prior(
         params,
         Some(prior.unfiltered),
     );
-    (diffuse, unfiltered)
+    Ok((diffuse, unfiltered))
 }
 
 /// Builds the atlas for the capture's cameras and unwraps every view.
-pub fn unwrap(capture: &Capture, params: &UnwrapParams) -> Unwrapped {
+pub fn unwrap(capture: &Capture, params: &UnwrapParams) -> Result<Unwrapped, CaptureError> {
     let atlas = Atlas::build(&capture.mesh, &capture.cameras(), &params.atlas);
     unwrap_with_atlas(capture, atlas, params)
 }
 
 /// Unwraps every view onto a given atlas (built for `capture.mesh`).
-pub fn unwrap_with_atlas(capture: &Capture, atlas: Atlas, params: &UnwrapParams) -> Unwrapped {
+pub fn unwrap_with_atlas(
+    capture: &Capture,
+    atlas: Atlas,
+    params: &UnwrapParams,
+) -> Result<Unwrapped, CaptureError> {
     unwrap_views(capture, &capture.mesh, atlas, params, &|| {})
 }
 
@@ -553,7 +565,7 @@ pub fn unwrap_mesh(
     mesh: &wavetex_geometry::Mesh,
     params: &UnwrapParams,
     on_view: &(dyn Fn() + Sync),
-) -> Unwrapped {
+) -> Result<Unwrapped, CaptureError> {
     let atlas = Atlas::build(mesh, &capture.cameras(), &params.atlas);
     unwrap_views(capture, mesh, atlas, params, on_view)
 }
@@ -564,45 +576,206 @@ fn unwrap_views(
     atlas: Atlas,
     params: &UnwrapParams,
     on_view: &(dyn Fn() + Sync),
-) -> Unwrapped {
+) -> Result<Unwrapped, CaptureError> {
+    let rows = unwrap_view_range(
+        capture,
+        mesh,
+        &atlas,
+        params,
+        0..capture.views.len(),
+        on_view,
+    )?;
+    Ok(Unwrapped::from_rows(capture, atlas, params, vec![rows]))
+}
+
+/// Bytes per sub-sample of a view in flight: its raster (triangle, barycentrics, depth,
+/// facing) and the sample matrix built from it, as they add to the peak resident memory.
+/// Measured: a second view in flight added 257 MB to the peak of a 1024² x 24 build (15.3
+/// bytes per sub-sample), about 990 MB at 2048² (14.7 with its decoded images); see
+/// [`view_work_bytes`].
+pub const VIEW_BYTES_PER_SAMPLE: u64 = 16;
+
+/// Bytes one view takes while it is unwrapped or re-solved, estimated: its decoded images (13
+/// bytes per pixel and image, [`crate::capture::decoded_image_bytes`]) when they are not held,
+/// and [`VIEW_BYTES_PER_SAMPLE`] per sub-sample (`samples_per_axis^2` per pixel) for its
+/// raster and sample matrix. Measured against the peak resident memory of builds with one and
+/// two views in flight (docs/RESULTS.md, "Views in flight").
+pub fn view_work_bytes(view: &View, samples_per_axis: u32) -> u64 {
+    let px = u64::from(view.camera.width) * u64::from(view.camera.height);
+    let images = 1 + u64::from(view.filtered.is_some()) + u64::from(view.parallel.is_some());
+    let decoded = if view.images_held() {
+        0
+    } else {
+        13 * images * px
+    };
+    let s = u64::from(samples_per_axis.max(1));
+    decoded + px * s * s * VIEW_BYTES_PER_SAMPLE
+}
+
+/// How many of the views `views` are processed at once within
+/// [`Capture::max_view_work_bytes`]: at least one, at most the worker threads.
+pub fn views_in_flight(
+    capture: &Capture,
+    views: std::ops::Range<usize>,
+    samples_per_axis: u32,
+) -> usize {
+    let per_view = capture.views[views]
+        .iter()
+        .map(|v| view_work_bytes(v, samples_per_axis))
+        .max()
+        .unwrap_or(1)
+        .max(1);
+    let fit = capture.max_view_work_bytes / per_view;
+    usize::try_from(fit)
+        .unwrap_or(usize::MAX)
+        .clamp(1, rayon::current_num_threads())
+}
+
+/// Runs `f` (a parallel loop over views) with at most `n` views in flight: in a pool of `n`
+/// worker threads when that is fewer than the current pool's. Results never depend on the
+/// thread count. Should the pool not start (the system refuses threads), `f` runs in the
+/// current pool, which only costs the memory bound.
+pub fn with_views_in_flight<T: Send>(n: usize, f: impl FnOnce() -> T + Send) -> T {
+    if n >= rayon::current_num_threads() {
+        return f();
+    }
+    match rayon::ThreadPoolBuilder::new().num_threads(n).build() {
+        Ok(pool) => pool.install(f),
+        Err(_) => f(),
+    }
+}
+
+/// The unwrapped rows of a range of views ([`unwrap_view_range`]), as a chunked build hands
+/// them from its unwrap stage to its fit stage; [`Unwrapped::from_rows`] joins them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewRows {
+    /// The views, of the capture's.
+    pub views: std::ops::Range<usize>,
+    /// Diffuse observations of those views (`n_views` = `views.len()`).
+    pub diffuse: TexelViews,
+    /// Unfiltered observations.
+    pub unfiltered: TexelViews,
+    /// Weights, `[i * n_texels + texel]` for the `i`-th view of the range.
+    pub weight: Vec<f32>,
+    /// Per view of the range: the two-image specular of a view with a parallel photograph.
+    pub parallel: Vec<Option<Vec<Rgb>>>,
+}
+
+/// Unwraps the views `views` of `capture` onto `atlas` (built for `mesh`), calling `on_view`
+/// once as each view is done (from the worker threads). Each view's values depend on its own
+/// inputs alone, so any split of the views into ranges gives the same rows.
+pub fn unwrap_view_range(
+    capture: &Capture,
+    mesh: &wavetex_geometry::Mesh,
+    atlas: &Atlas,
+    params: &UnwrapParams,
+    views: std::ops::Range<usize>,
+    on_view: &(dyn Fn() + Sync),
+) -> Result<ViewRows, CaptureError> {
     let resolved = params.for_capture(capture);
     let params = &resolved;
     let gain = capture.gain_f32();
-    let n_views = capture.views.len();
-    let results: Vec<ViewResult> = capture
-        .views
-        .par_iter()
-        .map(|v| {
-            let r = unwrap_view(mesh, &atlas, v, gain, params);
-            on_view();
-            r
-        })
-        .collect();
+    let n_views = views.len();
     let nt = atlas.texel_count;
     let mut diffuse = TexelViews::zeros(n_views, nt);
     let mut unfiltered = diffuse.clone();
     let mut weight = vec![0.0f32; n_views * nt];
-    for (v, r) in results.iter().enumerate() {
-        diffuse.view_mut(v).copy_from_slice(&r.diffuse);
-        unfiltered.view_mut(v).copy_from_slice(&r.unfiltered);
-        weight[v * nt..(v + 1) * nt].copy_from_slice(&r.weight);
+    // Each view is decoded where its images are not held ([`View::images`]) and its values go
+    // straight into its rows of the stores: one view per worker thread in flight, no second
+    // copy of the texel-view values. Collected in order, so the first error is deterministic.
+    let rows = nt.max(1);
+    let in_flight = views_in_flight(capture, views.clone(), params.samples_per_axis);
+    let per_view: Vec<Result<Option<Vec<Rgb>>, CaptureError>> =
+        with_views_in_flight(in_flight, || {
+            capture.views[views.clone()]
+                .par_iter()
+                .zip(diffuse.data.par_chunks_mut(rows))
+                .zip(unfiltered.data.par_chunks_mut(rows))
+                .zip(weight.par_chunks_mut(rows))
+                .map(|(((v, d), u), w)| {
+                    let view = v.images()?;
+                    let r = unwrap_view(mesh, atlas, &view, gain, params);
+                    d.copy_from_slice(&r.diffuse);
+                    u.copy_from_slice(&r.unfiltered);
+                    w.copy_from_slice(&r.weight);
+                    on_view();
+                    Ok(r.specular)
+                })
+                .collect()
+        });
+    let mut parallel = Vec::with_capacity(n_views);
+    for r in per_view {
+        parallel.push(r?);
     }
-    let mut specular = unfiltered.clone();
-    for (s, d) in specular.data.iter_mut().zip(&diffuse.data) {
-        *s = crate::separate::specular(*s, *d);
-    }
-    for (v, r) in results.iter().enumerate() {
-        if let Some(sp) = &r.specular {
-            specular.view_mut(v).copy_from_slice(sp);
-        }
-    }
-    Unwrapped {
-        atlas,
-        n_views,
+    Ok(ViewRows {
+        views,
         diffuse,
-        specular,
         unfiltered,
         weight,
-        params: params.clone(),
+        parallel,
+    })
+}
+
+impl Unwrapped {
+    /// Joins the rows of consecutive view ranges that together cover every view of `capture`
+    /// once, in order (a single range is moved, not copied), and takes the specular
+    /// observations from them.
+    ///
+    /// # Panics
+    /// When the ranges do not cover the views in order (the caller's invariant; a chunked
+    /// build checks its work files before it joins them).
+    pub fn from_rows(
+        capture: &Capture,
+        atlas: Atlas,
+        params: &UnwrapParams,
+        rows: Vec<ViewRows>,
+    ) -> Unwrapped {
+        let n_views = capture.views.len();
+        let nt = atlas.texel_count;
+        let mut next = 0;
+        for r in &rows {
+            assert_eq!(r.views.start, next, "view ranges out of order");
+            next = r.views.end;
+        }
+        assert_eq!(next, n_views, "view ranges do not cover the views");
+        let (diffuse, unfiltered, weight, parallel) = if rows.len() == 1 {
+            let r = rows.into_iter().next().expect("one range");
+            (r.diffuse, r.unfiltered, r.weight, r.parallel)
+        } else {
+            let mut diffuse = Vec::with_capacity(n_views * nt);
+            let mut unfiltered = Vec::with_capacity(n_views * nt);
+            let mut weight = Vec::with_capacity(n_views * nt);
+            let mut parallel = Vec::with_capacity(n_views);
+            for r in rows {
+                diffuse.extend_from_slice(&r.diffuse.data);
+                unfiltered.extend_from_slice(&r.unfiltered.data);
+                weight.extend_from_slice(&r.weight);
+                parallel.extend(r.parallel);
+            }
+            let tv = |data| TexelViews {
+                n_views,
+                n_texels: nt,
+                data,
+            };
+            (tv(diffuse), tv(unfiltered), weight, parallel)
+        };
+        let mut specular = unfiltered.clone();
+        for (s, d) in specular.data.iter_mut().zip(&diffuse.data) {
+            *s = crate::separate::specular(*s, *d);
+        }
+        for (v, sp) in parallel.iter().enumerate() {
+            if let Some(sp) = sp {
+                specular.view_mut(v).copy_from_slice(sp);
+            }
+        }
+        Unwrapped {
+            atlas,
+            n_views,
+            diffuse,
+            specular,
+            unfiltered,
+            weight,
+            params: params.for_capture(capture),
+        }
     }
 }

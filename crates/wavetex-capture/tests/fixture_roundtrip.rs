@@ -24,18 +24,19 @@ fn spot36_round_trip_figures() {
         return;
     }
     let cap = Capture::open(&dir).unwrap();
-    let ls = unwrap(&cap, &UnwrapParams::default());
+    let ls = unwrap(&cap, &UnwrapParams::default()).expect("unwrap");
     let masks = object_masks(&cap).unwrap();
     assert!(dir.join("mask/000.png").is_file());
-    let rt_ls = round_trip(&cap, &ls, &masks);
+    let rt_ls = round_trip(&cap, &ls, &masks).expect("round trip");
     let bl = unwrap(
         &cap,
         &UnwrapParams {
             method: UnwrapMethod::Bilinear,
             ..UnwrapParams::default()
         },
-    );
-    let rt_bl = round_trip(&cap, &bl, &masks);
+    )
+    .expect("unwrap");
+    let rt_bl = round_trip(&cap, &bl, &masks).expect("round trip");
     println!(
         "spot-36 round trip: least squares {:.3}, bilinear {:.3} (8-bit sRGB RMSE), {:.2} texels per object pixel, observed {:.3}, negative specular {:.4}",
         rt_ls.rmse_srgb8,
@@ -58,8 +59,8 @@ fn spot36_round_trip_figures() {
     budget.atlas.texels_per_pixel = 0.42;
     budget.solve.iterations = 16;
     budget.solve.lambda = 0.02;
-    let lb = unwrap(&cap, &budget);
-    let rt_b = round_trip(&cap, &lb, &object_masks(&cap).unwrap());
+    let lb = unwrap(&cap, &budget).expect("unwrap");
+    let rt_b = round_trip(&cap, &lb, &object_masks(&cap).unwrap()).expect("round trip");
     println!(
         "spot-36 round trip at density 0.42, 16 steps: least squares {:.3}, {:.2} texels per object pixel",
         rt_b.rmse_srgb8, rt_b.texels_per_object_pixel

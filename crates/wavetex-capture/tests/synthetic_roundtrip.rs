@@ -114,6 +114,7 @@ fn synthetic_capture() -> Capture {
                 filtered: Some(filtered),
                 parallel: None,
                 unfiltered_path: std::path::PathBuf::new(),
+                source: Default::default(),
             }
         })
         .collect();
@@ -129,23 +130,25 @@ fn synthetic_capture() -> Capture {
         views,
         warnings: Vec::new(),
         root: None,
+        max_view_work_bytes: u64::MAX,
     }
 }
 
 #[test]
 fn sphere_round_trip_is_tight_and_least_squares_beats_bilinear() {
     let cap = synthetic_capture();
-    let ls = unwrap(&cap, &UnwrapParams::default());
+    let ls = unwrap(&cap, &UnwrapParams::default()).expect("unwrap");
     let masks = object_masks(&cap).unwrap();
-    let rt_ls = round_trip(&cap, &ls, &masks);
+    let rt_ls = round_trip(&cap, &ls, &masks).expect("round trip");
     let bl = unwrap(
         &cap,
         &UnwrapParams {
             method: UnwrapMethod::Bilinear,
             ..UnwrapParams::default()
         },
-    );
-    let rt_bl = round_trip(&cap, &bl, &masks);
+    )
+    .expect("unwrap");
+    let rt_bl = round_trip(&cap, &bl, &masks).expect("round trip");
     println!(
         "synthetic sphere: LS rmse {:.3}, bilinear rmse {:.3} (8-bit sRGB), texels/object px {:.2}, observed {:.3}",
         rt_ls.rmse_srgb8, rt_bl.rmse_srgb8, rt_ls.texels_per_object_pixel, ls.observed_fraction()
@@ -180,7 +183,9 @@ fn sphere_round_trip_is_tight_and_least_squares_beats_bilinear() {
             if let Some(t) = tpp {
                 p.atlas.texels_per_pixel = t;
             }
-            round_trip(&cap, &unwrap(&cap, &p), &masks).rmse_srgb8
+            round_trip(&cap, &unwrap(&cap, &p).expect("unwrap"), &masks)
+                .expect("round trip")
+                .rmse_srgb8
         };
         let declared = at(wavetex_capture::Silhouette::CaptureBackground);
         let excluded = at(wavetex_capture::Silhouette::Exclude);
@@ -242,7 +247,7 @@ fn unwrap_is_deterministic_across_thread_counts() {
             .num_threads(threads)
             .build()
             .unwrap();
-        pool.install(|| unwrap(&cap, &UnwrapParams::default()))
+        pool.install(|| unwrap(&cap, &UnwrapParams::default()).expect("unwrap"))
     };
     let a = run(1);
     let b = run(3);
@@ -254,7 +259,7 @@ fn unwrap_is_deterministic_across_thread_counts() {
 #[test]
 fn texel_views_are_view_major_with_their_weights() {
     let cap = synthetic_capture();
-    let u = unwrap(&cap, &UnwrapParams::default());
+    let u = unwrap(&cap, &UnwrapParams::default()).expect("unwrap");
     let nt = u.atlas.texel_count;
     for seq in [&u.unfiltered, &u.diffuse, &u.specular] {
         assert_eq!((seq.n_views, seq.n_texels), (u.n_views, nt));

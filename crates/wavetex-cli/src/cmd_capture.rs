@@ -260,9 +260,9 @@ pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
                 ..wavetex::BuildParams::default()
             };
             let params: UnwrapParams = wavetex::build::unwrap_params(&build);
-            let unwrapped = unwrap(&capture, &params);
+            let unwrapped = unwrap(&capture, &params)?;
             let masks = object_masks(&capture)?;
-            let rt = round_trip(&capture, &unwrapped, &masks);
+            let rt = round_trip(&capture, &unwrapped, &masks)?;
             let s = summary::summarize(&capture, &unwrapped, rt.mean_object_pixels);
             // A model's atlas is built on the mesh as the file codes it (positions quantized),
             // whose triangle footprints, and so patch sizes, can differ slightly: the texel

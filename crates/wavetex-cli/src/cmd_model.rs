@@ -249,9 +249,29 @@ pub struct BuildArgs {
     pub quiet: bool,
     #[command(flatten)]
     pub read: crate::cmd_capture::ReadArgs,
+    /// Memory budget (e.g. 8G, 512M; default: half the machine's memory). When the decoded
+    /// images would take more than a quarter of it, each view is decoded where it is used
+    /// instead of all being held; when the views being unwrapped at once would take more than
+    /// half, fewer run at once than there are threads. The model is the same. The texel-view
+    /// store is not bounded by it yet.
+    #[arg(long, value_name = "BYTES", value_parser = wavetex::memory::parse_bytes)]
+    pub memory: Option<u64>,
+    #[command(flatten)]
+    pub chunked: crate::cmd_chunked::ChunkedArgs,
 }
 
 impl BuildArgs {
+    /// How the capture is read: the confinement options, and the images held within the
+    /// memory budget.
+    pub fn read_params(&self) -> wavetex_capture::ReadParams {
+        let budget = self.memory.unwrap_or_else(wavetex::memory::default_budget);
+        wavetex_capture::ReadParams {
+            max_held_image_bytes: wavetex::memory::held_image_bytes(budget),
+            max_view_work_bytes: wavetex::memory::view_work_bytes(budget),
+            ..self.read.params()
+        }
+    }
+
     /// The pipeline options these arguments select.
     pub fn params(&self) -> anyhow::Result<BuildParams> {
         if !(self.keep > 0.0 && self.keep <= 100.0) {
@@ -282,12 +302,16 @@ impl BuildArgs {
 
 pub fn build(args: BuildArgs) -> anyhow::Result<()> {
     let params = args.params()?;
+    if args.chunked.work.is_some() {
+        return crate::cmd_chunked::build(&args, &params);
+    }
     let bars = Bars::new(args.quiet);
     let t = std::time::Instant::now();
-    let capture = Capture::open_with(&args.capture, &args.read.params())?;
+    let capture = Capture::open_with(&args.capture, &args.read_params())?;
     if !args.quiet {
         crate::cmd_capture::print_warnings(&args.capture, &capture.warnings);
         eprintln!("  {:<12} {:>8.2} s", "read", t.elapsed().as_secs_f64());
+        print_memory_plan(&capture);
     }
     wavetex::io::clean_stale_temps(wavetex::io::parent_dir(&args.output))?;
     let target = match (args.target_rmse, args.target_bytes) {
@@ -328,8 +352,39 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
     if args.quiet {
         return Ok(());
     }
-    let r = &built.report;
-    println!("model {}:", args.output.display());
+    print_build_summary(&args.output, &built.report, keep);
+    Ok(())
+}
+
+/// How the build keeps within its memory budget, when it has to: images decoded where used,
+/// fewer views in flight than threads.
+pub fn print_memory_plan(capture: &Capture) {
+    if capture.views.iter().any(|v| !v.images_held()) {
+        eprintln!(
+            "  images: decoded where used (they take more than a quarter of the memory budget)"
+        );
+    }
+    let spa = wavetex_capture::unwrap::UnwrapParams::default().samples_per_axis;
+    let n = wavetex_capture::unwrap::views_in_flight(capture, 0..capture.views.len(), spa);
+    let threads = rayon::current_num_threads();
+    if n < threads {
+        eprintln!(
+            "  views in flight: {n} of {threads} threads (each takes about {} MB while unwrapped; \
+             half the memory budget is theirs)",
+            capture
+                .views
+                .iter()
+                .map(|v| wavetex_capture::unwrap::view_work_bytes(v, spa))
+                .max()
+                .unwrap_or(0)
+                >> 20
+        );
+    }
+}
+
+/// The summary `build` prints of the model it wrote.
+pub fn print_build_summary(output: &std::path::Path, r: &wavetex::BuildReport, keep: f64) {
+    println!("model {}:", output.display());
     for (tag, n) in &r.sections {
         println!("  {tag}  {n:>9} bytes");
     }
@@ -364,7 +419,6 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
             ),
         }
     }
-    Ok(())
 }
 
 /// Output image format.
@@ -432,7 +486,7 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = RENDER_MAX_VIEW_PIXELS)]
     pub max_view_pixels: u64,
     /// Most memory decoding the model may take (as `inspect --max-memory`).
-    #[arg(long, value_parser = parse_memory, default_value = "1G")]
+    #[arg(long, value_parser = wavetex::memory::parse_bytes, default_value = "1G")]
     pub max_memory: u64,
     /// Print nothing but errors.
     #[arg(long)]
@@ -695,7 +749,7 @@ pub struct ExportArgs {
     #[arg(long, default_value_t = std::f64::consts::PI)]
     pub albedo_scale: f64,
     /// Most memory decoding the model may take (as `inspect --max-memory`).
-    #[arg(long, value_parser = parse_memory, default_value = "1G")]
+    #[arg(long, value_parser = wavetex::memory::parse_bytes, default_value = "1G")]
     pub max_memory: u64,
     /// Print nothing but errors.
     #[arg(long)]
@@ -737,33 +791,8 @@ pub struct InspectArgs {
     pub json: bool,
     /// Most memory decoding the model may take: bytes, or a number with K, M or G (powers of
     /// 1024). A file whose header asks for more is refused, naming the section.
-    #[arg(long, value_parser = parse_memory, default_value = "1G")]
+    #[arg(long, value_parser = wavetex::memory::parse_bytes, default_value = "1G")]
     pub max_memory: u64,
-}
-
-/// Parses a memory size for `--max-memory`: `1073741824`, `512M`, `1.5G`, `64KiB`.
-pub fn parse_memory(s: &str) -> Result<u64, String> {
-    let t = s.trim();
-    let split = t
-        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
-        .unwrap_or(t.len());
-    let (num, unit) = t.split_at(split);
-    let scale: u64 = match unit.trim().to_ascii_lowercase().as_str() {
-        "" | "b" => 1,
-        "k" | "kb" | "kib" => 1 << 10,
-        "m" | "mb" | "mib" => 1 << 20,
-        "g" | "gb" | "gib" => 1 << 30,
-        "t" | "tb" | "tib" => 1 << 40,
-        other => return Err(format!("unknown unit {other:?} (use K, M or G)")),
-    };
-    let v: f64 = num
-        .parse()
-        .map_err(|_| format!("{s:?} is not a size (e.g. 512M, 2G)"))?;
-    let bytes = v * scale as f64;
-    if !(bytes.is_finite() && bytes >= 1.0 && bytes < u64::MAX as f64) {
-        return Err(format!("{s:?} is not a positive size"));
-    }
-    Ok(bytes as u64)
 }
 
 /// The decoder limits for a `--max-memory` value.
@@ -826,21 +855,4 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
         model.mesh.triangles.len()
     );
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::parse_memory;
-
-    #[test]
-    fn memory_sizes() {
-        assert_eq!(parse_memory("1073741824"), Ok(1 << 30));
-        assert_eq!(parse_memory("512M"), Ok(512 << 20));
-        assert_eq!(parse_memory("1.5G"), Ok(3 << 29));
-        assert_eq!(parse_memory("64KiB"), Ok(64 << 10));
-        assert_eq!(parse_memory(" 2 gb "), Ok(2 << 30));
-        for bad in ["", "M", "-1G", "0", "1X", "1e400", "1.2.3G"] {
-            assert!(parse_memory(bad).is_err(), "{bad:?} accepted");
-        }
-    }
 }

@@ -6,7 +6,7 @@ use anyhow::Context;
 use clap::Args;
 use wavetex::model::Model;
 
-use crate::cmd_model::{limits_for, parse_memory, parse_size};
+use crate::cmd_model::{limits_for, parse_size};
 
 /// `wavetex view`.
 #[derive(Debug, Args)]
@@ -35,7 +35,7 @@ pub struct ViewArgs {
     #[arg(long)]
     pub no_open: bool,
     /// Most memory decoding the model may take (as `inspect --max-memory`).
-    #[arg(long, value_parser = parse_memory, default_value = "1G")]
+    #[arg(long, value_parser = wavetex::memory::parse_bytes, default_value = "1G")]
     pub max_memory: u64,
 }
 

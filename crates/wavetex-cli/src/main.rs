@@ -5,6 +5,7 @@
 use clap::{Parser, Subcommand};
 
 mod cmd_capture;
+mod cmd_chunked;
 mod cmd_eval;
 mod cmd_fit;
 mod cmd_model;

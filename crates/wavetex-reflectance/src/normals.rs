@@ -255,7 +255,7 @@ pub enum NormalStatus {
 }
 
 /// Why the rounds stopped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
 pub enum NormalStop {
     /// No refined normal moved by more than `tol_deg` in the last round.
     Converged,
@@ -278,7 +278,7 @@ pub struct NormalEstimate {
 }
 
 /// Summary of one [`estimate_normals`] run.
-#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, serde::Deserialize)]
 pub struct NormalReport {
     /// Texels in the input.
     pub n_texels: usize,

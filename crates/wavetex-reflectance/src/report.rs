@@ -5,7 +5,7 @@ use serde::Serialize;
 use crate::specular::StopReason;
 
 /// Median and 95th percentile of a per-texel residual.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, serde::Deserialize)]
 pub struct ResidualStats {
     /// Number of texels the statistic is over.
     pub count: usize,
@@ -36,7 +36,7 @@ fn nearest_rank(n: usize, q: f64) -> usize {
 }
 
 /// Iterations and stop reasons of the Levenberg–Marquardt runs.
-#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, serde::Deserialize)]
 pub struct LmSummary {
     /// Texels on which LM ran (enough significant specular observations).
     pub runs: usize,
@@ -86,7 +86,7 @@ impl LmSummary {
 }
 
 /// Summary of one [`crate::fit`] run.
-#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, serde::Deserialize)]
 pub struct FitReport {
     /// Texels in the input.
     pub n_texels: usize,

@@ -20,7 +20,7 @@ use crate::observe::{lum, Obs};
 use crate::params::{FitParams, LmParams};
 
 /// Why a Levenberg–Marquardt run stopped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
 pub enum StopReason {
     /// The residual is zero to rounding.
     ExactFit,

@@ -37,6 +37,21 @@ fn benches(c: &mut Criterion) {
                 .len()
         })
     });
+    // The same build with no room for held images (`build --memory` below a quarter of the
+    // images): each view is decoded where it is used, three times in all.
+    g.bench_function("build_end_to_end_keep2_images_where_used", |b| {
+        let read = wavetex_capture::ReadParams {
+            max_held_image_bytes: 0,
+            ..wavetex_capture::ReadParams::default()
+        };
+        b.iter(|| {
+            let cap = Capture::open_with(&dir, &read).expect("open");
+            build(&cap, &BuildParams::default(), &NoProgress)
+                .expect("build")
+                .bytes
+                .len()
+        })
+    });
     let cap = Capture::open(&dir).expect("open");
     let built = build(&cap, &BuildParams::default(), &NoProgress).expect("build");
     let model = Model::from_bytes(&built.bytes).expect("decode");

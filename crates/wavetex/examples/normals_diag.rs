@@ -179,7 +179,7 @@ fn run(dir: &Path) {
         solve: bp.unwrap_solve,
         ..UnwrapParams::default()
     };
-    let u: Unwrapped = unwrap(&cap, &up);
+    let u: Unwrapped = unwrap(&cap, &up).expect("unwrap");
     let t_unwrap = t0.elapsed().as_secs_f64();
     let atlas = &u.atlas;
     let nt = atlas.texel_count;

@@ -442,85 +442,95 @@ pub struct ModelPrior<'a> {
 
 /// The residual per view as the least-energy correction of the decoded model that reproduces
 /// the view ([`wavetex_capture::unwrap::solve_with_prior`]): components as `mode` asks (the
-/// unfiltered residual, or diffuse and specular), zero where a texel-view is unobserved.
-/// `progress` advances once per view.
+/// unfiltered residual, or diffuse and specular), zero where a texel-view is unobserved; for the
+/// views `views` of the capture (rows in that order). `progress` advances once per view.
 pub fn model_prior_residual(
     m: &ModelPrior<'_>,
     mode: ResidualMode,
+    views: std::ops::Range<usize>,
     progress: &dyn Progress,
-) -> Vec<TexelViews> {
+) -> Result<Vec<TexelViews>, Error> {
     let nt = m.atlas.texel_count;
-    let nv = m.conds.len();
+    let nv = views.len();
     let separate = mode == ResidualMode::Separate;
-    type Pair = (Vec<[f32; 3]>, Vec<[f32; 3]>);
-    let per_view: Vec<Pair> = (0..nv)
-        .into_par_iter()
-        .map(|v| {
-            let (md, ms) = model_texels(
-                m.atlas,
-                m.decoded,
-                &m.conds[v],
-                &m.lit[v * nt..(v + 1) * nt],
-            );
-            let mu: Vec<[f32; 3]> = md
-                .iter()
-                .zip(&ms)
-                .map(|(a, b)| std::array::from_fn(|c| a[c] + b[c]))
-                .collect();
-            let (xd, xu) = wavetex_capture::unwrap::solve_with_prior(
-                m.capture,
-                m.mesh,
-                m.atlas,
-                v,
-                wavetex_capture::unwrap::ViewPrior {
-                    diffuse: separate.then_some(md.as_slice()),
-                    unfiltered: &mu,
-                },
-                m.unwrap,
-            );
-            let w = &m.weight[v * nt..(v + 1) * nt];
-            let sub = |x: &[[f32; 3]], p: &[[f32; 3]]| -> Vec<[f32; 3]> {
-                (0..nt)
-                    .map(|t| {
-                        if w[t] > 0.0 {
-                            std::array::from_fn(|c| x[t][c] - p[t][c])
-                        } else {
-                            [0.0; 3]
-                        }
-                    })
-                    .collect()
-            };
-            let out = match xd {
-                // Diffuse residual, and the specular one: (xu - xd) - ms = (xu - mu) - (xd - md).
-                Some(xd) => {
-                    let rd = sub(&xd, &md);
-                    let ru = sub(&xu, &mu);
-                    let rs = ru
-                        .iter()
-                        .zip(&rd)
-                        .map(|(a, b)| std::array::from_fn(|c| a[c] - b[c]))
-                        .collect();
-                    (rd, rs)
-                }
-                None => (sub(&xu, &mu), Vec::new()),
-            };
-            progress.advance(1);
-            out
-        })
-        .collect();
     let mut first = TexelViews::zeros(nv, nt);
-    let mut second = TexelViews::zeros(nv, nt);
-    for (v, (a, b)) in per_view.into_iter().enumerate() {
-        first.data[v * nt..(v + 1) * nt].copy_from_slice(&a);
-        if separate {
-            second.data[v * nt..(v + 1) * nt].copy_from_slice(&b);
-        }
+    let mut second = TexelViews::zeros(if separate { nv } else { 0 }, nt);
+    // Each view's residual goes straight into its rows (the second component's rows only with
+    // `separate`); collected in order, so the first error is deterministic.
+    let rows = nt.max(1);
+    let mut second_rows: Vec<Option<&mut [[f32; 3]]>> = if separate {
+        second.data.chunks_mut(rows).map(Some).collect()
+    } else {
+        (0..nv).map(|_| None).collect()
+    };
+    let in_flight = wavetex_capture::unwrap::views_in_flight(
+        m.capture,
+        views.clone(),
+        m.unwrap.samples_per_axis,
+    );
+    let done: Vec<Result<(), Error>> =
+        wavetex_capture::unwrap::with_views_in_flight(in_flight, || {
+            first
+                .data
+                .par_chunks_mut(rows)
+                .zip(second_rows.par_iter_mut())
+                .enumerate()
+                .map(|(i, (first_row, second_row))| {
+                    let v = views.start + i;
+                    let (md, ms) = model_texels(
+                        m.atlas,
+                        m.decoded,
+                        &m.conds[v],
+                        &m.lit[v * nt..(v + 1) * nt],
+                    );
+                    let mu: Vec<[f32; 3]> = md
+                        .iter()
+                        .zip(&ms)
+                        .map(|(a, b)| std::array::from_fn(|c| a[c] + b[c]))
+                        .collect();
+                    let (xd, xu) = wavetex_capture::unwrap::solve_with_prior(
+                        m.capture,
+                        m.mesh,
+                        m.atlas,
+                        v,
+                        wavetex_capture::unwrap::ViewPrior {
+                            diffuse: separate.then_some(md.as_slice()),
+                            unfiltered: &mu,
+                        },
+                        m.unwrap,
+                    )?;
+                    let w = &m.weight[v * nt..(v + 1) * nt];
+                    let observed = |t: usize| w[t] > 0.0;
+                    match (xd, second_row) {
+                        // Diffuse residual, and the specular one: (xu - xd) - ms = (xu - mu) - (xd - md).
+                        (Some(xd), Some(second_row)) => {
+                            for t in (0..nt).filter(|&t| observed(t)) {
+                                let rd: [f32; 3] = std::array::from_fn(|c| xd[t][c] - md[t][c]);
+                                first_row[t] = rd;
+                                second_row[t] =
+                                    std::array::from_fn(|c| (xu[t][c] - mu[t][c]) - rd[c]);
+                            }
+                        }
+                        _ => {
+                            for t in (0..nt).filter(|&t| observed(t)) {
+                                first_row[t] = std::array::from_fn(|c| xu[t][c] - mu[t][c]);
+                            }
+                        }
+                    }
+                    progress.advance(1);
+                    Ok(())
+                })
+                .collect()
+        });
+    drop(second_rows);
+    for r in done {
+        r?;
     }
-    if separate {
+    Ok(if separate {
         vec![first, second]
     } else {
         vec![first]
-    }
+    })
 }
 
 /// Codes residual components: unobserved texel-views filled along the view axis
@@ -659,54 +669,185 @@ pub fn separation_method(capture: &Capture, params: &BuildParams) -> Result<Sepa
     Ok(method)
 }
 
-/// Builds a model of `capture`.
-pub fn build(
-    capture: &Capture,
+/// What every stage of a build computes from the capture and the options before it touches a
+/// photograph: cheap and deterministic, so that the processes of a chunked build
+/// ([`crate::chunked`]) each compute it and agree to the bit.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    /// The separation the build uses.
+    pub method: Separation,
+    /// Position bits of the coded mesh.
+    pub mesh_bits: u8,
+    /// The MESH section.
+    pub mesh_bytes: Vec<u8>,
+    /// The mesh as the decoder will see it.
+    pub mesh: wavetex_geometry::Mesh,
+    /// Unwrapping settings.
+    pub unwrap: UnwrapParams,
+    /// The conditions as the decoder sees them: COND holds `f32`, and the display domain's
+    /// reference values (`crate::display`) must be the decoder's to the bit.
+    pub conds: Vec<Condition>,
+}
+
+impl Setup {
+    /// The setup of a build of `capture` with `params`; the mesh coding runs as stage `mesh`.
+    pub fn new(
+        capture: &Capture,
+        params: &BuildParams,
+        stages: &mut Stages,
+        progress: &dyn Progress,
+    ) -> Result<Setup, Error> {
+        let method = separation_method(capture, params)?;
+        let mesh_bits = params.mesh_bits.unwrap_or_else(|| auto_mesh_bits(capture));
+        let (mesh_bytes, mesh) =
+            stages.run(progress, "mesh", 1, || code_mesh(&capture.mesh, mesh_bits))?;
+        let conds: Vec<Condition> = decode_conditions(&encode_conditions(
+            &capture
+                .views
+                .iter()
+                .map(|v| Condition {
+                    camera_center: v.camera.center(),
+                    light: v.light,
+                    turntable_deg: v.turntable_deg,
+                })
+                .collect::<Vec<_>>(),
+        )?)?;
+        Ok(Setup {
+            method,
+            mesh_bits,
+            mesh_bytes,
+            mesh,
+            unwrap: unwrap_params(params),
+            conds,
+        })
+    }
+
+    /// The atlas for the decoder's mesh and the capture's cameras.
+    pub fn atlas(&self, capture: &Capture) -> wavetex_geometry::Atlas {
+        wavetex_geometry::Atlas::build(&self.mesh, &capture.cameras(), &self.unwrap.atlas)
+    }
+
+    /// Surface-transform weights (layout surface; empty for patches), from the camera centres
+    /// as the decoder will have them.
+    pub fn surface_weights(
+        &self,
+        atlas: &wavetex_geometry::Atlas,
+        params: &BuildParams,
+    ) -> Vec<f32> {
+        match params.layout {
+            Layout::Surface => {
+                let centers: Vec<nalgebra::Point3<f64>> =
+                    self.conds.iter().map(|c| c.camera_center).collect();
+                surface_weights(atlas, &centers)
+            }
+            Layout::Patches => Vec::new(),
+        }
+    }
+}
+
+/// The unwrapped observations the fit stage ([`fit_stage`]) starts from.
+pub struct FitStageInput<'a> {
+    /// The capture.
+    pub capture: &'a Capture,
+    /// The build's setup.
+    pub setup: &'a Setup,
+    /// The atlas the observations were unwrapped onto.
+    pub atlas: &'a wavetex_geometry::Atlas,
+    /// Diffuse observations.
+    pub diffuse: TexelViews,
+    /// Specular observations.
+    pub specular: TexelViews,
+    /// Unfiltered observations.
+    pub unfiltered: TexelViews,
+    /// Weights per texel-view.
+    pub weight: Vec<f32>,
+}
+
+/// What the fit stage hands to the residual and the container: everything a chunked build
+/// keeps in its `fit.bin`, and what follows from it.
+#[derive(Debug, Clone)]
+pub struct FitOutcome {
+    /// Cast-shadow test per texel-view `[view * n_texels + texel]` (true = lit).
+    pub lit: Vec<bool>,
+    /// Weights per texel-view.
+    pub weight: Vec<f32>,
+    /// The NORM section, when the build codes a normal map.
+    pub normal_bytes: Option<Vec<u8>>,
+    /// Shading normals as decoded (empty: the mesh's).
+    pub normals: Vec<nalgebra::Vector3<f64>>,
+    /// The normal stage's figures.
+    pub normal_report: Option<NormalsReport>,
+    /// The fit's figures.
+    pub fit_report: FitReport,
+    /// Quantizer steps of the parameter maps.
+    pub steps: ParamSteps,
+    /// The PARM section.
+    pub param_bytes: Vec<u8>,
+    /// The parameter maps as decoded ([`decode_parameters`]).
+    pub decoded: wavetex_reflectance::Parameters,
+    /// Surface-transform weights ([`Setup::surface_weights`]).
+    pub surface_w: Vec<f32>,
+}
+
+/// [`fit_stage`]'s result: the outcome, and the encoder's side of it.
+pub struct FitStageOutput {
+    /// What the later stages need.
+    pub out: FitOutcome,
+    /// Diffuse observations after the separation.
+    pub diffuse: TexelViews,
+    /// Specular observations after the separation.
+    pub specular: TexelViews,
+    /// The fitted parameters before they were coded.
+    pub fitted: wavetex_reflectance::Parameters,
+}
+
+/// The parameter maps as a decoder reads them from `param_bytes`, with the shading `normals`
+/// and the specular `lobe`; the fit stage and every later stage of a chunked build take them
+/// from here.
+pub fn decode_parameters(
+    atlas: &wavetex_geometry::Atlas,
     params: &BuildParams,
+    param_bytes: &[u8],
+    surface_w: &[f32],
+    normals: Vec<nalgebra::Vector3<f64>>,
+    lobe: wavetex_reflectance::SpecularModel,
+) -> Result<wavetex_reflectance::Parameters, Error> {
+    let mut decoded = match params.layout {
+        Layout::Patches => decode_params(atlas, param_bytes, &params.wavelet)?,
+        Layout::Surface => decode_params_surface(atlas, param_bytes, surface_w)?,
+    };
+    decoded.normals = normals;
+    decoded.lobe = lobe;
+    Ok(decoded)
+}
+
+/// Stages 3 to 5: cast shadows, the separation, normals, the reflectance fit, and the
+/// parameter maps coded and decoded.
+pub fn fit_stage(
+    input: FitStageInput<'_>,
+    params: &BuildParams,
+    stages: &mut Stages,
     progress: &dyn Progress,
-) -> Result<Built, Error> {
-    let mut stages = Stages::default();
-    let nv = capture.views.len();
-    let method = separation_method(capture, params)?;
-    // 1. Mesh: code it, and continue with exactly what the decoder will see.
-    let mesh_bits = params.mesh_bits.unwrap_or_else(|| auto_mesh_bits(capture));
-    let (mesh_bytes, mesh) =
-        stages.run(progress, "mesh", 1, || code_mesh(&capture.mesh, mesh_bits))?;
-    // 2. Unwrap.
-    let unwrap_params = unwrap_params(params);
-    let u = stages.run(progress, "unwrap", nv as u64, || {
-        unwrap_mesh(capture, &mesh, &unwrap_params, &|| progress.advance(1))
-    });
-    // One layout from here to the coders: view-major, as unwrapping wrote it.
-    let Unwrapped {
+) -> Result<FitStageOutput, Error> {
+    let FitStageInput {
+        capture,
+        setup,
         atlas,
         diffuse,
         specular,
         unfiltered,
         weight,
-        ..
-    } = u;
-    let atlas = &atlas;
+    } = input;
+    let nv = capture.views.len();
     let nt = atlas.texel_count;
+    let conds = &setup.conds;
+    let mesh = &setup.mesh;
     // 3. Cast shadows per view.
-    // As the decoder sees them: COND holds `f32`, and the display domain's reference values
-    // (`crate::display`) must be the decoder's to the bit.
-    let conds: Vec<Condition> = decode_conditions(&encode_conditions(
-        &capture
-            .views
-            .iter()
-            .map(|v| Condition {
-                camera_center: v.camera.center(),
-                light: v.light,
-                turntable_deg: v.turntable_deg,
-            })
-            .collect::<Vec<_>>(),
-    )?)?;
     let lit: Vec<bool> = stages.run(progress, "shadows", nv as u64, || {
         let per_view: Vec<Vec<bool>> = conds
             .par_iter()
             .map(|c| {
-                let m = lit_mask(&mesh, atlas, &c.light, params.shadow_resolution);
+                let m = lit_mask(mesh, atlas, &c.light, params.shadow_resolution);
                 progress.advance(1);
                 m
             })
@@ -715,7 +856,7 @@ pub fn build(
     });
     // 3a. Separation (issue #17): the polarizers' split as unwrapped, corrected (linear), or
     // replaced by one from the unfiltered observations alone, before anything uses the diffuse.
-    let (diffuse, specular) = match method {
+    let (diffuse, specular) = match setup.method {
         Separation::Circular => (diffuse, specular),
         Separation::Linear => {
             let (mut diffuse, mut specular) = (diffuse, specular);
@@ -773,15 +914,7 @@ pub fn build(
         })
         .collect();
     let graph = atlas.texel_graph();
-    // Surface-transform weights: from the camera centres as the decoder will have them.
-    let surface_w = match params.layout {
-        Layout::Surface => {
-            let centers: Vec<nalgebra::Point3<f64>> =
-                conds.iter().map(|c| c.camera_center).collect();
-            surface_weights(atlas, &centers)
-        }
-        Layout::Patches => Vec::new(),
-    };
+    let surface_w = setup.surface_weights(atlas, params);
     // 4a. Normals: estimated or baked, coded, and continued with as decoded.
     if params.normals != NormalSource::Mesh && params.layout != Layout::Surface {
         return Err(Error::option(
@@ -796,7 +929,7 @@ pub fn build(
     } = stages.run(progress, "normals", 1, || {
         shading_normals(&NormalStage {
             source: &params.normals,
-            mesh: &mesh,
+            mesh,
             atlas,
             observations: NormalInput {
                 positions: atlas.texel_positions(),
@@ -844,98 +977,117 @@ pub fn build(
     let mut fitted = fitted;
     smooth_specular(&mut fitted, &graph, params.specular_smoothing);
     fitted.normals.clone_from(&normals);
-    let fitted_out = fitted.clone();
     // 5. Parameter maps, coded; continue with the decoded ones.
     let steps = params
         .param_steps
         .unwrap_or_else(|| ParamSteps::for_keep(params.keep));
-    let (param_bytes, mut decoded) =
-        stages.run(progress, "parameters", 1, || -> Result<_, Error> {
-            match params.layout {
-                Layout::Patches => {
-                    let bytes = encode_params(atlas, &fitted, &steps, &params.wavelet)?;
-                    let decoded = decode_params(atlas, &bytes, &params.wavelet)?;
-                    Ok((bytes, decoded))
+    let param_bytes = stages.run(progress, "parameters", 1, || -> Result<_, Error> {
+        match params.layout {
+            Layout::Patches => encode_params(atlas, &fitted, &steps, &params.wavelet),
+            Layout::Surface => {
+                let st = steps.surface_channel_steps();
+                let mut coded = fitted.clone();
+                if params.flatten_weak_sigma {
+                    flatten_weak_sigma(&mut coded, steps.ks);
                 }
-                Layout::Surface => {
-                    let st = steps.surface_channel_steps();
-                    let mut coded = fitted.clone();
-                    if params.flatten_weak_sigma {
-                        flatten_weak_sigma(&mut coded, steps.ks);
-                    }
-                    let bytes = encode_params_surface(
-                        atlas,
-                        &coded,
-                        &surface_w,
-                        &st,
-                        params.surface_grid_bits,
-                    )?;
-                    let decoded = decode_params_surface(atlas, &bytes, &surface_w)?;
-                    Ok((bytes, decoded))
-                }
-            }
-        })?;
-    decoded.normals = normals;
-    decoded.lobe = fitted.lobe;
-    // 6. Residual.
-    let residual: Vec<TexelViews> = stages.run(progress, "residual", nv as u64, || {
-        if params.residual_prior {
-            return model_prior_residual(
-                &ModelPrior {
-                    capture,
-                    mesh: &mesh,
-                    atlas,
-                    decoded: &decoded,
-                    conds: &conds,
-                    lit: &lit,
-                    weight: &weight,
-                    unwrap: &residual_unwrap_params(params),
-                },
-                params.residual,
-                progress,
-            );
-        }
-        let (rd, rs) = residual_components(
-            atlas, &decoded, &conds, &lit, &diffuse, &specular, &weight, progress,
-        );
-        match params.residual {
-            ResidualMode::Separate => vec![rd, rs],
-            ResidualMode::Unfiltered => {
-                let mut sum = rd;
-                for (a, b) in sum.data.iter_mut().zip(&rs.data) {
-                    for c in 0..3 {
-                        a[c] += b[c];
-                    }
-                }
-                vec![sum]
+                encode_params_surface(atlas, &coded, &surface_w, &st, params.surface_grid_bits)
             }
         }
-    });
+    })?;
+    let decoded = decode_parameters(
+        atlas,
+        params,
+        &param_bytes,
+        &surface_w,
+        normals.clone(),
+        fitted.lobe,
+    )?;
+    Ok(FitStageOutput {
+        out: FitOutcome {
+            lit,
+            weight,
+            normal_bytes,
+            normals,
+            normal_report,
+            fit_report,
+            steps,
+            param_bytes,
+            decoded,
+            surface_w,
+        },
+        diffuse,
+        specular,
+        fitted,
+    })
+}
+
+/// What the last stage ([`finish`]) puts into the file.
+pub struct FinishInput<'a> {
+    /// The capture.
+    pub capture: &'a Capture,
+    /// The build's setup.
+    pub setup: &'a Setup,
+    /// The atlas.
+    pub atlas: &'a wavetex_geometry::Atlas,
+    /// The fit stage's outcome.
+    pub fit: &'a FitOutcome,
+    /// Residual components as [`BuildParams::residual`] asks, before filling.
+    pub residual: &'a [TexelViews],
+}
+
+/// Stages 6 and 7: the residual coded, the container written and decoded back; returns the
+/// bytes, the decoded model and the build's figures.
+pub fn finish(
+    input: &FinishInput<'_>,
+    params: &BuildParams,
+    stages: &mut Stages,
+    progress: &dyn Progress,
+) -> Result<(Vec<u8>, Model, BuildReport), Error> {
+    let FinishInput {
+        capture,
+        setup,
+        atlas,
+        fit,
+        residual,
+    } = *input;
+    let nv = capture.views.len();
+    let nt = atlas.texel_count;
+    let mesh = &setup.mesh;
+    let conds = &setup.conds;
     let circular = is_full_turn(capture);
-    let cond_bytes = encode_conditions(&conds)?;
+    let cond_bytes = encode_conditions(conds)?;
     let domain = effective_domain(params);
     let (resid_bytes, resid_stats) = stages.run(progress, "wavelet", 1, || {
         if domain == ResidualDomain::Srgb {
             // The reference the decoder will compute: the decoded mesh, atlas, parameters and
             // conditions (`conds` went through COND's f32 above, and `lit` was tested on them).
-            let reference = reference_texels(&mesh, atlas, &decoded, &conds, Shadows::Given(&lit));
+            let reference =
+                reference_texels(mesh, atlas, &fit.decoded, conds, Shadows::Given(&fit.lit));
             return code_residual(
                 atlas,
-                &residual,
-                &weight,
-                &surface_w,
+                residual,
+                &fit.weight,
+                &fit.surface_w,
                 circular,
                 Some(&reference),
                 params,
             );
         }
         code_residual(
-            atlas, &residual, &weight, &surface_w, circular, None, params,
+            atlas,
+            residual,
+            &fit.weight,
+            &fit.surface_w,
+            circular,
+            None,
+            params,
         )
     })?;
     // 7. Container.
     let (w, h) = capture.image_size();
     let lobe = params.fit.specular;
+    let normal_bytes = &fit.normal_bytes;
+    let steps = fit.steps;
     let meta = Meta {
         format: format_for(normal_bytes.is_some(), lobe, domain).into(),
         specular: lobe,
@@ -955,7 +1107,7 @@ pub fn build(
         summary: json!({
             "capture": capture.source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
             "triangles": mesh.triangles.len(),
-            "mesh_bits": mesh_bits,
+            "mesh_bits": setup.mesh_bits,
             "texels_per_pixel": params.texels_per_pixel,
             "step_ratio": params.step_ratio,
             "param_steps": steps,
@@ -968,16 +1120,16 @@ pub fn build(
     let meta_json =
         serde_json::to_value(&meta).map_err(|e| Error::encode("META", e.to_string()))?;
     let mut c = Container::with_meta(&meta_json)?;
-    c.push(tags::MESH, mesh_bytes);
+    c.push(tags::MESH, setup.mesh_bytes.clone());
     let atlas_bytes = match atlas.classes() {
-        Some(tc) => encode_atlas_classes(&mesh, tc)?,
-        None => encode_atlas(&mesh, &atlas.layout())?,
+        Some(tc) => encode_atlas_classes(mesh, tc)?,
+        None => encode_atlas(mesh, &atlas.layout())?,
     };
     c.push(tags::ATLAS, atlas_bytes);
     c.push(tags::COND, cond_bytes);
-    c.push(tags::PARAMS, param_bytes);
+    c.push(tags::PARAMS, fit.param_bytes.clone());
     if let Some(b) = normal_bytes {
-        c.push(tags::NORMALS, b);
+        c.push(tags::NORMALS, b.clone());
     }
     c.push(tags::RESIDUAL, resid_bytes);
     let bytes = c.to_bytes()?;
@@ -1006,11 +1158,112 @@ pub fn build(
             0.0
         },
         residual: resid_stats,
-        fit: fit_report,
-        normals: normal_report,
+        fit: fit.fit_report.clone(),
+        normals: fit.normal_report.clone(),
         texels: nt,
         seconds: stages.to_map(),
     };
+    Ok((bytes, model, report))
+}
+
+/// Builds a model of `capture`: [`Setup`], unwrapping, [`fit_stage`], the residual and
+/// [`finish`], in one process ([`crate::chunked`] runs the same stages as separate jobs).
+pub fn build(
+    capture: &Capture,
+    params: &BuildParams,
+    progress: &dyn Progress,
+) -> Result<Built, Error> {
+    let mut stages = Stages::default();
+    let nv = capture.views.len();
+    // 1. Mesh: code it, and continue with exactly what the decoder will see.
+    let setup = Setup::new(capture, params, &mut stages, progress)?;
+    // 2. Unwrap.
+    let u = stages.run(progress, "unwrap", nv as u64, || {
+        unwrap_mesh(capture, &setup.mesh, &setup.unwrap, &|| progress.advance(1))
+    })?;
+    // One layout from here to the coders: view-major, as unwrapping wrote it.
+    let Unwrapped {
+        atlas,
+        diffuse,
+        specular,
+        unfiltered,
+        weight,
+        ..
+    } = u;
+    let atlas = &atlas;
+    let FitStageOutput {
+        out: fit,
+        diffuse,
+        specular,
+        fitted,
+    } = fit_stage(
+        FitStageInput {
+            capture,
+            setup: &setup,
+            atlas,
+            diffuse,
+            specular,
+            unfiltered,
+            weight,
+        },
+        params,
+        &mut stages,
+        progress,
+    )?;
+    // 6. Residual.
+    let residual: Vec<TexelViews> = stages.run(progress, "residual", nv as u64, || {
+        if params.residual_prior {
+            return model_prior_residual(
+                &ModelPrior {
+                    capture,
+                    mesh: &setup.mesh,
+                    atlas,
+                    decoded: &fit.decoded,
+                    conds: &setup.conds,
+                    lit: &fit.lit,
+                    weight: &fit.weight,
+                    unwrap: &residual_unwrap_params(params),
+                },
+                params.residual,
+                0..nv,
+                progress,
+            );
+        }
+        let (rd, rs) = residual_components(
+            atlas,
+            &fit.decoded,
+            &setup.conds,
+            &fit.lit,
+            &diffuse,
+            &specular,
+            &fit.weight,
+            progress,
+        );
+        Ok(match params.residual {
+            ResidualMode::Separate => vec![rd, rs],
+            ResidualMode::Unfiltered => {
+                let mut sum = rd;
+                for (a, b) in sum.data.iter_mut().zip(&rs.data) {
+                    for c in 0..3 {
+                        a[c] += b[c];
+                    }
+                }
+                vec![sum]
+            }
+        })
+    })?;
+    let (bytes, model, report) = finish(
+        &FinishInput {
+            capture,
+            setup: &setup,
+            atlas,
+            fit: &fit,
+            residual: &residual,
+        },
+        params,
+        &mut stages,
+        progress,
+    )?;
     Ok(Built {
         bytes,
         model,
@@ -1018,11 +1271,11 @@ pub fn build(
         encoder: EncoderSide {
             diffuse,
             specular,
-            weight,
+            weight: fit.weight,
             residual,
-            fitted: fitted_out,
-            conditions: conds,
-            lit,
+            fitted,
+            conditions: setup.conds,
+            lit: fit.lit,
         },
     })
 }

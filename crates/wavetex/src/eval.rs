@@ -97,20 +97,22 @@ pub struct Target {
 /// The capture's own views as targets, with their object masks ([`wavetex_capture::mask`]).
 pub fn capture_targets(capture: &Capture) -> Result<Vec<Target>, Error> {
     let masks = object_masks(capture)?;
-    Ok(capture
+    capture
         .views
         .iter()
         .zip(masks)
-        .map(|(v, mask)| Target {
-            name: v.name.clone(),
-            camera: v.camera,
-            light: v.light,
-            turntable_deg: v.turntable_deg,
-            image: v.unfiltered.clone(),
-            mask,
-            background: capture.background,
+        .map(|(v, mask)| {
+            Ok(Target {
+                name: v.name.clone(),
+                camera: v.camera,
+                light: v.light,
+                turntable_deg: v.turntable_deg,
+                image: v.images()?.unfiltered.clone(),
+                mask,
+                background: capture.background,
+            })
         })
-        .collect())
+        .collect()
 }
 
 /// Held-out views of `file` as targets (images decoded with the capture's encoding), read with
@@ -368,8 +370,9 @@ pub fn separate_residual_rmse(
                 unwrap: &crate::build::residual_unwrap_params(build),
             },
             ResidualMode::Separate,
+            0..enc.conditions.len(),
             &NoProgress,
-        )
+        )?
     } else {
         let (rd, rs) = residual_components(
             atlas,

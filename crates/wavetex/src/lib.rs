@@ -2,6 +2,8 @@
 //!
 //! - [`build`](build::build): a [`Capture`](wavetex_capture::Capture) in, the bytes of a `.wtex`
 //!   model out ([`BuildParams`], [`Built`], [`BuildReport`]).
+//! - [`chunked`]: the same build as stages for separate processes (a cluster's job array), in a
+//!   work folder, resumable.
 //! - [`Model`]: a decoded model; [`Model::render`] draws it for any camera and light.
 //! - [`eval`]: builds at several keep ratios and measures bytes against image error, writing the
 //!   report of [`report`].
@@ -16,6 +18,7 @@
 //! (the wavelet-coded residual); [`table1`] the codecs the paper's Table 1 compares with it.
 
 pub mod build;
+pub mod chunked;
 #[cfg(all(feature = "report", feature = "synth"))]
 pub mod demo;
 pub mod display;
@@ -24,6 +27,7 @@ pub mod eval;
 pub mod export;
 pub mod fitdump;
 pub mod io;
+pub mod memory;
 pub mod model;
 pub mod normalmap;
 pub mod polarization;

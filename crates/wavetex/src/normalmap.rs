@@ -63,7 +63,7 @@ impl Default for BakeParams {
 }
 
 /// Figures of a normal stage.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct NormalsReport {
     /// The photometric estimate's report.
     pub estimate: Option<NormalReport>,

@@ -50,8 +50,12 @@ impl Stages {
     pub fn entries(&self) -> &[(String, f64)] {
         &self.entries
     }
-    /// As a map (stage -> seconds).
+    /// As a map (stage -> seconds, summed over the runs of a stage of that name).
     pub fn to_map(&self) -> std::collections::BTreeMap<String, f64> {
-        self.entries.iter().cloned().collect()
+        let mut m = std::collections::BTreeMap::new();
+        for (name, s) in &self.entries {
+            *m.entry(name.clone()).or_insert(0.0) += s;
+        }
+        m
     }
 }

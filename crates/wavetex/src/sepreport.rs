@@ -18,7 +18,7 @@
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
-use wavetex_capture::capture::{read_image, View};
+use wavetex_capture::capture::{read_image, ImageSource, View};
 use wavetex_capture::source::{ReadParams, Root};
 use wavetex_capture::spec::SeparationKind;
 use wavetex_capture::unwrap::unwrap_mesh;
@@ -180,7 +180,7 @@ fn truth_texels(
     built: &Built,
     params: &BuildParams,
     method: Separation,
-) -> wavetex_geometry::TexelViews {
+) -> Result<wavetex_geometry::TexelViews, Error> {
     // The capture with the truth in place of the crossed-polarizer photographs (gain 1), each
     // with the validity of the image the method's diffuse came from (the filtered photograph
     // for a polarizer separation, else the unfiltered one): unwrapping solves it over exactly the
@@ -190,13 +190,14 @@ fn truth_texels(
         .iter()
         .zip(truth)
         .map(|(v, t)| {
+            let v = v.images()?;
             let mut img = t.clone();
             let source = match (&v.filtered, method.needs_filtered()) {
                 (Some(f), true) => f,
                 _ => &v.unfiltered,
             };
             img.valid.clone_from(&source.valid);
-            View {
+            Ok(View {
                 name: v.name.clone(),
                 camera: v.camera,
                 light: v.light,
@@ -206,9 +207,10 @@ fn truth_texels(
                 filtered: Some(img),
                 parallel: v.parallel.clone(),
                 unfiltered_path: PathBuf::new(),
-            }
+                source: ImageSource::Held,
+            })
         })
-        .collect();
+        .collect::<Result<_, Error>>()?;
     let cap = Capture {
         source: capture.source.clone(),
         encoding: capture.encoding,
@@ -221,9 +223,10 @@ fn truth_texels(
         views,
         warnings: Vec::new(),
         root: capture.root.clone(),
+        max_view_work_bytes: capture.max_view_work_bytes,
     };
-    let u = unwrap_mesh(&cap, &built.model.mesh, &unwrap_params(params), &|| {});
-    u.diffuse
+    let u = unwrap_mesh(&cap, &built.model.mesh, &unwrap_params(params), &|| {})?;
+    Ok(u.diffuse)
 }
 
 /// Diffuse errors of `built` against `truth` (overall, per band).
@@ -340,7 +343,7 @@ pub fn separation_report(
                 within_tolerance: None,
             },
             Ok((built, within)) => {
-                let tt = truth_texels(capture, &truth, &built, &bp, m);
+                let tt = truth_texels(capture, &truth, &built, &bp, m)?;
                 let (all, bands) = errors(capture, &built, &tt, params.bands_deg);
                 let rmse = score(&built.model, &targets, &RenderOptions::default())?
                     .0

@@ -174,3 +174,45 @@ fn folder_name_only_reaches_the_metadata_summary() {
     }
     assert_eq!(ma, mb, "META differs beyond summary.capture");
 }
+
+#[test]
+fn same_file_when_the_images_are_decoded_where_used() {
+    // A capture opened with no room for held images (each view decoded again by unwrapping and
+    // by the residual's re-solve, `View::images`) builds the same file as one holding them.
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let held = small_capture(tmp.path());
+    let streamed = Capture::open_with(
+        tmp.path(),
+        &wavetex_capture::ReadParams {
+            max_held_image_bytes: 0,
+            ..wavetex_capture::ReadParams::default()
+        },
+    )
+    .expect("open without held images");
+    assert!(held.views.iter().all(|v| v.images_held()));
+    assert!(streamed.views.iter().all(|v| !v.images_held()));
+    assert!(
+        streamed.views.iter().all(|v| v.unfiltered.is_empty()),
+        "nothing is held"
+    );
+    assert_eq!(held.warnings, streamed.warnings, "the same checks ran");
+    let p = pool(2);
+    for residual_prior in [true, false] {
+        let params = BuildParams {
+            keep: 2.0,
+            residual_prior,
+            ..BuildParams::default()
+        };
+        let a = p
+            .install(|| build(&held, &params, &NoProgress))
+            .expect("build held");
+        let b = p
+            .install(|| build(&streamed, &params, &NoProgress))
+            .expect("build streamed");
+        assert_same_bytes(
+            &format!("held vs decoded where used (residual prior {residual_prior})"),
+            &a.bytes,
+            &b.bytes,
+        );
+    }
+}

@@ -202,8 +202,8 @@ fn clipped_pixels_do_not_leak_into_observed_texel_views() {
             method,
             ..UnwrapParams::default()
         };
-        let full = wavetex_capture::unwrap(&caps[0], &params);
-        let half = wavetex_capture::unwrap(&caps[1], &params);
+        let full = wavetex_capture::unwrap(&caps[0], &params).expect("unwrap");
+        let half = wavetex_capture::unwrap(&caps[1], &params).expect("unwrap");
         assert_eq!(full.atlas.texel_count, half.atlas.texel_count);
         let (mut se, mut ss, mut n) = (0.0f64, 0.0f64, 0usize);
         for k in 0..full.weight.len() {

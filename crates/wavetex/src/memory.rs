@@ -1,0 +1,115 @@
+//! The memory budget of a build (`wavetex build --memory`), and the byte counts every
+//! memory option of the CLI parses ([`parse_bytes`]: also `--max-memory`).
+//!
+//! What it bounds today: whether the capture's decoded images are held for the whole build.
+//! They are when they take at most [`HELD_IMAGES_SHARE`] of the budget (measured by
+//! [`wavetex_capture::capture::decoded_image_bytes`]); otherwise every view is decoded where it
+//! is used (unwrapping, and the residual's re-solve) and dropped, so at most one view per worker
+//! thread is decoded at a time ([`wavetex_capture::View::images`]). And the views unwrapped or
+//! re-solved at one time may take [`VIEW_WORK_SHARE`] of it together
+//! ([`wavetex_capture::unwrap::view_work_bytes`] each: the sub-sample raster dominates): fewer
+//! views than worker threads are processed at once when they would take more. Either way the
+//! model is the same, byte for byte. The texel-view store (about 40 bytes per texel and view
+//! while unwrapping) is not bounded by the budget yet.
+//!
+//! ```
+//! use wavetex::memory::{held_image_bytes, parse_bytes};
+//! assert_eq!(parse_bytes("8G").unwrap(), 8 << 30);
+//! assert_eq!(parse_bytes("16Gi").unwrap(), 16 << 30);
+//! assert_eq!(held_image_bytes(parse_bytes("1G").unwrap()), 256 << 20);
+//! ```
+
+/// Divisor of the budget that decoded images may take and still be held (a quarter: the rest
+/// is left to the texel-view store and the stages' working arrays).
+pub const HELD_IMAGES_SHARE: u64 = 4;
+
+/// Divisor of the budget that the views in flight may take together (a half).
+pub const VIEW_WORK_SHARE: u64 = 2;
+
+/// The bytes the views in flight may take under `budget`
+/// ([`wavetex_capture::ReadParams::max_view_work_bytes`]).
+pub fn view_work_bytes(budget: u64) -> u64 {
+    budget / VIEW_WORK_SHARE
+}
+
+/// Budget when the machine's memory cannot be read.
+pub const FALLBACK_BUDGET: u64 = 8 << 30;
+
+/// Parses a byte count: digits with an optional fraction and an optional binary suffix
+/// `K`, `M`, `G`, `T` (also `KB`, `KiB` and Kubernetes' `Ki`, any case), e.g. `8G`, `1.5G`, `512M`, `1000000`.
+pub fn parse_bytes(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(t.len());
+    let (number, unit) = t.split_at(split);
+    let value: f64 = number
+        .parse()
+        .map_err(|_| format!("{s:?} is not a size (e.g. 8G, 512M, 1000000)"))?;
+    let shift = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 0,
+        "k" | "ki" | "kb" | "kib" => 10,
+        "m" | "mi" | "mb" | "mib" => 20,
+        "g" | "gi" | "gb" | "gib" => 30,
+        "t" | "ti" | "tb" | "tib" => 40,
+        other => return Err(format!("{s:?}: unknown unit {other:?} (use K, M, G or T)")),
+    };
+    let bytes = value * (1u64 << shift) as f64;
+    if !(bytes.is_finite() && bytes >= 1.0 && bytes < u64::MAX as f64) {
+        return Err(format!("{s:?} is not a size from 1 byte to 16 EiB"));
+    }
+    Ok(bytes as u64)
+}
+
+/// Physical memory of this machine (`MemTotal` of `/proc/meminfo`), where it can be read.
+pub fn machine_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kib.checked_mul(1024)
+}
+
+/// The default budget: half the machine's memory, else [`FALLBACK_BUDGET`].
+pub fn default_budget() -> u64 {
+    machine_memory().map_or(FALLBACK_BUDGET, |m| m / 2)
+}
+
+/// Most bytes of decoded images a build within `budget` holds
+/// ([`wavetex_capture::ReadParams::max_held_image_bytes`]).
+pub fn held_image_bytes(budget: u64) -> u64 {
+    budget / HELD_IMAGES_SHARE
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse_with_binary_units() {
+        assert_eq!(parse_bytes("1000000"), Ok(1_000_000));
+        assert_eq!(parse_bytes("512M"), Ok(512 << 20));
+        assert_eq!(parse_bytes("1.5g"), Ok(3 << 29));
+        assert_eq!(parse_bytes(" 2 GiB "), Ok(2 << 30));
+        assert_eq!(parse_bytes("4kb"), Ok(4096));
+        assert_eq!(parse_bytes("64KiB"), Ok(64 << 10));
+        assert_eq!(parse_bytes("1073741824"), Ok(1 << 30));
+    }
+
+    #[test]
+    fn bad_sizes_are_refused_with_the_input_named() {
+        for bad in ["", "G", "8Q", "-1G", "0", "1e3", "1e400", "1..5G", "1.2.3G"] {
+            let e = parse_bytes(bad).expect_err(bad);
+            assert!(e.contains(&format!("{bad:?}")), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_default_budget_is_half_the_machine() {
+        let b = default_budget();
+        match machine_memory() {
+            Some(m) => assert_eq!(b, m / 2),
+            None => assert_eq!(b, FALLBACK_BUDGET),
+        }
+        assert!(b > 0);
+    }
+}
