@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use wavetex::model::Model;
+use wavetex::model::{DecodeParams, Model};
 use wavetex::sequence::{PlannedView, SequenceParams};
 use wavetex::{BuildParams, RenderOptions, ResidualMode};
 use wavetex_capture::spec::load_views_with;
@@ -481,11 +481,13 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = RenderOptions::default().samples_per_axis,
           value_parser = clap::value_parser!(u32).range(1..=8))]
     pub samples: u32,
-    /// Refuse views of more pixels than this (the rasterizer holds 16 samples of 21 bytes per
-    /// pixel: 2^23 pixels take about 2.8 GB).
+    /// Refuse views of more pixels than this. A view is rasterized in strips of at most 64 MiB
+    /// of sub-samples, but its image is held whole (16 bytes per pixel, and the encoded file).
     #[arg(long, default_value_t = RENDER_MAX_VIEW_PIXELS)]
     pub max_view_pixels: u64,
-    /// Most memory decoding the model may take (as `inspect --max-memory`).
+    /// Most memory decoding the model may take (as `inspect --max-memory`). The residual's views
+    /// are reconstructed as the frames need them; a sequence that needs at least half of the
+    /// captured views decodes the residual whole when that fits this budget.
     #[arg(long, value_parser = wavetex::memory::parse_bytes, default_value = "1G")]
     pub max_memory: u64,
     /// Print nothing but errors.
@@ -557,8 +559,6 @@ pub fn render(args: RenderArgs) -> anyhow::Result<()> {
         Some(_) => Some(find_ffmpeg()?),
         None => None,
     };
-    let model = Model::open_with(&args.model, &limits_for(args.max_memory))
-        .with_context(|| format!("reading model {}", args.model.display()))?;
     // The views document's names were checked as file names when it was read, its view sizes
     // against the limit before anything is allocated.
     let read = wavetex_capture::ReadParams {
@@ -575,6 +575,18 @@ pub fn render(args: RenderArgs) -> anyhow::Result<()> {
             turntable_deg: v.turntable_deg,
         })
         .collect();
+    // Few frames: the residual's views are reconstructed as the frames need them; a sequence
+    // that needs most of them decodes it whole when that fits the budget.
+    let frames = if args.no_residual {
+        0
+    } else {
+        args.orbit.map_or(listed.len(), |n| n as usize)
+    };
+    let model = Model::open_params(
+        &args.model,
+        &DecodeParams::for_rendering(limits_for(args.max_memory), frames),
+    )
+    .with_context(|| format!("reading model {}", args.model.display()))?;
     let params = SequenceParams {
         orbit: args.orbit,
         size: args.size,
@@ -757,8 +769,11 @@ pub struct ExportArgs {
 }
 
 pub fn export(args: ExportArgs) -> anyhow::Result<()> {
-    let model = Model::open_with(&args.model, &limits_for(args.max_memory))
-        .with_context(|| format!("reading model {}", args.model.display()))?;
+    let model = Model::open_params(
+        &args.model,
+        &DecodeParams::on_demand(limits_for(args.max_memory)),
+    )
+    .with_context(|| format!("reading model {}", args.model.display()))?;
     let r = wavetex::export::export_glb(
         &model,
         &args.output,
@@ -801,8 +816,11 @@ pub fn limits_for(max_memory: u64) -> wavetex::Limits {
 }
 
 pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
-    let model = Model::open_with(&args.model, &limits_for(args.max_memory))
-        .with_context(|| format!("reading model {}", args.model.display()))?;
+    let model = Model::open_params(
+        &args.model,
+        &DecodeParams::on_demand(limits_for(args.max_memory)),
+    )
+    .with_context(|| format!("reading model {}", args.model.display()))?;
     let sections: Vec<_> = model
         .sections
         .iter()

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use wavetex::model::Model;
+use wavetex::model::{DecodeParams, Model};
 
 use crate::cmd_model::{limits_for, parse_size};
 
@@ -40,8 +40,11 @@ pub struct ViewArgs {
 }
 
 pub fn run(args: ViewArgs) -> anyhow::Result<()> {
-    let model = Model::open_with(&args.model, &limits_for(args.max_memory))
-        .with_context(|| format!("reading model {}", args.model.display()))?;
+    let model = Model::open_params(
+        &args.model,
+        &DecodeParams::on_demand(limits_for(args.max_memory)),
+    )
+    .with_context(|| format!("reading model {}", args.model.display()))?;
     let base = match &args.views {
         None => None,
         Some(p) => {

@@ -149,24 +149,39 @@ impl TreeCoder {
         self.col_parent.len()
     }
 
+    /// The significance context of row `r` in column `c` and the row parent's capped magnitude,
+    /// from the values that decide it: the row parent's (in the same column; `None` without a
+    /// parent), the column parent's (in the same row; `None` without one) and whether the
+    /// previous row of the column is nonzero.
     #[inline]
-    fn sig_ctx(&self, q: &[i32], r: usize, c: usize, cols: usize) -> (usize, usize) {
-        let rp = self.row_parent[r];
-        let pc = if rp == NO_PARENT {
-            1
-        } else {
-            cap(q[rp as usize * cols + c])
-        };
-        let cp = self.col_parent[c];
-        let vc = if cp == NO_PARENT {
-            1
-        } else {
-            cap(q[r * cols + cp as usize])
-        };
-        let nc = usize::from(r > 0 && q[(r - 1) * cols + c] != 0);
+    fn context(
+        &self,
+        r: usize,
+        c: usize,
+        row_parent: Option<i32>,
+        col_parent: Option<i32>,
+        prev_nonzero: bool,
+    ) -> (usize, usize) {
+        let pc = row_parent.map_or(1, cap);
+        let vc = col_parent.map_or(1, cap);
+        let nc = usize::from(prev_nonzero);
         let base =
             (self.col_class[c] as usize * ROW_CLASSES + self.row_class[r] as usize) * SIG_PER;
         (base + (pc * 3 + vc) * 2 + nc, pc)
+    }
+
+    /// [`TreeCoder::context`] read from the whole matrix `q` (the encoder's view).
+    #[inline]
+    fn sig_ctx(&self, q: &[i32], r: usize, c: usize, cols: usize) -> (usize, usize) {
+        let rp = self.row_parent[r];
+        let cp = self.col_parent[c];
+        self.context(
+            r,
+            c,
+            (rp != NO_PARENT).then(|| q[rp as usize * cols + c]),
+            (cp != NO_PARENT).then(|| q[r * cols + cp as usize]),
+            r > 0 && q[(r - 1) * cols + c] != 0,
+        )
     }
 
     /// Codes `q[row * cols + col]`; magnitudes must not exceed [`MAX_INDEX`].
@@ -290,13 +305,48 @@ impl TreeCoder {
         enc.finish()
     }
 
-    /// Decodes a stream written by [`TreeCoder::encode`] for the same shape.
+    /// Decodes a stream written by [`TreeCoder::encode`] for the same shape into the whole
+    /// matrix, `q[row * cols + col]`.
     pub fn decode(&self, data: &[u8]) -> Result<Vec<i32>> {
         let (rows, cols) = (self.rows(), self.cols());
         let n = rows
             .checked_mul(cols)
             .ok_or_else(|| CodecError::limits("tree coder: rows x columns overflow"))?;
-        let mut q = vec![0i32; n];
+        let mut sink = Dense {
+            q: vec![0i32; n],
+            cols,
+        };
+        self.decode_into(data, &mut sink)?;
+        Ok(sink.q)
+    }
+
+    /// Decodes the same stream as [`TreeCoder::decode`] into its nonzero values alone, column by
+    /// column: memory in proportion to the nonzeros (at most `8 * (data.len() + 8)`, since each
+    /// costs at least its bypass-coded sign bit; more is refused as a damaged stream) plus two
+    /// columns, instead of the whole matrix.
+    pub fn decode_sparse(&self, data: &[u8]) -> Result<SparseColumns> {
+        let mut sink = SparseColumns {
+            rows: self.rows(),
+            cols: self.cols(),
+            ptr: vec![0; self.cols() + 1],
+            filled: 0,
+            row: Vec::new(),
+            value: Vec::new(),
+            max_nonzeros: data.len().saturating_add(8).saturating_mul(8),
+        };
+        self.decode_into(data, &mut sink)?;
+        let len = sink.row.len();
+        for p in &mut sink.ptr[sink.filled..] {
+            *p = len;
+        }
+        sink.filled = sink.cols;
+        Ok(sink)
+    }
+
+    /// The decoding loop: column by column, each decoded into a buffer of one value per row
+    /// (its column parent loaded from `sink`), then handed to `sink`.
+    fn decode_into<S: ColumnSink>(&self, data: &[u8], sink: &mut S) -> Result<()> {
+        let (rows, cols) = (self.rows(), self.cols());
         let mut m = Model::new();
         let mut dec = Decoder::new(data);
         // Every row of a nonzero column codes a significance bin, and no bin costs less than
@@ -305,6 +355,8 @@ impl TreeCoder {
         // bounds the decoding time by the input length.
         let max_bins = SIG_BINS_PER_BYTE.saturating_mul(data.len().saturating_add(8));
         let mut bins = 0usize;
+        let mut cur = Vec::new();
+        let mut par = Vec::new();
         for c in 0..cols {
             let cc = self.col_class[c] as usize;
             if !dec.bit(&mut m.col[cc]) {
@@ -318,8 +370,24 @@ impl TreeCoder {
                     data.len()
                 )));
             }
+            if cur.len() != rows {
+                cur = vec![0i32; rows];
+                par = vec![0i32; rows];
+            }
+            cur.fill(0);
+            let cp = self.col_parent[c];
+            if cp != NO_PARENT {
+                sink.load(cp as usize, &mut par);
+            }
             for r in 0..rows {
-                let (ctx, pc) = self.sig_ctx(&q, r, c, cols);
+                let rp = self.row_parent[r];
+                let (ctx, pc) = self.context(
+                    r,
+                    c,
+                    (rp != NO_PARENT).then(|| cur[rp as usize]),
+                    (cp != NO_PARENT).then(|| par[r]),
+                    r > 0 && cur[r - 1] != 0,
+                );
                 if !dec.bit(&mut m.sig[ctx]) {
                     continue;
                 }
@@ -350,7 +418,7 @@ impl TreeCoder {
                             CodecError::corrupt("tree coder stream: magnitude out of range")
                         })?;
                 }
-                q[r * cols + c] = if neg { -(a as i32) } else { a as i32 };
+                cur[r] = if neg { -(a as i32) } else { a as i32 };
             }
             if dec.overrun() > 0 {
                 return Err(CodecError::truncated(
@@ -359,6 +427,7 @@ impl TreeCoder {
                     data.len() as u64,
                 ));
             }
+            sink.store(c, &cur)?;
         }
         if !dec.exact_end() {
             return Err(CodecError::corrupt(format!(
@@ -367,7 +436,130 @@ impl TreeCoder {
                 data.len()
             )));
         }
-        Ok(q)
+        Ok(())
+    }
+}
+
+/// Where [`TreeCoder`]'s decoding loop puts each decoded column, and finds a column parent.
+trait ColumnSink {
+    /// Column `c` (one value per row), stored in increasing column order; columns without a
+    /// nonzero are never stored.
+    fn store(&mut self, c: usize, col: &[i32]) -> Result<()>;
+    /// Fills `out` (one value per row) with column `c`, which comes before every column not yet
+    /// stored (zeros if it was never stored).
+    fn load(&self, c: usize, out: &mut [i32]);
+}
+
+/// The whole matrix, row-major.
+struct Dense {
+    q: Vec<i32>,
+    cols: usize,
+}
+
+impl ColumnSink for Dense {
+    fn store(&mut self, c: usize, col: &[i32]) -> Result<()> {
+        for (r, &v) in col.iter().enumerate() {
+            self.q[r * self.cols + c] = v;
+        }
+        Ok(())
+    }
+
+    fn load(&self, c: usize, out: &mut [i32]) {
+        for (r, o) in out.iter_mut().enumerate() {
+            *o = self.q[r * self.cols + c];
+        }
+    }
+}
+
+/// The nonzero values of a coefficient matrix, column by column (compressed sparse columns), as
+/// [`TreeCoder::decode_sparse`] gives them.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SparseColumns {
+    rows: usize,
+    cols: usize,
+    /// Column `c`'s entries are `ptr[c]..ptr[c + 1]` of `row` and `value`.
+    ptr: Vec<usize>,
+    /// Columns whose `ptr` entries are final (all of them once decoded).
+    filled: usize,
+    row: Vec<u32>,
+    value: Vec<i32>,
+    max_nonzeros: usize,
+}
+
+impl SparseColumns {
+    /// Rows of the matrix.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Columns of the matrix.
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// Nonzero values held.
+    pub fn nonzeros(&self) -> usize {
+        self.row.len()
+    }
+
+    /// Bytes the values take (for memory estimates).
+    pub fn heap_bytes(&self) -> usize {
+        self.ptr.len() * std::mem::size_of::<usize>() + self.row.len() * 8
+    }
+
+    /// Column `c`'s nonzeros: their rows (increasing) and values. Empty beyond the last column.
+    pub fn column(&self, c: usize) -> (&[u32], &[i32]) {
+        if c >= self.filled {
+            return (&[], &[]);
+        }
+        let (a, b) = (self.ptr[c], self.ptr[c + 1]);
+        (&self.row[a..b], &self.value[a..b])
+    }
+
+    /// The whole matrix, row-major (what [`TreeCoder::decode`] gives).
+    pub fn to_dense(&self) -> Vec<i32> {
+        let mut q = vec![0i32; self.rows * self.cols];
+        for c in 0..self.cols {
+            let (rows, values) = self.column(c);
+            for (&r, &v) in rows.iter().zip(values) {
+                q[r as usize * self.cols + c] = v;
+            }
+        }
+        q
+    }
+}
+
+impl ColumnSink for SparseColumns {
+    fn store(&mut self, c: usize, col: &[i32]) -> Result<()> {
+        let len = self.row.len();
+        for p in &mut self.ptr[self.filled..=c] {
+            *p = len;
+        }
+        for (r, &v) in col.iter().enumerate() {
+            if v != 0 {
+                self.row.push(r as u32);
+                self.value.push(v);
+            }
+        }
+        if self.row.len() > self.max_nonzeros {
+            return Err(CodecError::limits(format!(
+                "tree coder stream: {} nonzero values by column {c}, more than its length can \
+                 code ({})",
+                self.row.len(),
+                self.max_nonzeros
+            )));
+        }
+        self.ptr[c + 1] = self.row.len();
+        self.filled = c + 1;
+        Ok(())
+    }
+
+    fn load(&self, c: usize, out: &mut [i32]) {
+        out.fill(0);
+        let (rows, values) = self.column(c);
+        for (&r, &v) in rows.iter().zip(values) {
+            out[r as usize] = v;
+        }
     }
 }
 
@@ -432,13 +624,24 @@ mod tests {
                 .collect();
             let bytes = coder.encode(&q).unwrap();
             assert_eq!(coder.decode(&bytes).unwrap(), q);
+            // The sparse decoder reads the same values, and holds only the nonzeros.
+            let sparse = coder.decode_sparse(&bytes).unwrap();
+            assert_eq!(sparse.to_dense(), q);
+            assert_eq!(sparse.nonzeros(), q.iter().filter(|&&v| v != 0).count());
+            for c in 0..cols {
+                let (r, v) = sparse.column(c);
+                assert!(r.windows(2).all(|w| w[0] < w[1]), "rows increase");
+                assert!(v.iter().all(|&x| x != 0));
+            }
             // Truncation and trailing garbage are errors, never panics.
             if bytes.len() > 2 {
                 assert!(coder.decode(&bytes[..bytes.len() / 2]).is_err());
+                assert!(coder.decode_sparse(&bytes[..bytes.len() / 2]).is_err());
             }
             let mut long = bytes.clone();
             long.extend_from_slice(&[0x55; 16]);
             assert!(coder.decode(&long).is_err());
+            assert!(coder.decode_sparse(&long).is_err());
         }
     }
 
@@ -478,7 +681,14 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(77);
         for len in [0usize, 1, 4, 13, 200, 4000] {
             let junk: Vec<u8> = (0..len).map(|_| rng.random()).collect();
-            let _ = coder.decode(&junk);
+            let dense = coder.decode(&junk);
+            let sparse = coder.decode_sparse(&junk);
+            // Both decoders accept and refuse the same streams, with the same values.
+            match (dense, sparse) {
+                (Ok(q), Ok(s)) => assert_eq!(s.to_dense(), q),
+                (Err(_), Err(_)) => {}
+                (d, s) => panic!("dense {:?} but sparse {:?}", d.is_ok(), s.is_ok()),
+            }
         }
     }
 

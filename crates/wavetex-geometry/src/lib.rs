@@ -29,8 +29,10 @@ pub use light::Light;
 pub use mesh::Mesh;
 pub use raster::{
     coverage_counts, is_visible, is_visible_with, rasterize, rasterize_depth, Raster, RasterParams,
-    Sample,
+    RasterStrips, Sample, RASTER_BYTES_PER_SAMPLE,
 };
-pub use sampling::{bilinear_gather, texels_to_pixels, visible_texels, SampleMatrix};
+pub use sampling::{
+    bilinear_gather, rendered_texels, texels_to_pixels, visible_texels, SampleMatrix,
+};
 pub use shadow::{ShadowMap, ShadowParams};
 pub use texels::TexelViews;

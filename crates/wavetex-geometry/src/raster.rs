@@ -373,101 +373,160 @@ fn scan_impl(
     counts: Option<&mut [u32]>,
     depth_only: bool,
 ) -> Buffers {
-    let spp = (n * n) as usize;
-    let total = width as usize * height as usize * spp;
-    let full = if depth_only { 0 } else { total };
-    let mut buf = Buffers {
-        tri: vec![u32::MAX; full],
-        bary: vec![[0.0; 3]; full],
-        depth: vec![f32::INFINITY; total],
-        front: vec![false; full],
-    };
-    const BAND: u32 = 16;
-    let band_len = BAND as usize * width as usize * spp;
-    let bands = total.div_ceil(band_len.max(1));
-    let col_off: Vec<usize> = (0..width * n)
-        .map(|sx| (sx / n) as usize * spp + (sx % n) as usize)
-        .collect();
-    // One setup per triangle (in triangle order), binned by band rows.
-    let (wn, hn) = ((width * n) as f64, (height * n) as f64);
-    let setups: Vec<Setup> = tris
-        .iter()
-        .filter_map(|st| Setup::new(st, wn, hn, perspective))
-        .collect();
-    let band_rows = BAND * n;
-    let mut band_lists: Vec<Vec<u32>> = vec![Vec::new(); bands];
-    for (k, su) in setups.iter().enumerate() {
-        for list in band_lists
-            .iter_mut()
-            .take((su.y1 / band_rows) as usize + 1)
-            .skip((su.y0 / band_rows) as usize)
-        {
-            list.push(k as u32);
+    let scanner = Scanner::new(tris, width, height, n, perspective);
+    let bands = scanner.bands();
+    scanner.scan_bands(0..bands, counts, depth_only)
+}
+
+/// Rows of a scan band: bands are drawn independently, so any range of them can be scanned
+/// alone with the same samples.
+const BAND: u32 = 16;
+
+/// Triangles set up for scanning, binned by band (in triangle order).
+struct Scanner {
+    width: u32,
+    height: u32,
+    n: u32,
+    spp: usize,
+    col_off: Vec<usize>,
+    setups: Vec<Setup>,
+    band_lists: Vec<Vec<u32>>,
+}
+
+impl Scanner {
+    fn new(tris: &[ScreenTri], width: u32, height: u32, n: u32, perspective: bool) -> Scanner {
+        let spp = (n * n) as usize;
+        let bands = if width == 0 {
+            0
+        } else {
+            height.div_ceil(BAND) as usize
+        };
+        let col_off: Vec<usize> = (0..width * n)
+            .map(|sx| (sx / n) as usize * spp + (sx % n) as usize)
+            .collect();
+        // One setup per triangle (in triangle order), binned by band rows.
+        let (wn, hn) = ((width * n) as f64, (height * n) as f64);
+        let setups: Vec<Setup> = tris
+            .iter()
+            .filter_map(|st| Setup::new(st, wn, hn, perspective))
+            .collect();
+        let band_rows = BAND * n;
+        let mut band_lists: Vec<Vec<u32>> = vec![Vec::new(); bands];
+        for (k, su) in setups.iter().enumerate() {
+            for list in band_lists
+                .iter_mut()
+                .take((su.y1 / band_rows) as usize + 1)
+                .skip((su.y0 / band_rows) as usize)
+            {
+                list.push(k as u32);
+            }
+        }
+        Scanner {
+            width,
+            height,
+            n,
+            spp,
+            col_off,
+            setups,
+            band_lists,
         }
     }
-    let mut dummy: Vec<u32> = Vec::new();
-    let counting = counts.is_some();
-    let counts: &mut [u32] = match counts {
-        Some(c) => c,
-        None => &mut dummy,
-    };
-    if depth_only {
-        buf.depth
+
+    fn bands(&self) -> usize {
+        self.band_lists.len()
+    }
+
+    /// Scans the bands `bands` (rows `16 * start ..` up to `16 * end` or the image's last)
+    /// into buffers of those rows alone.
+    fn scan_bands(
+        &self,
+        bands: std::ops::Range<usize>,
+        counts: Option<&mut [u32]>,
+        depth_only: bool,
+    ) -> Buffers {
+        let (width, height, n, spp) = (self.width, self.height, self.n, self.spp);
+        let row0 = (bands.start as u32 * BAND).min(height);
+        let row1 = (bands.end as u32 * BAND).min(height);
+        let total = width as usize * (row1 - row0) as usize * spp;
+        let full = if depth_only { 0 } else { total };
+        let mut buf = Buffers {
+            tri: vec![u32::MAX; full],
+            bary: vec![[0.0; 3]; full],
+            depth: vec![f32::INFINITY; total],
+            front: vec![false; full],
+        };
+        let band_len = BAND as usize * width as usize * spp;
+        let band_rows = BAND * n;
+        let col_off = &self.col_off;
+        let setups = &self.setups;
+        let band_lists = &self.band_lists[bands.clone()];
+        let first = bands.start;
+        let mut dummy: Vec<u32> = Vec::new();
+        let counting = counts.is_some();
+        let counts: &mut [u32] = match counts {
+            Some(c) => c,
+            None => &mut dummy,
+        };
+        if depth_only {
+            buf.depth
+                .par_chunks_mut(band_len)
+                .enumerate()
+                .for_each(|(i, depth)| {
+                    let band = first + i;
+                    let mut out = BandOut {
+                        tri: &mut [],
+                        bary: &mut [],
+                        depth,
+                        front: &mut [],
+                        counts: None,
+                        y0: band as u32 * band_rows,
+                        y1: ((band as u32 + 1) * BAND).min(height) * n,
+                        n,
+                        spp,
+                        row_pixels: width as usize,
+                        col_off,
+                    };
+                    for &k in &band_lists[i] {
+                        out.draw::<false>(&setups[k as usize]);
+                    }
+                });
+            return buf;
+        }
+        let count_chunks: Vec<Option<&mut [u32]>> = if counting {
+            counts.chunks_mut(band_len).map(Some).collect()
+        } else {
+            (0..band_lists.len()).map(|_| None).collect()
+        };
+        buf.tri
             .par_chunks_mut(band_len)
+            .zip(buf.bary.par_chunks_mut(band_len))
+            .zip(buf.depth.par_chunks_mut(band_len))
+            .zip(buf.front.par_chunks_mut(band_len))
+            .zip(count_chunks.into_par_iter())
             .enumerate()
-            .for_each(|(band, depth)| {
+            .for_each(|(i, ((((tri, bary), depth), front), counts))| {
+                let band = first + i;
+                let y0 = band as u32 * band_rows;
+                let y1 = ((band as u32 + 1) * BAND).min(height) * n; // exclusive, sample rows
                 let mut out = BandOut {
-                    tri: &mut [],
-                    bary: &mut [],
+                    tri,
+                    bary,
                     depth,
-                    front: &mut [],
-                    counts: None,
-                    y0: band as u32 * band_rows,
-                    y1: ((band as u32 + 1) * BAND).min(height) * n,
+                    front,
+                    counts,
+                    y0,
+                    y1,
                     n,
                     spp,
                     row_pixels: width as usize,
-                    col_off: &col_off,
+                    col_off,
                 };
-                for &k in &band_lists[band] {
-                    out.draw::<false>(&setups[k as usize]);
+                for &k in &band_lists[i] {
+                    out.draw::<true>(&setups[k as usize]);
                 }
             });
-        return buf;
+        buf
     }
-    let count_chunks: Vec<Option<&mut [u32]>> = if counting {
-        counts.chunks_mut(band_len).map(Some).collect()
-    } else {
-        (0..bands).map(|_| None).collect()
-    };
-    buf.tri
-        .par_chunks_mut(band_len)
-        .zip(buf.bary.par_chunks_mut(band_len))
-        .zip(buf.depth.par_chunks_mut(band_len))
-        .zip(buf.front.par_chunks_mut(band_len))
-        .zip(count_chunks.into_par_iter())
-        .enumerate()
-        .for_each(|(band, ((((tri, bary), depth), front), counts))| {
-            let y0 = band as u32 * band_rows;
-            let y1 = ((band as u32 + 1) * BAND).min(height) * n; // exclusive, sample rows
-            let mut out = BandOut {
-                tri,
-                bary,
-                depth,
-                front,
-                counts,
-                y0,
-                y1,
-                n,
-                spp,
-                row_pixels: width as usize,
-                col_off: &col_off,
-            };
-            for &k in &band_lists[band] {
-                out.draw::<true>(&setups[k as usize]);
-            }
-        });
-    buf
 }
 
 struct BandOut<'a> {
@@ -665,6 +724,74 @@ impl BandOut<'_> {
                 }
             }
         }
+    }
+}
+
+/// Bytes a [`Raster`] takes per sub-sample (triangle, barycentrics, depth, facing).
+pub const RASTER_BYTES_PER_SAMPLE: u64 = 21;
+
+/// [`rasterize`] a strip of rows at a time, for images whose whole raster would take more
+/// memory than a renderer should hold ([`RASTER_BYTES_PER_SAMPLE`] per sub-sample: 1.4 GB for a
+/// 24-megapixel view at 4 x 4). The mesh is projected and binned once; each strip is scanned
+/// alone, and its samples are bit for bit those of [`rasterize`] in the same rows (the scan
+/// draws bands of 16 rows independently).
+pub struct RasterStrips {
+    scanner: Scanner,
+    rows_per_strip: u32,
+}
+
+impl RasterStrips {
+    /// Prepares `mesh` for `camera`, with strips of as many rows (a multiple of 16) as fit in
+    /// `max_bytes` (at least 16).
+    pub fn new(mesh: &Mesh, camera: &Camera, params: &RasterParams, max_bytes: u64) -> Self {
+        let n = params.samples_per_axis.max(1);
+        let tris = prepare_perspective(mesh, camera, n, params.near.max(1e-12));
+        let scanner = Scanner::new(&tris, camera.width, camera.height, n, true);
+        let row_bytes =
+            (u64::from(camera.width) * u64::from(n * n) * RASTER_BYTES_PER_SAMPLE).max(1);
+        let bands = (max_bytes / row_bytes / u64::from(BAND)).clamp(1, u64::from(u32::MAX / BAND));
+        RasterStrips {
+            scanner,
+            rows_per_strip: bands as u32 * BAND,
+        }
+    }
+
+    /// Number of strips (0 for an empty image).
+    pub fn len(&self) -> usize {
+        if self.scanner.width == 0 {
+            return 0;
+        }
+        self.scanner.height.div_ceil(self.rows_per_strip) as usize
+    }
+
+    /// Whether there is no strip.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Strip `i`: its first image row, and a [`Raster`] of its rows (row `y` of the strip is
+    /// image row `first + y`). The strip raster carries no triangle planes: it is for reading
+    /// samples ([`crate::texels_to_pixels`], [`crate::rendered_texels`]), not for
+    /// [`is_visible`] tests, which need the whole view.
+    pub fn strip(&self, i: usize) -> (u32, Raster) {
+        let per = (self.rows_per_strip / BAND) as usize;
+        let bands = (i * per).min(self.scanner.bands())..((i + 1) * per).min(self.scanner.bands());
+        let first = (bands.start as u32 * BAND).min(self.scanner.height);
+        let last = (bands.end as u32 * BAND).min(self.scanner.height);
+        let buf = self.scanner.scan_bands(bands, None, false);
+        (
+            first,
+            Raster {
+                width: self.scanner.width,
+                height: last - first,
+                n: self.scanner.n,
+                tri: buf.tri,
+                bary: buf.bary,
+                depth: buf.depth,
+                front: buf.front,
+                planes: Vec::new(),
+            },
+        )
     }
 }
 

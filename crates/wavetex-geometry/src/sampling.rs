@@ -205,6 +205,35 @@ pub fn texels_to_pixels(
     (rgb, cov)
 }
 
+/// Per texel of `atlas`: whether it belongs to a patch that one of `raster`'s samples hits (the
+/// only texels [`texels_to_pixels`] reads for that raster: a sample reads texels of its own
+/// triangle's patch alone).
+pub fn rendered_texels(atlas: &Atlas, raster: &Raster) -> Vec<bool> {
+    let mut tri_seen = vec![false; atlas.triangle_count()];
+    for y in 0..raster.height() {
+        for x in 0..raster.width() {
+            for s in raster.samples(x, y) {
+                if s.is_hit() {
+                    if let Some(f) = tri_seen.get_mut(s.tri as usize) {
+                        *f = true;
+                    }
+                }
+            }
+        }
+    }
+    let mut out = vec![false; atlas.texel_count];
+    for p in &atlas.patches {
+        if p.tris
+            .iter()
+            .any(|&t| tri_seen.get(t as usize) == Some(&true))
+        {
+            let n = p.size as usize * p.size as usize;
+            out[p.first_texel..p.first_texel + n].fill(true);
+        }
+    }
+    out
+}
+
 /// Appends the bilinear weights (times `scale`) of one sample on triangle `tri` at barycentrics
 /// `b`.
 fn sample_weights(atlas: &Atlas, tri: u32, b: [f64; 3], scale: f64, acc: &mut Vec<(u32, f64)>) {

@@ -7,7 +7,7 @@ use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use wavetex_geometry::{
-    coverage_counts, is_visible, rasterize, Camera, CameraError, Mesh, RasterParams,
+    coverage_counts, is_visible, rasterize, Camera, CameraError, Mesh, RasterParams, RasterStrips,
 };
 
 const IDENTITY: [[f64; 4]; 4] = [
@@ -390,6 +390,55 @@ fn depth_only_rasterization_is_bit_identical() {
             for (a, b) in depth.iter().zip(full.depths()) {
                 assert_eq!(a.to_bits(), b.to_bits());
             }
+        }
+    }
+}
+
+/// A raster made a strip at a time has, row for row, the samples of the whole raster: for strip
+/// heights of one band, several bands and the whole image, and images whose height is not a
+/// multiple of a band.
+#[test]
+fn strips_have_the_whole_rasters_samples() {
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let mesh = uv_sphere(Point3::origin(), 1.0, 24, 12);
+    for (w, h, n) in [(53u32, 41u32, 2u32), (40, 64, 1), (37, 90, 3)] {
+        let eye = Point3::new(
+            rng.random_range(-2.0..2.0),
+            rng.random_range(-2.0..2.0),
+            rng.random_range(2.5..4.0),
+        );
+        let cam = Camera::look_at(w, h, 45.0, eye, Point3::origin(), Vector3::y());
+        let params = RasterParams {
+            samples_per_axis: n,
+            ..Default::default()
+        };
+        let full = rasterize(&mesh, &cam, &params);
+        let row_bytes = u64::from(w * n * n) * wavetex_geometry::RASTER_BYTES_PER_SAMPLE;
+        for rows in [16u64, 48, 10_000] {
+            let strips = RasterStrips::new(&mesh, &cam, &params, rows * row_bytes);
+            let per = rows.min(u64::from(h).div_ceil(16) * 16) as u32;
+            assert_eq!(strips.len(), h.div_ceil(per) as usize, "{w}x{h} by {rows}");
+            let mut next = 0;
+            for i in 0..strips.len() {
+                let (first, r) = strips.strip(i);
+                assert_eq!(first, next);
+                assert_eq!((r.width(), r.samples_per_axis()), (w, n));
+                for y in 0..r.height() {
+                    for x in 0..w {
+                        let a: Vec<_> = r.samples(x, y).collect();
+                        let b: Vec<_> = full.samples(x, first + y).collect();
+                        assert_eq!(a.len(), b.len());
+                        for (s, t) in a.iter().zip(&b) {
+                            assert_eq!(s.tri, t.tri, "pixel {x},{}", first + y);
+                            assert_eq!(s.bary.map(f32::to_bits), t.bary.map(f32::to_bits));
+                            assert_eq!(s.depth.to_bits(), t.depth.to_bits());
+                            assert_eq!(s.front, t.front);
+                        }
+                    }
+                }
+                next = first + r.height();
+            }
+            assert_eq!(next, h, "the strips cover the image");
         }
     }
 }

@@ -27,4 +27,4 @@ pub use raster::{render_texel_values, Rendered};
 pub use relight::{add_residual, same_light_geometry, transfer_factors, ResidualViews};
 pub use surface::{render_surface, RenderParams, SurfaceHit, SurfaceImage};
 pub use texels::{lit_mask, model_texels};
-pub use view::{ModelView, RenderOptions};
+pub use view::{ModelParts, ModelView, RenderOptions, RASTER_STRIP_BYTES};

@@ -7,22 +7,65 @@
 //! (clamped to `[0, 4]`), and faded out where the captured view's model had a highlight (there
 //! the residual mostly corrects the specular lobe, which moved with the light).
 
+use std::borrow::Cow;
+
 use nalgebra::Point3;
 use wavetex_geometry::Light;
 
 use crate::interp::{residual_weights, Condition};
 use crate::texels::{lit_mask, model_texels};
-use crate::view::ModelView;
+use crate::view::{ModelParts, ModelView};
 
-/// Decoded residual values of a model component, one slice of texel values per captured view.
+/// The residual of a model as the renderer reads it: per component and captured view, one value
+/// per texel of the model's atlas. A decoder that holds every view borrows them; one that
+/// reconstructs views on demand (the facade's `CodedResidual`) computes the view asked for, and
+/// only the texels asked for.
 pub trait ResidualViews {
-    /// Values of `view`, one per texel of the model's atlas.
-    fn view(&self, view: usize) -> &[[f32; 3]];
+    /// Residual components (1: the unfiltered residual; 2: diffuse and specular).
+    fn components(&self) -> usize;
+
+    /// Values of component `comp` in captured view `view`, one per texel. With `texels`, only
+    /// the flagged texels must be right (the others may be 0): a renderer passes the texels of
+    /// the patches its camera sees. `model` is the rest of the model (a residual coded relative
+    /// to the model's own values needs them).
+    fn view(
+        &self,
+        model: &ModelParts<'_>,
+        comp: usize,
+        view: usize,
+        texels: Option<&[bool]>,
+    ) -> Cow<'_, [[f32; 3]]>;
 }
 
-impl ResidualViews for wavetex_geometry::TexelViews {
-    fn view(&self, view: usize) -> &[[f32; 3]] {
-        wavetex_geometry::TexelViews::view(self, view)
+impl ResidualViews for [wavetex_geometry::TexelViews] {
+    fn components(&self) -> usize {
+        self.len()
+    }
+
+    fn view(
+        &self,
+        _model: &ModelParts<'_>,
+        comp: usize,
+        view: usize,
+        _texels: Option<&[bool]>,
+    ) -> Cow<'_, [[f32; 3]]> {
+        Cow::Borrowed(self[comp].view(view))
+    }
+}
+
+impl ResidualViews for Vec<wavetex_geometry::TexelViews> {
+    fn components(&self) -> usize {
+        self.len()
+    }
+
+    fn view(
+        &self,
+        model: &ModelParts<'_>,
+        comp: usize,
+        view: usize,
+        texels: Option<&[bool]>,
+    ) -> Cow<'_, [[f32; 3]]> {
+        self.as_slice().view(model, comp, view, texels)
     }
 }
 
@@ -76,16 +119,19 @@ pub fn transfer_factors(
 
 /// Adds the model's residual for `cond` to `out` (one value per texel); `diffuse` is the
 /// diffuse model under `cond`, `shadow_resolution` that of the captured conditions' shadow
-/// maps when a transfer is needed.
-pub fn add_residual<R: ResidualViews>(
+/// maps when a transfer is needed. With `texels`, only the flagged texels of `out` must be
+/// right (the residual of the others may be left out).
+pub fn add_residual<R: ResidualViews + ?Sized>(
     model: &ModelView<'_, R>,
     cond: &Condition,
     diffuse: &[[f32; 3]],
     shadow_resolution: u32,
+    texels: Option<&[bool]>,
     out: &mut [[f32; 3]],
 ) {
     let nt = model.atlas.texel_count;
     let center = model.center();
+    let parts = model.parts();
     for (view, w) in residual_weights(model.conditions, cond, &center) {
         let captured = &model.conditions[view];
         let relit = !same_light_geometry(captured, cond, &center);
@@ -94,8 +140,8 @@ pub fn add_residual<R: ResidualViews>(
             let (dk, sk) = model_texels(model.atlas, model.params, captured, &lit_k);
             transfer_factors(diffuse, &dk, &sk)
         });
-        for comp in model.residual {
-            let r = comp.view(view);
+        for comp in 0..model.residual.components() {
+            let r = model.residual.view(&parts, comp, view, texels);
             for t in 0..nt.min(out.len()).min(r.len()) {
                 let k = w * transfer.as_ref().map_or(1.0, |f| f[t]);
                 for c in 0..3 {

@@ -2,6 +2,8 @@
 //! turntable-interpolated and relit conditions; the relighting transfer; rasterization.
 #![allow(clippy::needless_range_loop)]
 
+use std::borrow::Cow;
+
 use nalgebra::{Point3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -9,7 +11,7 @@ use wavetex_geometry::{Atlas, AtlasParams, Camera, Light, Mesh};
 use wavetex_reflectance::{Parameters, TexelStatus};
 use wavetex_render::{
     lit_mask, model_texels, render_texel_values, same_light_geometry, transfer_factors, Condition,
-    ModelView, RenderOptions, ResidualViews,
+    ModelParts, ModelView, RenderOptions, ResidualViews,
 };
 
 fn uv_sphere(r: f64, segments: u32, rings: u32) -> Mesh {
@@ -54,9 +56,35 @@ struct Views {
     data: Vec<[f32; 3]>,
 }
 
-impl ResidualViews for Views {
+impl Views {
     fn view(&self, view: usize) -> &[[f32; 3]] {
         &self.data[view * self.n_texels..(view + 1) * self.n_texels]
+    }
+}
+
+/// The components, as the renderer reads them.
+struct Components(Vec<Views>);
+
+impl std::ops::Index<usize> for Components {
+    type Output = Views;
+    fn index(&self, k: usize) -> &Views {
+        &self.0[k]
+    }
+}
+
+impl ResidualViews for Components {
+    fn components(&self) -> usize {
+        self.0.len()
+    }
+
+    fn view(
+        &self,
+        _model: &ModelParts<'_>,
+        comp: usize,
+        view: usize,
+        _texels: Option<&[bool]>,
+    ) -> Cow<'_, [[f32; 3]]> {
+        Cow::Borrowed(self.0[comp].view(view))
     }
 }
 
@@ -66,11 +94,11 @@ struct Fixture {
     params: Parameters,
     conditions: Vec<Condition>,
     cameras: Vec<Camera>,
-    residual: Vec<Views>,
+    residual: Components,
 }
 
 impl Fixture {
-    fn view(&self) -> ModelView<'_, Views> {
+    fn view(&self) -> ModelView<'_, Components> {
         ModelView {
             mesh: &self.mesh,
             atlas: &self.atlas,
@@ -151,7 +179,7 @@ fn fixture(views: usize, components: usize, ks: f32) -> Fixture {
         params,
         conditions,
         cameras,
-        residual,
+        residual: Components(residual),
     }
 }
 
@@ -364,4 +392,107 @@ fn rendering_is_the_rasterized_texel_values() {
         render_texel_values(&f.mesh, &f.atlas, &cam, &texels, 0),
         render_texel_values(&f.mesh, &f.atlas, &cam, &texels, 1)
     );
+}
+
+/// A residual that honours the texel flags strictly: zero wherever a texel was not asked for,
+/// and it counts the texels asked for.
+struct Strict<'a> {
+    inner: &'a Components,
+    asked: std::sync::Mutex<Vec<usize>>,
+}
+
+impl ResidualViews for Strict<'_> {
+    fn components(&self) -> usize {
+        self.inner.components()
+    }
+
+    fn view(
+        &self,
+        _model: &ModelParts<'_>,
+        comp: usize,
+        view: usize,
+        texels: Option<&[bool]>,
+    ) -> Cow<'_, [[f32; 3]]> {
+        let full = self.inner[comp].view(view);
+        let flags = texels.expect("render asks for the texels it sees");
+        self.asked
+            .lock()
+            .unwrap()
+            .push(flags.iter().filter(|&&f| f).count());
+        Cow::Owned(
+            full.iter()
+                .zip(flags)
+                .map(|(v, &f)| if f { *v } else { [0.0; 3] })
+                .collect(),
+        )
+    }
+}
+
+/// `render` asks the residual for the patches its camera sees alone (about half the sphere), and
+/// the image is the one the whole residual gives: every texel the rasterization reads was asked
+/// for.
+#[test]
+fn rendering_asks_only_for_the_texels_it_sees() {
+    let f = fixture(6, 2, 0.3);
+    let opts = RenderOptions {
+        samples_per_axis: 2,
+        shadow_resolution: 256,
+        ..RenderOptions::default()
+    };
+    let strict = Strict {
+        inner: &f.residual,
+        asked: std::sync::Mutex::new(Vec::new()),
+    };
+    let seen = ModelView {
+        mesh: &f.mesh,
+        atlas: &f.atlas,
+        params: &f.params,
+        conditions: &f.conditions,
+        residual: &strict,
+    };
+    for (cam, deg) in [(f.cameras[1], 60.0), (f.cameras[4], 250.0)] {
+        let light = f.conditions[1].light;
+        let want = f.view().render(&cam, &light, Some(deg), &opts);
+        let got = seen.render(&cam, &light, Some(deg), &opts);
+        assert_eq!(got, want);
+    }
+    let asked = strict.asked.lock().unwrap().clone();
+    let nt = f.atlas.texel_count;
+    assert!(!asked.is_empty());
+    for n in asked {
+        assert!(n > nt / 5 && n < nt * 4 / 5, "{n} of {nt} texels asked for");
+    }
+}
+
+/// A view too large for one raster strip ([`wavetex_render::RASTER_STRIP_BYTES`]) renders in
+/// strips to the same image as one whole raster.
+#[test]
+fn a_large_view_renders_in_strips_to_the_same_image() {
+    let f = fixture(6, 1, 0.3);
+    let opts = RenderOptions {
+        samples_per_axis: 4,
+        shadow_resolution: 256,
+        ..RenderOptions::default()
+    };
+    let size = 720u32;
+    let row = u64::from(size) * 16 * wavetex_geometry::RASTER_BYTES_PER_SAMPLE;
+    assert!(
+        u64::from(size) * row > 2 * wavetex_render::RASTER_STRIP_BYTES,
+        "the view takes several strips"
+    );
+    let small = f.cameras[2];
+    let cam = Camera::look_at(
+        size,
+        size,
+        small.fx * f64::from(size) / f64::from(small.width),
+        small.center(),
+        Point3::origin(),
+        Vector3::y(),
+    );
+    let light = f.conditions[2].light;
+    let r = f.view().render(&cam, &light, Some(120.0), &opts);
+    let texels = f.view().texel_values(&f.conditions[2], &opts);
+    let want = render_texel_values(&f.mesh, &f.atlas, &cam, &texels, 4);
+    assert!(want.alpha.iter().filter(|&&a| a > 0.0).count() > 100_000);
+    assert_eq!(r, want);
 }

@@ -42,7 +42,7 @@ pub use error::WaveletError;
 pub use float::Float;
 pub use nd::{wavedecn, waverecn, Coeffs, DetailLevel, Levels, NdArray};
 pub use plan::{Plan, Scratch};
-pub use raht::{Raht, RahtParams};
+pub use raht::{Raht, RahtMask, RahtParams};
 pub use select::{
     keep_by_threshold, keep_count, select_largest, select_largest_per_block, select_largest_pooled,
     zero_all_but, Selection,

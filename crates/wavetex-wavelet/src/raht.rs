@@ -44,6 +44,16 @@ impl Default for RahtParams {
     }
 }
 
+/// Which merges and leaves of a [`Raht`] an inverse for a subset of the points needs
+/// ([`Raht::mask`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RahtMask {
+    /// Per merge, in forward order: one of its nodes holds a needed point.
+    merges: Vec<bool>,
+    /// Per working row (leaf): its point is needed.
+    rows: Vec<bool>,
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Merge {
     /// Working rows of the two nodes (`a` keeps the low-pass, `b` receives the high-pass).
@@ -357,8 +367,76 @@ impl Raht {
     /// Inverse of [`Raht::forward`]: coefficients `[coefficient * cols + col]` to
     /// `[point * cols + col]` for every input point (0 where the weight is 0).
     pub fn inverse(&self, coeffs: &[f32], cols: usize) -> Result<Vec<f32>, WaveletError> {
+        self.inverse_where(coeffs, cols, None)
+    }
+
+    /// [`Raht::inverse`] for the input points flagged in `needed` (one flag per input point)
+    /// alone: the merges whose nodes hold no needed point are skipped, and the other points are
+    /// 0. Each needed point's values are bit for bit those of [`Raht::inverse`] (they go through
+    /// the same merges in the same order); the work is in proportion to the needed part of the
+    /// tree (a renderer's visible patches). [`Raht::mask`] and [`Raht::inverse_with_mask`] do
+    /// the same for several calls with one set of points.
+    pub fn inverse_masked(
+        &self,
+        coeffs: &[f32],
+        cols: usize,
+        needed: &[bool],
+    ) -> Result<Vec<f32>, WaveletError> {
+        let mask = self.mask(needed)?;
+        self.inverse_with_mask(coeffs, cols, &mask)
+    }
+
+    /// The merges and points of `needed` (one flag per input point), for
+    /// [`Raht::inverse_with_mask`].
+    pub fn mask(&self, needed: &[bool]) -> Result<RahtMask, WaveletError> {
+        if needed.len() != self.n_input {
+            return Err(WaveletError::InvalidInput(format!(
+                "raht inverse: {} point flags for {} points",
+                needed.len(),
+                self.n_input
+            )));
+        }
+        let mut row_needed: Vec<bool> = vec![false; self.len()];
+        for (r, &p) in self.point.iter().enumerate() {
+            row_needed[r] = needed[p as usize];
+        }
+        let rows = row_needed.clone();
+        let merges = self
+            .merges
+            .iter()
+            .map(|m| {
+                let any = row_needed[m.a as usize] || row_needed[m.b as usize];
+                row_needed[m.a as usize] = any;
+                any
+            })
+            .collect();
+        Ok(RahtMask { merges, rows })
+    }
+
+    /// [`Raht::inverse_masked`] with the mask made once by [`Raht::mask`] (of this tree).
+    pub fn inverse_with_mask(
+        &self,
+        coeffs: &[f32],
+        cols: usize,
+        mask: &RahtMask,
+    ) -> Result<Vec<f32>, WaveletError> {
+        if mask.merges.len() != self.merges.len() || mask.rows.len() != self.len() {
+            return Err(WaveletError::InvalidInput(
+                "raht inverse: a mask of another tree".into(),
+            ));
+        }
+        self.inverse_where(coeffs, cols, Some(mask))
+    }
+
+    fn inverse_where(
+        &self,
+        coeffs: &[f32],
+        cols: usize,
+        mask: Option<&RahtMask>,
+    ) -> Result<Vec<f32>, WaveletError> {
         let n = self.len();
         self.check(coeffs.len(), n, cols, "inverse input")?;
+        let merge_needed = mask.map(|m| &m.merges);
         let mut work = vec![0.0f32; n * cols];
         let nm = self.merges.len();
         if n > 0 {
@@ -370,7 +448,10 @@ impl Raht {
                 work[b * cols..(b + 1) * cols].copy_from_slice(&coeffs[c * cols..(c + 1) * cols]);
             }
         }
-        for m in self.merges.iter().rev() {
+        for (k, m) in self.merges.iter().enumerate().rev() {
+            if merge_needed.as_ref().is_some_and(|f| !f[k]) {
+                continue;
+            }
             let (ra, rb) = row_pair(&mut work, m.a as usize, m.b as usize, cols);
             for (x, y) in ra.iter_mut().zip(rb.iter_mut()) {
                 let (l, h) = (*x, *y);
@@ -380,6 +461,9 @@ impl Raht {
         }
         let mut out = vec![0.0f32; self.n_input * cols];
         for (r, (&p, &s)) in self.point.iter().zip(&self.sqrt_w).enumerate() {
+            if mask.is_some_and(|m| !m.rows[r]) {
+                continue;
+            }
             let dst = &mut out[p as usize * cols..(p as usize + 1) * cols];
             let inv = 1.0 / s;
             for (d, &x) in dst.iter_mut().zip(&work[r * cols..(r + 1) * cols]) {
@@ -453,6 +537,32 @@ mod tests {
                 assert!(p == NO_PARENT || (p as usize) < i, "parent {p} of {i}");
             }
         }
+    }
+
+    /// The masked inverse gives each needed point bit for bit what the whole inverse gives, and
+    /// zeros elsewhere, for masks from none to all points and one made of a spatial region.
+    #[test]
+    fn masked_inverse_is_the_whole_inverse_on_the_needed_points() {
+        let (n, cols) = (2000usize, 3usize);
+        let (pos, w) = cloud(n, 21);
+        let t = Raht::new(&pos, &w, &RahtParams { bits: 8 }).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let c: Vec<f32> = (0..t.len() * cols)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let whole = t.inverse(&c, cols).unwrap();
+        let region: Vec<bool> = pos.iter().map(|p| p[0] < 0.3 && p[1] > 0.5).collect();
+        let random: Vec<bool> = (0..n).map(|_| rng.random_bool(0.1)).collect();
+        for mask in [vec![false; n], vec![true; n], region, random] {
+            let part = t.inverse_masked(&c, cols, &mask).unwrap();
+            for i in 0..n {
+                for k in 0..cols {
+                    let want = if mask[i] { whole[i * cols + k] } else { 0.0 };
+                    assert_eq!(part[i * cols + k].to_bits(), want.to_bits(), "point {i}");
+                }
+            }
+        }
+        assert!(t.inverse_masked(&c, cols, &[true; 3]).is_err());
     }
 
     #[test]

@@ -1,5 +1,5 @@
-//! End-to-end benchmarks: `build` of a capture (read included), and rendering one 512 x 512
-//! view from a decoded model on one core. Uses `../shared/fixtures/spot-36` when present,
+//! End-to-end benchmarks: `build` of a capture (read included), decoding a model whole and on
+//! demand, and rendering one 512 x 512 view from a decoded model on one core. Uses `../shared/fixtures/spot-36` when present,
 //! otherwise a synthetic capture made on the spot (the bench says which).
 
 use std::path::PathBuf;
@@ -112,6 +112,83 @@ fn benches(c: &mut Criterion) {
         light: v.light,
         turntable_deg: v.turntable_deg,
     };
+    // The decode of `render` and `view`: the residual's coefficients alone, each view
+    // reconstructed when a frame needs it, against the whole decode (every texel-view).
+    g.bench_function("decode_whole", |b| {
+        b.iter(|| {
+            Model::from_bytes(&built.bytes)
+                .expect("decode")
+                .residual
+                .len()
+        })
+    });
+    let on_demand = wavetex::model::DecodeParams::on_demand(wavetex::Limits::default());
+    g.bench_function("decode_on_demand", |b| {
+        b.iter(|| {
+            Model::from_bytes_params(&built.bytes, &on_demand)
+                .expect("decode")
+                .file_bytes
+        })
+    });
+    let lazy = Model::from_bytes_params(&built.bytes, &on_demand).expect("decode");
+    // A frame between two captured views, its two views reconstructed (kept views dropped
+    // first), and the same frame with them kept (an orbit's next frame).
+    let (a, c) = (cap.views[0].camera.center(), cap.views[1].camera.center());
+    let between = wavetex_geometry::Camera::look_at(
+        512,
+        512,
+        cam.fx,
+        nalgebra::Point3::from((a.coords + c.coords) / 2.0),
+        model.center(),
+        nalgebra::Vector3::y(),
+    );
+    g.bench_function("render_512_one_core_2x2_on_demand_novel_cold", |b| {
+        b.iter(|| {
+            one.install(|| {
+                lazy.coded_residual().expect("on demand").forget_views();
+                lazy.render(&between, &v.light, None, &opts).alpha.len()
+            })
+        })
+    });
+    g.bench_function("render_512_one_core_2x2_on_demand_novel_kept", |b| {
+        b.iter(|| one.install(|| lazy.render(&between, &v.light, None, &opts).alpha.len()))
+    });
+    // Eight frames turning from captured view 0 to view 1 (an orbit's step), kept views dropped
+    // first: on demand, the two views are reconstructed once and extended frame by frame.
+    let sweep: Vec<wavetex_geometry::Camera> = (0..8)
+        .map(|i| {
+            let f = f64::from(i) / 8.0;
+            wavetex_geometry::Camera::look_at(
+                512,
+                512,
+                cam.fx,
+                nalgebra::Point3::from(a.coords * (1.0 - f) + c.coords * f),
+                model.center(),
+                nalgebra::Vector3::y(),
+            )
+        })
+        .collect();
+    for (name, m) in [
+        ("render_512_one_core_2x2_on_demand_8_frames", &lazy),
+        ("render_512_one_core_2x2_whole_8_frames", &model),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                one.install(|| {
+                    if let Some(r) = m.coded_residual() {
+                        r.forget_views();
+                    }
+                    sweep
+                        .iter()
+                        .map(|k| m.render(k, &v.light, None, &opts).alpha.len())
+                        .sum::<usize>()
+                })
+            })
+        });
+    }
+    g.bench_function("render_512_one_core_2x2_whole_novel", |b| {
+        b.iter(|| one.install(|| model.render(&between, &v.light, None, &opts).alpha.len()))
+    });
     g.bench_function("split_512_2x2_lit_mask_shadow512", |b| {
         b.iter(|| one.install(|| model.lit_mask(&v.light, 512).len()))
     });

@@ -30,6 +30,7 @@ pub mod io;
 pub mod memory;
 pub mod model;
 pub mod normalmap;
+pub mod ondemand;
 pub mod polarization;
 pub mod progress;
 pub mod rate;
@@ -47,7 +48,9 @@ pub mod table1;
 pub use build::{build, BuildParams, BuildReport, Built};
 pub use display::ResidualDomain;
 pub use error::Error;
-pub use model::{Layout, Meta, Model, RenderOptions, Rendered, ResidualMode};
+pub use model::{
+    DecodeParams, Layout, Meta, Model, RenderOptions, Rendered, ResidualDecode, ResidualMode,
+};
 pub use normalmap::{BakeParams, NormalSource};
 pub use progress::{NoProgress, Progress};
 pub use separation::{Separation, SeparationParams};

@@ -10,6 +10,7 @@
 //! rasterization with sub-pixel coverage).
 
 use std::path::Path;
+use std::sync::Arc;
 
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
@@ -18,11 +19,12 @@ use wavetex_codec::mesh::decode_mesh_with;
 use wavetex_codec::Limits;
 use wavetex_geometry::{Atlas, Camera, Light, Mesh};
 use wavetex_reflectance::{Parameters, SpecularModel};
-use wavetex_render::{Condition, ModelView};
+use wavetex_render::{Condition, ModelView, ResidualViews};
 
 use crate::display::{
     from_display, reference_texels, ResidualDomain, Shadows, REFERENCE_VIEWS_IN_FLIGHT,
 };
+use crate::ondemand::{CodedResidual, DisplayParams, ON_DEMAND_BYTES_PER_TEXEL};
 use crate::residual::{decode_residual, TexelViews};
 use crate::sections::{decode_atlas_with, decode_conditions, decode_params, MAX_VIEWS};
 use crate::surface::{
@@ -167,8 +169,12 @@ pub struct Model {
     /// The captured conditions, in view order.
     pub conditions: Vec<Condition>,
     /// Decoded residual components (one for [`ResidualMode::Unfiltered`], diffuse and specular
-    /// for [`ResidualMode::Separate`]).
+    /// for [`ResidualMode::Separate`]); empty when the model was opened with
+    /// [`ResidualDecode::OnDemand`] and its residual is reconstructed per view instead
+    /// ([`Model::coded_residual`]).
     pub residual: Vec<TexelViews>,
+    /// The residual as its coefficients, reconstructed per view ([`ResidualDecode::OnDemand`]).
+    coded: Option<Arc<CodedResidual>>,
     /// Bytes per section, in file order (tag, bytes).
     pub sections: Vec<(String, usize)>,
     /// File size in bytes.
@@ -203,6 +209,56 @@ pub fn decode_estimate(texels: u64, views: u64, components: u64) -> u64 {
         .saturating_add(DECODE_BYTES_FIXED)
 }
 
+/// How much of the residual a decode reconstructs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ResidualDecode {
+    /// Every view of every texel ([`Model::residual`]): what evaluation, the codecs' comparisons
+    /// and tools that read the residual itself need.
+    #[default]
+    Whole,
+    /// The coefficients alone; each view is reconstructed when a rendering asks for it, for the
+    /// texels of the patches it sees ([`crate::ondemand`]). Memory in proportion to the file
+    /// instead of texels x views; renders are the same bit for bit. Models of the patch layout,
+    /// and models of more than [`crate::ondemand::MAX_ON_DEMAND_VIEWS`] views, are decoded
+    /// whole.
+    OnDemand,
+    /// For rendering `frames` views: whole when they would reconstruct most captured views
+    /// anyway (each frame blends up to two: `2 x frames >= views`) and the whole decode fits the
+    /// budget, which is faster then (a view reconstructed alone repeats work that neighbouring
+    /// views share); otherwise on demand. 0 frames (no residual drawn) is on demand.
+    ForRendering {
+        /// Views to be rendered.
+        frames: usize,
+    },
+}
+
+/// Options of [`Model::open_params`] and [`Model::from_bytes_params`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DecodeParams {
+    /// Memory budget and count limits, checked before allocating.
+    pub limits: Limits,
+    /// How much of the residual to reconstruct.
+    pub residual: ResidualDecode,
+}
+
+impl DecodeParams {
+    /// Residual views on demand, within `limits`.
+    pub fn on_demand(limits: Limits) -> Self {
+        DecodeParams {
+            limits,
+            residual: ResidualDecode::OnDemand,
+        }
+    }
+
+    /// A decode for rendering `frames` views within `limits` ([`ResidualDecode::ForRendering`]).
+    pub fn for_rendering(limits: Limits, frames: usize) -> Self {
+        DecodeParams {
+            limits,
+            residual: ResidualDecode::ForRendering { frames },
+        }
+    }
+}
+
 impl Model {
     /// Reads a model file with the default [`Limits`].
     pub fn open(path: &Path) -> Result<Model, Error> {
@@ -212,6 +268,18 @@ impl Model {
     /// Reads a model file, refusing one larger than half of `limits.max_alloc` before reading it
     /// (the bytes are held twice), then decodes it with [`Model::from_bytes_with`].
     pub fn open_with(path: &Path, limits: &Limits) -> Result<Model, Error> {
+        Self::open_params(
+            path,
+            &DecodeParams {
+                limits: *limits,
+                ..DecodeParams::default()
+            },
+        )
+    }
+
+    /// [`Model::open_with`] with the [`DecodeParams`] of [`Model::from_bytes_params`].
+    pub fn open_params(path: &Path, params: &DecodeParams) -> Result<Model, Error> {
+        let limits = &params.limits;
         let len = std::fs::metadata(path)
             .map_err(|e| Error::io(path, e))?
             .len();
@@ -223,7 +291,7 @@ impl Model {
             )
             .map_err(Error::Codec)?;
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        Self::from_bytes_with(&bytes, limits)
+        Self::from_bytes_params(&bytes, params)
     }
 
     /// Decodes a model from the bytes of a `.wtex` file with the default [`Limits`]
@@ -243,7 +311,20 @@ impl Model {
     /// [`CodecError::MemoryLimit`]: wavetex_codec::CodecError::MemoryLimit
     /// [`CodecError::Limits`]: wavetex_codec::CodecError::Limits
     pub fn from_bytes_with(bytes: &[u8], limits: &Limits) -> Result<Model, Error> {
-        let mut budget = *limits;
+        Self::from_bytes_params(
+            bytes,
+            &DecodeParams {
+                limits: *limits,
+                ..DecodeParams::default()
+            },
+        )
+    }
+
+    /// [`Model::from_bytes_with`], with the residual decoded whole or on demand
+    /// ([`ResidualDecode`]). On demand, the budget covers the coefficients (by the section's
+    /// length) and one view's reconstruction instead of every texel-view.
+    pub fn from_bytes_params(bytes: &[u8], params: &DecodeParams) -> Result<Model, Error> {
+        let mut budget = params.limits;
         let c = Container::from_bytes(bytes)?;
         let meta: Meta = serde_json::from_value(c.meta()?).map_err(|e| {
             Error::Codec(wavetex_codec::CodecError::Corrupt {
@@ -297,7 +378,17 @@ impl Model {
             ResidualMode::Separate => 2,
             ResidualMode::Unfiltered => 1,
         };
-        reserve_for_meta(&meta, components, &mut budget)
+        let on_demand = meta.layout == Layout::Surface
+            && CodedResidual::supports_views(meta.views)
+            && match params.residual {
+                ResidualDecode::Whole => false,
+                ResidualDecode::OnDemand => true,
+                ResidualDecode::ForRendering { frames } => {
+                    frames.saturating_mul(2) < meta.views
+                        || meta_decode_estimate(&meta, components) > budget.max_alloc
+                }
+            };
+        reserve_for_meta(&meta, components, on_demand, &mut budget)
             .map_err(|e| section_error("META", Error::Codec(e)))?;
         let m = decode_mesh_with(c.require(&tags::MESH)?, &mut budget)
             .map_err(|e| section_error("MESH", e.into()))?;
@@ -345,23 +436,8 @@ impl Model {
             params.normals = decode_normals_surface(&atlas, c.require(&tags::NORMALS)?, w)
                 .map_err(|e| section_error("NRML", e))?;
         }
-        let mut residual = match &weights {
-            None => decode_residual(&atlas, resd, &meta.wavelet, conditions.len()),
-            Some(w) => decode_surface(&atlas, resd, w, &meta.wavelet, conditions.len()),
-        }
-        .map_err(|e| section_error("RESD", e))?;
-        if residual.len() as u64 != components {
-            return Err(section_error(
-                "RESD",
-                Error::corrupt(format!(
-                    "{} components, the metadata says {:?}",
-                    residual.len(),
-                    meta.residual
-                )),
-            ));
-        }
-        if meta.residual_domain == ResidualDomain::Srgb {
-            let resolution = meta
+        let display = if meta.residual_domain == ResidualDomain::Srgb {
+            let shadow_resolution = meta
                 .shadow_resolution
                 .filter(|r| (1..=MAX_SHADOW_RESOLUTION).contains(r))
                 .ok_or_else(|| {
@@ -393,17 +469,58 @@ impl Model {
                         )),
                     )
                 })?;
-            let reference = reference_texels(
-                &mesh,
-                &atlas,
-                &params,
-                &conditions,
-                Shadows::Compute(resolution),
-            );
-            for r in &mut residual {
-                from_display(r, &reference, pedestal);
+            Some(DisplayParams {
+                shadow_resolution,
+                pedestal,
+            })
+        } else {
+            None
+        };
+        let (residual, coded) = match (&weights, on_demand) {
+            (Some(w), true) => {
+                let coded = CodedResidual::decode(
+                    &atlas,
+                    resd,
+                    w,
+                    &meta.wavelet,
+                    conditions.len(),
+                    display,
+                    &mut budget,
+                )
+                .map_err(|e| section_error("RESD", e))?;
+                (Vec::new(), Some(Arc::new(coded)))
             }
-        }
+            _ => {
+                let mut residual = match &weights {
+                    None => decode_residual(&atlas, resd, &meta.wavelet, conditions.len()),
+                    Some(w) => decode_surface(&atlas, resd, w, &meta.wavelet, conditions.len()),
+                }
+                .map_err(|e| section_error("RESD", e))?;
+                if residual.len() as u64 != components {
+                    return Err(section_error(
+                        "RESD",
+                        Error::corrupt(format!(
+                            "{} components, the metadata says {:?}",
+                            residual.len(),
+                            meta.residual
+                        )),
+                    ));
+                }
+                if let Some(d) = display {
+                    let reference = reference_texels(
+                        &mesh,
+                        &atlas,
+                        &params,
+                        &conditions,
+                        Shadows::Compute(d.shadow_resolution),
+                    );
+                    for r in &mut residual {
+                        from_display(r, &reference, d.pedestal);
+                    }
+                }
+                (residual, None)
+            }
+        };
         let sections = c
             .sections
             .iter()
@@ -416,19 +533,31 @@ impl Model {
             params,
             conditions,
             residual,
+            coded,
             sections,
             file_bytes: bytes.len(),
         })
     }
 
-    /// The decoded parts as the renderer reads them.
-    pub fn view(&self) -> ModelView<'_, TexelViews> {
+    /// The residual held as coefficients and reconstructed per view, when the model was opened
+    /// with [`ResidualDecode::OnDemand`] (and its layout allows it).
+    pub fn coded_residual(&self) -> Option<&CodedResidual> {
+        self.coded.as_deref()
+    }
+
+    /// The decoded parts as the renderer reads them; the residual is the decoded views or the
+    /// on-demand reconstruction, whichever the model holds.
+    pub fn view(&self) -> ModelView<'_, dyn ResidualViews + Sync + '_> {
+        let residual: &(dyn ResidualViews + Sync) = match &self.coded {
+            Some(c) => c.as_ref(),
+            None => &self.residual,
+        };
         ModelView {
             mesh: &self.mesh,
             atlas: &self.atlas,
             params: &self.params,
             conditions: &self.conditions,
-            residual: &self.residual,
+            residual,
         }
     }
 
@@ -464,16 +593,40 @@ impl Model {
 fn reserve_for_meta(
     meta: &Meta,
     components: u64,
+    on_demand: bool,
     budget: &mut Limits,
 ) -> Result<(), wavetex_codec::CodecError> {
     let (texels, views) = (meta.texels as u64, meta.views as u64);
     Limits::check_count("texels", texels, budget.max_texels, "max_texels")?;
     Limits::check_count("views", views, budget.max_views, "max_views")?;
     Limits::check_count("views", views, MAX_VIEWS as u64, "the format's MAX_VIEWS")?;
+    let estimate = if on_demand {
+        on_demand_decode_estimate(meta)
+    } else {
+        meta_decode_estimate(meta, components)
+    };
     budget.reserve(
         format!("a model of {texels} texels, {views} views and {components} residual components"),
-        meta_decode_estimate(meta, components),
+        estimate,
     )
+}
+
+/// The decode's estimated peak for the counts of `meta` with the residual reconstructed on
+/// demand ([`ResidualDecode::OnDemand`]), besides what the residual section's length decides
+/// (reserved when it is read): per texel the decoded parts and [`ON_DEMAND_BYTES_PER_TEXEL`],
+/// and the shadow maps of the display domain's reference.
+pub fn on_demand_decode_estimate(meta: &Meta) -> u64 {
+    let base = decode_estimate(meta.texels as u64, 0, 0)
+        .saturating_add((meta.texels as u64).saturating_mul(ON_DEMAND_BYTES_PER_TEXEL));
+    if meta.residual_domain == ResidualDomain::Linear {
+        return base;
+    }
+    let r = u64::from(
+        meta.shadow_resolution
+            .unwrap_or(0)
+            .min(MAX_SHADOW_RESOLUTION),
+    );
+    base.saturating_add(r * r * 4)
 }
 
 /// [`decode_estimate`] for the counts of `meta`, plus, for a residual in display units

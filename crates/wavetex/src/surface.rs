@@ -124,11 +124,11 @@ pub fn surface_weights(atlas: &Atlas, camera_centers: &[Point3<f64>]) -> Vec<f32
 }
 
 /// The two trees and the transforms of one model.
-struct Layout {
-    raht: Raht,
-    plan: Option<Plan<f32>>,
-    n_comp: usize,
-    nv: usize,
+pub(crate) struct Layout {
+    pub(crate) raht: Raht,
+    pub(crate) plan: Option<Plan<f32>>,
+    pub(crate) n_comp: usize,
+    pub(crate) nv: usize,
     row_class: Vec<u8>,
     col_parent: Vec<u32>,
     col_class: Vec<u8>,
@@ -199,11 +199,11 @@ impl Layout {
         })
     }
 
-    fn cols(&self) -> usize {
+    pub(crate) fn cols(&self) -> usize {
         self.n_comp * 3 * self.nv
     }
 
-    fn coder(&self) -> Result<TreeCoder, Error> {
+    pub(crate) fn coder(&self) -> Result<TreeCoder, Error> {
         Ok(TreeCoder::new(&TreeShape {
             row_parent: self.raht.parents(),
             row_class: &self.row_class,
@@ -297,15 +297,23 @@ pub fn encode_surface(
     Ok((out, stats))
 }
 
-/// Decodes a stream written by [`encode_surface`] for the same atlas and weights; its header must
-/// declare `expected_views` views (checked before anything is allocated).
-pub fn decode_surface(
+/// A residual stream's header, checked against the model: the layout it describes, its quantizer
+/// step and where the tree coder's stream starts.
+pub(crate) struct SurfaceHeader {
+    pub(crate) lay: Layout,
+    pub(crate) step: f32,
+    pub(crate) stream_start: usize,
+}
+
+/// Reads and checks the header of a stream written by [`encode_surface`] for the same atlas and
+/// weights; it must declare `expected_views` views (checked before anything is allocated).
+pub(crate) fn read_header(
     atlas: &Atlas,
     data: &[u8],
     weights: &[f32],
     wavelet: &str,
     expected_views: usize,
-) -> Result<Vec<TexelViews>, Error> {
+) -> Result<SurfaceHeader, Error> {
     let wavelet = Wavelet::from_name(wavelet)?;
     let mut r = ByteReader::new(data, "residual section");
     let nv = r.u32("views")? as usize;
@@ -328,8 +336,30 @@ pub fn decode_surface(
             lay.raht.len()
         )));
     }
+    Ok(SurfaceHeader {
+        lay,
+        step,
+        stream_start: r.position(),
+    })
+}
+
+/// Decodes a stream written by [`encode_surface`] for the same atlas and weights; its header must
+/// declare `expected_views` views (checked before anything is allocated).
+pub fn decode_surface(
+    atlas: &Atlas,
+    data: &[u8],
+    weights: &[f32],
+    wavelet: &str,
+    expected_views: usize,
+) -> Result<Vec<TexelViews>, Error> {
+    let SurfaceHeader {
+        lay,
+        step,
+        stream_start,
+    } = read_header(atlas, data, weights, wavelet, expected_views)?;
+    let (nv, n_comp) = (lay.nv, lay.n_comp);
     let cols = lay.cols();
-    let q = lay.coder()?.decode(&data[r.position()..])?;
+    let q = lay.coder()?.decode(&data[stream_start..])?;
     let quant = Quantizer::with_step(step);
     let coeffs: Vec<f32> = q.iter().map(|&x| quant.dequantize(x)).collect();
     let mut rows = lay.raht.inverse(&coeffs, cols)?;

@@ -353,6 +353,58 @@ fn normal_models_decode_within_their_estimate() {
     }
 }
 
+/// On demand (what `render` and `view` decode), the measured peak of decoding and reconstructing
+/// a captured view stays under the on-demand estimate plus what the residual section reserved,
+/// and below the whole decode's peak.
+#[test]
+fn on_demand_decodes_and_a_view_stay_within_their_estimate() {
+    let _g = serial();
+    for (views, size, rings) in [(8, 32, 8), (24, 96, 16)] {
+        let bytes = synth_model_sized(
+            Layout::Surface,
+            ResidualMode::Unfiltered,
+            views,
+            size,
+            rings,
+        );
+        let meta = meta_of(&Container::from_bytes(&bytes).expect("container"));
+        let (_, whole_peak) = measured(|| Model::from_bytes(&bytes).expect("decode"));
+        let params = wavetex::model::DecodeParams::on_demand(Limits::default());
+        let opts = wavetex::RenderOptions {
+            shadow_resolution: 256,
+            ..wavetex::RenderOptions::default()
+        };
+        let (res, peak) = measured(|| {
+            let m = Model::from_bytes_params(&bytes, &params).expect("decode on demand");
+            let n = m.texel_values(&m.conditions[1], &opts).len();
+            (m, n)
+        });
+        let (m, n) = res;
+        assert_eq!(n, meta.texels);
+        let coded = m.coded_residual().expect("on demand");
+        let mesh_est = wavetex_codec::mesh::decode_estimate(
+            m.mesh.positions.len() as u64,
+            m.mesh.triangles.len() as u64,
+        );
+        let est =
+            wavetex::model::on_demand_decode_estimate(&meta) + coded.reserved_bytes() + mesh_est;
+        eprintln!(
+            "on demand: {} texels x {views} views, {} B file: peak {peak} B (whole decode \
+             {whole_peak} B), estimate {est} B",
+            meta.texels,
+            bytes.len()
+        );
+        assert!(
+            (peak as u64) <= est + 2 * bytes.len() as u64,
+            "peak {peak} B above the estimate {est} B"
+        );
+        assert!(
+            peak < whole_peak,
+            "on demand {peak} B, whole {whole_peak} B"
+        );
+    }
+}
+
 /// `Model::open_with` refuses a file larger than the budget before reading it.
 #[test]
 fn open_refuses_a_file_larger_than_the_budget() {
