@@ -272,33 +272,99 @@ pub fn encode_rendered_png(
     encode_png(img.width, img.height, channels, depth, &codes).map_err(|(_, why)| why)
 }
 
-/// Writes a rendered view as linear float OpenEXR (premultiplied RGBA, or RGB over black).
-pub fn write_rendered_exr(path: &Path, img: &crate::Rendered, black: bool) -> Result<(), Error> {
-    use image::{ExtendedColorType, ImageEncoder};
-    let mut raw: Vec<u8> = Vec::with_capacity(img.rgb.len() * 16);
-    for (rgb, &a) in img.rgb.iter().zip(&img.alpha) {
-        for &c in rgb {
-            raw.extend_from_slice(&c.to_ne_bytes());
-        }
-        if !black {
-            raw.extend_from_slice(&a.to_ne_bytes());
-        }
+/// The OpenEXR bytes of a rendered view: linear float, premultiplied RGBA (or RGB over black),
+/// ZIP-compressed scan lines in increasing order. Written with `exr` directly rather than
+/// through `image`'s encoder, whose default encoding stores the blocks in the order parallel
+/// compression finishes them: the same view gave different bytes from run to run. Here the
+/// blocks are always in row order, so the bytes are the same whatever the thread count.
+pub fn rendered_exr_bytes(img: &crate::Rendered, black: bool) -> Result<Vec<u8>, String> {
+    use exr::prelude::{Encoding, Image, SpecificChannels, Vec2, WritableImage};
+    let (w, h) = (img.width as usize, img.height as usize);
+    if img.rgb.len() != w * h || img.alpha.len() != w * h {
+        return Err(format!(
+            "{} colours and {} coverages for {w} x {h} pixels",
+            img.rgb.len(),
+            img.alpha.len()
+        ));
     }
-    let color = if black {
-        ExtendedColorType::Rgb32F
-    } else {
-        ExtendedColorType::Rgba32F
-    };
     let mut buf = std::io::Cursor::new(Vec::new());
-    image::codecs::openexr::OpenExrEncoder::new(&mut buf)
-        .write_image(&raw, img.width, img.height, color)
-        .map_err(|e| Error::encode(path, e.to_string()))?;
-    write_atomic(path, &buf.into_inner())
+    let at = |p: Vec2<usize>| p.y() * w + p.x();
+    let written = if black {
+        Image::from_encoded_channels(
+            (w, h),
+            Encoding::SMALL_LOSSLESS,
+            SpecificChannels::rgb(|p: Vec2<usize>| {
+                let c = img.rgb[at(p)];
+                (c[0], c[1], c[2])
+            }),
+        )
+        .write()
+        .to_buffered(&mut buf)
+    } else {
+        Image::from_encoded_channels(
+            (w, h),
+            Encoding::SMALL_LOSSLESS,
+            SpecificChannels::rgba(|p: Vec2<usize>| {
+                let (c, a) = (img.rgb[at(p)], img.alpha[at(p)]);
+                (c[0], c[1], c[2], a)
+            }),
+        )
+        .write()
+        .to_buffered(&mut buf)
+    };
+    written.map_err(|e| e.to_string())?;
+    Ok(buf.into_inner())
+}
+
+/// Writes a rendered view as linear float OpenEXR ([`rendered_exr_bytes`]), atomically.
+pub fn write_rendered_exr(path: &Path, img: &crate::Rendered, black: bool) -> Result<(), Error> {
+    let bytes = rendered_exr_bytes(img, black).map_err(|e| Error::encode(path, e))?;
+    write_atomic(path, &bytes)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A rendered view whose EXR bytes are the same from run to run and whatever the thread
+    /// count, and read back to the same floats (RGBA and RGB over black).
+    #[test]
+    fn exr_output_is_deterministic_and_exact() {
+        let (w, h) = (512u32, 300u32);
+        let img = crate::Rendered {
+            width: w,
+            height: h,
+            rgb: (0..w * h)
+                .map(|i| {
+                    let f = i as f32;
+                    [(f * 0.37).sin(), (f * 0.011).cos() * 3.0, f * 1e-4]
+                })
+                .collect(),
+            alpha: (0..w * h).map(|i| (i % 5) as f32 / 4.0).collect(),
+        };
+        for black in [false, true] {
+            let pool = |n| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build()
+                    .unwrap()
+            };
+            let one = pool(1).install(|| rendered_exr_bytes(&img, black).unwrap());
+            for n in [2, 4, 4] {
+                let again = pool(n).install(|| rendered_exr_bytes(&img, black).unwrap());
+                assert!(again == one, "{n} threads gave other bytes (black {black})");
+            }
+            let back = image::load_from_memory_with_format(&one, image::ImageFormat::OpenExr)
+                .unwrap()
+                .to_rgba32f();
+            assert_eq!(back.dimensions(), (w, h));
+            for (i, px) in back.pixels().enumerate() {
+                let c = img.rgb[i];
+                assert_eq!([px[0], px[1], px[2]], c, "pixel {i}");
+                assert_eq!(px[3], if black { 1.0 } else { img.alpha[i] });
+            }
+        }
+    }
 
     fn names(dir: &Path) -> Vec<String> {
         let mut v: Vec<String> = std::fs::read_dir(dir)
