@@ -614,19 +614,11 @@ fn reserve_for_meta(
 /// The decode's estimated peak for the counts of `meta` with the residual reconstructed on
 /// demand ([`ResidualDecode::OnDemand`]), besides what the residual section's length decides
 /// (reserved when it is read): per texel the decoded parts and [`ON_DEMAND_BYTES_PER_TEXEL`],
-/// and the shadow maps of the display domain's reference.
+/// and the shadow map of the display domain's reference (one view at a time).
 pub fn on_demand_decode_estimate(meta: &Meta) -> u64 {
-    let base = decode_estimate(meta.texels as u64, 0, 0)
-        .saturating_add((meta.texels as u64).saturating_mul(ON_DEMAND_BYTES_PER_TEXEL));
-    if meta.residual_domain == ResidualDomain::Linear {
-        return base;
-    }
-    let r = u64::from(
-        meta.shadow_resolution
-            .unwrap_or(0)
-            .min(MAX_SHADOW_RESOLUTION),
-    );
-    base.saturating_add(r * r * 4)
+    decode_estimate(meta.texels as u64, 0, 0)
+        .saturating_add((meta.texels as u64).saturating_mul(ON_DEMAND_BYTES_PER_TEXEL))
+        .saturating_add(reference_shadow_map_bytes(meta))
 }
 
 /// [`decode_estimate`] for the counts of `meta`, plus, for a residual in display units
@@ -634,16 +626,22 @@ pub fn on_demand_decode_estimate(meta: &Meta) -> u64 {
 /// ([`REFERENCE_VIEWS_IN_FLIGHT`] at a time); the reference values themselves fit in the
 /// residual decoder's transient share.
 pub fn meta_decode_estimate(meta: &Meta, components: u64) -> u64 {
-    let base = decode_estimate(meta.texels as u64, meta.views as u64, components);
+    decode_estimate(meta.texels as u64, meta.views as u64, components).saturating_add(
+        (REFERENCE_VIEWS_IN_FLIGHT as u64).saturating_mul(reference_shadow_map_bytes(meta)),
+    )
+}
+
+/// Bytes of one shadow map of the display domain's reference values (0 for a linear residual).
+fn reference_shadow_map_bytes(meta: &Meta) -> u64 {
     if meta.residual_domain == ResidualDomain::Linear {
-        return base;
+        return 0;
     }
     let r = u64::from(
         meta.shadow_resolution
             .unwrap_or(0)
             .min(MAX_SHADOW_RESOLUTION),
     );
-    base.saturating_add(REFERENCE_VIEWS_IN_FLIGHT as u64 * r * r * 4)
+    r * r * 4
 }
 
 /// Names the section whose decoder failed, so a user learns which part of the file is damaged.
