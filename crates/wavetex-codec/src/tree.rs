@@ -9,10 +9,18 @@
 //!
 //! 1. a **column flag** (any nonzero), context = column class;
 //! 2. per row, **significance** with context (column class, row class, the row parent's magnitude
-//!    capped at 2, the column parent's magnitude capped at 2, the previous row's significance);
-//! 3. for a nonzero value, its **sign** (bypass), a **greater-than-one** flag (context = column
-//!    class x row class x parent magnitude), then `|q| - 2` as up to 10 context-coded unary bins
-//!    (per column class) and an adaptive Exp-Golomb escape (per column class).
+//!    capped at 2, the column parent's magnitude capped at 2, and the neighbourhood: the previous
+//!    row's significance, plus, with [`TreeCoder::with_sibling_contexts`], the magnitude of the
+//!    same row in the *sibling* column, the previous column when it has the same class; the
+//!    neighbourhood term is that sum capped at 2);
+//! 3. for a nonzero value, its **sign** (bypass; with sibling contexts, context = column class x
+//!    the signs of the sibling and of the column parent), a **greater-than-one** flag (context =
+//!    column class x row class x parent magnitude x sibling magnitude capped at 2), then
+//!    `|q| - 2` as up to 10 context-coded unary bins (per column class x sibling magnitude) and
+//!    an adaptive Exp-Golomb escape (per column class).
+//!
+//! Without sibling contexts the sibling counts as 0 everywhere and the sign is bypass-coded: the
+//! stream of files written before them.
 //!
 //! The stream is the raw range-coder output with no header: the caller knows the shape (from the
 //! geometry the decoder rebuilds). The decoder checks that it consumed its input exactly and never
@@ -29,7 +37,8 @@ pub const ROW_CLASSES: usize = 16;
 /// Column classes the coder distinguishes (larger classes are rejected).
 pub const COL_CLASSES: usize = 64;
 const UNARY: usize = 10;
-const SIG_PER: usize = 3 * 3 * 2;
+const SIG_PER: usize = 3 * 3 * 3;
+const SIGN_PER: usize = 9;
 /// Most coded positions (significance bins) one byte of a tree-coder stream can hold: each costs
 /// at least `-log2(1 - 71/32768)` = 0.0031 bits.
 pub const SIG_BINS_PER_BYTE: usize = 2600;
@@ -50,6 +59,7 @@ pub struct TreeShape<'a> {
 /// The coder for one [`TreeShape`].
 #[derive(Debug, Clone)]
 pub struct TreeCoder {
+    siblings: bool,
     row_parent: Vec<u32>,
     row_class: Vec<u8>,
     col_parent: Vec<u32>,
@@ -60,6 +70,7 @@ struct Model {
     col: Vec<Context>,
     sig: Vec<Context>,
     gt1: Vec<Context>,
+    sign: Vec<Context>,
     unary: Vec<Context>,
     mag: Vec<ExpGolomb>,
 }
@@ -69,8 +80,9 @@ impl Model {
         Model {
             col: vec![Context::new(); COL_CLASSES],
             sig: vec![Context::new(); COL_CLASSES * ROW_CLASSES * SIG_PER],
-            gt1: vec![Context::new(); COL_CLASSES * ROW_CLASSES * 3],
-            unary: vec![Context::new(); COL_CLASSES * UNARY],
+            gt1: vec![Context::new(); COL_CLASSES * ROW_CLASSES * 9],
+            sign: vec![Context::new(); COL_CLASSES * SIGN_PER],
+            unary: vec![Context::new(); COL_CLASSES * 3 * UNARY],
             mag: vec![ExpGolomb::default(); COL_CLASSES],
         }
     }
@@ -92,6 +104,26 @@ fn round_index(v: f32) -> i32 {
 
 fn cap(q: i32) -> usize {
     (q.unsigned_abs() as usize).min(2)
+}
+
+/// 0 for zero, 1 for positive, 2 for negative.
+fn sign3(q: i32) -> usize {
+    match q.signum() {
+        1 => 1,
+        -1 => 2,
+        _ => 0,
+    }
+}
+
+/// The contexts of one coefficient ([`TreeCoder::contexts`]).
+#[derive(Clone, Copy)]
+struct Ctxs {
+    sig: usize,
+    gt1: usize,
+    /// First of the `UNARY` unary contexts.
+    unary: usize,
+    /// `None`: bypass-coded.
+    sign: Option<usize>,
 }
 
 impl TreeCoder {
@@ -128,6 +160,7 @@ impl TreeCoder {
             )));
         }
         Ok(TreeCoder {
+            siblings: false,
             row_parent: shape.row_parent.to_vec(),
             row_class: shape
                 .row_class
@@ -137,6 +170,25 @@ impl TreeCoder {
             col_parent: shape.col_parent.to_vec(),
             col_class: shape.col_class.to_vec(),
         })
+    }
+
+    /// The same coder with the sibling column in the significance context (`on`) or without
+    /// it (the streams of earlier files): see the module documentation. The stream depends on
+    /// it, so the decoder must be made the same way as the encoder.
+    ///
+    /// The columns of a view band are the view-axis coefficients of neighbouring view positions,
+    /// and a texel that needs a coefficient at one position usually needs one at the next, often
+    /// of the same sign: the sibling's value enters the significance, sign, greater-than-one and
+    /// unary contexts (docs/RESULTS.md, "Sibling contexts in the residual coder" has the
+    /// measurements).
+    pub fn with_sibling_contexts(mut self, on: bool) -> Self {
+        self.siblings = on;
+        self
+    }
+
+    /// Whether [`TreeCoder::with_sibling_contexts`] is on.
+    pub fn sibling_contexts(&self) -> bool {
+        self.siblings
     }
 
     /// Rows of the matrix.
@@ -149,38 +201,55 @@ impl TreeCoder {
         self.col_parent.len()
     }
 
-    /// The significance context of row `r` in column `c` and the row parent's capped magnitude,
-    /// from the values that decide it: the row parent's (in the same column; `None` without a
-    /// parent), the column parent's (in the same row; `None` without one) and whether the
-    /// previous row of the column is nonzero.
+    /// The sibling column of `c` (the previous column, when it has the same class), if
+    /// sibling contexts are on.
     #[inline]
-    fn context(
+    fn sibling(&self, c: usize) -> Option<usize> {
+        (self.siblings && c > 0 && self.col_class[c - 1] == self.col_class[c]).then(|| c - 1)
+    }
+
+    /// The contexts of row `r` in column `c`, from the values that decide them: the row
+    /// parent's (in the same column; `None` without a parent), the column parent's (in the same
+    /// row; `None` without one), whether the previous row of the column is nonzero, and the
+    /// sibling column's value in the same row (0 without a sibling).
+    #[inline]
+    fn contexts(
         &self,
         r: usize,
         c: usize,
         row_parent: Option<i32>,
         col_parent: Option<i32>,
         prev_nonzero: bool,
-    ) -> (usize, usize) {
+        sibling: i32,
+    ) -> Ctxs {
+        let cc = self.col_class[c] as usize;
+        let rc = self.row_class[r] as usize;
         let pc = row_parent.map_or(1, cap);
         let vc = col_parent.map_or(1, cap);
-        let nc = usize::from(prev_nonzero);
-        let base =
-            (self.col_class[c] as usize * ROW_CLASSES + self.row_class[r] as usize) * SIG_PER;
-        (base + (pc * 3 + vc) * 2 + nc, pc)
+        let sc = cap(sibling);
+        let nc = (usize::from(prev_nonzero) + sc).min(2);
+        Ctxs {
+            sig: (cc * ROW_CLASSES + rc) * SIG_PER + (pc * 3 + vc) * 3 + nc,
+            gt1: ((cc * ROW_CLASSES + rc) * 3 + pc) * 3 + sc,
+            unary: (cc * 3 + sc) * UNARY,
+            sign: self
+                .siblings
+                .then(|| cc * SIGN_PER + sign3(sibling) * 3 + sign3(col_parent.unwrap_or(0))),
+        }
     }
 
-    /// [`TreeCoder::context`] read from the whole matrix `q` (the encoder's view).
+    /// [`TreeCoder::contexts`] read from the whole matrix `q` (the encoder's view).
     #[inline]
-    fn sig_ctx(&self, q: &[i32], r: usize, c: usize, cols: usize) -> (usize, usize) {
+    fn contexts_in(&self, q: &[i32], r: usize, c: usize, cols: usize) -> Ctxs {
         let rp = self.row_parent[r];
         let cp = self.col_parent[c];
-        self.context(
+        self.contexts(
             r,
             c,
             (rp != NO_PARENT).then(|| q[rp as usize * cols + c]),
             (cp != NO_PARENT).then(|| q[r * cols + cp as usize]),
             r > 0 && q[(r - 1) * cols + c] != 0,
+            self.sibling(c).map_or(0, |s| q[r * cols + s]),
         )
     }
 
@@ -221,12 +290,13 @@ impl TreeCoder {
         Ok(())
     }
 
-    /// Bits of coding magnitude `a >= 1` (sign included) at the contexts' present state.
-    fn magnitude_cost(m: &Model, sig: usize, g: usize, cc: usize, a: u32) -> f64 {
-        let mut bits = m.sig[sig].cost(true) + 1.0 + m.gt1[g].cost(a > 1);
+    /// Bits of coding magnitude `a >= 1` with sign `neg` at the contexts' present state.
+    fn magnitude_cost(m: &Model, x: &Ctxs, neg: bool, a: u32) -> f64 {
+        let sign = x.sign.map_or(1.0, |s| m.sign[s].cost(neg));
+        let mut bits = m.sig[x.sig].cost(true) + sign + m.gt1[x.gt1].cost(a > 1);
         if a > 1 {
             let rest = a - 2;
-            for (i, ctx) in m.unary[cc * UNARY..(cc + 1) * UNARY].iter().enumerate() {
+            for (i, ctx) in m.unary[x.unary..x.unary + UNARY].iter().enumerate() {
                 let more = rest > i as u32;
                 bits += ctx.cost(more);
                 if !more {
@@ -255,18 +325,18 @@ impl TreeCoder {
             }
             for r in 0..rows {
                 let i = r * cols + c;
-                let (ctx, pc) = self.sig_ctx(q, r, c, cols);
-                let g = (cc * ROW_CLASSES + self.row_class[r] as usize) * 3 + pc;
+                let cx = self.contexts_in(q, r, c, cols);
                 if let Some((x, lambda)) = rdo {
                     let k = q[i].unsigned_abs();
                     if k >= 1 && k <= UNARY as u32 + 2 {
                         let ax = f64::from(x[i].abs());
+                        let neg = x[i] < 0.0;
                         let j = |a: u32| -> f64 {
                             let d = ax - f64::from(a);
                             let bits = if a == 0 {
-                                m.sig[ctx].cost(false)
+                                m.sig[cx.sig].cost(false)
                             } else {
-                                Self::magnitude_cost(&m, ctx, g, cc, a)
+                                Self::magnitude_cost(&m, &cx, neg, a)
                             };
                             d * d + lambda * bits
                         };
@@ -277,16 +347,19 @@ impl TreeCoder {
                     }
                 }
                 let v = q[i];
-                enc.bit(&mut m.sig[ctx], v != 0);
+                enc.bit(&mut m.sig[cx.sig], v != 0);
                 if v == 0 {
                     continue;
                 }
-                enc.bypass(v < 0);
+                match cx.sign {
+                    Some(s) => enc.bit(&mut m.sign[s], v < 0),
+                    None => enc.bypass(v < 0),
+                }
                 let a = v.unsigned_abs();
-                enc.bit(&mut m.gt1[g], a > 1);
+                enc.bit(&mut m.gt1[cx.gt1], a > 1);
                 if a > 1 {
                     let rest = a - 2;
-                    let un = &mut m.unary[cc * UNARY..(cc + 1) * UNARY];
+                    let un = &mut m.unary[cx.unary..cx.unary + UNARY];
                     let mut done = false;
                     for (i, ctx) in un.iter_mut().enumerate() {
                         let more = rest > i as u32;
@@ -357,6 +430,8 @@ impl TreeCoder {
         let mut bins = 0usize;
         let mut cur = Vec::new();
         let mut par = Vec::new();
+        let mut sib: Vec<i32> = Vec::new();
+        let mut last: Option<usize> = None;
         for c in 0..cols {
             let cc = self.col_class[c] as usize;
             if !dec.bit(&mut m.col[cc]) {
@@ -374,6 +449,17 @@ impl TreeCoder {
                 cur = vec![0i32; rows];
                 par = vec![0i32; rows];
             }
+            // The sibling column: the previous one when it was decoded (the buffer still holds
+            // it), zeros when it had no nonzero.
+            let sibling = self.sibling(c).is_some();
+            if sibling && sib.len() != rows {
+                sib = vec![0i32; rows];
+            }
+            if sibling && last == Some(c - 1) {
+                std::mem::swap(&mut sib, &mut cur);
+            } else if sibling {
+                sib.fill(0);
+            }
             cur.fill(0);
             let cp = self.col_parent[c];
             if cp != NO_PARENT {
@@ -381,21 +467,24 @@ impl TreeCoder {
             }
             for r in 0..rows {
                 let rp = self.row_parent[r];
-                let (ctx, pc) = self.context(
+                let cx = self.contexts(
                     r,
                     c,
                     (rp != NO_PARENT).then(|| cur[rp as usize]),
                     (cp != NO_PARENT).then(|| par[r]),
                     r > 0 && cur[r - 1] != 0,
+                    if sibling { sib[r] } else { 0 },
                 );
-                if !dec.bit(&mut m.sig[ctx]) {
+                if !dec.bit(&mut m.sig[cx.sig]) {
                     continue;
                 }
-                let neg = dec.bypass();
-                let g = (cc * ROW_CLASSES + self.row_class[r] as usize) * 3 + pc;
+                let neg = match cx.sign {
+                    Some(s) => dec.bit(&mut m.sign[s]),
+                    None => dec.bypass(),
+                };
                 let mut a: u32 = 1;
-                if dec.bit(&mut m.gt1[g]) {
-                    let un = &mut m.unary[cc * UNARY..(cc + 1) * UNARY];
+                if dec.bit(&mut m.gt1[cx.gt1]) {
+                    let un = &mut m.unary[cx.unary..cx.unary + UNARY];
                     let mut rest = UNARY as u32;
                     for (i, ctx) in un.iter_mut().enumerate() {
                         if !dec.bit(ctx) {
@@ -428,6 +517,7 @@ impl TreeCoder {
                 ));
             }
             sink.store(c, &cur)?;
+            last = Some(c);
         }
         if !dec.exact_end() {
             return Err(CodecError::corrupt(format!(
@@ -673,6 +763,109 @@ mod tests {
         let e = coder.decode(&bytes[..8]).unwrap_err();
         assert!(matches!(e, CodecError::Limits { .. }), "{e}");
         assert!(e.to_string().contains("8 bytes"), "{e}");
+    }
+
+    /// FNV-1a of a stream, for the golden test below.
+    fn fnv(bytes: &[u8]) -> u64 {
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+            (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
+        })
+    }
+
+    /// A matrix whose columns come in runs of one class (as a view band's columns do) and whose
+    /// neighbouring columns of a run share their significant rows, with whole-zero columns
+    /// between some of them.
+    fn banded(rows: usize, cols: usize, seed: u64) -> (TreeCoder, Vec<i32>) {
+        let (rp, rc, _, _) = shape(rows, cols);
+        let cp: Vec<u32> = (0..cols)
+            .map(|c| if c < 4 { NO_PARENT } else { (c / 2) as u32 })
+            .collect();
+        let cc: Vec<u8> = (0..cols).map(|c| (c / 4).min(63) as u8).collect();
+        let coder = TreeCoder::new(&TreeShape {
+            row_parent: &rp,
+            row_class: &rc,
+            col_parent: &cp,
+            col_class: &cc,
+        })
+        .unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let active: Vec<bool> = (0..rows).map(|_| rng.random_bool(0.1)).collect();
+        let mut q = vec![0i32; rows * cols];
+        for c in 0..cols {
+            if c % 5 == 3 {
+                continue; // a column without a nonzero
+            }
+            for r in 0..rows {
+                let p = if active[r] { 0.9 } else { 0.005 };
+                if rng.random_bool(p) {
+                    let m = if rng.random_bool(0.2) {
+                        rng.random_range(2..40)
+                    } else {
+                        1
+                    };
+                    q[r * cols + c] = if rng.random_bool(0.5) { -m } else { m };
+                }
+            }
+        }
+        (coder, q)
+    }
+
+    #[test]
+    fn sibling_contexts_round_trip_and_pay_on_banded_columns() {
+        for (rows, cols, seed) in [
+            (3000usize, 16usize, 3u64),
+            (2000, 24, 4),
+            (60, 8, 6),
+            (1, 8, 5),
+        ] {
+            let (plain, mut q) = banded(rows, cols, seed);
+            // Most nonzeros of a row share its sign, as neighbouring view coefficients do.
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed + 100);
+            for row in q.chunks_mut(cols) {
+                let neg = rng.random_bool(0.5);
+                for v in row.iter_mut().filter(|v| **v != 0) {
+                    let m = v.abs();
+                    *v = if neg != rng.random_bool(0.15) { -m } else { m };
+                }
+            }
+            let sib = plain.clone().with_sibling_contexts(true);
+            assert!(sib.sibling_contexts() && !plain.sibling_contexts());
+            let a = plain.encode(&q).unwrap();
+            let b = sib.encode(&q).unwrap();
+            assert_eq!(sib.decode(&b).unwrap(), q);
+            assert_eq!(sib.decode_sparse(&b).unwrap().to_dense(), q);
+            assert_eq!(plain.decode(&a).unwrap(), q);
+            if rows > 1000 {
+                assert!(
+                    b.len() * 100 < a.len() * 95,
+                    "{rows} x {cols}: {} bytes with sibling contexts, {} without",
+                    b.len(),
+                    a.len()
+                );
+                // A stream read with the other setting is not the matrix (or not a stream).
+                assert_ne!(plain.decode(&b).ok(), Some(q.clone()));
+            }
+            // The rate-distortion path codes what it returns, with either setting.
+            let x: Vec<f32> = q.iter().map(|&v| v as f32 * 1.1).collect();
+            let (s, k) = sib.encode_rdo(&x, 0.2).unwrap();
+            assert_eq!(sib.decode(&s).unwrap(), k);
+            assert_eq!(sib.decode_sparse(&s).unwrap().to_dense(), k);
+        }
+    }
+
+    /// Without sibling contexts the stream is the one files written before them hold: these
+    /// lengths and hashes were printed by the coder of commit cdfa26a, before the change.
+    const GOLDEN_BANDED: (usize, u64) = (974, 0xec2b_1738_96ec_b6a4);
+    const GOLDEN_PLAIN: (usize, u64) = (471, 0x8f50_9847_4cfc_43ae);
+
+    #[test]
+    fn streams_without_sibling_contexts_are_unchanged() {
+        let (banded_coder, q) = banded(700, 16, 11);
+        let bytes = banded_coder.encode(&q).unwrap();
+        let (_, q2) = banded(300, 12, 12);
+        let bytes2 = coder(300, 12).encode(&q2).unwrap();
+        assert_eq!((bytes.len(), fnv(&bytes)), GOLDEN_BANDED);
+        assert_eq!((bytes2.len(), fnv(&bytes2)), GOLDEN_PLAIN);
     }
 
     #[test]

@@ -27,7 +27,8 @@
 //! column by error plus [`MAP_LAMBDA`] times bits.
 //!
 //! Stream layout (little endian): `u32 n_views`, `u8 view_levels`, `u8 components`,
-//! `u8 grid_bits`, `f32 step`, `u32 coded_texels`, then the tree coder's stream.
+//! `u8 grid_bits` (bit [`SIBLING_FLAG`] set: the tree coder's sibling contexts are on),
+//! `f32 step`, `u32 coded_texels`, then the tree coder's stream.
 
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
@@ -68,7 +69,15 @@ pub struct SurfaceParams {
     /// one step toward zero by its bits, instead of zeroing all but the `keep`% largest. 0 keeps
     /// the largest `keep`% (the paper's selection). Default [`DEFAULT_RDO_LAMBDA`].
     pub rdo_lambda: f64,
+    /// Code the residual with the tree coder's sibling contexts
+    /// ([`TreeCoder::with_sibling_contexts`]; flagged by [`SIBLING_FLAG`]). `false` writes the
+    /// stream of earlier files.
+    pub sibling_contexts: bool,
 }
+
+/// Bit of the residual section's `grid_bits` byte that says its stream uses the tree coder's
+/// sibling contexts ([`TreeCoder::with_sibling_contexts`]); streams without it decode as before.
+pub const SIBLING_FLAG: u8 = 0x80;
 
 /// Default [`SurfaceParams::rdo_lambda`]; docs/RESULTS.md ("Shape-aware atlas pairing and
 /// rate-distortion optimized quantization") has the sweep.
@@ -85,6 +94,7 @@ impl Default for SurfaceParams {
             grid_bits: 12,
             rounding: 0.5,
             rdo_lambda: DEFAULT_RDO_LAMBDA,
+            sibling_contexts: true,
         }
     }
 }
@@ -139,6 +149,8 @@ pub(crate) struct Layout {
     row_class: Vec<u8>,
     col_parent: Vec<u32>,
     col_class: Vec<u8>,
+    /// The tree coder's sibling contexts ([`SIBLING_FLAG`]).
+    pub(crate) siblings: bool,
 }
 
 impl Layout {
@@ -203,6 +215,7 @@ impl Layout {
             row_class,
             col_parent,
             col_class,
+            siblings: false,
         })
     }
 
@@ -216,7 +229,8 @@ impl Layout {
             row_class: &self.row_class,
             col_parent: &self.col_parent,
             col_class: &self.col_class,
-        })?)
+        })?
+        .with_sibling_contexts(self.siblings))
     }
 }
 
@@ -233,7 +247,7 @@ pub fn encode_surface(
     let n_comp = comps.len();
     let wavelet = Wavelet::from_name(&params.wavelet)?;
     let view_levels = dyadic_levels(nv, params.max_view_levels);
-    let lay = Layout::new(
+    let mut lay = Layout::new(
         atlas,
         weights,
         &wavelet,
@@ -242,6 +256,7 @@ pub fn encode_surface(
         n_comp,
         params.grid_bits,
     )?;
+    lay.siblings = params.sibling_contexts;
     let cols = lay.cols();
     // Per texel: [comp][channel][view] in the opponent basis, then the view transform.
     let mut rows = vec![0.0f32; nt * cols];
@@ -290,7 +305,12 @@ pub fn encode_surface(
     out.extend_from_slice(&(nv as u32).to_le_bytes());
     out.push(view_levels as u8);
     out.push(n_comp as u8);
-    out.push(params.grid_bits as u8);
+    let flag = if params.sibling_contexts {
+        SIBLING_FLAG
+    } else {
+        0
+    };
+    out.push(params.grid_bits as u8 | flag);
     out.extend_from_slice(&step.to_le_bytes());
     out.extend_from_slice(&(lay.raht.len() as u32).to_le_bytes());
     out.extend_from_slice(&stream);
@@ -326,7 +346,9 @@ pub(crate) fn read_header(
     let nv = r.u32("views")? as usize;
     let view_levels = r.u8("view levels")? as usize;
     let n_comp = r.u8("components")? as usize;
-    let grid_bits = u32::from(r.u8("grid bits")?);
+    let grid_byte = r.u8("grid bits")?;
+    let siblings = grid_byte & SIBLING_FLAG != 0;
+    let grid_bits = u32::from(grid_byte & !SIBLING_FLAG);
     let step = r.f32("step")?;
     let coded = r.u32("coded texels")? as usize;
     check_header(n_comp, step)?;
@@ -336,7 +358,8 @@ pub(crate) fn read_header(
             "residual section: {nv} views, {view_levels} view levels, {grid_bits} grid bits"
         )));
     }
-    let lay = Layout::new(atlas, weights, &wavelet, nv, view_levels, n_comp, grid_bits)?;
+    let mut lay = Layout::new(atlas, weights, &wavelet, nv, view_levels, n_comp, grid_bits)?;
+    lay.siblings = siblings;
     if coded != lay.raht.len() {
         return Err(Error::corrupt(format!(
             "residual section: {coded} coded texels, the model's geometry gives {}",

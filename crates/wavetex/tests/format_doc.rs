@@ -207,12 +207,14 @@ fn the_surface_layout_headers_are_as_documented() {
                 })
         })
         .count();
-    // RESD: u32 views, u8 view_levels, u8 components, u8 grid_bits, f32 step, u32 coded_texels.
+    // RESD: u32 views, u8 view_levels, u8 components, u8 grid_bits (bit 0x80: sibling
+    // contexts, on in the default build), f32 step, u32 coded_texels.
     let resd = get("RESD");
     assert_eq!(u32_at(&resd, 0) as usize, views);
     assert_eq!(resd[4], trailing_zeros_min(views, 3), "view levels");
     assert_eq!(resd[5], 1, "one component");
-    assert!((1..=21).contains(&resd[6]), "grid bits");
+    assert_eq!(resd[6] & 0x80, 0x80, "sibling contexts");
+    assert!((1..=21).contains(&(resd[6] & 0x7f)), "grid bits");
     assert!(f32_at(&resd, 7) > 0.0, "step");
     assert_eq!(u32_at(&resd, 11) as usize, coded, "coded texels");
     // PARM: u8 grid_bits (bit 0x80: a u8 mask of the predictive columns follows), 7 f32 steps,

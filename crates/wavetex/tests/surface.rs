@@ -437,3 +437,59 @@ fn predictive_parameter_maps_are_smaller_and_decode() {
     bad[1] = 0;
     assert!(decode_params_surface(&m.atlas, &bad, &w).is_err());
 }
+
+/// Residual streams with and without the tree coder's sibling contexts: the flag in the header
+/// byte says which, both decode, and with plain rounding (`rdo_lambda` 0, the same indices either
+/// way) they decode to the same values. Streams without the flag are those of earlier files.
+#[test]
+fn sibling_contexts_are_flagged_and_decode_like_the_plain_stream() {
+    let (_, _, b) = built();
+    let m = &b.model;
+    let w = weights(m);
+    let (nt, nv) = (m.atlas.texel_count, m.conditions.len());
+    // A smooth residual over the views (neighbouring views alike), as real ones are.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+    let amp: Vec<[f32; 3]> = (0..nt)
+        .map(|_| std::array::from_fn(|_| rng.random_range(-0.2f32..0.2)))
+        .collect();
+    let mut tv = TexelViews::zeros(nv, nt);
+    for v in 0..nv {
+        let phase = (v as f32 / nv as f32 * std::f32::consts::TAU).cos();
+        for t in 0..nt {
+            tv.data[v * nt + t] = amp[t].map(|a| a * (0.6 + 0.4 * phase));
+        }
+    }
+    let code = |siblings: bool| {
+        encode_surface(
+            &m.atlas,
+            &[&tv],
+            &w,
+            &SurfaceParams {
+                keep_percent: 10.0,
+                rdo_lambda: 0.0,
+                sibling_contexts: siblings,
+                ..SurfaceParams::default()
+            },
+        )
+        .expect("encode")
+        .0
+    };
+    let (plain, sib) = (code(false), code(true));
+    // u32 views, u8 view levels, u8 components, then the grid byte.
+    assert_eq!(plain[6] & wavetex::surface::SIBLING_FLAG, 0);
+    assert_eq!(
+        sib[6] & wavetex::surface::SIBLING_FLAG,
+        wavetex::surface::SIBLING_FLAG
+    );
+    assert_eq!(plain[6], sib[6] & !wavetex::surface::SIBLING_FLAG);
+    assert_ne!(plain, sib);
+    let a = decode_surface(&m.atlas, &plain, &w, "db4", nv).expect("plain");
+    let c = decode_surface(&m.atlas, &sib, &w, "db4", nv).expect("siblings");
+    assert_eq!(a, c);
+    // A stream read with the other setting is refused or is not the matrix.
+    let mut wrong = sib.clone();
+    wrong[6] &= !wavetex::surface::SIBLING_FLAG;
+    if let Ok(x) = decode_surface(&m.atlas, &wrong, &w, "db4", nv) {
+        assert_ne!(x, c);
+    }
+}

@@ -281,6 +281,7 @@ pub fn encode(codec: Codec, res: &Residual<'_>, params: &Table1Params) -> Result
                     max_view_levels: params.max_view_levels,
                     min_step: params.min_step,
                     rdo_lambda: params.rdo_lambda,
+                    sibling_contexts: true,
                 },
             )?;
             Ok(Encoded {
