@@ -172,9 +172,9 @@ impl TreeCoder {
         })
     }
 
-    /// The same coder with the sibling column in the significance context (`on`) or without
-    /// it (the streams of earlier files): see the module documentation. The stream depends on
-    /// it, so the decoder must be made the same way as the encoder.
+    /// The same coder with the sibling column in its contexts (`on`) or without it (the
+    /// streams of earlier files): see the module documentation. The stream depends on it, so the
+    /// decoder must be made the same way as the encoder.
     ///
     /// The columns of a view band are the view-axis coefficients of neighbouring view positions,
     /// and a texel that needs a coefficient at one position usually needs one at the next, often

@@ -455,8 +455,8 @@ fn sibling_contexts_are_flagged_and_decode_like_the_plain_stream() {
     let mut tv = TexelViews::zeros(nv, nt);
     for v in 0..nv {
         let phase = (v as f32 / nv as f32 * std::f32::consts::TAU).cos();
-        for t in 0..nt {
-            tv.data[v * nt + t] = amp[t].map(|a| a * (0.6 + 0.4 * phase));
+        for (x, a) in tv.view_mut(v).iter_mut().zip(&amp) {
+            *x = a.map(|a| a * (0.6 + 0.4 * phase));
         }
     }
     let code = |siblings: bool| {
