@@ -37,6 +37,21 @@ fn benches(c: &mut Criterion) {
                 .len()
         })
     });
+    // The same build without the refill of unobserved texel-views (`BuildParams::fill_passes`
+    // 0): what the refill's projection pass costs.
+    g.bench_function("build_end_to_end_keep2_no_refill", |b| {
+        let params = BuildParams {
+            fill_passes: 0,
+            ..BuildParams::default()
+        };
+        b.iter(|| {
+            let cap = Capture::open(&dir).expect("open");
+            build(&cap, &params, &NoProgress)
+                .expect("build")
+                .bytes
+                .len()
+        })
+    });
     // The same build with no room for held images (`build --memory` below a quarter of the
     // images): each view is decoded where it is used, three times in all.
     g.bench_function("build_end_to_end_keep2_images_where_used", |b| {

@@ -5,7 +5,7 @@
 //! prints bytes per section and the RMSE (8-bit sRGB over the object masks, rendered over black)
 //! of the input views, the held-out novel and relit views, and the model alone on the input views.
 //! Environment: `PSTEPS=kd,ks,sigma` (parameter steps), `PMUL` (factor on the default steps),
-//! `SMUL` (factor on the `K_s` and `sigma` steps only), `TPP` (atlas density), `GRID` (surface grid bits), `STEP` (step ratio), `RDO` (the residual's RDOQ lambda, 0 = top-k), `RDZ` (residual
+//! `SMUL` (factor on the `K_s` and `sigma` steps only), `TPP` (atlas density), `GRID` (surface grid bits), `STEP` (step ratio), `RDO` (the residual's RDOQ lambda, 0 = top-k), `FILL` (passes of the refill of unobserved texel-views), `REACH` (views next to an observed one that keep the linear fill), `RDZ` (residual
 //! quantizer rounding), `MB` (mesh bits), `SOLVE=iterations,lambda` (unwrapping solver),
 //! `NOPRIOR` (residual against the plain unwrapping), `RSOLVE=iterations,lambda` (its re-solve), `NOFLAT` (keep weak lobes' `sigma`).
 
@@ -113,6 +113,12 @@ fn main() {
             }
             if let Ok(v) = std::env::var("RDZ") {
                 p.residual_rounding = v.parse().unwrap();
+            }
+            if let Ok(v) = std::env::var("FILL") {
+                p.fill_passes = v.parse().expect("FILL");
+            }
+            if let Ok(v) = std::env::var("REACH") {
+                p.fill_reach = v.parse().expect("REACH");
             }
             if let Ok(v) = std::env::var("RDO") {
                 p.rdo_lambda = v.parse().unwrap();

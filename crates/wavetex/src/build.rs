@@ -44,7 +44,8 @@ use crate::separation::{
     correct_linear, separate, LinearInput, Separated, Separation, SeparationInput, SeparationParams,
 };
 use crate::surface::{
-    decode_params_surface, encode_params_surface, encode_surface, surface_weights, SurfaceParams,
+    decode_params_surface, encode_params_surface, encode_surface_observed, surface_weights,
+    SurfaceParams,
 };
 use crate::Error;
 
@@ -104,6 +105,12 @@ pub struct BuildParams {
     /// Lagrange multiplier of the surface layout's rate-distortion optimized quantization of the
     /// residual ([`SurfaceParams::rdo_lambda`]; 0: keep the `keep`% largest coefficients).
     pub rdo_lambda: f64,
+    /// Passes of the surface layout's refill of unobserved texel-views before the residual is
+    /// coded ([`SurfaceParams::fill_passes`]; 0: the linear fill along the views alone).
+    pub fill_passes: usize,
+    /// Unobserved texel-views within this many views of an observed one keep the linear fill
+    /// ([`refill_kept`]).
+    pub fill_reach: usize,
     /// Where the shading normals come from (`--normals`).
     pub normals: NormalSource,
     /// Quantizer step of the normal map's slopes ([`crate::surface::normal_slopes`]; 0.02 is
@@ -145,6 +152,8 @@ impl Default for BuildParams {
             residual_solve: SolveParams::default(),
             residual_rounding: SurfaceParams::default().rounding,
             rdo_lambda: SurfaceParams::default().rdo_lambda,
+            fill_passes: SurfaceParams::default().fill_passes,
+            fill_reach: 3,
             flatten_weak_sigma: true,
             normals: NormalSource::default(),
             normal_step: 0.04,
@@ -264,6 +273,48 @@ pub fn fill_unobserved(values: &mut TexelViews, weight: &[f32], circular: bool) 
             values.data[v * nt + t] = x;
         }
     }
+}
+
+/// The texel-views whose residual the surface coder must keep
+/// ([`crate::surface::encode_surface_observed`]): the observed ones (`weight` above 0,
+/// `[view * n_texels + texel]`) and the unobserved ones within `reach` views of an observed view
+/// of the same texel (around the turn when `circular`). A renderer between two captured views
+/// interpolates their residuals, so near the end of a texel's run of observed views the filled
+/// value is what a novel view sees: those keep the linear fill, only deeper gaps are refilled.
+/// Measured (docs/RESULTS.md, "Unobserved texel-views refilled by projection"): with `reach` 0
+/// the novel views of a self-occluding torus lost 0.1-0.2 RMSE at equal bytes, with 2 up to
+/// 0.07; 3 is the default ([`BuildParams::fill_reach`]).
+pub fn refill_kept(weight: &[f32], n_views: usize, reach: usize, circular: bool) -> Vec<bool> {
+    let nt = weight.len() / n_views.max(1);
+    let mut kept: Vec<bool> = weight.iter().map(|&w| w > 0.0).collect();
+    kept.par_chunks_mut(nt.max(1))
+        .enumerate()
+        .for_each(|(v, row)| {
+            for (t, k) in row.iter_mut().enumerate() {
+                if *k {
+                    continue;
+                }
+                *k = (1..=reach).any(|d| {
+                    let seen = |u: usize| weight[u * nt + t] > 0.0;
+                    let after = if v + d < n_views {
+                        Some(v + d)
+                    } else if circular {
+                        Some((v + d) % n_views)
+                    } else {
+                        None
+                    };
+                    let before = if d <= v {
+                        Some(v - d)
+                    } else if circular {
+                        Some((v + n_views * (d / n_views + 1) - d) % n_views)
+                    } else {
+                        None
+                    };
+                    after.is_some_and(seen) || before.is_some_and(seen)
+                });
+            }
+        });
+    kept
 }
 
 /// Bits per coordinate so that one quantization step of the mesh's bounding box projects to at
@@ -569,6 +620,7 @@ pub fn code_residual(
         fill_unobserved(r, weight, circular);
     }
     let refs: Vec<&TexelViews> = filled.iter().collect();
+    let nv = components.first().map_or(0, |c| c.n_views);
     match params.layout {
         Layout::Patches => encode_residual(
             atlas,
@@ -580,10 +632,11 @@ pub fn code_residual(
                 ..ResidualParams::default()
             },
         ),
-        Layout::Surface => encode_surface(
+        Layout::Surface => encode_surface_observed(
             atlas,
             &refs,
             surface_weights,
+            Some(&refill_kept(weight, nv, params.fill_reach, circular)),
             &SurfaceParams {
                 wavelet: params.wavelet.clone(),
                 keep_percent: params.keep,
@@ -591,6 +644,7 @@ pub fn code_residual(
                 grid_bits: params.surface_grid_bits,
                 rounding: params.residual_rounding,
                 rdo_lambda: params.rdo_lambda,
+                fill_passes: params.fill_passes,
                 ..SurfaceParams::default()
             },
         ),

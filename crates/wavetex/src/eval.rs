@@ -614,6 +614,7 @@ mod run {
             basis_step: params.basis_step,
             ..Table1Params::from_build(build_params)
         };
+        let kept = table1::coded_kept(capture, built, build_params.fill_reach);
         let t = std::time::Instant::now();
         let enc = table1::encode(
             codec,
@@ -621,6 +622,7 @@ mod run {
                 atlas: &built.model.atlas,
                 components: comps,
                 surface_weights: weights,
+                kept: Some(&kept),
             },
             &tp,
         )?;

@@ -73,7 +73,19 @@ pub struct SurfaceParams {
     /// ([`TreeCoder::with_sibling_contexts`]; flagged by [`SIBLING_FLAG`]). `false` writes the
     /// stream of earlier files.
     pub sibling_contexts: bool,
+    /// Passes of the refill of unobserved texel-views ([`encode_surface_observed`]; 0: the fill
+    /// the caller made is coded as it is).
+    pub fill_passes: usize,
+    /// Threshold of the refill's projection, as a multiple of the `keep`% selection threshold:
+    /// each pass keeps only the transform coefficients at least this large.
+    pub fill_threshold: f32,
 }
+
+/// Default [`SurfaceParams::fill_passes`] and [`SurfaceParams::fill_threshold`]; docs/RESULTS.md
+/// ("Unobserved texel-views refilled by projection") has the sweep.
+pub const DEFAULT_FILL_PASSES: usize = 1;
+/// See [`DEFAULT_FILL_PASSES`].
+pub const DEFAULT_FILL_THRESHOLD: f32 = 4.0;
 
 /// Bit of the residual section's `grid_bits` byte that says its stream uses the tree coder's
 /// sibling contexts ([`TreeCoder::with_sibling_contexts`]); streams without it decode as before.
@@ -95,6 +107,8 @@ impl Default for SurfaceParams {
             rounding: 0.5,
             rdo_lambda: DEFAULT_RDO_LAMBDA,
             sibling_contexts: true,
+            fill_passes: DEFAULT_FILL_PASSES,
+            fill_threshold: DEFAULT_FILL_THRESHOLD,
         }
     }
 }
@@ -236,10 +250,33 @@ impl Layout {
 
 /// Encodes the residual components `comps` (1 or 2, same shape; unobserved texel-views already
 /// filled) of the texels of `atlas`, with the surface weights `weights` ([`surface_weights`]).
+/// Every texel-view counts as observed: [`encode_surface_observed`] is the same with the
+/// unobserved ones refilled.
 pub fn encode_surface(
     atlas: &Atlas,
     comps: &[&TexelViews],
     weights: &[f32],
+    params: &SurfaceParams,
+) -> Result<(Vec<u8>, ResidualStats), Error> {
+    encode_surface_observed(atlas, comps, weights, None, params)
+}
+
+/// [`encode_surface`], told which texel-views hold values that must be coded (`kept[view *
+/// n_texels + texel]`: the observed ones, and those a renderer interpolates toward,
+/// [`crate::build::refill_kept`]). No view shows the others, so their values are free. The
+/// caller's fill there (linear along the views, [`crate::build::fill_unobserved`]) is replaced,
+/// [`SurfaceParams::fill_passes`] times, by what the transform's largest coefficients (at least
+/// [`SurfaceParams::fill_threshold`] times the selection threshold) reconstruct, with the kept
+/// values put back: alternating projections (POCS) onto "sparse in the transform" and "equal to
+/// the photographs where they were seen", as shape-adaptive image coders pad a region's outside.
+/// The fill then follows the surface's and the views' neighbours instead of one texel's nearest
+/// views, and costs fewer coefficients; the decoder is unchanged. Peak memory is as without it
+/// (one coefficient and one value matrix, and the mask).
+pub fn encode_surface_observed(
+    atlas: &Atlas,
+    comps: &[&TexelViews],
+    weights: &[f32],
+    kept: Option<&[bool]>,
     params: &SurfaceParams,
 ) -> Result<(Vec<u8>, ResidualStats), Error> {
     let nv = comps[0].n_views;
@@ -273,11 +310,30 @@ pub fn encode_surface(
     if let Some(plan) = &lay.plan {
         plan.forward_batch(&mut rows)?;
     }
-    let coeffs = lay.raht.forward(&rows, cols)?;
+    let mut coeffs = lay.raht.forward(&rows, cols)?;
     drop(rows);
     let total = coeffs.len();
     let k = keep_count(params.keep_percent / 100.0, total);
-    let sel = select_largest_pooled(&coeffs, k);
+    let mut sel = select_largest_pooled(&coeffs, k);
+    if let Some(kept) = kept {
+        if kept.len() != nv * nt {
+            return Err(Error::BadOption {
+                name: "kept".into(),
+                message: format!(
+                    "a mask of {} texel-views for {nv} views x {nt} texels",
+                    kept.len()
+                ),
+            });
+        }
+        for _ in 0..params.fill_passes {
+            if sel.is_empty() {
+                break;
+            }
+            let t = sel.threshold as f32 * params.fill_threshold;
+            coeffs = refill_pass(&lay, comps, kept, coeffs, t)?;
+            sel = select_largest_pooled(&coeffs, k);
+        }
+    }
     let threshold = if sel.is_empty() {
         1.0
     } else {
@@ -322,6 +378,44 @@ pub fn encode_surface(
         view_levels,
     };
     Ok((out, stats))
+}
+
+/// One pass of [`encode_surface_observed`]'s refill: `coeffs` with every coefficient below
+/// `threshold` zeroed, transformed back, the `kept` texel-views set to `comps` again, and
+/// transformed forward.
+fn refill_pass(
+    lay: &Layout,
+    comps: &[&TexelViews],
+    kept: &[bool],
+    mut coeffs: Vec<f32>,
+    threshold: f32,
+) -> Result<Vec<f32>, Error> {
+    let (nv, cols) = (lay.nv, lay.cols());
+    let nt = comps[0].n_texels;
+    coeffs.par_iter_mut().for_each(|c| {
+        if c.abs() < threshold {
+            *c = 0.0;
+        }
+    });
+    let mut rows = lay.raht.inverse(&coeffs, cols)?;
+    drop(coeffs);
+    if let Some(plan) = &lay.plan {
+        plan.inverse_batch(&mut rows)?;
+    }
+    rows.par_chunks_mut(cols).enumerate().for_each(|(t, dst)| {
+        for (k, comp) in comps.iter().enumerate() {
+            for v in (0..nv).filter(|&v| kept[v * nt + t]) {
+                let o = to_opponent(comp.data[v * nt + t]);
+                for ch in 0..3 {
+                    dst[(k * 3 + ch) * nv + v] = o[ch];
+                }
+            }
+        }
+    });
+    if let Some(plan) = &lay.plan {
+        plan.forward_batch(&mut rows)?;
+    }
+    Ok(lay.raht.forward(&rows, cols)?)
 }
 
 /// A residual stream's header, checked against the model: the layout it describes, its quantizer

@@ -493,3 +493,113 @@ fn sibling_contexts_are_flagged_and_decode_like_the_plain_stream() {
         assert_ne!(x, c);
     }
 }
+
+/// Weighted squared error of `dec` against `orig` over the observed texel-views, and their count.
+fn observed_error(orig: &[TexelViews], dec: &[TexelViews], observed: &[f32]) -> (f64, usize) {
+    let (mut se, mut n) = (0.0f64, 0usize);
+    for (a, b) in orig.iter().zip(dec) {
+        for (i, (x, y)) in a.data.iter().zip(&b.data).enumerate() {
+            if observed[i] > 0.0 {
+                for c in 0..3 {
+                    se += f64::from(x[c] - y[c]).powi(2);
+                }
+                n += 3;
+            }
+        }
+    }
+    (se, n)
+}
+
+#[test]
+fn texel_views_near_an_observed_view_keep_their_fill() {
+    // One texel, 8 views, observed at 2 and 3 only.
+    let mut w = vec![0.0f32; 8];
+    w[2] = 1.0;
+    w[3] = 0.5;
+    let k = wavetex::build::refill_kept(&w, 8, 2, false);
+    assert_eq!(k, [true, true, true, true, true, true, false, false]);
+    let k = wavetex::build::refill_kept(&w, 8, 1, false);
+    assert_eq!(k, [false, true, true, true, true, false, false, false]);
+    // Around the turn: observed at 7 keeps 0 and 1.
+    let mut w = vec![0.0f32; 8];
+    w[7] = 1.0;
+    let k = wavetex::build::refill_kept(&w, 8, 2, true);
+    assert_eq!(k, [true, true, false, false, false, true, true, true]);
+    let k = wavetex::build::refill_kept(&w, 8, 2, false);
+    assert_eq!(k, [false, false, false, false, false, true, true, true]);
+    // Two texels, view-major: texel 1 never observed.
+    let w = [1.0f32, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let k = wavetex::build::refill_kept(&w, 3, 1, false);
+    assert_eq!(k, [true, false, true, false, false, false]);
+}
+
+#[test]
+fn refilling_unobserved_texel_views_codes_the_observed_ones_better() {
+    let (_, _, b) = built();
+    let m = &b.model;
+    let w = weights(m);
+    let nv = m.conditions.len();
+    let observed = &b.encoder.weight;
+    let unseen = observed.iter().filter(|&&x| x <= 0.0).count();
+    assert!(
+        unseen * 5 > observed.len(),
+        "a turntable hides a good part of the texel-views ({unseen} of {})",
+        observed.len()
+    );
+    let mut filled = b.encoder.residual.clone();
+    for r in &mut filled {
+        wavetex::build::fill_unobserved(r, observed, true);
+    }
+    let refs: Vec<&TexelViews> = filled.iter().collect();
+    let kept = wavetex::build::refill_kept(observed, nv, 2, true);
+    let code = |passes: usize, keep: f64, mask: Option<&[bool]>| {
+        let params = SurfaceParams {
+            keep_percent: keep,
+            fill_passes: passes,
+            ..SurfaceParams::default()
+        };
+        let (bytes, _) =
+            wavetex::surface::encode_surface_observed(&m.atlas, &refs, &w, mask, &params)
+                .expect("encode");
+        let dec = decode_surface(&m.atlas, &bytes, &w, &params.wavelet, nv).expect("decode");
+        let (se, n) = observed_error(&filled, &dec, observed);
+        (bytes.len(), (se / n as f64).sqrt())
+    };
+    // Told that every texel-view was seen, the refill has nothing to change.
+    let all = vec![true; observed.len()];
+    let plain = encode_surface(
+        &m.atlas,
+        &refs,
+        &w,
+        &SurfaceParams {
+            keep_percent: 2.0,
+            ..SurfaceParams::default()
+        },
+    )
+    .expect("encode")
+    .0;
+    let (b_all, _) = code(3, 2.0, Some(&all));
+    assert_eq!(b_all, plain.len(), "nothing unobserved: the same stream");
+    for keep in [1.0, 3.0] {
+        let (b0, e0) = code(0, keep, Some(&kept));
+        let (b3, e3) = code(3, keep, Some(&kept));
+        eprintln!("keep {keep}: {b0} B at {e0:.6} -> {b3} B at {e3:.6}");
+        // Fewer bytes for the same error or less error for the same bytes: the error falls
+        // and the bytes do not rise by more than the error falls.
+        assert!(e3 < e0 * 0.99, "keep {keep}: error {e0} -> {e3}");
+        assert!(
+            (b3 as f64) < b0 as f64 * (1.0 + (1.0 - e3 / e0)),
+            "keep {keep}: {b0} -> {b3} B, error {e0} -> {e3}"
+        );
+    }
+    // A mask of the wrong size is refused, not read out of bounds.
+    let err = wavetex::surface::encode_surface_observed(
+        &m.atlas,
+        &refs,
+        &w,
+        Some(&kept[1..]),
+        &SurfaceParams::default(),
+    )
+    .expect_err("short mask");
+    assert!(err.to_string().contains("texel-views for"), "{err}");
+}

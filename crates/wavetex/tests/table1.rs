@@ -8,8 +8,8 @@ use rand::{Rng, SeedableRng};
 use wavetex::residual::TexelViews;
 use wavetex::synth::{synthesize, SynthParams};
 use wavetex::table1::{
-    coded_residual, decode, encode, file_with_residual, model_surface_weights, squared_error,
-    Codec, DecodeInput, Residual, Table1Params,
+    coded_kept, coded_residual, decode, encode, file_with_residual, model_surface_weights,
+    squared_error, Codec, DecodeInput, Residual, Table1Params,
 };
 use wavetex::{build, BuildParams, Built, Limits, Model, NoProgress};
 use wavetex_capture::Capture;
@@ -102,6 +102,7 @@ fn every_codec_round_trips_at_full_rate_within_its_quantizer() {
             atlas: &m.atlas,
             components: &comps,
             surface_weights: &w,
+            kept: None,
         };
         let variants = OWN
             .into_iter()
@@ -140,10 +141,12 @@ fn the_wrapped_wavelet_codes_exactly_the_builds_residual_section() {
     let (_, cap, b) = built();
     let comps = coded_residual(cap, b);
     let w = model_surface_weights(&b.model);
+    let kept = coded_kept(cap, b, BuildParams::default().fill_reach);
     let res = Residual {
         atlas: &b.model.atlas,
         components: &comps,
         surface_weights: &w,
+        kept: Some(&kept),
     };
     let e = encode(
         Codec::Wavelet,
@@ -171,6 +174,7 @@ fn each_decoder_needs_only_its_bytes_and_the_models_other_sections() {
         atlas: &b.model.atlas,
         components: &comps,
         surface_weights: &w,
+        kept: None,
     };
     for codec in Codec::ALL {
         let e = encode(codec, &res, &Table1Params::default()).expect("encode");
@@ -199,6 +203,7 @@ fn more_bytes_buy_less_error_for_every_codec() {
         atlas: &b.model.atlas,
         components: &comps,
         surface_weights: &w,
+        kept: None,
     };
     for codec in Codec::ALL {
         let mut last: Option<(usize, f64)> = None;
@@ -236,6 +241,7 @@ fn truncated_or_damaged_bytes_are_errors_not_panics() {
         atlas: &b.model.atlas,
         components: &comps,
         surface_weights: &w,
+        kept: None,
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
     for codec in Codec::ALL {
@@ -287,6 +293,7 @@ fn the_bytes_do_not_depend_on_the_thread_count() {
         atlas: &b.model.atlas,
         components: &comps,
         surface_weights: &w,
+        kept: None,
     };
     let run = |threads: usize| -> Vec<Vec<u8>> {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -445,6 +452,7 @@ fn basis_step_trades_bytes_for_error_on_spot36() {
         atlas: &b.model.atlas,
         components: &comps,
         surface_weights: &w,
+        kept: None,
     };
     for codec in [Codec::Pca, Codec::Tucker] {
         let mut last: Option<(usize, f64)> = None;

@@ -44,7 +44,7 @@ use crate::model::decode_estimate;
 use crate::residual::{
     classes, decode_residual, encode_residual, Class, ResidualParams, TexelViews,
 };
-use crate::surface::{decode_surface, encode_surface, SurfaceParams};
+use crate::surface::{decode_surface, encode_surface_observed, SurfaceParams};
 use crate::Error;
 
 /// One of the compared residual codecs.
@@ -175,6 +175,9 @@ pub struct Table1Params {
     /// 0: the wrapped wavelet codec stores exactly the `keep`% largest coefficients, as the
     /// paper's Table 1 compares codecs by the values they store).
     pub rdo_lambda: f64,
+    /// Passes of the surface layout's refill of unobserved texel-views
+    /// ([`SurfaceParams::fill_passes`]; with [`Residual::kept`] only).
+    pub fill_passes: usize,
     /// PCA: centre each patch's samples on its mean over the views and store the means
     /// (`false`, the default: an uncentred expansion, whose first eigenvector plays the mean's
     /// part and competes for the budget like the others; measured better at low rates, where the
@@ -198,6 +201,7 @@ impl Default for Table1Params {
             grid_bits: s.grid_bits,
             rounding: s.rounding,
             rdo_lambda: s.rdo_lambda,
+            fill_passes: s.fill_passes,
             pca_means: false,
             max_view_levels: 3,
             max_spatial_levels: 2,
@@ -215,6 +219,7 @@ impl Table1Params {
             grid_bits: build.surface_grid_bits,
             rounding: build.residual_rounding,
             rdo_lambda: build.rdo_lambda,
+            fill_passes: build.fill_passes,
             ..Self::default()
         }
     }
@@ -230,6 +235,9 @@ pub struct Residual<'a> {
     pub components: &'a [TexelViews],
     /// Surface-transform weights (`crate::surface::surface_weights`; [`Codec::Wavelet`] only).
     pub surface_weights: &'a [f32],
+    /// The texel-views whose values must be coded ([`coded_kept`]; [`Codec::Wavelet`] refills the
+    /// others as a build does, `None`: every texel-view counts).
+    pub kept: Option<&'a [bool]>,
 }
 
 /// What a decoder knows besides the codec's bytes (all of it from the model's other sections).
@@ -268,10 +276,11 @@ pub fn encode(codec: Codec, res: &Residual<'_>, params: &Table1Params) -> Result
     let refs: Vec<&TexelViews> = res.components.iter().collect();
     match codec {
         Codec::Wavelet => {
-            let (bytes, st) = encode_surface(
+            let (bytes, st) = encode_surface_observed(
                 res.atlas,
                 &refs,
                 res.surface_weights,
+                res.kept,
                 &SurfaceParams {
                     wavelet: params.wavelet.clone(),
                     keep_percent: params.keep.min(100.0),
@@ -282,6 +291,8 @@ pub fn encode(codec: Codec, res: &Residual<'_>, params: &Table1Params) -> Result
                     min_step: params.min_step,
                     rdo_lambda: params.rdo_lambda,
                     sibling_contexts: true,
+                    fill_passes: params.fill_passes,
+                    ..SurfaceParams::default()
                 },
             )?;
             Ok(Encoded {
@@ -583,6 +594,23 @@ pub fn coded_residual(capture: &wavetex_capture::Capture, built: &crate::Built) 
         crate::build::fill_unobserved(r, &built.encoder.weight, circular);
     }
     filled
+}
+
+/// The texel-views of `built` whose residual its build coded as they are (observed, or within
+/// `reach` views of an observed one: `crate::build::refill_kept`); the surface codec refills
+/// the others.
+pub fn coded_kept(
+    capture: &wavetex_capture::Capture,
+    built: &crate::Built,
+    reach: usize,
+) -> Vec<bool> {
+    let enc = &built.encoder;
+    crate::build::refill_kept(
+        &enc.weight,
+        enc.diffuse.n_views,
+        reach,
+        crate::build::is_full_turn(capture),
+    )
 }
 
 /// The unwrapped photographs themselves as one component (diffuse + specular per texel-view,
