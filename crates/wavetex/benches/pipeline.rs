@@ -70,6 +70,41 @@ fn benches(c: &mut Criterion) {
     let cap = Capture::open(&dir).expect("open");
     let built = build(&cap, &BuildParams::default(), &NoProgress).expect("build");
     let model = Model::from_bytes(&built.bytes).expect("decode");
+    // The residual's surface encode alone, with and without the refill of unobserved
+    // texel-views (one projection pass: one inverse and one forward transform more).
+    {
+        let enc = &built.encoder;
+        let nv = enc.diffuse.n_views;
+        let circular = true; // spot-36 and the synthetic capture are full turns
+        let mut filled = enc.residual.clone();
+        for r in &mut filled {
+            wavetex::build::fill_unobserved(r, &enc.weight, circular);
+        }
+        let refs: Vec<_> = filled.iter().collect();
+        let centers: Vec<_> = model.conditions.iter().map(|c| c.camera_center).collect();
+        let sw = wavetex::surface::surface_weights(&model.atlas, &centers);
+        let kept = wavetex::build::refill_kept(&enc.weight, nv, 3, circular);
+        for passes in [0usize, 1] {
+            let params = wavetex::surface::SurfaceParams {
+                fill_passes: passes,
+                ..wavetex::surface::SurfaceParams::default()
+            };
+            g.bench_function(format!("residual_surface_encode_fill{passes}"), |b| {
+                b.iter(|| {
+                    wavetex::surface::encode_surface_observed(
+                        &model.atlas,
+                        &refs,
+                        &sw,
+                        Some(&kept),
+                        &params,
+                    )
+                    .expect("encode")
+                    .0
+                    .len()
+                })
+            });
+        }
+    }
     let v = &cap.views[0];
     let scale = 512.0 / f64::from(v.camera.width);
     let mut cam = v.camera;
