@@ -83,7 +83,8 @@ fn benches(c: &mut Criterion) {
         let refs: Vec<_> = filled.iter().collect();
         let centers: Vec<_> = model.conditions.iter().map(|c| c.camera_center).collect();
         let sw = wavetex::surface::surface_weights(&model.atlas, &centers);
-        let kept = wavetex::build::refill_kept(&enc.weight, nv, 3, circular);
+        let reach = BuildParams::default().fill_reach;
+        let kept = wavetex::build::refill_kept(&enc.weight, nv, reach, circular);
         for passes in [0usize, 1] {
             let params = wavetex::surface::SurfaceParams {
                 fill_passes: passes,

@@ -294,21 +294,13 @@ pub fn refill_kept(weight: &[f32], n_views: usize, reach: usize, circular: bool)
                 if *k {
                     continue;
                 }
+                let seen = |u: usize| weight[u * nt + t] > 0.0;
                 *k = (1..=reach).any(|d| {
-                    let seen = |u: usize| weight[u * nt + t] > 0.0;
-                    let after = if v + d < n_views {
-                        Some(v + d)
-                    } else if circular {
-                        Some((v + d) % n_views)
+                    let (after, before) = if circular {
+                        let d = d % n_views;
+                        (Some((v + d) % n_views), Some((v + n_views - d) % n_views))
                     } else {
-                        None
-                    };
-                    let before = if d <= v {
-                        Some(v - d)
-                    } else if circular {
-                        Some((v + n_views * (d / n_views + 1) - d) % n_views)
-                    } else {
-                        None
+                        (Some(v + d).filter(|&u| u < n_views), v.checked_sub(d))
                     };
                     after.is_some_and(seen) || before.is_some_and(seen)
                 });
