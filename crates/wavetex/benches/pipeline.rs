@@ -73,18 +73,11 @@ fn benches(c: &mut Criterion) {
     // The residual's surface encode alone, with and without the refill of unobserved
     // texel-views (one projection pass: one inverse and one forward transform more).
     {
-        let enc = &built.encoder;
-        let nv = enc.diffuse.n_views;
-        let circular = true; // spot-36 and the synthetic capture are full turns
-        let mut filled = enc.residual.clone();
-        for r in &mut filled {
-            wavetex::build::fill_unobserved(r, &enc.weight, circular);
-        }
+        let filled = wavetex::table1::coded_residual(&cap, &built);
         let refs: Vec<_> = filled.iter().collect();
-        let centers: Vec<_> = model.conditions.iter().map(|c| c.camera_center).collect();
-        let sw = wavetex::surface::surface_weights(&model.atlas, &centers);
+        let sw = wavetex::table1::model_surface_weights(&model);
         let reach = BuildParams::default().fill_reach;
-        let kept = wavetex::build::refill_kept(&enc.weight, nv, reach, circular);
+        let kept = wavetex::table1::coded_kept(&cap, &built, reach);
         for passes in [0usize, 1] {
             let params = wavetex::surface::SurfaceParams {
                 fill_passes: passes,
