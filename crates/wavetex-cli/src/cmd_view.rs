@@ -42,7 +42,10 @@ pub struct ViewArgs {
 pub fn run(args: ViewArgs) -> anyhow::Result<()> {
     let model = Model::open_params(
         &args.model,
-        &DecodeParams::on_demand(limits_for(args.max_memory)),
+        // A viewer renders frames without end: the residual decoded whole when that fits the
+        // budget (each frame then blends decoded views: 0.1 ms against 3 ms per frame, and
+        // 15-20 ms each time a new captured view comes in, on demand), else on demand.
+        &DecodeParams::for_rendering(limits_for(args.max_memory), usize::MAX),
     )
     .with_context(|| format!("reading model {}", args.model.display()))?;
     let base = match &args.views {

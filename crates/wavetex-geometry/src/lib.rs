@@ -12,8 +12,10 @@ pub mod atlas;
 pub mod camera;
 pub mod closest;
 pub mod error;
+mod fastmath;
 pub mod light;
 pub mod mesh;
+pub mod msaa;
 pub mod raster;
 pub mod sampling;
 pub mod shadow;
@@ -27,6 +29,7 @@ pub use closest::{closest_on_triangle, ClosestPoint, Hit};
 pub use error::{CameraError, GeometryError};
 pub use light::Light;
 pub use mesh::Mesh;
+pub use msaa::{rasterize_visibility, VisibilityBuffer, VISIBILITY_BYTES_PER_SAMPLE};
 pub use raster::{
     coverage_counts, is_visible, is_visible_with, rasterize, rasterize_depth, Raster, RasterParams,
     RasterStrips, Sample, RASTER_BYTES_PER_SAMPLE,

@@ -352,6 +352,54 @@ impl Mesh {
         out
     }
 
+    /// Whether the mesh is closed and oriented outward: with vertices at the same position taken
+    /// as one (seams of a texture layout split them), every directed edge is used once and its
+    /// reverse once, and the enclosed signed volume is positive. Then, seen from outside, the
+    /// nearest surface along any ray faces the viewer, so back faces can be skipped
+    /// ([`crate::RasterParams::cull_back_faces`]).
+    pub fn is_closed_outward(&self) -> bool {
+        if self.triangles.is_empty() {
+            return false;
+        }
+        let mut weld: HashMap<[u64; 3], u32> = HashMap::with_capacity(self.positions.len());
+        let ids: Vec<u32> = self
+            .positions
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                // +0.0 and -0.0 are one position.
+                let key = [p.x, p.y, p.z].map(|c| (c + 0.0).to_bits());
+                *weld.entry(key).or_insert(i as u32)
+            })
+            .collect();
+        let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(self.triangles.len() * 3);
+        for tri in &self.triangles {
+            let t = tri.map(|v| ids[v as usize]);
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                if a == b {
+                    return false;
+                }
+                *edges.entry((a, b)).or_insert(0) += 1;
+            }
+        }
+        let paired = edges
+            .iter()
+            .all(|(&(a, b), &c)| c == 1 && edges.get(&(b, a)) == Some(&1));
+        if !paired {
+            return false;
+        }
+        let volume: f64 = self
+            .triangles
+            .iter()
+            .map(|tri| {
+                let [a, b, c] = tri.map(|v| self.positions[v as usize].coords);
+                a.dot(&b.cross(&c))
+            })
+            .sum();
+        volume > 0.0
+    }
+
     /// A sphere containing all vertices used by triangles: `(centre, radius)` with the centre at
     /// the bounding box centre.
     pub fn bounding_sphere(&self) -> (Point3<f64>, f64) {

@@ -20,6 +20,7 @@ use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 
 use crate::camera::Camera;
+use crate::fastmath::{ceil, floor};
 use crate::mesh::Mesh;
 
 /// Parameters of [`rasterize`].
@@ -29,6 +30,12 @@ pub struct RasterParams {
     pub samples_per_axis: u32,
     /// Near clipping plane (camera depth).
     pub near: f64,
+    /// Skip the triangles that face away from the camera. For a closed, outward-oriented mesh
+    /// ([`Mesh::is_closed_outward`]) seen from outside, the nearest surface along every ray
+    /// faces the camera, so the samples are the same except where two surfaces meet within
+    /// rounding of the same depth; about half the triangles are drawn. Default off (both sides
+    /// drawn).
+    pub cull_back_faces: bool,
 }
 
 impl Default for RasterParams {
@@ -36,8 +43,24 @@ impl Default for RasterParams {
         RasterParams {
             samples_per_axis: 1,
             near: 1e-4,
+            cull_back_faces: false,
         }
     }
+}
+
+/// The triangles of `mesh` clipped and projected for `camera`, without the back faces when
+/// `params.cull_back_faces`; and the sub-samples per axis.
+pub(crate) fn prepared(
+    mesh: &Mesh,
+    camera: &Camera,
+    params: &RasterParams,
+) -> (u32, Vec<ScreenTri>) {
+    let n = params.samples_per_axis.max(1);
+    let mut tris = prepare_perspective(mesh, camera, n, params.near.max(1e-12));
+    if params.cull_back_faces {
+        tris.retain(|t| t.front);
+    }
+    (n, tris)
 }
 
 /// One sub-sample of a [`Raster`].
@@ -271,7 +294,12 @@ pub(crate) struct Buffers {
 const BARY_ID: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 
 /// Clips and projects all triangles for a perspective camera.
-fn prepare_perspective(mesh: &Mesh, camera: &Camera, n: u32, near: f64) -> Vec<ScreenTri> {
+pub(crate) fn prepare_perspective(
+    mesh: &Mesh,
+    camera: &Camera,
+    n: u32,
+    near: f64,
+) -> Vec<ScreenTri> {
     let nf = n as f64;
     let cam: Vec<Point3<f64>> = mesh.positions.iter().map(|p| camera.to_camera(p)).collect();
     let to_screen = |c: &Point3<f64>| -> [f64; 2] {
@@ -380,21 +408,29 @@ fn scan_impl(
 
 /// Rows of a scan band: bands are drawn independently, so any range of them can be scanned
 /// alone with the same samples.
-const BAND: u32 = 16;
+pub(crate) const BAND: u32 = 16;
 
 /// Triangles set up for scanning, binned by band (in triangle order).
-struct Scanner {
-    width: u32,
-    height: u32,
-    n: u32,
-    spp: usize,
-    col_off: Vec<usize>,
-    setups: Vec<Setup>,
-    band_lists: Vec<Vec<u32>>,
+pub(crate) struct Scanner {
+    pub(crate) width: u32,
+    pub(crate) height: u32,
+    pub(crate) n: u32,
+    pub(crate) spp: usize,
+    /// Per sample column of the image, its offset in a row of pixels' samples.
+    pub(crate) col_off: Vec<usize>,
+    pub(crate) setups: Vec<Setup>,
+    /// Per band of [`BAND`] rows, the setups that reach it, in triangle order.
+    pub(crate) band_lists: Vec<Vec<u32>>,
 }
 
 impl Scanner {
-    fn new(tris: &[ScreenTri], width: u32, height: u32, n: u32, perspective: bool) -> Scanner {
+    pub(crate) fn new(
+        tris: &[ScreenTri],
+        width: u32,
+        height: u32,
+        n: u32,
+        perspective: bool,
+    ) -> Scanner {
         let spp = (n * n) as usize;
         let bands = if width == 0 {
             0
@@ -544,22 +580,49 @@ struct BandOut<'a> {
 }
 
 /// Per-triangle scan-conversion setup (computed once, shared by all bands).
-struct Setup {
-    e: [Edge; 3],
-    x0: u32,
-    x1: u32,
-    y0: u32,
-    y1: u32,
+pub(crate) struct Setup {
+    pub(crate) e: [Edge; 3],
+    pub(crate) x0: u32,
+    pub(crate) x1: u32,
+    pub(crate) y0: u32,
+    pub(crate) y1: u32,
     /// Per vertex: `1 / z` (perspective) or 1 (orthographic).
-    inv_z: [f64; 3],
+    pub(crate) inv_z: [f64; 3],
     z: [f64; 3],
-    attr: [[f64; 3]; 3],
-    id: u32,
-    front: bool,
+    pub(crate) attr: [[f64; 3]; 3],
+    pub(crate) id: u32,
+    pub(crate) front: bool,
     perspective: bool,
 }
 
 impl Setup {
+    /// Conservative span of sample columns of sample row `y` (one sample of margin; the exact
+    /// edge test decides), `None` when the row misses the triangle.
+    ///
+    /// The edge's crossing is `ax + (y - ay) dx / dy` with `dx / dy` computed once per edge (a
+    /// division per edge and row before). It can differ from the per-row quotient in the last
+    /// bits, far inside the span's one-sample margin, so the samples tested and covered are
+    /// the same.
+    #[inline(always)]
+    pub(crate) fn row_span(&self, y: f64) -> Option<(u32, u32)> {
+        let (mut lo, mut hi) = (self.x0 as f64, self.x1 as f64);
+        for e in &self.e {
+            let b = e.sign * e.dy;
+            if b != 0.0 {
+                let xb = e.ax + (y - e.ay) * e.slope;
+                if b > 0.0 {
+                    hi = hi.min(floor(xb) + 1.0);
+                } else {
+                    lo = lo.max(ceil(xb) - 1.0);
+                }
+            }
+        }
+        if lo.is_nan() || hi.is_nan() || lo > hi {
+            return None;
+        }
+        Some((lo as u32, hi as u32))
+    }
+
     fn new(st: &ScreenTri, wn: f64, hn: f64, perspective: bool) -> Option<Setup> {
         let [p0, p1, p2] = st.p;
         let area = (p1[0] - p0[0]) * (p2[1] - p0[1]) - (p1[1] - p0[1]) * (p2[0] - p0[0]);
@@ -601,7 +664,7 @@ impl Setup {
 /// Canonical edge: endpoints ordered by (y, x) so both triangles sharing it compute bitwise
 /// negated edge functions.
 #[derive(Clone, Copy)]
-struct Edge {
+pub(crate) struct Edge {
     ax: f64,
     ay: f64,
     dx: f64,
@@ -610,6 +673,8 @@ struct Edge {
     sign: f64,
     /// Whether a sample exactly on the edge belongs to the interior side.
     tie_inside: bool,
+    /// `dx / dy` (0 for a horizontal edge): the edge's x per sample row, for row spans.
+    slope: f64,
 }
 
 impl Edge {
@@ -631,17 +696,27 @@ impl Edge {
             dy,
             sign,
             tie_inside: tie * sign > 0.0,
+            slope: if dy != 0.0 { dx / dy } else { 0.0 },
         }
     }
     /// Edge function, positive inside (negation by `sign` is exact, so shared edges stay
     /// bitwise antisymmetric).
     #[inline]
-    fn eval(&self, x: f64, y: f64) -> f64 {
+    pub(crate) fn eval(&self, x: f64, y: f64) -> f64 {
         self.sign * (self.dx * (y - self.ay) - self.dy * (x - self.ax))
     }
+    /// The edge function as `(a, b, c)` with value `a x + b y + c` (the same function as
+    /// [`Edge::eval`], up to rounding).
+    pub(crate) fn plane(&self) -> [f64; 3] {
+        [
+            -self.sign * self.dy,
+            self.sign * self.dx,
+            self.sign * (self.dy * self.ax - self.dx * self.ay),
+        ]
+    }
     #[inline]
-    fn inside(&self, v: f64) -> bool {
-        v > 0.0 || (v == 0.0 && self.tie_inside)
+    pub(crate) fn inside(&self, v: f64) -> bool {
+        (v > 0.0) | ((v == 0.0) & self.tie_inside)
     }
 }
 
@@ -655,39 +730,21 @@ impl BandOut<'_> {
             return;
         }
         let [e0, e1, e2] = su.e;
+        // The row's offset in the band's samples, `(ly / n) * row_pixels * spp + (ly % n) * n`
+        // for band row `ly`, kept by steps (two integer divisions per row before).
+        let mut rows = RowOffsets::new(ya - self.y0, self.n, self.row_pixels * self.spp);
         for sy in ya..=yb {
             let y = sy as f64;
-            let ly = sy - self.y0;
-            let row_off = (ly / self.n) as usize * self.row_pixels * self.spp
-                + ((ly % self.n) * self.n) as usize;
-            // Conservative span of this row (one sample of margin); the exact test decides.
-            let (mut lo, mut hi) = (su.x0 as f64, su.x1 as f64);
-            for e in &su.e {
-                let b = e.sign * e.dy;
-                if b != 0.0 {
-                    let xb = e.ax + e.dx * (y - e.ay) / e.dy;
-                    if b > 0.0 {
-                        hi = hi.min(xb.floor() + 1.0);
-                    } else {
-                        lo = lo.max(xb.ceil() - 1.0);
-                    }
-                }
-            }
-            if lo.is_nan() || hi.is_nan() || lo > hi {
+            let row_off = rows.next_offset();
+            let Some((lo, hi)) = su.row_span(y) else {
                 continue;
-            }
-            for sx in lo as u32..=hi as u32 {
+            };
+            for sx in lo..=hi {
                 let x = sx as f64;
-                let q0 = e0.eval(x, y);
-                if !e0.inside(q0) {
-                    continue;
-                }
-                let q1 = e1.eval(x, y);
-                if !e1.inside(q1) {
-                    continue;
-                }
-                let q2 = e2.eval(x, y);
-                if !e2.inside(q2) {
+                // All three edge functions, then one branch (the samples of a small triangle's
+                // span fall on either side unpredictably).
+                let (q0, q1, q2) = (e0.eval(x, y), e1.eval(x, y), e2.eval(x, y));
+                if !(e0.inside(q0) & e1.inside(q1) & e2.inside(q2)) {
                     continue;
                 }
                 // perspective-correct weights: lambda_k / z_k, normalised
@@ -727,6 +784,40 @@ impl BandOut<'_> {
     }
 }
 
+/// Offsets of consecutive sample rows in a band's samples (pixel by pixel, `n x n` sub-samples
+/// row-major inside a pixel): row `ly` starts at `(ly / n) * pixel_row + (ly % n) * n`.
+pub(crate) struct RowOffsets {
+    pixel_row_off: usize,
+    sub: u32,
+    n: u32,
+    pixel_row: usize,
+}
+
+impl RowOffsets {
+    /// From band row `ly`; `pixel_row` is the samples of one row of pixels.
+    #[inline]
+    pub(crate) fn new(ly: u32, n: u32, pixel_row: usize) -> RowOffsets {
+        RowOffsets {
+            pixel_row_off: (ly / n) as usize * pixel_row,
+            sub: ly % n,
+            n,
+            pixel_row,
+        }
+    }
+
+    /// The current row's offset; then steps to the next row.
+    #[inline]
+    pub(crate) fn next_offset(&mut self) -> usize {
+        let off = self.pixel_row_off + (self.sub * self.n) as usize;
+        self.sub += 1;
+        if self.sub == self.n {
+            self.sub = 0;
+            self.pixel_row_off += self.pixel_row;
+        }
+        off
+    }
+}
+
 /// Bytes a [`Raster`] takes per sub-sample (triangle, barycentrics, depth, facing).
 pub const RASTER_BYTES_PER_SAMPLE: u64 = 21;
 
@@ -744,8 +835,7 @@ impl RasterStrips {
     /// Prepares `mesh` for `camera`, with strips of as many rows (a multiple of 16) as fit in
     /// `max_bytes` (at least 16).
     pub fn new(mesh: &Mesh, camera: &Camera, params: &RasterParams, max_bytes: u64) -> Self {
-        let n = params.samples_per_axis.max(1);
-        let tris = prepare_perspective(mesh, camera, n, params.near.max(1e-12));
+        let (n, tris) = prepared(mesh, camera, params);
         let scanner = Scanner::new(&tris, camera.width, camera.height, n, true);
         let row_bytes =
             (u64::from(camera.width) * u64::from(n * n) * RASTER_BYTES_PER_SAMPLE).max(1);
@@ -796,7 +886,8 @@ impl RasterStrips {
 }
 
 /// Diagnostic: for every sub-sample (same layout as [`Raster`]), how many triangles cover it,
-/// without a depth test (front and back faces). A closed mesh gives an even count everywhere.
+/// without a depth test (front and back faces, whatever `params.cull_back_faces`). A closed mesh
+/// gives an even count everywhere.
 pub fn coverage_counts(mesh: &Mesh, camera: &Camera, params: &RasterParams) -> Vec<u32> {
     let n = params.samples_per_axis.max(1);
     let tris = prepare_perspective(mesh, camera, n, params.near.max(1e-12));
@@ -817,14 +908,12 @@ pub fn coverage_counts(mesh: &Mesh, camera: &Camera, params: &RasterParams) -> V
 /// The depth buffer of [`rasterize`] alone (bit-identical to its [`Raster::depths`]), without
 /// the other per-sample buffers: for shadow maps.
 pub fn rasterize_depth(mesh: &Mesh, camera: &Camera, params: &RasterParams) -> Vec<f32> {
-    let n = params.samples_per_axis.max(1);
-    let tris = prepare_perspective(mesh, camera, n, params.near.max(1e-12));
+    let (n, tris) = prepared(mesh, camera, params);
     scan_depth(&tris, camera.width, camera.height, n, true)
 }
 
 pub fn rasterize(mesh: &Mesh, camera: &Camera, params: &RasterParams) -> Raster {
-    let n = params.samples_per_axis.max(1);
-    let tris = prepare_perspective(mesh, camera, n, params.near.max(1e-12));
+    let (n, tris) = prepared(mesh, camera, params);
     let buf = scan(&tris, camera.width, camera.height, n, true);
     let planes = mesh
         .triangles

@@ -15,6 +15,7 @@ use rayon::prelude::*;
 
 use crate::atlas::{bary_to_uv, Atlas};
 use crate::camera::Camera;
+use crate::fastmath::floor;
 use crate::raster::{is_visible_with, Raster};
 
 /// Relative depth tolerance of [`visible_texels`].
@@ -163,26 +164,35 @@ pub fn texels_to_pixels(
     raster: &Raster,
     texels: &[[f32; 3]],
 ) -> (Vec<[f32; 3]>, Vec<f32>) {
-    let (w, h) = (raster.width(), raster.height());
+    let (w, h) = (raster.width() as usize, raster.height() as usize);
     let spp = raster.samples_per_pixel();
     let inv = 1.0 / spp as f64;
-    let rows: Vec<(Vec<[f32; 3]>, Vec<f32>)> = (0..h)
-        .into_par_iter()
-        .map(|y| {
-            let mut rgb = Vec::with_capacity(w as usize);
-            let mut cov = Vec::with_capacity(w as usize);
-            let mut acc: Vec<(u32, f64)> = Vec::with_capacity(8);
+    let mut rgb = vec![[0.0f32; 3]; w * h];
+    let mut cov = vec![0.0f32; w * h];
+    if w == 0 {
+        return (rgb, cov);
+    }
+    let (tris, barys) = (raster.triangles(), raster.barycentrics());
+    let n_tris = atlas.triangle_count();
+    // Rows written in place (no per-row vectors to gather): the same samples in the same order,
+    // so the same sums as per-pixel accumulation.
+    rgb.par_chunks_mut(w)
+        .zip(cov.par_chunks_mut(w))
+        .enumerate()
+        .for_each(|(y, (rgb_row, cov_row))| {
+            let row0 = y * w * spp;
             for x in 0..w {
+                let first = row0 + x * spp;
                 let mut px = [0.0f64; 3];
                 let mut hits = 0usize;
-                for s in raster.samples(x, y) {
-                    if !s.is_hit() || s.tri as usize >= atlas.triangle_count() {
+                for s in first..first + spp {
+                    let tri = tris[s];
+                    if tri == u32::MAX || tri as usize >= n_tris {
                         continue;
                     }
                     hits += 1;
-                    acc.clear();
-                    sample_weights(atlas, s.tri, s.bary.map(|v| v as f64), inv, &mut acc);
-                    for &(t, wt) in &acc {
+                    let (taps, k) = sample_taps(atlas, tri, barys[s].map(|v| v as f64), inv);
+                    for &(t, wt) in &taps[..k] {
                         if let Some(v) = texels.get(t as usize) {
                             for c in 0..3 {
                                 px[c] += wt * f64::from(v[c]);
@@ -190,18 +200,10 @@ pub fn texels_to_pixels(
                         }
                     }
                 }
-                rgb.push(px.map(|v| v as f32));
-                cov.push(hits as f32 / spp as f32);
+                rgb_row[x] = px.map(|v| v as f32);
+                cov_row[x] = hits as f32 / spp as f32;
             }
-            (rgb, cov)
-        })
-        .collect();
-    let mut rgb = Vec::with_capacity(w as usize * h as usize);
-    let mut cov = Vec::with_capacity(w as usize * h as usize);
-    for (r, c) in rows {
-        rgb.extend(r);
-        cov.extend(c);
-    }
+        });
     (rgb, cov)
 }
 
@@ -221,6 +223,11 @@ pub fn rendered_texels(atlas: &Atlas, raster: &Raster) -> Vec<bool> {
             }
         }
     }
+    texels_of_triangles(atlas, &tri_seen)
+}
+
+/// Per texel of `atlas`: whether its patch holds a triangle flagged in `tri_seen`.
+pub(crate) fn texels_of_triangles(atlas: &Atlas, tri_seen: &[bool]) -> Vec<bool> {
     let mut out = vec![false; atlas.texel_count];
     for p in &atlas.patches {
         if p.tris
@@ -237,19 +244,69 @@ pub fn rendered_texels(atlas: &Atlas, raster: &Raster) -> Vec<bool> {
 /// Appends the bilinear weights (times `scale`) of one sample on triangle `tri` at barycentrics
 /// `b`.
 fn sample_weights(atlas: &Atlas, tri: u32, b: [f64; 3], scale: f64, acc: &mut Vec<(u32, f64)>) {
+    let (taps, k) = sample_taps(atlas, tri, b, scale);
+    acc.extend_from_slice(&taps[..k]);
+}
+
+/// The bilinear taps (texel, weight times `scale`) of one sample on triangle `tri` at
+/// barycentrics `b`, and how many of the four are used: the texels of the sample's own triangle
+/// (or its joined partner) among the four nearest, renormalized; when none is, the triangle's
+/// nearest texel alone.
+#[inline]
+pub(crate) fn sample_taps(
+    atlas: &Atlas,
+    tri: u32,
+    b: [f64; 3],
+    scale: f64,
+) -> ([(u32, f64); 4], usize) {
     let slot = *atlas.triangle_slot(tri as usize);
-    let patch = atlas.patches[slot.patch as usize];
+    let (u, v) = bary_to_uv(&slot, b);
+    uv_taps(atlas, &PatchOf::new(atlas, tri), u, v, scale)
+}
+
+/// A triangle's place in its patch, for [`uv_taps`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PatchOf {
+    pub(crate) tri: u32,
+    /// The joined partner triangle (`u32::MAX`: none).
+    pub(crate) partner: u32,
+    pub(crate) patch: crate::atlas::Patch,
+}
+
+impl PatchOf {
+    /// Triangle `tri` of `atlas`.
+    #[inline]
+    pub(crate) fn new(atlas: &Atlas, tri: u32) -> PatchOf {
+        let slot = *atlas.triangle_slot(tri as usize);
+        let patch = atlas.patches[slot.patch as usize];
+        let partner = if slot.joined {
+            patch.tris[1 - slot.slot as usize]
+        } else {
+            u32::MAX
+        };
+        PatchOf {
+            tri,
+            partner,
+            patch,
+        }
+    }
+}
+
+/// [`sample_taps`] at patch coordinates `(u, v)` of the triangle `of`.
+#[inline]
+pub(crate) fn uv_taps(
+    atlas: &Atlas,
+    of: &PatchOf,
+    u: f64,
+    v: f64,
+    scale: f64,
+) -> ([(u32, f64); 4], usize) {
+    let (tri, partner, patch) = (of.tri, of.partner, of.patch);
     let s = patch.size;
     let sf = s as f64;
-    let partner = if slot.joined {
-        patch.tris[1 - slot.slot as usize]
-    } else {
-        u32::MAX
-    };
-    let (u, v) = bary_to_uv(&slot, b);
     let x = (u * sf - 0.5).clamp(0.0, sf - 1.0);
     let y = (v * sf - 0.5).clamp(0.0, sf - 1.0);
-    let (i0, j0) = (x.floor(), y.floor());
+    let (i0, j0) = (floor(x), floor(y));
     let (fx, fy) = (x - i0, y - j0);
     let (i0, j0) = (i0 as u32, j0 as u32);
     let (i1, j1) = ((i0 + 1).min(s - 1), (j0 + 1).min(s - 1));
@@ -259,22 +316,23 @@ fn sample_weights(atlas: &Atlas, tri: u32, b: [f64; 3], scale: f64, acc: &mut Ve
         (i0, j1, (1.0 - fx) * fy),
         (i1, j1, fx * fy),
     ];
-    let start = acc.len();
+    let mut taps = [(0u32, 0.0f64); 4];
+    let mut k = 0;
     let mut total = 0.0;
     for (i, j, w) in cand {
         let owner = atlas.patch_texel_triangle(&patch, i, j);
         if w > 0.0 && (owner == tri || (owner == partner && owner != u32::MAX)) {
-            acc.push((patch.first_texel as u32 + j * s + i, w));
+            taps[k] = (patch.first_texel as u32 + j * s + i, w);
+            k += 1;
             total += w;
         }
     }
     if total > 0.0 {
-        for e in &mut acc[start..] {
+        for e in &mut taps[..k] {
             e.1 *= scale / total;
         }
-        return;
+        return (taps, k);
     }
-    acc.truncate(start);
     let mut best = (f64::INFINITY, 0u32);
     for j in 0..s {
         for i in 0..s {
@@ -286,7 +344,8 @@ fn sample_weights(atlas: &Atlas, tri: u32, b: [f64; 3], scale: f64, acc: &mut Ve
             }
         }
     }
-    acc.push((patch.first_texel as u32 + best.1, scale));
+    taps[0] = (patch.first_texel as u32 + best.1, scale);
+    (taps, 1)
 }
 
 /// Plain bilinear gather: the value of `image` (`width x height`, row-major, pixel centres at

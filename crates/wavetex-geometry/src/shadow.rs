@@ -9,6 +9,7 @@
 use nalgebra::{Point3, Vector3};
 
 use crate::camera::Camera;
+use crate::fastmath::floor;
 use crate::light::Light;
 use crate::mesh::Mesh;
 use crate::raster::{rasterize_depth, scan_depth, RasterParams, ScreenTri};
@@ -22,6 +23,10 @@ pub struct ShadowParams {
     pub bias_constant: f64,
     /// Slope bias factor (multiplies `tan θ`, clamped at 10), default 1.5.
     pub bias_slope: f64,
+    /// Draw only the triangles that face the light ([`RasterParams::cull_back_faces`]): the
+    /// same map for a closed, outward-oriented mesh lit from outside it, about half the work.
+    /// Default off.
+    pub cull_back_faces: bool,
 }
 
 impl Default for ShadowParams {
@@ -30,6 +35,7 @@ impl Default for ShadowParams {
             resolution: 1024,
             bias_constant: 1.0,
             bias_slope: 1.5,
+            cull_back_faces: false,
         }
     }
 }
@@ -85,6 +91,7 @@ impl ShadowMap {
                     &RasterParams {
                         samples_per_axis: 1,
                         near: 1e-6 * r,
+                        cull_back_faces: params.cull_back_faces,
                     },
                 );
                 ShadowMap {
@@ -119,15 +126,22 @@ impl ShadowMap {
                     .triangles
                     .iter()
                     .enumerate()
-                    .map(|(t, tri)| {
-                        let q = tri.map(|v| ortho(&proj, &mesh.positions[v as usize]));
-                        ScreenTri {
+                    .filter_map(|(t, tri)| {
+                        let p = tri.map(|v| mesh.positions[v as usize]);
+                        // Depth grows along `az`: a triangle faces the light when its normal
+                        // points against it.
+                        let front = (p[1] - p[0]).cross(&(p[2] - p[0])).dot(&az) < 0.0;
+                        if params.cull_back_faces && !front {
+                            return None;
+                        }
+                        let q = p.map(|v| ortho(&proj, &v));
+                        Some(ScreenTri {
                             p: q.map(|(x, y, _)| [x, y]),
                             z: q.map(|(_, _, z)| z),
                             attr: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
                             id: t as u32,
-                            front: true,
-                        }
+                            front,
+                        })
                     })
                     .collect();
                 let depth = scan_depth(&tris, res, res, 1, false);
@@ -176,7 +190,7 @@ impl ShadowMap {
         let Some((x, y, z, footprint)) = self.light_space(p) else {
             return true;
         };
-        let (xi, yi) = ((x + 0.5).floor(), (y + 0.5).floor());
+        let (xi, yi) = (floor(x + 0.5), floor(y + 0.5));
         let r = self.res as f64;
         if !(xi >= 0.0 && yi >= 0.0 && xi < r && yi < r) {
             return true;

@@ -41,3 +41,29 @@ pub fn render_texel_values(
         alpha,
     }
 }
+
+/// [`render_texel_values`] for interactive display: a visibility buffer resolved once per pixel
+/// where its sub-samples see one triangle ([`wavetex_geometry::msaa`]); views too large for one
+/// buffer are drawn by [`render_texel_values`].
+/// `params` as for [`wavetex_geometry::rasterize`] (its back-face culling included: the caller
+/// checks its conditions).
+pub fn render_texel_values_interactive(
+    mesh: &Mesh,
+    atlas: &Atlas,
+    camera: &Camera,
+    texels: &[[f32; 3]],
+    params: &RasterParams,
+) -> Rendered {
+    let n = params.samples_per_axis.max(1);
+    if !crate::view::fits_visibility_buffer(camera, n) {
+        return render_texel_values(mesh, atlas, camera, texels, n);
+    }
+    let vis = wavetex_geometry::rasterize_visibility(mesh, camera, params);
+    let (rgb, alpha) = vis.texels_to_pixels(atlas, texels);
+    Rendered {
+        width: camera.width,
+        height: camera.height,
+        rgb,
+        alpha,
+    }
+}

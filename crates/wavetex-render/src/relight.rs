@@ -10,10 +10,10 @@
 use std::borrow::Cow;
 
 use nalgebra::Point3;
-use wavetex_geometry::Light;
+use wavetex_geometry::{Light, ShadowParams};
 
 use crate::interp::{residual_weights, Condition};
-use crate::texels::{lit_mask, model_texels};
+use crate::texels::{lit_mask_where, model_texels};
 use crate::view::{ModelParts, ModelView};
 
 /// The residual of a model as the renderer reads it: per component and captured view, one value
@@ -118,14 +118,14 @@ pub fn transfer_factors(
 }
 
 /// Adds the model's residual for `cond` to `out` (one value per texel); `diffuse` is the
-/// diffuse model under `cond`, `shadow_resolution` that of the captured conditions' shadow
+/// diffuse model under `cond`, `shadow` the parameters of the captured conditions' shadow
 /// maps when a transfer is needed. With `texels`, only the flagged texels of `out` must be
 /// right (the residual of the others may be left out).
 pub fn add_residual<R: ResidualViews + ?Sized>(
     model: &ModelView<'_, R>,
     cond: &Condition,
     diffuse: &[[f32; 3]],
-    shadow_resolution: u32,
+    shadow: &ShadowParams,
     texels: Option<&[bool]>,
     out: &mut [[f32; 3]],
 ) {
@@ -136,7 +136,7 @@ pub fn add_residual<R: ResidualViews + ?Sized>(
         let captured = &model.conditions[view];
         let relit = !same_light_geometry(captured, cond, &center);
         let transfer: Option<Vec<f32>> = relit.then(|| {
-            let lit_k = lit_mask(model.mesh, model.atlas, &captured.light, shadow_resolution);
+            let lit_k = lit_mask_where(model.mesh, model.atlas, &captured.light, shadow, texels);
             let (dk, sk) = model_texels(model.atlas, model.params, captured, &lit_k);
             transfer_factors(diffuse, &dk, &sk)
         });

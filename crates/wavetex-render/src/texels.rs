@@ -10,17 +10,50 @@ use crate::interp::Condition;
 /// Per texel of `atlas`: lit by `light` (shadow map of `resolution` squared, texel position
 /// and normal tested against it) or in cast shadow.
 pub fn lit_mask(mesh: &Mesh, atlas: &Atlas, light: &Light, resolution: u32) -> Vec<bool> {
-    let map = ShadowMap::build(
+    lit_mask_where(
         mesh,
+        atlas,
         light,
         &ShadowParams {
             resolution,
             ..ShadowParams::default()
         },
-    );
+        None,
+    )
+}
+
+/// [`lit_mask`] with the shadow map's parameters, for the texels flagged in `texels` alone
+/// (the others are `false`, as if in shadow); `None` tests every texel. The flagged entries are
+/// those of [`lit_mask`] (with `shadow.cull_back_faces`, for a closed outward mesh: that option's
+/// conditions, which hold where the light is outside the mesh's bounding sphere; otherwise the
+/// back faces are drawn).
+pub fn lit_mask_where(
+    mesh: &Mesh,
+    atlas: &Atlas,
+    light: &Light,
+    shadow: &ShadowParams,
+    texels: Option<&[bool]>,
+) -> Vec<bool> {
+    let mut shadow = shadow.clone();
+    if shadow.cull_back_faces {
+        let (c, r) = mesh.bounding_sphere();
+        shadow.cull_back_faces = match light {
+            Light::Point { position, .. } => (position - c).norm() > r,
+            Light::Directional { .. } => true,
+        };
+    }
+    let map = ShadowMap::build(mesh, light, &shadow);
     let pos = atlas.texel_positions();
     let nrm = atlas.texel_normals();
-    pos.iter().zip(nrm).map(|(p, n)| map.lit(p, n)).collect()
+    match texels {
+        None => pos.iter().zip(nrm).map(|(p, n)| map.lit(p, n)).collect(),
+        Some(f) => pos
+            .iter()
+            .zip(nrm)
+            .enumerate()
+            .map(|(t, (p, n))| f.get(t) == Some(&true) && map.lit(p, n))
+            .collect(),
+    }
 }
 
 /// Diffuse and specular model radiance per texel of `atlas` for a condition, shaded with the

@@ -4,14 +4,15 @@
 
 use nalgebra::Point3;
 use wavetex_geometry::{
-    rendered_texels, texels_to_pixels, Atlas, Camera, Light, Mesh, RasterParams, RasterStrips,
+    rasterize_visibility, rendered_texels, texels_to_pixels, Atlas, Camera, Light, Mesh,
+    RasterParams, RasterStrips, ShadowParams, VISIBILITY_BYTES_PER_SAMPLE,
 };
 use wavetex_reflectance::Parameters;
 
 use crate::interp::Condition;
 use crate::raster::Rendered;
 use crate::relight::{add_residual, ResidualViews};
-use crate::texels::{lit_mask, model_texels};
+use crate::texels::{lit_mask, lit_mask_where, model_texels};
 
 /// Most bytes of sub-sample raster [`ModelView::render`] holds at once: a larger view is
 /// rasterized in strips of rows ([`RasterStrips`]), with the same samples.
@@ -26,6 +27,11 @@ pub struct RenderOptions {
     pub samples_per_axis: u32,
     /// Shadow map resolution.
     pub shadow_resolution: u32,
+    /// Skip the triangles that face away from the camera, and from the light in shadow maps
+    /// ([`RasterParams::cull_back_faces`]), where the camera (the light) is outside the mesh's
+    /// bounding sphere. Only for a closed, outward-oriented mesh ([`Mesh::is_closed_outward`]),
+    /// whose images it leaves the same but for depth ties; default off.
+    pub cull_back_faces: bool,
 }
 
 impl Default for RenderOptions {
@@ -34,6 +40,29 @@ impl Default for RenderOptions {
             residual: true,
             samples_per_axis: 4,
             shadow_resolution: 1024,
+            cull_back_faces: false,
+        }
+    }
+}
+
+impl RenderOptions {
+    /// The shadow maps' parameters.
+    pub fn shadow_params(&self) -> ShadowParams {
+        ShadowParams {
+            resolution: self.shadow_resolution,
+            cull_back_faces: self.cull_back_faces,
+            ..ShadowParams::default()
+        }
+    }
+
+    /// The view's raster parameters for `camera` of a mesh bounded by `sphere` (`(centre,
+    /// radius)`): back faces culled only with [`RenderOptions::cull_back_faces`] and the camera
+    /// outside the sphere.
+    pub fn raster_params(&self, camera: &Camera, sphere: (Point3<f64>, f64)) -> RasterParams {
+        RasterParams {
+            samples_per_axis: self.samples_per_axis.max(1),
+            cull_back_faces: self.cull_back_faces && (camera.center() - sphere.0).norm() > sphere.1,
+            ..RasterParams::default()
         }
     }
 }
@@ -115,7 +144,14 @@ impl<R: ResidualViews + ?Sized> ModelView<'_, R> {
         opts: &RenderOptions,
         texels: Option<&[bool]>,
     ) -> Vec<[f32; 3]> {
-        let lit = self.lit_mask(&cond.light, opts.shadow_resolution);
+        // Texels nobody reads are left unlit: their shading is skipped (zero).
+        let lit = lit_mask_where(
+            self.mesh,
+            self.atlas,
+            &cond.light,
+            &opts.shadow_params(),
+            texels,
+        );
         let (d, s) = model_texels(self.atlas, self.params, cond, &lit);
         let mut out: Vec<[f32; 3]> = d
             .iter()
@@ -123,7 +159,7 @@ impl<R: ResidualViews + ?Sized> ModelView<'_, R> {
             .map(|(a, b)| [a[0] + b[0], a[1] + b[1], a[2] + b[2]])
             .collect();
         if opts.residual {
-            add_residual(self, cond, &d, opts.shadow_resolution, texels, &mut out);
+            add_residual(self, cond, &d, &opts.shadow_params(), texels, &mut out);
         }
         out
     }
@@ -147,10 +183,7 @@ impl<R: ResidualViews + ?Sized> ModelView<'_, R> {
             light: *light,
             turntable_deg,
         };
-        let params = RasterParams {
-            samples_per_axis: opts.samples_per_axis.max(1),
-            ..RasterParams::default()
-        };
+        let params = opts.raster_params(camera, self.mesh.bounding_sphere());
         let strips = RasterStrips::new(self.mesh, camera, &params, RASTER_STRIP_BYTES);
         // Pass 1: the texels the view reads (a strip at a time; one strip is kept for pass 2).
         let mut visible = vec![false; self.atlas.texel_count];
@@ -184,4 +217,50 @@ impl<R: ResidualViews + ?Sized> ModelView<'_, R> {
             alpha,
         }
     }
+
+    /// [`ModelView::render`] for interactive display (the viewer): the view rasterized into a
+    /// visibility buffer and each pixel whose sub-samples see one triangle shaded once
+    /// ([`wavetex_geometry::msaa`]); the same coverage, and colours within a texel's variation
+    /// of [`ModelView::render`]'s, about twice as fast. A view whose visibility buffer would
+    /// exceed [`RASTER_STRIP_BYTES`] is drawn by [`ModelView::render`].
+    pub fn render_interactive(
+        &self,
+        camera: &Camera,
+        light: &Light,
+        turntable_deg: Option<f64>,
+        opts: &RenderOptions,
+    ) -> Rendered {
+        let n = opts.samples_per_axis.max(1);
+        if !fits_visibility_buffer(camera, n) {
+            return self.render(camera, light, turntable_deg, opts);
+        }
+        let cond = Condition {
+            camera_center: camera.center(),
+            light: *light,
+            turntable_deg,
+        };
+        let vis = rasterize_visibility(
+            self.mesh,
+            camera,
+            &opts.raster_params(camera, self.mesh.bounding_sphere()),
+        );
+        let visible = vis.rendered_texels(self.atlas);
+        let texels = self.texel_values_where(&cond, opts, Some(&visible));
+        let (rgb, alpha) = vis.texels_to_pixels(self.atlas, &texels);
+        Rendered {
+            width: camera.width,
+            height: camera.height,
+            rgb,
+            alpha,
+        }
+    }
+}
+
+/// Whether a [`wavetex_geometry::VisibilityBuffer`] of `camera` with `n x n` sub-samples stays
+/// within [`RASTER_STRIP_BYTES`].
+pub(crate) fn fits_visibility_buffer(camera: &Camera, n: u32) -> bool {
+    (camera.pixel_count() as u64)
+        .saturating_mul(u64::from(n) * u64::from(n))
+        .saturating_mul(VISIBILITY_BYTES_PER_SAMPLE)
+        <= RASTER_STRIP_BYTES
 }

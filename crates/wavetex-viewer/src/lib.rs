@@ -165,6 +165,9 @@ pub struct Viewer {
     turntable: Turntable,
     defaults: ViewQuery,
     params: ViewerParams,
+    /// Whether the mesh is closed and outward ([`wavetex_geometry::Mesh::is_closed_outward`]):
+    /// then frames skip back faces.
+    closed: bool,
 }
 
 impl Viewer {
@@ -240,7 +243,9 @@ impl Viewer {
             width: w,
             height: h,
         };
+        let closed = model.mesh.is_closed_outward();
         Ok(Viewer {
+            closed,
             model,
             name,
             base,
@@ -267,6 +272,7 @@ impl Viewer {
             residual: mode == Mode::Full,
             samples_per_axis: self.params.samples_per_axis,
             shadow_resolution: self.params.shadow_resolution,
+            cull_back_faces: self.closed,
         }
     }
 
@@ -302,14 +308,20 @@ impl Viewer {
         let (camera, light, deg) = self.condition(q);
         let opts = self.render_options(q.mode);
         match q.mode {
-            Mode::Full | Mode::Model => self.model.render(&camera, &light, deg, &opts),
+            Mode::Full | Mode::Model => self.model.render_interactive(&camera, &light, deg, &opts),
             Mode::Diffuse | Mode::Specular => {
                 let cond = wavetex_render::Condition {
                     camera_center: camera.center(),
                     light,
                     turntable_deg: deg,
                 };
-                let lit = self.model.lit_mask(&light, opts.shadow_resolution);
+                let lit = wavetex_render::lit_mask_where(
+                    &self.model.mesh,
+                    &self.model.atlas,
+                    &light,
+                    &opts.shadow_params(),
+                    None,
+                );
                 let (d, s) = wavetex::model::model_texels(
                     &self.model.atlas,
                     &self.model.params,
@@ -317,12 +329,12 @@ impl Viewer {
                     &lit,
                 );
                 let texels = if q.mode == Mode::Diffuse { d } else { s };
-                wavetex::model::render_texel_values(
+                wavetex::model::render_texel_values_interactive(
                     &self.model.mesh,
                     &self.model.atlas,
                     &camera,
                     &texels,
-                    opts.samples_per_axis,
+                    &opts.raster_params(&camera, self.model.mesh.bounding_sphere()),
                 )
             }
         }

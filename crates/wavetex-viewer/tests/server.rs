@@ -206,12 +206,16 @@ fn page_info_and_renders_match_the_renderer() {
             .expect("PNG decodes")
             .to_rgb8();
         assert_eq!((got.width(), got.height()), (q.width, q.height), "{query}");
-        // Expected: Model::render (or the component) for the same camera and light.
+        // Expected: Model::render, what `wavetex render` draws (all faces, every sub-sample
+        // shaded), or the component, for the same camera and light.
         let (camera, light, deg) = expected.condition(&q);
         assert_eq!((camera.width, camera.height), (q.width, q.height));
         let want = if matches!(q.mode, Mode::Full | Mode::Model) {
-            f.model
-                .render(&camera, &light, deg, &expected.render_options(q.mode))
+            let opts = wavetex::RenderOptions {
+                cull_back_faces: false,
+                ..expected.render_options(q.mode)
+            };
+            f.model.render(&camera, &light, deg, &opts)
         } else {
             expected.render(&q)
         };

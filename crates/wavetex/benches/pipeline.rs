@@ -145,6 +145,31 @@ fn benches(c: &mut Criterion) {
             })
         });
     }
+    // The viewer's frames (`Model::render_interactive`): visibility buffer, one lookup per
+    // pixel and triangle, back faces skipped when the mesh is closed; shadow maps of 512 (the
+    // exact renders' case above) and 1024 (the viewer's default).
+    let closed = model.mesh.is_closed_outward();
+    for shadow in [512u32, 1024] {
+        let opts = RenderOptions {
+            samples_per_axis: 2,
+            shadow_resolution: shadow,
+            cull_back_faces: closed,
+            ..RenderOptions::default()
+        };
+        g.bench_function(
+            format!("render_512_one_core_2x2_shadow{shadow}_interactive"),
+            |b| {
+                b.iter(|| {
+                    one.install(|| {
+                        model
+                            .render_interactive(&cam, &v.light, v.turntable_deg, &opts)
+                            .alpha
+                            .len()
+                    })
+                })
+            },
+        );
+    }
     // Timing splits of the 2 x 2 case: shadow test, model shading, rasterization, splat.
     let opts = RenderOptions {
         samples_per_axis: 2,

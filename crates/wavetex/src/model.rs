@@ -153,7 +153,10 @@ pub struct Meta {
     pub summary: serde_json::Value,
 }
 
-pub use wavetex_render::{lit_mask, model_texels, render_texel_values, RenderOptions, Rendered};
+pub use wavetex_render::{
+    lit_mask, model_texels, render_texel_values, render_texel_values_interactive, RenderOptions,
+    Rendered,
+};
 
 /// A decoded model.
 #[derive(Debug, Clone)]
@@ -586,6 +589,19 @@ impl Model {
         opts: &RenderOptions,
     ) -> Rendered {
         self.view().render(camera, light, turntable_deg, opts)
+    }
+
+    /// Renders the model for interactive display ([`ModelView::render_interactive`]: the
+    /// coverage of [`Model::render`], each pixel inside one triangle shaded once).
+    pub fn render_interactive(
+        &self,
+        camera: &Camera,
+        light: &Light,
+        turntable_deg: Option<f64>,
+        opts: &RenderOptions,
+    ) -> Rendered {
+        self.view()
+            .render_interactive(camera, light, turntable_deg, opts)
     }
 }
 
