@@ -19,6 +19,39 @@ pub enum ScanCommand {
     Align(AlignArgs),
     /// Fuse aligned scans into one watertight mesh (TSDF + marching tetrahedra), written as PLY.
     Merge(MergeArgs),
+    /// Cameras of a capture's views from the aligned scans, the colour camera's calibration and
+    /// its mount on the range sensor (the paper's section 2.4): writes capture.json with every
+    /// `views[i].camera` filled in from the view's `turntable_deg`.
+    Cameras(CamerasArgs),
+}
+
+/// `wavetex scan cameras`.
+#[derive(Debug, Args)]
+pub struct CamerasArgs {
+    /// Aligned scans: the output of `wavetex scan align` (scans.json's schema with
+    /// `sensor_to_world` filled in).
+    pub aligned: PathBuf,
+    /// The colour camera's calibration: the output of `wavetex calibrate` (its fx, fy, cx, cy,
+    /// width and height become every view's intrinsics).
+    #[arg(long)]
+    pub calibration: PathBuf,
+    /// The colour camera's pose relative to the range sensor: a JSON file
+    /// `{"camera_from_sensor": [[r00, r01, r02, tx], ..., [0, 0, 0, 1]]}` (row-major, rigid,
+    /// sensor coordinates to camera coordinates; docs/GEOMETRY.md says how to measure it).
+    #[arg(long)]
+    pub mount: PathBuf,
+    /// The capture whose views get cameras (a folder holding capture.json, or the file); every
+    /// view needs its `turntable_deg`, in the scans' turntable readings.
+    #[arg(long)]
+    pub capture: PathBuf,
+    /// Output capture.json: the input with each `views[i].camera` replaced, all else as read.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Accept a calibration with lens distortion: the capture's photographs are then undistorted
+    /// with it already (`wavetex calibrate --undistort`, or `calibrate::undistort_image`), as
+    /// capture cameras have none.
+    #[arg(long)]
+    pub undistorted: bool,
 }
 
 /// `wavetex mesh ...`.
@@ -152,7 +185,137 @@ pub fn run(cmd: ScanCommand) -> anyhow::Result<()> {
     match cmd {
         ScanCommand::Align(a) => align_cmd(a),
         ScanCommand::Merge(a) => merge_cmd(a),
+        ScanCommand::Cameras(a) => cameras_cmd(a),
     }
+}
+
+/// The aligned poses (`sensor_to_world`) and turntable readings of an aligned scans file, each
+/// missing or invalid pose an error naming its field.
+fn aligned_poses(
+    path: &Path,
+    aligned: &ScansFile,
+) -> anyhow::Result<(Vec<nalgebra::Isometry3<f64>>, Vec<f64>)> {
+    let mut poses = Vec::with_capacity(aligned.scans.len());
+    for (k, e) in aligned.scans.iter().enumerate() {
+        let m = e.sensor_to_world.with_context(|| {
+            format!(
+                "{}: scans[{k}].sensor_to_world missing (run `wavetex scan align`)",
+                path.display()
+            )
+        })?;
+        let p = wavetex_scan::io::matrix_to_isometry(&m).map_err(|msg| {
+            anyhow::anyhow!("{}: scans[{k}].sensor_to_world: {msg}", path.display())
+        })?;
+        if e.residual.as_ref().is_some_and(|r| !r.converged) {
+            eprintln!(
+                "warning: scan {k} ({}) did not converge in the alignment; its guess is used",
+                e.file
+            );
+        }
+        poses.push(p);
+    }
+    Ok((
+        poses,
+        aligned.scans.iter().map(|e| e.turntable_deg).collect(),
+    ))
+}
+
+/// A JSON file's value, errors naming the file.
+fn read_json(path: &Path) -> anyhow::Result<serde_json::Value> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_slice(&bytes).with_context(|| format!("{}: not valid JSON", path.display()))
+}
+
+fn cameras_cmd(a: CamerasArgs) -> anyhow::Result<()> {
+    let aligned = ScansFile::load(&a.aligned)?;
+    let (poses, degs) = aligned_poses(&a.aligned, &aligned)?;
+    let cal: wavetex_scan::calibrate::Calibration =
+        serde_json::from_value(read_json(&a.calibration)?).with_context(|| {
+            format!(
+                "{}: not a calibration (the output of `wavetex calibrate`)",
+                a.calibration.display()
+            )
+        })?;
+    let intr = cal.camera;
+    let distorted = [intr.k1, intr.k2, intr.p1, intr.p2]
+        .iter()
+        .any(|&v| v != 0.0);
+    if distorted && !a.undistorted {
+        anyhow::bail!(
+            "{}: the camera has lens distortion (k1 {}, k2 {}, p1 {}, p2 {}) and capture cameras have \
+             none: undistort the capture's photographs with this calibration (`wavetex calibrate \
+             --undistort`) and pass --undistorted",
+            a.calibration.display(),
+            intr.k1,
+            intr.k2,
+            intr.p1,
+            intr.p2
+        );
+    }
+    let mount = read_json(&a.mount)?;
+    let m: [[f64; 4]; 4] = serde_json::from_value(
+        mount
+            .get("camera_from_sensor")
+            .cloned()
+            .with_context(|| format!("{}: camera_from_sensor missing", a.mount.display()))?,
+    )
+    .with_context(|| {
+        format!(
+            "{}: camera_from_sensor: a 4 x 4 array of numbers",
+            a.mount.display()
+        )
+    })?;
+    let camera_from_sensor = wavetex_scan::io::matrix_to_isometry(&m)
+        .map_err(|msg| anyhow::anyhow!("{}: camera_from_sensor: {msg}", a.mount.display()))?;
+    let capture_json = wavetex::eval::capture_json(&a.capture);
+    let mut capture = read_json(&capture_json)?;
+    let views = capture
+        .get_mut("views")
+        .and_then(|v| v.as_array_mut())
+        .with_context(|| format!("{}: views[] missing", capture_json.display()))?;
+    let mut view_degs = Vec::with_capacity(views.len());
+    for (i, v) in views.iter().enumerate() {
+        let d = v
+            .get("turntable_deg")
+            .and_then(serde_json::Value::as_f64)
+            .filter(|d| d.is_finite())
+            .with_context(|| {
+                format!(
+                    "{}: views[{i}].turntable_deg: a finite number is needed to place the view's camera",
+                    capture_json.display()
+                )
+            })?;
+        view_degs.push(d);
+    }
+    let cams = wavetex_scan::relate::capture_cameras(
+        &poses,
+        &degs,
+        &camera_from_sensor,
+        &intr,
+        &view_degs,
+    )?;
+    for (v, c) in views.iter_mut().zip(&cams) {
+        v["camera"] = serde_json::json!({
+            "width": c.width,
+            "height": c.height,
+            "fx": c.fx,
+            "fy": c.fy,
+            "cx": c.cx,
+            "cy": c.cy,
+            "world_to_camera": wavetex_scan::io::isometry_to_matrix(&c.world_to_camera),
+        });
+    }
+    let n = cams.len();
+    write_atomic(&a.output, &serde_json::to_vec_pretty(&capture)?)?;
+    println!(
+        "{n} view cameras ({}x{}, fx {:.2}) from {} aligned scans -> {}",
+        intr.width,
+        intr.height,
+        intr.fx,
+        poses.len(),
+        a.output.display()
+    );
+    Ok(())
 }
 
 fn align_cmd(a: AlignArgs) -> anyhow::Result<()> {
@@ -210,25 +373,7 @@ fn merge_cmd(a: MergeArgs) -> anyhow::Result<()> {
             scans.len()
         );
     }
-    let mut poses = Vec::with_capacity(scans.len());
-    for (k, e) in aligned.scans.iter().enumerate() {
-        let m = e.sensor_to_world.with_context(|| {
-            format!(
-                "{}: scans[{k}].sensor_to_world missing (run `wavetex scan align`)",
-                a.poses.display()
-            )
-        })?;
-        let p = wavetex_scan::io::matrix_to_isometry(&m).map_err(|msg| {
-            anyhow::anyhow!("{}: scans[{k}].sensor_to_world: {msg}", a.poses.display())
-        })?;
-        if e.residual.as_ref().is_some_and(|r| !r.converged) {
-            eprintln!(
-                "warning: scan {k} ({}) did not converge in the alignment; merged at its guess",
-                e.file
-            );
-        }
-        poses.push(p);
-    }
+    let (poses, _) = aligned_poses(&a.poses, &aligned)?;
     let params = MergeParams {
         voxel: a.voxel.unwrap_or(0.0),
         ..MergeParams::default()

@@ -40,7 +40,11 @@ fn cameras(n: usize, w: u32, h: u32, seed: u64) -> Vec<Camera> {
                 h,
                 rng.random_range(0.8..1.6) * f64::from(w),
                 Point3::new(d * a.cos(), y, d * a.sin()),
-                Point3::new(rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2), 0.0),
+                Point3::new(
+                    rng.random_range(-0.2..0.2),
+                    rng.random_range(-0.2..0.2),
+                    0.0,
+                ),
                 Vector3::y(),
             )
         })
@@ -218,7 +222,13 @@ fn the_resolve_matches_texels_to_pixels_in_coverage_and_within_a_texel_in_colour
     let smooth = smooth_texels(&atlas);
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let noise: Vec<[f32; 3]> = (0..atlas.texel_count)
-        .map(|_| [rng.random::<f32>(), rng.random::<f32>(), rng.random::<f32>()])
+        .map(|_| {
+            [
+                rng.random::<f32>(),
+                rng.random::<f32>(),
+                rng.random::<f32>(),
+            ]
+        })
         .collect();
     for (k, cam) in cams.iter().enumerate() {
         let raster = rasterize(&mesh, cam, &params(2, false));

@@ -45,6 +45,9 @@ fn main() {
         for i in 0..frames {
             let mut q = q0;
             q.azimuth += step * i as f64;
+            if std::env::var("RELIT").is_ok() {
+                q.light_azimuth += 30.0;
+            }
             let t = Instant::now();
             let r = viewer.render(&q);
             times.push(t.elapsed().as_secs_f64() * 1e3);
