@@ -866,9 +866,21 @@ fn metashape_round_trip_within_1e9() {
         translation: Vector3::new(3.5, -12.25, 7.0),
         scale: 2.75,
     };
-    for transform in [None, Some(&chunk)] {
+    // Chunk rotations of a half turn and near one, where an iterative nearest-rotation from
+    // the identity fails to converge.
+    let half_turn = ChunkTransform {
+        rotation: Rotation3::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI),
+        translation: Vector3::new(-1.0, 2.0, 0.5),
+        scale: 1.0,
+    };
+    let near_half = ChunkTransform {
+        rotation: Rotation3::from_scaled_axis(Vector3::new(0.3, 0.2, -0.9).normalize() * 3.1),
+        translation: Vector3::zeros(),
+        scale: 0.5,
+    };
+    for transform in [None, Some(&chunk), Some(&half_turn), Some(&near_half)] {
         let xml = metashape::to_xml(&cams, transform);
-        if transform.is_some() {
+        if transform == Some(&chunk) {
             assert!(
                 xml.contains("<scale locked=\"false\">2.75</scale>"),
                 "{xml}"

@@ -155,7 +155,10 @@ impl Rig {
         let r = f.cross(&Vector3::y()).normalize();
         let d = f.cross(&r);
         let m = Matrix3::from_rows(&[r.transpose(), d.transpose(), f.transpose()]);
-        let rotation = UnitQuaternion::from_matrix(&m);
+        // `m` is orthonormal by construction: taken as it is (`UnitQuaternion::from_matrix`
+        // searches for the nearest rotation from the identity and stopped there at a half turn,
+        // which turned the 180-degree view's camera away from the object).
+        let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
         let t = -(rotation * center.coords);
         let world_to_camera = Isometry3::from_parts(Translation3::from(t), rotation);
         let half = (self.fov_deg.to_radians() / 2.0).tan();
@@ -206,4 +209,53 @@ pub fn ggx_lobe(
     let vh = v.dot(&h).clamp(0.0, 1.0);
     let fresnel = f0 + (1.0 - f0) * (1.0 - vh).powi(5);
     d * fresnel / f0.max(1e-6) / cos_r.max(wavetex_reflectance::model::MIN_COS_R)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every turntable view's camera looks at the target with the look-at basis (right, down,
+    /// forward), whatever the angle: the rotation must be the basis itself, also near a half
+    /// turn from the identity (the views facing the world's -z are 165 degrees from it at the
+    /// default elevation).
+    #[test]
+    fn rig_cameras_have_the_look_at_rotation_at_every_angle() {
+        for rig in [
+            Rig::default(),
+            Rig {
+                elevation_deg: 0.0,
+                ..Rig::default()
+            },
+            Rig {
+                elevation_deg: -30.0,
+                ..Rig::default()
+            },
+        ] {
+            for k in 0..=720 {
+                let deg = f64::from(k) * 0.5;
+                let (cam, _) = rig.view(deg, 0.0);
+                let center = cam.center();
+                let f = (Point3::origin() - center).normalize();
+                let r = f.cross(&Vector3::y()).normalize();
+                let d = f.cross(&r);
+                let got = cam.world_to_camera.rotation.to_rotation_matrix();
+                let m = got.matrix();
+                for (row, want) in [r, d, f].iter().enumerate() {
+                    let err = (m.row(row).transpose() - want).norm();
+                    assert!(
+                        err < 1e-9,
+                        "elevation {}, {deg} deg: row {row} off by {err}",
+                        rig.elevation_deg
+                    );
+                }
+                let (u, v, _) = cam.project(&Point3::origin()).expect("target in front");
+                let c = (f64::from(cam.width) - 1.0) / 2.0;
+                assert!(
+                    (u - c).abs() < 1e-6 && (v - c).abs() < 1e-6,
+                    "{deg}: {u} {v}"
+                );
+            }
+        }
+    }
 }
