@@ -39,15 +39,27 @@ pub struct ViewArgs {
     pub max_memory: u64,
 }
 
+/// Largest estimated whole decode `view` starts with (about 2.5-3 s to decode on this project's
+/// 2-core machine: spot-36 at keep 2, 73 MB estimated, decodes in 0.76 s; a 116,598-texel,
+/// 72-view model, 594 MB estimated, in 5.3-6.6 s); a larger model is viewed with its residual
+/// on demand.
+const VIEW_WHOLE_DECODE_BYTES: u64 = 256 << 20;
+
 pub fn run(args: ViewArgs) -> anyhow::Result<()> {
-    let model = Model::open_params(
-        &args.model,
-        // A viewer renders frames without end: the residual decoded whole when that fits the
-        // budget (each frame then blends decoded views: 0.1 ms against 3 ms per frame, and
-        // 15-20 ms each time a new captured view comes in, on demand), else on demand.
-        &DecodeParams::for_rendering(limits_for(args.max_memory), usize::MAX),
-    )
-    .with_context(|| format!("reading model {}", args.model.display()))?;
+    let limits = limits_for(args.max_memory);
+    let open = |params: &DecodeParams| {
+        Model::open_params(&args.model, params)
+            .with_context(|| format!("reading model {}", args.model.display()))
+    };
+    let mut model = open(&DecodeParams::on_demand(limits))?;
+    // A viewer renders frames without end: the residual decoded whole when that fits the budget
+    // and stays quick to decode (each frame then blends decoded views: 0.1 ms, against 3 ms per
+    // frame and 15-20 ms each time a new captured view comes in on demand), else on demand.
+    if wavetex::model::whole_decode_estimate(&model.meta)
+        <= limits.max_alloc.min(VIEW_WHOLE_DECODE_BYTES)
+    {
+        model = open(&DecodeParams::for_rendering(limits, usize::MAX))?;
+    }
     let base = match &args.views {
         None => None,
         Some(p) => {

@@ -2,6 +2,12 @@
 //! then a drag (the azimuth stepped by `STEP` degrees per frame).
 //!
 //! `cargo run --release -p wavetex-viewer --example frame_time -- MODEL.wtex [FRAMES] [STEP]`
+//!
+//! Also printed: the stage split of the default view, and the interactive path against the exact
+//! one (time, 8-bit RMSE over the object, coverage asserted equal). Environment: `SHADOW` (the
+//! viewer's shadow map resolution, default 512), `REF_SHADOW` (the exact reference's), `RELIT`
+//! (the light moved by 30 degrees in the drag), `ONDEMAND` (the residual on demand instead of
+//! whole), `STAGE=vis|resolve|raster|shadow` (loop one stage, for a profiler).
 
 use std::time::Instant;
 
@@ -97,18 +103,18 @@ fn main() {
             std::hint::black_box(view.lit_mask(&light, opts.shadow_resolution).len());
         });
         let lit = view.lit_mask(&light, opts.shadow_resolution);
+        let shadow_map = || {
+            wavetex_geometry::ShadowMap::build(
+                mesh,
+                &light,
+                &wavetex_geometry::ShadowParams {
+                    resolution: opts.shadow_resolution,
+                    ..Default::default()
+                },
+            )
+        };
         time("shadow map build", &mut || {
-            std::hint::black_box(
-                wavetex_geometry::ShadowMap::build(
-                    mesh,
-                    &light,
-                    &wavetex_geometry::ShadowParams {
-                        resolution: opts.shadow_resolution,
-                        ..Default::default()
-                    },
-                )
-                .resolution(),
-            );
+            std::hint::black_box(shadow_map().resolution());
         });
         time("model_texels", &mut || {
             std::hint::black_box(
@@ -148,17 +154,7 @@ fn main() {
                         std::hint::black_box(vb.texels_to_pixels(atlas, &texels).1.len());
                     }
                     "shadow" => {
-                        std::hint::black_box(
-                            wavetex_geometry::ShadowMap::build(
-                                mesh,
-                                &light,
-                                &wavetex_geometry::ShadowParams {
-                                    resolution: opts.shadow_resolution,
-                                    ..Default::default()
-                                },
-                            )
-                            .resolution(),
-                        );
+                        std::hint::black_box(shadow_map().resolution());
                     }
                     "raster" => {
                         std::hint::black_box(

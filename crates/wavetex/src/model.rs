@@ -647,6 +647,16 @@ pub fn meta_decode_estimate(meta: &Meta, components: u64) -> u64 {
     )
 }
 
+/// [`meta_decode_estimate`] of the whole decode ([`ResidualDecode::Whole`]) with the residual
+/// components `meta` declares.
+pub fn whole_decode_estimate(meta: &Meta) -> u64 {
+    let components = match meta.residual {
+        ResidualMode::Separate => 2,
+        ResidualMode::Unfiltered => 1,
+    };
+    meta_decode_estimate(meta, components)
+}
+
 /// Bytes of one shadow map of the display domain's reference values (0 for a linear residual).
 fn reference_shadow_map_bytes(meta: &Meta) -> u64 {
     if meta.residual_domain == ResidualDomain::Linear {
