@@ -319,7 +319,8 @@ impl VisibilityBuffer {
                         let cf = f64::from(c);
                         let (mx, my) = (f64::from(si) / cf, f64::from(sj) / cf);
                         if !add(&mut px, k, bx + mx, by + my, cf * inv) {
-                            // No barycentrics at the centroid (degenerate): per sub-sample.
+                            // No patch coordinates at the centroid (`d` not positive: a
+                            // degenerate triangle): per sub-sample.
                             for (s, _) in samples.iter().enumerate().filter(|(_, &h)| h == k) {
                                 let (i, j) = (s as u32 % n, s as u32 / n);
                                 add(&mut px, k, bx + f64::from(i), by + f64::from(j), inv);

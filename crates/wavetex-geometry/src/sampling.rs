@@ -13,7 +13,7 @@
 
 use rayon::prelude::*;
 
-use crate::atlas::{bary_to_uv, Atlas};
+use crate::atlas::{bary_to_uv, Atlas, TriSlot};
 use crate::camera::Camera;
 use crate::fastmath::floor;
 use crate::raster::{is_visible_with, Raster};
@@ -261,7 +261,7 @@ pub(crate) fn sample_taps(
 ) -> ([(u32, f64); 4], usize) {
     let slot = *atlas.triangle_slot(tri as usize);
     let (u, v) = bary_to_uv(&slot, b);
-    uv_taps(atlas, &PatchOf::new(atlas, tri), u, v, scale)
+    uv_taps(atlas, &PatchOf::in_slot(atlas, tri, &slot), u, v, scale)
 }
 
 /// A triangle's place in its patch, for [`uv_taps`].
@@ -277,7 +277,12 @@ impl PatchOf {
     /// Triangle `tri` of `atlas`.
     #[inline]
     pub(crate) fn new(atlas: &Atlas, tri: u32) -> PatchOf {
-        let slot = *atlas.triangle_slot(tri as usize);
+        Self::in_slot(atlas, tri, atlas.triangle_slot(tri as usize))
+    }
+
+    /// Triangle `tri`, whose slot `slot` the caller has read already.
+    #[inline]
+    pub(crate) fn in_slot(atlas: &Atlas, tri: u32, slot: &TriSlot) -> PatchOf {
         let patch = atlas.patches[slot.patch as usize];
         let partner = if slot.joined {
             patch.tris[1 - slot.slot as usize]
