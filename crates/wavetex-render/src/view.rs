@@ -221,7 +221,7 @@ impl<R: ResidualViews + ?Sized> ModelView<'_, R> {
     /// [`ModelView::render`] for interactive display (the viewer): the view rasterized into a
     /// visibility buffer and each pixel whose sub-samples see one triangle shaded once
     /// ([`wavetex_geometry::msaa`]); the same coverage, and colours within a texel's variation
-    /// of [`ModelView::render`]'s, about twice as fast. A view whose visibility buffer would
+    /// of [`ModelView::render`]'s, about three times as fast (docs/RESULTS.md, "Viewer frames"). A view whose visibility buffer would
     /// exceed [`RASTER_STRIP_BYTES`] is drawn by [`ModelView::render`].
     pub fn render_interactive(
         &self,

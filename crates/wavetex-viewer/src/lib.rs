@@ -3,8 +3,10 @@
 //! A small HTTP server ([`Server`], on `tiny_http`) bound to the loopback address serves one
 //! self-contained page ([`PAGE`]: drag to turn, sliders for the light and the distance,
 //! toggles for the rendering mode, the file's size and the nearest captured view) and renders
-//! each frame with the Rust renderer: [`Viewer::render`] is [`wavetex::Model::render`] (the
-//! code path of `wavetex render`) for the camera and light of a [`ViewQuery`].
+//! each frame with the Rust renderer: [`Viewer::render`] is [`wavetex::Model::render_interactive`]
+//! (the coverage of `wavetex render`, one texel lookup per pixel and triangle, back faces
+//! skipped when the mesh is closed; within 8-bit RMSE 1 of [`wavetex::Model::render`]) for the
+//! camera and light of a [`ViewQuery`].
 //!
 //! - Camera: an azimuth, elevation and distance about the model's turntable
 //!   ([`wavetex_render::Turntable`], whose module gives the conventions); the camera is the
@@ -303,7 +305,7 @@ impl Viewer {
         (camera, light, self.turntable.turntable_deg(q.azimuth))
     }
 
-    /// Renders `q` with the Rust renderer.
+    /// Renders `q` with the Rust renderer's interactive path (module doc).
     pub fn render(&self, q: &ViewQuery) -> Rendered {
         let (camera, light, deg) = self.condition(q);
         let opts = self.render_options(q.mode);
