@@ -101,11 +101,24 @@ impl From<LayoutArg> for wavetex::Layout {
 /// Where the shading normals come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum NormalsArg {
+    /// The photometric estimate when it claims shape the mesh lacks (median deviation of 1
+    /// degree or more) and predicts held-out views better than the mesh normals, else the
+    /// mesh's normals.
+    Auto,
     /// The mesh's interpolated normals (the paper's model).
     Mesh,
     /// Estimated per texel from the diffuse photographs (photometric stereo with the known
     /// lights) and stored in the file as a normal map.
     Photometric,
+}
+
+/// Which directions of the normal the photometric estimate refines.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum NormalRefineArg {
+    /// Those in which the texel's lights vary (`NormalParams::constrained`).
+    Varied,
+    /// All, with weak regularization (`NormalParams::default`).
+    All,
 }
 
 /// Which specular lobe to fit.
@@ -145,12 +158,21 @@ pub struct ShadingArgs {
     /// Specular lobe fitted and stored in the file.
     #[arg(long, value_enum, default_value = "ts")]
     pub specular: SpecularArg,
-    /// Shading normals: the mesh's, or estimated per texel from the photographs.
-    #[arg(long, value_enum, default_value = "mesh")]
+    /// Shading normals: the mesh's, estimated per texel from the photographs (for a mesh
+    /// coarser than the object: scans, decimated or photogrammetry meshes), or the estimate
+    /// where a check says the mesh is coarser than the object (auto).
+    #[arg(long, value_enum, default_value = "auto")]
     pub normals: NormalsArg,
-    /// Quantizer step of the normal map, in slope units (0.02 is about 1.1 degrees).
-    #[arg(long, default_value_t = 0.04)]
-    pub normal_step: f32,
+    /// Which directions the photometric estimate refines: only those in which a texel's lights
+    /// vary (on a turntable, the normal keeps the mesh's tilt along the axis, where a coat or
+    /// light between parts would bias it), or all (a Lambertian surface lit from several
+    /// elevations).
+    #[arg(long, value_enum, default_value = "varied")]
+    pub normal_refine: NormalRefineArg,
+    /// Quantizer step of the normal map, in slope units (0.02 is about 1.1 degrees); by default
+    /// 0.08 at keep 2, scaled with the keep as the parameter maps' steps are.
+    #[arg(long)]
+    pub normal_step: Option<f32>,
     /// Bake the shading normals from this finer mesh of the object (OBJ or PLY, in the
     /// capture's frame) into the file's normal map; the capture's mesh stays the file's mesh.
     #[arg(long, value_name = "MESH", conflicts_with = "normals")]
@@ -165,11 +187,14 @@ pub struct ShadingArgs {
 impl ShadingArgs {
     /// Sets the normal options of `p`.
     pub fn apply(&self, p: &mut BuildParams) -> anyhow::Result<()> {
-        if !(self.normal_step.is_finite() && self.normal_step > 0.0 && self.normal_step <= 1.0) {
-            anyhow::bail!("--normal-step: must be in (0, 1], got {}", self.normal_step);
+        if let Some(step) = self.normal_step {
+            if !(step.is_finite() && step > 0.0 && step <= 1.0) {
+                anyhow::bail!("--normal-step: must be in (0, 1], got {step}");
+            }
         }
         p.normals = match (&self.normals_from, self.normals) {
             (Some(path), _) => wavetex::NormalSource::Baked(path.clone()),
+            (None, NormalsArg::Auto) => wavetex::NormalSource::Auto,
             (None, NormalsArg::Mesh) => wavetex::NormalSource::Mesh,
             (None, NormalsArg::Photometric) => wavetex::NormalSource::Photometric,
         };
@@ -193,6 +218,10 @@ impl ShadingArgs {
                 self.coat_ior
             );
         }
+        p.normal_estimate = match self.normal_refine {
+            NormalRefineArg::Varied => wavetex::NormalParams::constrained(),
+            NormalRefineArg::All => wavetex::NormalParams::default(),
+        };
         p.normal_estimate.fresnel_ior = self.coat_ior;
         p.fit.specular = match self.specular {
             SpecularArg::Ts => wavetex::SpecularModel::TorranceSparrow,
@@ -407,7 +436,26 @@ pub fn print_build_summary(output: &std::path::Path, r: &wavetex::BuildReport, k
         r.texels, r.fit.fitted, r.fit.interpolated, r.fit.unobserved
     );
     if let Some(n) = &r.normals {
+        if let Some(a) = &n.auto {
+            let holdout = a.holdout.map_or(String::new(), |h| {
+                format!(
+                    ", held-out views predicted with {:.3} of the mesh normals' error",
+                    h.ratio()
+                )
+            });
+            println!(
+                "  normals (auto): estimate {:.2} deg from the mesh (median){holdout}: {}",
+                a.deviation_median_deg,
+                if a.photometric {
+                    "estimate taken"
+                } else {
+                    "mesh normals kept"
+                }
+            );
+        }
+        let mapped = n.auto.as_ref().is_none_or(|a| a.photometric);
         match &n.estimate {
+            _ if !mapped => {}
             Some(e) => println!(
                 "  normals: photometric, {:.1}% of texels refined (median {:.1} deg from the mesh), \
                  {:.1}% fell back to the mesh normal, {} unobserved",

@@ -32,12 +32,14 @@
 //!
 //! → [`Parameters`] (`kd`, `ks`, `sigma`, [`TexelStatus`]) and a [`FitReport`].
 //! [`estimate_normals`] ([`normals`]) refines the per-texel normals jointly with `K_d` by
-//! photometric stereo, for the fit to use instead of the mesh normals.
+//! photometric stereo, for the fit to use instead of the mesh normals; [`holdout_errors`]
+//! ([`holdout`]) checks on views it was not fitted to whether the estimate predicts them better.
 //! [`shade_texels`] predicts diffuse and specular per texel for any view; [`model_rmse`] and
 //! [`rmse`] compare predictions with observations.
 
 mod diffuse;
 mod driver;
+pub mod holdout;
 pub mod input;
 pub mod interpolate;
 pub mod model;
@@ -49,6 +51,7 @@ pub mod report;
 pub mod specular;
 
 pub use driver::{estimate_noise, fit};
+pub use holdout::{holdout_errors, HoldoutErrors};
 pub use input::{FitError, FitInput, TexelGraph, ViewCondition};
 pub use model::{
     ggx_geom, ggx_lobe_dt, irradiance, lambert, specular_geom, specular_lobe, torrance_sparrow,

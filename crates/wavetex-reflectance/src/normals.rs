@@ -33,6 +33,19 @@
 //! normal. `K_d` then follows per channel in closed form for the chosen normal (the same
 //! weighted least squares as [`crate::fit`]), with the final robust weights.
 //!
+//! # Directions the lights do not constrain
+//!
+//! On a turntable every light a texel sees lies at about one elevation in the object's frame:
+//! the light directions sweep an arc around the rotation axis. Across the axis, `N . L` varies
+//! over the arc and fixes the normal; along it, the tilt changes only the mean level of the
+//! observations, the same as `rho` and as any fall-off the Lambertian model lacks (a coat's
+//! Fresnel transmission, light between parts of the object). With
+//! [`NormalParams::fix_weak_direction`] ([`NormalParams::constrained`], the pipeline's setting)
+//! the solve is restricted to `b = x0 N_mesh + x1 u`, `u` the tangent perpendicular to the
+//! direction along which the texel's usable light directions vary least (smallest eigenvalue of
+//! their weighted covariance): the normal keeps the mesh's tilt along that direction and is
+//! refined across it. The condition test then applies to the 2 x 2 restricted light matrix.
+//!
 //! # Rounds
 //!
 //! Round 0 solves every texel with the prior only; each later round recomputes the smoothness
@@ -214,6 +227,12 @@ pub struct NormalParams {
     /// diffuse toward grazing angles; the estimate then fits `rho T_i T_r (N . L)` and is not
     /// tilted by that fall-off. 0: a bare Lambertian surface.
     pub fresnel_ior: f64,
+    /// Refine the normal only where the lights' variation constrains it: per texel, the
+    /// direction along which its usable light directions vary least (on a turntable, the
+    /// rotation axis) is found from their weighted covariance, and the normal keeps the mesh
+    /// normal's tilt toward it. Along that direction `N . L` changes only the mean level of the
+    /// observations, which any non-Lambertian fall-off moves as well; see [`estimate_normals`].
+    pub fix_weak_direction: bool,
 }
 
 impl Default for NormalParams {
@@ -235,6 +254,27 @@ impl Default for NormalParams {
             max_deviation_deg: 60.0,
             tol_deg: 0.01,
             fresnel_ior: 0.0,
+            fix_weak_direction: false,
+        }
+    }
+}
+
+impl NormalParams {
+    /// The estimate of `--normals photometric`: the normal refined only in the directions in
+    /// which a texel's lights vary ([`NormalParams::fix_weak_direction`]), with a stronger prior
+    /// toward the mesh normal (0.1) and smoothing (0.05), and fewer rounds (4) and IRLS
+    /// iterations (3), than [`NormalParams::default`], which refines every direction with weak
+    /// regularization (right for a Lambertian surface lit from several elevations). Measured on the fixtures rendered with a coated material
+    /// (docs/RESULTS.md, "Photometric normals across the lights' arc"): the unconstrained estimate
+    /// tilts every normal along the turntable axis; this one does not.
+    pub fn constrained() -> Self {
+        Self {
+            prior_weight: 0.1,
+            smooth_weight: 0.05,
+            fix_weak_direction: true,
+            rounds: 4,
+            irls_iterations: 3,
+            ..Self::default()
         }
     }
 }
@@ -319,17 +359,17 @@ pub struct NormalReport {
 
 /// One usable-candidate observation of a texel.
 #[derive(Debug, Clone, Copy)]
-struct Obs {
+pub(crate) struct Obs {
     /// Unit direction toward the light.
     l: Vector3<f64>,
     /// Irradiance per channel.
-    e: [f64; 3],
+    pub(crate) e: [f64; 3],
     /// Diffuse observation per channel.
-    d: [f64; 3],
+    pub(crate) d: [f64; 3],
     /// `sum d / sum E`.
     y: f64,
     /// Observation weight (x `cos(theta_r)` of the mesh normal with `cos_r_weighting`).
-    w: f64,
+    pub(crate) w: f64,
     /// Fresnel transmission toward the camera (mesh normal; 1 without a coat).
     t_r: f64,
 }
@@ -359,7 +399,7 @@ pub fn fresnel_transmission(cos_theta: f64, eta: f64) -> f64 {
 
 impl Obs {
     /// The diffuse shading factor for normal `n`: `T_i T_r (n . L)` (just `n . L` without a coat).
-    fn shade(&self, n: &Vector3<f64>, eta: f64) -> f64 {
+    pub(crate) fn shade(&self, n: &Vector3<f64>, eta: f64) -> f64 {
         let c = n.dot(&self.l);
         c * self.factor(c, eta)
     }
@@ -373,15 +413,41 @@ impl Obs {
     }
 }
 
-/// Fills `out` with the observations of texel `t` that pass the tests not depending on the
-/// estimate (weight, lit, finite, not grazing for the mesh normal `n0`).
-fn gather(inp: &NormalInput, t: usize, n0: &Vector3<f64>, p: &NormalParams, out: &mut Vec<Obs>) {
+/// Which views an estimate uses: all, or those of one parity (the hold-out check of
+/// [`crate::holdout`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Views {
+    All,
+    Even,
+    Odd,
+}
+
+impl Views {
+    pub(crate) fn has(self, v: usize) -> bool {
+        match self {
+            Views::All => true,
+            Views::Even => v.is_multiple_of(2),
+            Views::Odd => !v.is_multiple_of(2),
+        }
+    }
+}
+
+/// Fills `out` with the observations of texel `t` in `views` that pass the tests not depending
+/// on the estimate (weight, lit, finite, not grazing for the mesh normal `n0`).
+pub(crate) fn gather(
+    inp: &NormalInput,
+    views: Views,
+    t: usize,
+    n0: &Vector3<f64>,
+    p: &NormalParams,
+    out: &mut Vec<Obs>,
+) {
     out.clear();
     let pos = inp.positions[t];
     if !pos.iter().all(|c| c.is_finite()) {
         return;
     }
-    for (v, view) in inp.views.iter().enumerate() {
+    for (v, view) in inp.views.iter().enumerate().filter(|(v, _)| views.has(*v)) {
         let i = inp.idx(t, v);
         let w = inp.weight[i] as f64;
         if !(w > 0.0 && w.is_finite() && inp.lit[i]) {
@@ -515,6 +581,7 @@ struct Scratch {
 /// Solves texel `t` starting from `start` (normal, rho), with the smoothness target `smooth`.
 fn solve_texel(
     inp: &NormalInput,
+    views: Views,
     t: usize,
     start: Option<(Vector3<f64>, f64)>,
     smooth: Option<Vector3<f64>>,
@@ -531,7 +598,7 @@ fn solve_texel(
             irls: 0,
         };
     };
-    gather(inp, t, &n0, p, &mut sc.obs);
+    gather(inp, views, t, &n0, p, &mut sc.obs);
     let obs = &sc.obs;
     if obs.is_empty() {
         return fallback(obs, &n0, p, NormalStatus::Unobserved);
@@ -648,8 +715,29 @@ fn solve_texel(
         }
         let lhs = a + Matrix3::identity() * (lp + ls);
         let rhs = r + n0 * (lp * s) + ns * (ls * s);
-        let Some(b) = lhs.cholesky().map(|c| c.solve(&rhs)) else {
-            return fallback(obs, &n0, p, NormalStatus::IllConditioned);
+        let b = if p.fix_weak_direction {
+            let Some(u) = free_tangent(obs, &sc.sel, &sc.rw, &n0) else {
+                return fallback(obs, &n0, p, NormalStatus::IllConditioned);
+            };
+            // b = x0 n0 + x1 u: the normal equations restricted to that plane.
+            let basis = nalgebra::Matrix3x2::from_columns(&[n0, u]);
+            let l2 = basis.transpose() * lhs * basis;
+            let r2 = basis.transpose() * rhs;
+            let a2 = basis.transpose() * a * basis;
+            let e2 = SymmetricEigen::new(a2).eigenvalues;
+            let (lo, hi) = (e2[0].min(e2[1]), e2[0].max(e2[1]));
+            if !(hi > 0.0 && lo / hi >= p.min_rcond) {
+                return fallback(obs, &n0, p, NormalStatus::IllConditioned);
+            }
+            let Some(x) = l2.cholesky().map(|c| c.solve(&r2)) else {
+                return fallback(obs, &n0, p, NormalStatus::IllConditioned);
+            };
+            basis * x
+        } else {
+            let Some(b) = lhs.cholesky().map(|c| c.solve(&rhs)) else {
+                return fallback(obs, &n0, p, NormalStatus::IllConditioned);
+            };
+            b
         };
         let Some(n_new) = unit(&b) else {
             return fallback(obs, &n0, p, NormalStatus::Rejected);
@@ -685,6 +773,37 @@ fn solve_texel(
         cost,
         irls: iters,
     }
+}
+
+/// The tangent direction in which a texel's normal may move when
+/// [`NormalParams::fix_weak_direction`] is set: perpendicular to the mesh normal `n0` and to the
+/// direction `a` along which the selected light directions vary least (smallest eigenvalue of
+/// their weighted covariance). `None` when `a` is (nearly) the normal itself, so no tangent
+/// direction is singled out.
+fn free_tangent(obs: &[Obs], sel: &[usize], rw: &[f64], n0: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let (mut mean, mut wsum) = (Vector3::zeros(), 0.0);
+    for &k in sel {
+        let w = obs[k].w * rw[k];
+        mean += obs[k].l * w;
+        wsum += w;
+    }
+    if wsum <= 0.0 || !wsum.is_finite() {
+        return None;
+    }
+    mean /= wsum;
+    let mut cov = Matrix3::zeros();
+    for &k in sel {
+        let d = obs[k].l - mean;
+        cov += d * d.transpose() * (obs[k].w * rw[k]);
+    }
+    let eig = SymmetricEigen::new(cov / wsum);
+    let i = eig.eigenvalues.imin();
+    let axis: Vector3<f64> = eig.eigenvectors.column(i).into_owned();
+    let u = n0.cross(&axis);
+    if u.norm() < 0.1 {
+        return None;
+    }
+    unit(&u)
 }
 
 /// Smoothness target of texel `t`: its mesh normal plus the mean correction (estimate minus
@@ -726,12 +845,21 @@ pub fn estimate_normals(
     params: &NormalParams,
 ) -> Result<(NormalEstimate, NormalReport), FitError> {
     input.validate()?;
+    Ok(estimate_normals_from(input, Views::All, params))
+}
+
+/// [`estimate_normals`] from the observations of `views` only; `input` is valid.
+pub(crate) fn estimate_normals_from(
+    input: &NormalInput,
+    views: Views,
+    params: &NormalParams,
+) -> (NormalEstimate, NormalReport) {
     let n = input.n_texels();
     let p = params;
     let mut states: Vec<TexelState> = (0..n)
         .into_par_iter()
         .map_init(Scratch::default, |sc, t| {
-            solve_texel(input, t, None, None, p, sc)
+            solve_texel(input, views, t, None, None, p, sc)
         })
         .collect();
     let mut irls: u64 = states.iter().map(|s| u64::from(s.irls)).sum();
@@ -754,7 +882,7 @@ pub fn estimate_normals(
                         return *st;
                     }
                     let start = (st.status == NormalStatus::Refined).then_some((st.normal, st.rho));
-                    solve_texel(input, t, start, smooth_target(input, prev, t), p, sc)
+                    solve_texel(input, views, t, start, smooth_target(input, prev, t), p, sc)
                 })
                 .collect();
             last_change = next
@@ -846,7 +974,7 @@ pub fn estimate_normals(
         deviation_p90_deg: percentile(&dev, 0.9),
         stop: Some(stop),
     };
-    Ok((est, report))
+    (est, report)
 }
 
 #[cfg(test)]

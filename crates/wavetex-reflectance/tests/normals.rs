@@ -10,9 +10,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use wavetex_geometry::Light;
 use wavetex_reflectance::{
-    estimate_normals, fresnel_transmission, lambert, torrance_sparrow_geom, Layout, NormalEstimate,
-    NormalInput, NormalParams, NormalReport, NormalStatus, NormalStop, ShadingGeometry, TexelGraph,
-    ViewCondition,
+    estimate_normals, fresnel_transmission, holdout_errors, lambert, torrance_sparrow_geom, Layout,
+    NormalEstimate, NormalInput, NormalParams, NormalReport, NormalStatus, NormalStop,
+    ShadingGeometry, TexelGraph, ViewCondition,
 };
 
 /// Box–Muller normal deviate.
@@ -661,4 +661,133 @@ fn a_dielectric_coat_tilts_the_lambertian_estimate_and_the_coat_model_removes_it
         coat.angle_median_deg,
         coat.angle_p90_deg
     );
+}
+
+/// Per evaluated texel, the slopes of `n` over the mesh normal along the two tangent
+/// directions of the turntable: `across` (perpendicular to the y axis, the direction the
+/// lights sweep) and `along` (toward the axis).
+fn turntable_slopes(s: &Scene, t: usize, n: &Vector3<f64>) -> (f64, f64) {
+    let m = s.mesh_normals[t].normalize();
+    let across = m.cross(&Vector3::y()).normalize();
+    let along = m.cross(&across);
+    let q = n / n.dot(&m) - m;
+    (q.dot(&across), q.dot(&along))
+}
+
+/// Median absolute difference of the estimated and the true slopes, across and along.
+fn slope_errors(s: &Scene, est: &NormalEstimate) -> (f64, f64) {
+    let ev = s.evaluated();
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for &t in &ev {
+        let (ea, eb) = turntable_slopes(s, t, &est.normals[t]);
+        let (ta, tb) = turntable_slopes(s, t, &s.true_normals[t]);
+        a.push((ea - ta).abs());
+        b.push((eb - tb).abs());
+    }
+    (pct(a, 0.5), pct(b, 0.5))
+}
+
+#[test]
+fn the_constrained_estimate_is_not_tilted_along_the_axis_by_a_coat() {
+    // Exact mesh normals, a 1.5 coat over the diffuse, the bare Lambertian model: the full
+    // estimate tilts the normals toward the turntable axis (the lights do not vary along it,
+    // so only the observations' mean level fixes that tilt, and the coat's fall-off moves it);
+    // the constrained one keeps the mesh's tilt there.
+    let s = scene(&SceneParams {
+        bump: 0.0,
+        coat_ior: 1.5,
+        ..SceneParams::default()
+    });
+    let full = estimate_normals(&s.input(), &NormalParams::default())
+        .unwrap()
+        .0;
+    let con = estimate_normals(&s.input(), &NormalParams::constrained())
+        .unwrap()
+        .0;
+    let (full_across, full_along) = slope_errors(&s, &full);
+    let (con_across, con_along) = slope_errors(&s, &con);
+    println!(
+        "coat 1.5, exact mesh: slope error across / along the axis: full {full_across:.4} / \
+         {full_along:.4}, constrained {con_across:.4} / {con_along:.4}"
+    );
+    assert!(
+        full_along > 0.02,
+        "the full estimate is tilted: {full_along}"
+    );
+    assert!(
+        con_along < 0.1 * full_along && con_along < 0.002,
+        "constrained along the axis: {con_along} (full {full_along})"
+    );
+    assert!(
+        con_across < full_across.max(0.01),
+        "{con_across} vs {full_across}"
+    );
+}
+
+#[test]
+fn the_constrained_estimate_recovers_the_slope_across_the_axis() {
+    // Bumps in both directions, exact Lambertian data with a little noise: across the axis the
+    // constrained estimate recovers the true slope; along it, the mesh's (zero) slope stays.
+    let s = scene(&SceneParams {
+        noise: 0.002,
+        ..SceneParams::default()
+    });
+    let (est, rep) = estimate_normals(&s.input(), &NormalParams::constrained()).unwrap();
+    let (across, along) = slope_errors(&s, &est);
+    let mesh = NormalEstimate {
+        normals: s.mesh_normals.clone(),
+        ..est.clone()
+    };
+    let (mesh_across, mesh_along) = slope_errors(&s, &mesh);
+    println!(
+        "bumps: slope error across / along: constrained {across:.4} / {along:.4}, mesh \
+         {mesh_across:.4} / {mesh_along:.4}; refined {:.3}",
+        rep.fraction_refined
+    );
+    assert!(rep.fraction_refined > 0.5, "{rep:?}");
+    // Measured 0.29 of the mesh's error (the prior toward the mesh normal shrinks the slopes).
+    assert!(
+        across < 0.4 * mesh_across,
+        "across: {across} vs the mesh's {mesh_across}"
+    );
+    // Along the axis nothing is estimated: the error is the mesh's within the smoothing's reach.
+    assert!(
+        (along - mesh_along).abs() < 0.2 * mesh_along,
+        "along: {along} vs the mesh's {mesh_along}"
+    );
+}
+
+#[test]
+fn the_holdout_check_tells_recovered_shape_from_fitted_model_error() {
+    // A mesh without the bumps: the estimate predicts the held-out views far better.
+    let bumpy = scene(&SceneParams {
+        noise: 0.002,
+        ..SceneParams::default()
+    });
+    let h = holdout_errors(&bumpy.input(), &NormalParams::constrained()).unwrap();
+    // The exact mesh under data the model does not explain (a coat): no better than the mesh.
+    let coated = scene(&SceneParams {
+        bump: 0.0,
+        coat_ior: 1.5,
+        noise: 0.002,
+        ..SceneParams::default()
+    });
+    let c = holdout_errors(&coated.input(), &NormalParams::constrained()).unwrap();
+    println!(
+        "holdout ratio: bumps {:.4} over {} texels, exact mesh under a coat {:.4} over {}",
+        h.ratio(),
+        h.texels,
+        c.ratio(),
+        c.texels
+    );
+    assert!(h.texels > bumpy.n() / 4 && c.texels > coated.n() / 4);
+    assert!(h.ratio() < 0.5, "{h:?}");
+    assert!(c.ratio() > 0.95, "{c:?}");
+    // Deterministic, whatever the thread count.
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| holdout_errors(&bumpy.input(), &NormalParams::constrained()).unwrap());
+    assert_eq!(one, h);
 }

@@ -7,7 +7,9 @@
 //! Environment: `PSTEPS=kd,ks,sigma` (parameter steps), `PMUL` (factor on the default steps),
 //! `SMUL` (factor on the `K_s` and `sigma` steps only), `TPP` (atlas density), `GRID` (surface grid bits), `STEP` (step ratio), `RDO` (the residual's RDOQ lambda, 0 = top-k), `FILL` (passes of the refill of unobserved texel-views), `REACH` (views next to an observed one that keep the linear fill), `RDZ` (residual
 //! quantizer rounding), `MB` (mesh bits), `SOLVE=iterations,lambda` (unwrapping solver),
-//! `NOPRIOR` (residual against the plain unwrapping), `RSOLVE=iterations,lambda` (its re-solve), `NOFLAT` (keep weak lobes' `sigma`).
+//! `NOPRIOR` (residual against the plain unwrapping), `RSOLVE=iterations,lambda` (its re-solve), `NOFLAT` (keep weak lobes' `sigma`),
+//! `NORMALS=auto|mesh|photometric|FINE_MESH` (normal source; default auto), `ALLDIR` (refine every direction),
+//! `COAT` (coat index), `NPRIOR=prior,smooth` (estimate weights), `NROUNDS=rounds,irls` (estimate iterations), `NSTEP` (normal-map step), `STAGES` (print the build's stage times).
 
 use rayon::prelude::*;
 use wavetex::eval::{capture_targets, heldout_targets, is_relit, Target};
@@ -146,6 +148,33 @@ fn main() {
             if let Ok(v) = std::env::var("MB") {
                 p.mesh_bits = Some(v.parse().unwrap());
             }
+            if let Ok(v) = std::env::var("NORMALS") {
+                p.normals = match v.as_str() {
+                    "photometric" => wavetex::build::NormalSource::Photometric,
+                    "mesh" => wavetex::build::NormalSource::Mesh,
+                    "auto" => wavetex::build::NormalSource::Auto,
+                    path => wavetex::build::NormalSource::Baked(path.into()),
+                };
+            }
+            if std::env::var("ALLDIR").is_ok() {
+                p.normal_estimate = wavetex::NormalParams::default();
+            }
+            if let Ok(v) = std::env::var("COAT") {
+                p.normal_estimate.fresnel_ior = v.parse().expect("COAT");
+            }
+            if let Ok(v) = std::env::var("NPRIOR") {
+                let x: Vec<f64> = v.split(',').map(|s| s.parse().unwrap()).collect();
+                p.normal_estimate.prior_weight = x[0];
+                p.normal_estimate.smooth_weight = x[1];
+            }
+            if let Ok(v) = std::env::var("NROUNDS") {
+                let x: Vec<u32> = v.split(',').map(|s| s.parse().unwrap()).collect();
+                p.normal_estimate.rounds = x[0];
+                p.normal_estimate.irls_iterations = x[1];
+            }
+            if let Ok(v) = std::env::var("NSTEP") {
+                p.normal_step = Some(v.parse().expect("NSTEP"));
+            }
             if let Ok(v) = std::env::var("STEP") {
                 p.step_ratio = v.parse().unwrap();
             }
@@ -153,6 +182,23 @@ fn main() {
             let built = build(&cap, &p, &NoProgress).expect("build");
             let secs = t.elapsed().as_secs_f64();
             let m = &built.model;
+            if std::env::var("STAGES").is_ok() {
+                eprintln!("stages: {:?}", built.report.seconds);
+            }
+            if let Some(a) = built.report.normals.as_ref().and_then(|n| n.auto) {
+                eprintln!("normals auto: {a:?}");
+            }
+            if let Some(e) = built
+                .report
+                .normals
+                .as_ref()
+                .and_then(|n| n.estimate.as_ref())
+            {
+                eprintln!(
+                    "normals: refined {:.3}, deviation median {:.2} p90 {:.2} deg, {} rounds",
+                    e.fraction_refined, e.deviation_median_deg, e.deviation_p90_deg, e.rounds
+                );
+            }
             println!(
                 "{layout:8} {keep:5.2} {:8} {:6.3} {:6.3} {:6.3} {:6.3} | {:?} ({secs:.2}s) kept {} ({:.2} bits each)",
                 built.bytes.len(),

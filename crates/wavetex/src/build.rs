@@ -114,9 +114,11 @@ pub struct BuildParams {
     /// Where the shading normals come from (`--normals`).
     pub normals: NormalSource,
     /// Quantizer step of the normal map's slopes ([`crate::surface::normal_slopes`]; 0.02 is
-    /// about 1.1 degrees), [`NormalSource::Photometric`] only.
-    pub normal_step: f32,
-    /// Settings of the photometric normal estimate.
+    /// about 1.1 degrees), for the maps of [`NormalSource::Photometric`] and
+    /// [`NormalSource::Baked`]; `None` ties it to `keep` as the parameter maps' steps are
+    /// ([`BuildParams::effective_normal_step`]).
+    pub normal_step: Option<f32>,
+    /// Settings of the photometric normal estimate (default [`NormalParams::constrained`]).
     pub normal_estimate: NormalParams,
     /// Settings of baking normals from a finer mesh.
     pub normal_bake: BakeParams,
@@ -126,6 +128,22 @@ pub struct BuildParams {
     pub separation: Option<Separation>,
     /// Settings of the unfiltered-only separations.
     pub separation_params: SeparationParams,
+}
+
+/// The normal map's step at keep 2 when [`BuildParams::normal_step`] is `None`; other keeps
+/// scale it by [`ParamSteps::keep_factor`]. Measured on spot-36-coarse with
+/// `--normals photometric` (docs/RESULTS.md, "Photometric normals across the lights' arc"): a
+/// fixed 0.08 cost 2.5-3 KB more than the mesh normals at input RMSE 5-6, where the residual is
+/// small; tied to keep, within 1.6% of the mesh normals' bytes there and fewer from RMSE 4 down.
+pub const NORMAL_STEP_AT_KEEP_2: f32 = 0.08;
+
+impl BuildParams {
+    /// The normal map's quantizer step: [`BuildParams::normal_step`], or
+    /// [`NORMAL_STEP_AT_KEEP_2`] scaled like the parameter maps' steps.
+    pub fn effective_normal_step(&self) -> f32 {
+        self.normal_step
+            .unwrap_or_else(|| NORMAL_STEP_AT_KEEP_2 * ParamSteps::keep_factor(self.keep))
+    }
 }
 
 impl Default for BuildParams {
@@ -156,8 +174,8 @@ impl Default for BuildParams {
             fill_reach: 3,
             flatten_weak_sigma: true,
             normals: NormalSource::default(),
-            normal_step: 0.04,
-            normal_estimate: NormalParams::default(),
+            normal_step: None,
+            normal_estimate: NormalParams::constrained(),
             normal_bake: BakeParams::default(),
             separation: None,
             separation_params: SeparationParams::default(),
@@ -976,19 +994,24 @@ pub fn fit_stage(
     let graph = atlas.texel_graph();
     let surface_w = setup.surface_weights(atlas, params);
     // 4a. Normals: estimated or baked, coded, and continued with as decoded.
-    if params.normals != NormalSource::Mesh && params.layout != Layout::Surface {
-        return Err(Error::option(
-            "normals",
-            "a normal map needs the surface layout (--layout surface)",
-        ));
-    }
+    // A normal map needs the surface layout: `auto` keeps the mesh normals in the patch layout.
+    let source = match (&params.normals, params.layout) {
+        (NormalSource::Auto, Layout::Patches) => &NormalSource::Mesh,
+        (NormalSource::Mesh | NormalSource::Auto, _) | (_, Layout::Surface) => &params.normals,
+        (_, Layout::Patches) => {
+            return Err(Error::option(
+                "normals",
+                "a normal map needs the surface layout (--layout surface)",
+            ))
+        }
+    };
     let StageNormals {
         bytes: normal_bytes,
         normals,
         report: normal_report,
     } = stages.run(progress, "normals", 1, || {
         shading_normals(&NormalStage {
-            source: &params.normals,
+            source,
             mesh,
             atlas,
             observations: NormalInput {
@@ -1007,7 +1030,7 @@ pub fn fit_stage(
             estimate: &params.normal_estimate,
             bake: &params.normal_bake,
             weights: &surface_w,
-            step: params.normal_step,
+            step: params.effective_normal_step(),
             map: params.map_params(),
         })
     })?;
@@ -1172,7 +1195,7 @@ pub fn finish(
             "step_ratio": params.step_ratio,
             "param_steps": steps,
             "normals": &params.normals,
-            "normal_step": normal_bytes.as_ref().map(|_| params.normal_step),
+            "normal_step": normal_bytes.as_ref().map(|_| params.effective_normal_step()),
             "kept_coefficients": resid_stats.kept,
             "coefficients": resid_stats.coefficients,
         }),

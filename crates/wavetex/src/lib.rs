@@ -51,8 +51,8 @@ pub use error::Error;
 pub use model::{
     DecodeParams, Layout, Meta, Model, RenderOptions, Rendered, ResidualDecode, ResidualMode,
 };
-pub use normalmap::{BakeParams, NormalSource};
+pub use normalmap::{AutoChoice, BakeParams, NormalSource};
 pub use progress::{NoProgress, Progress};
 pub use separation::{Separation, SeparationParams};
 pub use wavetex_codec::Limits;
-pub use wavetex_reflectance::SpecularModel;
+pub use wavetex_reflectance::{NormalParams, SpecularModel};

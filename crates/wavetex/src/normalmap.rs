@@ -5,6 +5,9 @@
 //!   file has no normal map.
 //! - [`NormalSource::Photometric`]: per texel, estimated from the separated diffuse photographs
 //!   jointly with `K_d` ([`wavetex_reflectance::estimate_normals`]).
+//! - [`NormalSource::Auto`] (the default): the photometric estimate when it claims shape the mesh
+//!   lacks and predicts views it was not fitted to better than the mesh normals
+//!   ([`auto_choice`]: a mesh coarser than the object), else the mesh's normals.
 //! - [`NormalSource::Baked`]: per texel, the normal of the closest point of a finer mesh of the
 //!   same object in the capture's frame ([`bake_normals`]; the normal-map baking of every
 //!   modelling tool): the mesh in the file stays light, the shading keeps the fine shape.
@@ -19,7 +22,9 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::Serialize;
 use wavetex_geometry::{Atlas, ClosestPoint, Mesh};
-use wavetex_reflectance::{estimate_normals, NormalInput, NormalParams, NormalReport};
+use wavetex_reflectance::{
+    estimate_normals, holdout_errors, HoldoutErrors, NormalInput, NormalParams, NormalReport,
+};
 
 use crate::surface::{decode_normals_surface, encode_normals_surface};
 use crate::Error;
@@ -28,8 +33,10 @@ use crate::Error;
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum NormalSource {
-    /// The mesh's interpolated normals (the paper's model).
+    /// [`NormalSource::Photometric`] where [`auto_choice`] takes it, else [`NormalSource::Mesh`].
     #[default]
+    Auto,
+    /// The mesh's interpolated normals (the paper's model).
     Mesh,
     /// Estimated per texel from the separated diffuse photographs (photometric stereo with the
     /// known lights, the mesh normal as prior and fallback).
@@ -75,6 +82,59 @@ pub struct NormalsReport {
     pub median_distance: f64,
     /// Bytes of the normal map.
     pub bytes: usize,
+    /// With [`NormalSource::Auto`]: what decided.
+    #[serde(default)]
+    pub auto: Option<AutoChoice>,
+}
+
+/// The decision of [`NormalSource::Auto`] ([`auto_choice`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct AutoChoice {
+    /// Median angle between the estimated and the mesh normals over the refined texels.
+    pub deviation_median_deg: f64,
+    /// The hold-out check, run when the deviation reached [`AUTO_MIN_DEVIATION_DEG`].
+    pub holdout: Option<HoldoutErrors>,
+    /// Whether the estimate was taken.
+    pub photometric: bool,
+}
+
+/// [`NormalSource::Auto`] considers the estimate only when its median deviation from the mesh
+/// normals reaches this many degrees. Measured with `--normals photometric` (docs/RESULTS.md,
+/// "Photometric normals across the lights' arc"): 0.06 to 0.72 on five captures rendered from
+/// their own mesh, where the estimate made the files larger and the views worse; 1.49 on
+/// spot-36-coarse and 4.3 on a synthetic capture rendered from a surface 8x finer than its
+/// mesh, where it made the views better.
+pub const AUTO_MIN_DEVIATION_DEG: f64 = 1.0;
+
+/// [`NormalSource::Auto`] also requires the estimate's hold-out error ([`holdout_errors`]) to be
+/// below this fraction of the mesh normals'. Measured: 0.87 on spot-36-coarse, 0.42 on the
+/// finer-surface capture; 0.91 to 1.00 on the five rendered from their own mesh.
+pub const AUTO_MAX_RATIO: f64 = 0.95;
+
+/// Whether [`NormalSource::Auto`] takes the photometric estimate `report` (made from
+/// `observations`): its median deviation from the mesh reaches [`AUTO_MIN_DEVIATION_DEG`] (on
+/// an exact mesh, what the reflection model misses moves the estimate by a few tenths of a
+/// degree), and the hold-out check (estimate from the even views, the odd views' diffuse
+/// predicted) beats the mesh normals by [`AUTO_MAX_RATIO`].
+pub fn auto_choice(
+    observations: &NormalInput,
+    params: &NormalParams,
+    report: &NormalReport,
+) -> Result<AutoChoice, Error> {
+    let deviation = report.deviation_median_deg;
+    if !(report.refined > 0 && deviation >= AUTO_MIN_DEVIATION_DEG) {
+        return Ok(AutoChoice {
+            deviation_median_deg: deviation,
+            holdout: None,
+            photometric: false,
+        });
+    }
+    let holdout = holdout_errors(observations, params)?;
+    Ok(AutoChoice {
+        deviation_median_deg: deviation,
+        holdout: Some(holdout),
+        photometric: holdout.texels > 0 && holdout.ratio() < AUTO_MAX_RATIO,
+    })
 }
 
 /// Per texel of `atlas`: the normal of the closest point of `fine`. Deterministic.
@@ -136,7 +196,8 @@ pub struct NormalStage<'a> {
     pub mesh: &'a Mesh,
     /// Its atlas.
     pub atlas: &'a Atlas,
-    /// The observations, for [`NormalSource::Photometric`] (its normals are the atlas's).
+    /// The observations, for [`NormalSource::Photometric`] and [`NormalSource::Auto`] (its
+    /// normals are the atlas's).
     pub observations: NormalInput<'a>,
     /// Photometric estimate settings.
     pub estimate: &'a NormalParams,
@@ -163,10 +224,28 @@ pub struct StageNormals {
 
 /// The normal map's bytes and the decoded normals.
 pub fn shading_normals(s: &NormalStage) -> Result<StageNormals, Error> {
+    let mut auto = None;
     let (normals, estimate, baked, median) = match s.source {
         NormalSource::Mesh => return Ok(StageNormals::default()),
-        NormalSource::Photometric => {
+        NormalSource::Photometric | NormalSource::Auto => {
             let (est, report) = estimate_normals(&s.observations, s.estimate)?;
+            if *s.source == NormalSource::Auto {
+                let choice = auto_choice(&s.observations, s.estimate, &report)?;
+                auto = Some(choice);
+                if !choice.photometric {
+                    return Ok(StageNormals {
+                        report: Some(NormalsReport {
+                            estimate: Some(report),
+                            baked: 0,
+                            kept_mesh: 0,
+                            median_distance: 0.0,
+                            bytes: 0,
+                            auto,
+                        }),
+                        ..StageNormals::default()
+                    });
+                }
+            }
             let refined = report.refined;
             (est.normals, Some(report), refined, 0.0)
         }
@@ -191,6 +270,7 @@ pub fn shading_normals(s: &NormalStage) -> Result<StageNormals, Error> {
         kept_mesh: used.saturating_sub(baked),
         median_distance: median,
         bytes: bytes.len(),
+        auto,
     };
     Ok(StageNormals {
         bytes: Some(bytes),

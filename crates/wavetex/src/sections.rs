@@ -500,9 +500,15 @@ pub struct ParamSteps {
 }
 
 impl ParamSteps {
+    /// The factor of the steps at `keep` (percent) over those at keep 2: `sqrt(2 / keep)`,
+    /// within `[0.25, 4]` (keep floored at 0.05).
+    pub fn keep_factor(keep: f64) -> f32 {
+        (2.0 / keep.max(0.05)).sqrt().clamp(0.25, 4.0) as f32
+    }
+
     /// Steps tied to `keep` (percent): finer parameters when more residual is kept.
     pub fn for_keep(keep: f64) -> Self {
-        let f = (2.0 / keep.max(0.05)).sqrt().clamp(0.25, 4.0) as f32;
+        let f = Self::keep_factor(keep);
         Self {
             kd: 0.012 * f,
             ks: 0.01 * f,

@@ -274,7 +274,11 @@ fn a_normal_map_file_is_as_documented() {
     // NRML: u8 grid_bits [u8 mask], f32 step, then the tree stream.
     let nrml = &c.sections[5].data;
     let (_, at) = map_header(nrml, 2);
-    assert_eq!(f32_at(nrml, at), BuildParams::default().normal_step, "step");
+    assert_eq!(
+        f32_at(nrml, at),
+        BuildParams::default().effective_normal_step(),
+        "step"
+    );
     // The decoder's normals are the documented reconstruction from the slopes.
     let model = Model::from_bytes(&built.bytes).unwrap();
     let mesh = model.atlas.texel_normals();

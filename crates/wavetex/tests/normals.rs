@@ -220,6 +220,70 @@ fn fine_normals_beat_the_mesh_normals_on_a_coarse_mesh() {
     }
 }
 
+/// The container's sections other than `META` (whose JSON records the options asked for).
+fn sections_but_meta(bytes: &[u8]) -> Vec<([u8; 4], Vec<u8>)> {
+    let c = wavetex_codec::container::Container::from_bytes(bytes).expect("container");
+    c.sections
+        .into_iter()
+        .filter(|s| &s.tag != b"META")
+        .map(|s| (s.tag, s.data))
+        .collect()
+}
+
+fn auto_of(b: &Built) -> wavetex::AutoChoice {
+    b.report
+        .normals
+        .as_ref()
+        .and_then(|n| n.auto)
+        .expect("auto choice reported")
+}
+
+#[test]
+fn auto_normals_are_estimated_on_a_coarse_mesh_and_the_mesh_normals_kept_on_the_exact_one() {
+    // The coarse fixture: the estimate is taken, and the file is the photometric build's.
+    let f = fixture();
+    let auto = build(&f.capture, &params(NormalSource::Auto), &NoProgress).expect("build");
+    let choice = auto_of(&auto);
+    eprintln!("coarse mesh: {choice:?}");
+    assert!(choice.photometric, "{choice:?}");
+    assert!(choice.deviation_median_deg >= wavetex::normalmap::AUTO_MIN_DEVIATION_DEG);
+    let photometric =
+        build(&f.capture, &params(NormalSource::Photometric), &NoProgress).expect("build");
+    assert_eq!(
+        sections_but_meta(&auto.bytes),
+        sections_but_meta(&photometric.bytes)
+    );
+
+    // A smooth object rendered from its own mesh: the mesh normals stay, and the file is the
+    // mesh-normal build's. (Bumpy's images always carry detail finer than its mesh.)
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = SynthParams {
+        shape: Shape::Blob,
+        views: 24,
+        ..SynthParams::default()
+    };
+    synthesize(dir.path(), &p).expect("synthesize");
+    let exact = Capture::open(dir.path()).expect("open");
+    let auto = build(&exact, &params(NormalSource::Auto), &NoProgress).expect("build");
+    let choice = auto_of(&auto);
+    eprintln!("exact mesh: {choice:?}");
+    assert!(!choice.photometric, "{choice:?}");
+    assert!(!auto.model.meta.normal_map);
+    let mesh = build(&exact, &params(NormalSource::Mesh), &NoProgress).expect("build");
+    assert_eq!(
+        sections_but_meta(&auto.bytes),
+        sections_but_meta(&mesh.bytes)
+    );
+
+    // In the patch layout, auto keeps the mesh normals (a normal map needs the surface layout).
+    let patches = BuildParams {
+        layout: wavetex::Layout::Patches,
+        ..params(NormalSource::Auto)
+    };
+    let b = build(&f.capture, &patches, &NoProgress).expect("auto in the patch layout");
+    assert!(!b.model.meta.normal_map);
+}
+
 #[test]
 fn a_normal_map_file_without_its_section_is_refused() {
     let f = fixture();
@@ -286,14 +350,12 @@ fn fit_dump_writes_the_normal_map() {
     }
     assert!(drawn > 0 && outward == drawn, "{outward} of {drawn}");
     assert!(marked * 2 > drawn, "{marked} of {drawn} texels refined");
-    // Without a normal map there is none to draw.
+    // Without a normal map there is none to draw (the default, `auto`, makes one on this
+    // coarse mesh).
     let out2 = tempfile::tempdir().expect("tempdir");
-    let s = wavetex::fitdump::fit_dump(
-        &f.capture,
-        out2.path(),
-        &wavetex::fitdump::FitDumpParams::default(),
-    )
-    .expect("dump");
+    let mut p = wavetex::fitdump::FitDumpParams::default();
+    p.build.normals = NormalSource::Mesh;
+    let s = wavetex::fitdump::fit_dump(&f.capture, out2.path(), &p).expect("dump");
     assert!(!s.files.iter().any(|n| n.starts_with("normals")));
 }
 
