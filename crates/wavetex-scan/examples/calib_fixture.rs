@@ -13,7 +13,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .unwrap_or_else(|| PathBuf::from("../shared/fixtures/spot-scans"));
     let mut params = CalibParams::default();
     // Optional: symmetric_half undistorted_rounds (to compare refinement settings); environment:
-    // NO_TANGENTIAL, MIN_CORNERS, JUNCTION_RADIUS (also the border margin - 1), ITER.
+    // NO_TANGENTIAL, MIN_CORNERS, JUNCTION_RADIUS (also the border margin - 1), SUBPIX_HALF,
+    // SUBPIX_SIGMA (the gradient refinement's window and blur), ITER.
     let a: Vec<String> = std::env::args().skip(2).collect();
     if a.len() >= 2 {
         params.symmetric_half = a[0].parse()?;
@@ -27,6 +28,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if let Ok(v) = std::env::var("JUNCTION_RADIUS") {
         params.junction_radius = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("SUBPIX_HALF") {
+        params.subpix_half = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("SUBPIX_SIGMA") {
+        params.subpix_sigma = v.parse()?;
     }
     if let Ok(v) = std::env::var("ITER") {
         params.max_iterations = v.parse()?;

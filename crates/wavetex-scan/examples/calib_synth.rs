@@ -37,11 +37,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         images,
     };
     std::fs::write(dir.path().join("calib.json"), serde_json::to_vec(&set)?)?;
+    // Optional: symmetric_half undistorted_rounds; environment: SUBPIX_SIGMA (the gradient
+    // refinement's blur).
     let mut params = CalibParams::default();
     let a: Vec<String> = std::env::args().skip(1).collect();
     if a.len() >= 2 {
         params.symmetric_half = a[0].parse()?;
         params.undistorted_rounds = a[1].parse()?;
+    }
+    if let Ok(v) = std::env::var("SUBPIX_SIGMA") {
+        params.subpix_sigma = v.parse()?;
     }
     let cal = calibrate(&dir.path().join("calib.json"), &params)?;
     for w in &cal.warnings {
