@@ -177,9 +177,9 @@ pub struct ShadingArgs {
     /// capture's frame) into the file's normal map; the capture's mesh stays the file's mesh.
     #[arg(long, value_name = "MESH", conflicts_with = "normals")]
     pub normals_from: Option<PathBuf>,
-    /// With `--normals photometric` or `auto`: refractive index of a clear coat over the diffuse layer
-    /// (plastics, paints, glazes: about 1.5), whose Fresnel fall-off would otherwise tilt the
-    /// estimated normals; 0 for a bare surface.
+    /// With `--normals photometric` or `auto`: refractive index of a clear coat over the
+    /// diffuse layer (plastics, paints, glazes: about 1.5), whose Fresnel fall-off would
+    /// otherwise tilt the estimated normals; 0 for a bare surface.
     #[arg(long, default_value_t = 0.0)]
     pub coat_ior: f64,
 }
