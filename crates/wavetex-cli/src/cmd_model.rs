@@ -101,9 +101,9 @@ impl From<LayoutArg> for wavetex::Layout {
 /// Where the shading normals come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum NormalsArg {
-    /// The photometric estimate when it claims shape the mesh lacks (median deviation of 1
-    /// degree or more) and predicts held-out views better than the mesh normals, else the
-    /// mesh's normals.
+    /// The photometric estimate when it claims shape the mesh lacks (median deviation of 1.25
+    /// degrees or more) and predicts held-out views better than the mesh normals (by 10%), else
+    /// the mesh's normals.
     Auto,
     /// The mesh's interpolated normals (the paper's model).
     Mesh,

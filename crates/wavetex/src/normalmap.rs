@@ -100,16 +100,18 @@ pub struct AutoChoice {
 
 /// [`NormalSource::Auto`] considers the estimate only when its median deviation from the mesh
 /// normals reaches this many degrees. Measured with `--normals photometric` (docs/RESULTS.md,
-/// "Photometric normals across the lights' arc"): 0.06 to 0.72 on five captures rendered from
-/// their own mesh, where the estimate made the files larger and the views worse; 1.49 on
-/// spot-36-coarse and 4.3 on a synthetic capture rendered from a surface 8x finer than its
-/// mesh, where it made the views better.
-pub const AUTO_MIN_DEVIATION_DEG: f64 = 1.0;
+/// "Photometric normals across the lights' arc"): 0.06 to 0.75 on five captures rendered from
+/// their own mesh and 1.10 on spot-36 with its mesh decimated to 3,000 triangles, where the
+/// estimate made the files larger and the views worse; 1.43 and 1.54 with 2,000 and 1,498
+/// triangles and 4.3 on a synthetic capture rendered from a surface 8x finer than its mesh,
+/// where it made the views better.
+pub const AUTO_MIN_DEVIATION_DEG: f64 = 1.25;
 
 /// [`NormalSource::Auto`] also requires the estimate's hold-out error ([`holdout_errors`]) to be
-/// below this fraction of the mesh normals'. Measured: 0.87 on spot-36-coarse, 0.42 on the
-/// finer-surface capture; 0.91 to 1.00 on the five rendered from their own mesh.
-pub const AUTO_MAX_RATIO: f64 = 0.95;
+/// below this fraction of the mesh normals'. Measured: 0.86 with 2,000 and 1,498 triangles,
+/// 0.42 on the finer-surface capture; 0.94 with 3,000 triangles and 0.91 to 1.00 on the five
+/// rendered from their own mesh.
+pub const AUTO_MAX_RATIO: f64 = 0.9;
 
 /// Whether [`NormalSource::Auto`] takes the photometric estimate `report` (made from
 /// `observations`): its median deviation from the mesh reaches [`AUTO_MIN_DEVIATION_DEG`] (on
