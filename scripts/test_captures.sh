@@ -3,7 +3,7 @@
 #
 #   scripts/test_captures.sh OUTDIR
 #
-# Builds the release binary and the eval_targets example, synthesizes five captures with
+# Builds the release binary and the eval_targets example, synthesizes seven captures with
 # `wavetex synth` into OUTDIR (different shapes, sizes, bit depths and view counts; a few
 # seconds each), then runs scripts/av1_curve.py on them and on the shared fixtures spot-36 and
 # spot-36-coarse (../shared/fixtures, skipped with a message when absent). Curves go to
@@ -46,6 +46,10 @@ rm -rf "$out/torus-128-36-ggx/mask" "$out/torus-128-36-ggx/heldout/mask"
 synth noisy-192-45-8bit --shape blob --size 192 --views 45 --eight-bit --noise 0.01 --seed 3
 # Images rendered from a surface about 8x finer than the 600-triangle mesh it writes.
 synth bumpy-128-36-mf600 --shape bumpy --mesh-faces 600 --views 36 --size 128
+# Smooth objects with decimated meshes at larger sizes (the flat faces cut inside the surface by
+# about a pixel): what `--mesh-refine auto` refines.
+synth torus-512-36-mf2000 --shape torus --mesh-faces 2000 --size 512 --views 36 --lobe ggx
+synth blob-256-60-mf1500 --shape blob --mesh-faces 1500 --size 256 --views 60
 if [ -f "$shared/spot-36-coarse/mesh.obj" ]; then
     synth spotmesh-160-40 --mesh "$shared/spot-36-coarse/mesh.obj" --size 160 --views 40 --lobe ggx
 fi
@@ -58,7 +62,8 @@ for f in spot-36 spot-36-coarse; do
         echo "skipping $f: $shared/$f not found (shared fixtures absent)" >&2
     fi
 done
-for name in blob-256-60 torus-128-36-ggx noisy-192-45-8bit spotmesh-160-40 bumpy-128-36-mf600; do
+for name in blob-256-60 torus-128-36-ggx noisy-192-45-8bit spotmesh-160-40 bumpy-128-36-mf600 \
+    torus-512-36-mf2000 blob-256-60-mf1500; do
     [ -f "$out/$name/capture.json" ] && captures+=("$out/$name")
 done
 

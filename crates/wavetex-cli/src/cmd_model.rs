@@ -112,6 +112,19 @@ pub enum NormalsArg {
     Photometric,
 }
 
+/// Whether the capture mesh is refined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MeshRefineArg {
+    /// Refined where the views' object masks say the refined outline is the object's (a
+    /// decimated mesh of a smooth object); without masks, not refined.
+    Auto,
+    /// The mesh as it is.
+    None,
+    /// Every triangle split in four, the new vertices on curves through the mesh's normals
+    /// (PN triangles), so flat faces follow the curved surface they cut.
+    Pn,
+}
+
 /// Which directions of the normal the photometric estimate refines.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum NormalRefineArg {
@@ -182,6 +195,10 @@ pub struct ShadingArgs {
     /// otherwise tilt the estimated normals; 0 for a bare surface.
     #[arg(long, default_value_t = 0.0)]
     pub coat_ior: f64,
+    /// Refine the capture mesh after decoding (the file keeps the coarse mesh and the number
+    /// of levels).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub mesh_refine: MeshRefineArg,
 }
 
 impl ShadingArgs {
@@ -199,6 +216,11 @@ impl ShadingArgs {
             (None, NormalsArg::Photometric) => wavetex::NormalSource::Photometric,
         };
         p.normal_step = self.normal_step;
+        p.mesh_refine = match self.mesh_refine {
+            MeshRefineArg::Auto => wavetex::MeshRefine::Auto,
+            MeshRefineArg::None => wavetex::MeshRefine::None,
+            MeshRefineArg::Pn => wavetex::MeshRefine::Pn,
+        };
         p.separation = self.separation.map(|s| match s {
             SeparationArg::Circular => wavetex::Separation::Circular,
             SeparationArg::Linear => wavetex::Separation::Linear,
@@ -435,6 +457,26 @@ pub fn print_build_summary(output: &std::path::Path, r: &wavetex::BuildReport, k
         "  texels {}: {} fitted, {} interpolated, {} unobserved",
         r.texels, r.fit.fitted, r.fit.interpolated, r.fit.unobserved
     );
+    if let Some(a) = &r.mesh_refine_auto {
+        if a.views_with_masks == 0 {
+            println!("  mesh (auto): no object masks to compare outlines with: not refined");
+        } else {
+            println!(
+                "  mesh (auto): refined outline disagrees with the masks on {} pixels, the \
+                 mesh's on {} (of {} where they differ): {}",
+                a.refined_mismatch,
+                a.coarse_mismatch,
+                a.differing_pixels,
+                if a.refined {
+                    "refined (PN, 4x triangles)"
+                } else {
+                    "kept"
+                }
+            );
+        }
+    } else if r.mesh_refine > 0 {
+        println!("  mesh: refined (PN, 4x triangles)");
+    }
     if let Some(n) = &r.normals {
         if let Some(a) = &n.auto {
             let holdout = a.holdout.map_or(String::new(), |h| {

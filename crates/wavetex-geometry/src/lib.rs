@@ -19,6 +19,7 @@ pub mod msaa;
 pub mod raster;
 pub mod sampling;
 pub mod shadow;
+pub mod subdivide;
 pub mod texels;
 
 pub use atlas::{
@@ -38,4 +39,5 @@ pub use sampling::{
     bilinear_gather, rendered_texels, texels_to_pixels, visible_texels, SampleMatrix,
 };
 pub use shadow::{ShadowMap, ShadowParams};
+pub use subdivide::{refine_pn, RefineParams, MAX_REFINE_LEVELS};
 pub use texels::TexelViews;

@@ -130,6 +130,13 @@ fn main() {
                 p.residual_solve.iterations = x[0] as usize;
                 p.residual_solve.lambda = x[1];
             }
+            if let Ok(v) = std::env::var("MREFINE") {
+                p.mesh_refine = match v.as_str() {
+                    "none" => wavetex::MeshRefine::None,
+                    "pn" => wavetex::MeshRefine::Pn,
+                    _ => wavetex::MeshRefine::Auto,
+                };
+            }
             if std::env::var("NOPRED").is_ok() {
                 p.map_prediction = false;
             }
@@ -184,6 +191,9 @@ fn main() {
             let m = &built.model;
             if std::env::var("STAGES").is_ok() {
                 eprintln!("stages: {:?}", built.report.seconds);
+            }
+            if let Some(a) = built.report.mesh_refine_auto {
+                eprintln!("mesh refine auto: {a:?}");
             }
             if let Some(a) = built.report.normals.as_ref().and_then(|n| n.auto) {
                 eprintln!("normals auto: {a:?}");

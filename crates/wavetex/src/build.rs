@@ -35,6 +35,8 @@ use crate::model::{
 use crate::normalmap::{shading_normals, NormalStage, StageNormals};
 pub use crate::normalmap::{BakeParams, NormalSource, NormalsReport};
 use crate::progress::{Progress, Stages};
+use crate::refine::{auto_refine, refined_mesh};
+pub use crate::refine::{MeshRefine, RefineChoice};
 use crate::residual::{encode_residual, ResidualParams, ResidualStats, TexelViews};
 use crate::sections::{
     decode_conditions, decode_params, encode_atlas, encode_atlas_classes, encode_conditions,
@@ -113,6 +115,8 @@ pub struct BuildParams {
     pub fill_reach: usize,
     /// Where the shading normals come from (`--normals`).
     pub normals: NormalSource,
+    /// Whether the decoded mesh is refined (`--mesh-refine`, [`crate::refine`]).
+    pub mesh_refine: MeshRefine,
     /// Quantizer step of the normal map's slopes ([`crate::surface::normal_slopes`]; 0.02 is
     /// about 1.1 degrees), for the maps of [`NormalSource::Photometric`] and
     /// [`NormalSource::Baked`]; `None` ties it to `keep` as the parameter maps' steps are
@@ -174,6 +178,7 @@ impl Default for BuildParams {
             fill_reach: 3,
             flatten_weak_sigma: true,
             normals: NormalSource::default(),
+            mesh_refine: MeshRefine::default(),
             normal_step: None,
             normal_estimate: NormalParams::constrained(),
             normal_bake: BakeParams::default(),
@@ -212,6 +217,10 @@ pub struct BuildReport {
     pub fit: FitReport,
     /// The normal stage ([`NormalSource::Photometric`], [`NormalSource::Baked`]).
     pub normals: Option<NormalsReport>,
+    /// Levels the decoded mesh was refined by ([`crate::refine`]).
+    pub mesh_refine: u32,
+    /// What [`MeshRefine::Auto`] measured (absent for the other choices).
+    pub mesh_refine_auto: Option<RefineChoice>,
     /// Texels of the atlas.
     pub texels: usize,
     /// Seconds per stage.
@@ -758,8 +767,12 @@ pub struct Setup {
     pub mesh_bits: u8,
     /// The MESH section.
     pub mesh_bytes: Vec<u8>,
-    /// The mesh as the decoder will see it.
+    /// The mesh as the decoder will see it (refined by `mesh_refine` levels).
     pub mesh: wavetex_geometry::Mesh,
+    /// Levels of PN refinement of the decoded mesh ([`crate::refine`]).
+    pub mesh_refine: u32,
+    /// What [`MeshRefine::Auto`] measured.
+    pub refine_auto: Option<RefineChoice>,
     /// Unwrapping settings.
     pub unwrap: UnwrapParams,
     /// The conditions as the decoder sees them: COND holds `f32`, and the display domain's
@@ -777,8 +790,23 @@ impl Setup {
     ) -> Result<Setup, Error> {
         let method = separation_method(capture, params)?;
         let mesh_bits = params.mesh_bits.unwrap_or_else(|| auto_mesh_bits(capture));
-        let (mesh_bytes, mesh) =
-            stages.run(progress, "mesh", 1, || code_mesh(&capture.mesh, mesh_bits))?;
+        let (mesh_bytes, mesh, mesh_refine, refine_auto) =
+            stages.run(progress, "mesh", 1, || -> Result<_, Error> {
+                let (bytes, coarse) = code_mesh(&capture.mesh, mesh_bits)?;
+                Ok(match params.mesh_refine {
+                    MeshRefine::None => (bytes, coarse, 0, None),
+                    MeshRefine::Pn => (bytes, refined_mesh(&coarse, 1)?, 1, None),
+                    MeshRefine::Auto => {
+                        let refined = refined_mesh(&coarse, 1)?;
+                        let choice = auto_refine(capture, &coarse, &refined)?;
+                        if choice.refined {
+                            (bytes, refined, 1, Some(choice))
+                        } else {
+                            (bytes, coarse, 0, Some(choice))
+                        }
+                    }
+                })
+            })?;
         let conds: Vec<Condition> = decode_conditions(&encode_conditions(
             &capture
                 .views
@@ -795,6 +823,8 @@ impl Setup {
             mesh_bits,
             mesh_bytes,
             mesh,
+            mesh_refine,
+            refine_auto,
             unwrap: unwrap_params(params),
             conds,
         })
@@ -1172,7 +1202,8 @@ pub fn finish(
     let normal_bytes = &fit.normal_bytes;
     let steps = fit.steps;
     let meta = Meta {
-        format: format_for(normal_bytes.is_some(), lobe, domain).into(),
+        format: format_for(normal_bytes.is_some(), lobe, domain, setup.mesh_refine).into(),
+        mesh_refine: setup.mesh_refine,
         specular: lobe,
         normal_map: normal_bytes.is_some(),
         residual_domain: domain,
@@ -1243,6 +1274,8 @@ pub fn finish(
         residual: resid_stats,
         fit: fit.fit_report.clone(),
         normals: fit.normal_report.clone(),
+        mesh_refine: setup.mesh_refine,
+        mesh_refine_auto: setup.refine_auto,
         texels: nt,
         seconds: stages.to_map(),
     };

@@ -34,6 +34,7 @@ pub mod ondemand;
 pub mod polarization;
 pub mod progress;
 pub mod rate;
+pub mod refine;
 pub mod report;
 pub mod residual;
 pub mod sections;
@@ -53,6 +54,7 @@ pub use model::{
 };
 pub use normalmap::{AutoChoice, BakeParams, NormalSource};
 pub use progress::{NoProgress, Progress};
+pub use refine::{MeshRefine, RefineChoice};
 pub use separation::{Separation, SeparationParams};
 pub use wavetex_codec::Limits;
 pub use wavetex_reflectance::{NormalParams, SpecularModel};

@@ -60,9 +60,21 @@ pub const MODEL_FORMAT_MESH_NORMALS: &str = "wavetex-model/3";
 /// of adding display-unit values to linear radiance.
 pub const MODEL_FORMAT_DISPLAY: &str = "wavetex-model/5";
 
+/// The format of a model whose mesh is refined after decoding (`Meta::mesh_refine` above 0,
+/// [`crate::refine`]); otherwise as [`MODEL_FORMAT_DISPLAY`] or [`MODEL_FORMAT`] (any residual
+/// domain). Older decoders refuse it instead of shading the coarse mesh.
+pub const MODEL_FORMAT_REFINED: &str = "wavetex-model/6";
+
 /// The `format` a model with these properties is written as: the oldest that holds it.
-pub fn format_for(normal_map: bool, lobe: SpecularModel, domain: ResidualDomain) -> &'static str {
-    if domain != ResidualDomain::Linear {
+pub fn format_for(
+    normal_map: bool,
+    lobe: SpecularModel,
+    domain: ResidualDomain,
+    mesh_refine: u32,
+) -> &'static str {
+    if mesh_refine > 0 {
+        MODEL_FORMAT_REFINED
+    } else if domain != ResidualDomain::Linear {
         MODEL_FORMAT_DISPLAY
     } else if normal_map || lobe != SpecularModel::TorranceSparrow {
         MODEL_FORMAT
@@ -70,6 +82,10 @@ pub fn format_for(normal_map: bool, lobe: SpecularModel, domain: ResidualDomain)
         MODEL_FORMAT_MESH_NORMALS
     }
 }
+
+/// Bytes the decoder reserves per triangle of a refined mesh (positions, normals, triangles and
+/// the refinement's edge tables, with room).
+pub const REFINED_BYTES_PER_TRIANGLE: u64 = 128;
 
 /// Largest shadow-map resolution a file may ask the decoder for (`Meta::shadow_resolution`:
 /// a map of `r x r` `f32`, 64 MiB at the limit).
@@ -141,6 +157,10 @@ pub struct Meta {
     /// `residual_domain: srgb`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub display_pedestal: Option<f32>,
+    /// Levels of PN refinement of the decoded mesh before anything uses it ([`crate::refine`];
+    /// `wavetex-model/6` only, absent = 0).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub mesh_refine: u32,
     /// Texel count of the atlas.
     pub texels: usize,
     /// Captured views.
@@ -151,6 +171,10 @@ pub struct Meta {
     pub height: u32,
     /// Free-form summary of the source capture and the build options.
     pub summary: serde_json::Value,
+}
+
+fn is_zero(x: &u32) -> bool {
+    *x == 0
 }
 
 pub use wavetex_render::{
@@ -334,7 +358,24 @@ impl Model {
                 what: format!("META section: {e}"),
             })
         })?;
-        if (meta.format == MODEL_FORMAT_DISPLAY) != (meta.residual_domain != ResidualDomain::Linear)
+        let refined_format = meta.format == MODEL_FORMAT_REFINED;
+        if refined_format != (meta.mesh_refine > 0)
+            || meta.mesh_refine > wavetex_geometry::MAX_REFINE_LEVELS
+        {
+            return Err(section_error(
+                "META",
+                Error::corrupt(format!(
+                    "format {:?} with mesh_refine {}: a refined mesh is {MODEL_FORMAT_REFINED:?}'s, \
+                     and only its, with 1 to {} levels",
+                    meta.format,
+                    meta.mesh_refine,
+                    wavetex_geometry::MAX_REFINE_LEVELS
+                )),
+            ));
+        }
+        if !refined_format
+            && (meta.format == MODEL_FORMAT_DISPLAY)
+                != (meta.residual_domain != ResidualDomain::Linear)
         {
             return Err(section_error(
                 "META",
@@ -346,7 +387,7 @@ impl Model {
             ));
         }
         let has_normals = match meta.format.as_str() {
-            MODEL_FORMAT | MODEL_FORMAT_DISPLAY => meta.normal_map,
+            MODEL_FORMAT | MODEL_FORMAT_DISPLAY | MODEL_FORMAT_REFINED => meta.normal_map,
             MODEL_FORMAT_MESH_NORMALS => {
                 if meta.normal_map || meta.specular != SpecularModel::TorranceSparrow {
                     return Err(section_error(
@@ -362,8 +403,9 @@ impl Model {
             _ => {
                 return Err(Error::Codec(wavetex_codec::CodecError::Corrupt {
                     what: format!(
-                        "META section: format {:?}, expected {MODEL_FORMAT_DISPLAY:?}, \
-                         {MODEL_FORMAT:?} or {MODEL_FORMAT_MESH_NORMALS:?}",
+                        "META section: format {:?}, expected {MODEL_FORMAT_REFINED:?}, \
+                         {MODEL_FORMAT_DISPLAY:?}, {MODEL_FORMAT:?} or \
+                         {MODEL_FORMAT_MESH_NORMALS:?}",
                         meta.format
                     ),
                 }))
@@ -397,6 +439,20 @@ impl Model {
             .map_err(|e| section_error("MESH", e.into()))?;
         let mesh = mesh_from_decoded(&m).map_err(|e| section_error("MESH", e))?;
         drop(m);
+        let mesh = if meta.mesh_refine > 0 {
+            budget
+                .reserve(
+                    "refined mesh",
+                    (mesh.triangles.len() as u64)
+                        .saturating_mul(REFINED_BYTES_PER_TRIANGLE)
+                        .saturating_mul(1u64 << (2 * meta.mesh_refine)),
+                )
+                .map_err(|e| section_error("MESH", Error::Codec(e)))?;
+            crate::refine::refined_mesh(&mesh, meta.mesh_refine)
+                .map_err(|e| section_error("MESH", e))?
+        } else {
+            mesh
+        };
         let atlas = decode_atlas_with(&mesh, c.require(&tags::ATLAS)?, meta.texels, &budget)
             .map_err(|e| section_error("ATLS", e))?;
         let conditions =
