@@ -282,13 +282,16 @@ pub fn run(cmd: CaptureCommand) -> anyhow::Result<()> {
             let masks = object_masks(&capture)?;
             let rt = round_trip(&capture, &unwrapped, &masks)?;
             let s = summary::summarize(&capture, &unwrapped, rt.mean_object_pixels);
-            // A model's atlas is built on the mesh as the file codes it (positions quantized),
-            // whose triangle footprints, and so patch sizes, can differ slightly: the texel
-            // count that `build`, `fit` and `inspect` report.
-            let (_, coded) =
-                wavetex::build::code_mesh(&capture.mesh, wavetex::build::auto_mesh_bits(&capture))?;
+            // A model's atlas is built on the mesh as the file codes it (positions quantized,
+            // refined where `--mesh-refine auto` refines it), whose triangle footprints, and so
+            // patch sizes, can differ: the texel count that `build`, `fit` and `inspect` report.
+            let coded = wavetex::build::model_mesh(
+                &capture,
+                &build,
+                wavetex::build::auto_mesh_bits(&capture),
+            )?;
             let model_texels =
-                wavetex_geometry::Atlas::build(&coded, &capture.cameras(), &params.atlas)
+                wavetex_geometry::Atlas::build(&coded.mesh, &capture.cameras(), &params.atlas)
                     .texel_count;
             if json {
                 let mut v = serde_json::to_value(&s)?;

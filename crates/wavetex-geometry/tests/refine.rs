@@ -5,41 +5,10 @@
 use nalgebra::Point3;
 use wavetex_geometry::{refine_pn, Mesh, RefineParams, MAX_REFINE_LEVELS};
 
-/// A UV sphere of radius 1 with `rings` x `segments` quads split in two (poles as fans).
+mod common;
+
 fn uv_sphere(rings: u32, segments: u32) -> Mesh {
-    let mut p = vec![Point3::new(0.0, 1.0, 0.0)];
-    for r in 1..rings {
-        let th = std::f64::consts::PI * f64::from(r) / f64::from(rings);
-        for s in 0..segments {
-            let ph = 2.0 * std::f64::consts::PI * f64::from(s) / f64::from(segments);
-            p.push(Point3::new(
-                th.sin() * ph.cos(),
-                th.cos(),
-                th.sin() * ph.sin(),
-            ));
-        }
-    }
-    p.push(Point3::new(0.0, -1.0, 0.0));
-    let south = p.len() as u32 - 1;
-    let ring = |r: u32, s: u32| 1 + (r - 1) * segments + s % segments;
-    let mut t = Vec::new();
-    for s in 0..segments {
-        t.push([0, ring(1, s + 1), ring(1, s)]);
-        t.push([south, ring(rings - 1, s), ring(rings - 1, s + 1)]);
-    }
-    for r in 1..rings - 1 {
-        for s in 0..segments {
-            let (a, b, c, d) = (
-                ring(r, s),
-                ring(r, s + 1),
-                ring(r + 1, s),
-                ring(r + 1, s + 1),
-            );
-            t.push([a, b, d]);
-            t.push([a, d, c]);
-        }
-    }
-    Mesh::from_triangles(p, t).expect("sphere")
+    common::uv_sphere(Point3::origin(), 1.0, segments, rings)
 }
 
 fn radius_error(m: &Mesh, from: usize) -> f64 {
@@ -83,30 +52,7 @@ fn sphere_points_land_near_the_sphere_and_levels_converge() {
 fn flat_parts_and_creases_keep_straight_midpoints() {
     // A cube: every edge is a 90-degree crease, so every new point is an edge midpoint or a
     // diagonal's midpoint, on the cube's faces.
-    let p: Vec<Point3<f64>> = (0..8)
-        .map(|i| {
-            Point3::new(
-                f64::from(i & 1),
-                f64::from((i >> 1) & 1),
-                f64::from((i >> 2) & 1),
-            )
-        })
-        .collect();
-    let t = vec![
-        [0, 2, 1],
-        [1, 2, 3],
-        [4, 5, 6],
-        [5, 7, 6],
-        [0, 1, 4],
-        [1, 5, 4],
-        [2, 6, 3],
-        [3, 6, 7],
-        [0, 4, 2],
-        [2, 4, 6],
-        [1, 3, 5],
-        [3, 7, 5],
-    ];
-    let cube = Mesh::from_triangles(p, t).expect("cube");
+    let cube = common::cube(Point3::new(0.5, 0.5, 0.5), 0.5);
     assert!(cube.is_closed_outward());
     let r = refine_pn(&cube, &RefineParams::default()).expect("refine");
     for q in &r.positions {

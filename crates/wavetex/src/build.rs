@@ -454,6 +454,49 @@ pub fn code_mesh(
     Ok((enc.bytes, mesh_from_decoded(&enc.mesh)?))
 }
 
+/// The mesh a model of `capture` is built on: the MESH section, the decoded mesh refined as
+/// `params.mesh_refine` decides ([`crate::refine`]), the levels and what auto measured.
+#[derive(Debug, Clone)]
+pub struct ModelMesh {
+    /// The MESH section.
+    pub bytes: Vec<u8>,
+    /// The mesh as the decoder will see it.
+    pub mesh: wavetex_geometry::Mesh,
+    /// Levels of refinement (`Meta::mesh_refine`).
+    pub refine: u32,
+    /// What [`MeshRefine::Auto`] measured.
+    pub refine_auto: Option<RefineChoice>,
+}
+
+/// Stage 1 with the refinement: [`code_mesh`] with `position_bits`, then [`crate::refine`]'s
+/// choice. `Setup::new` and `capture check` (its texel count) both use it.
+pub fn model_mesh(
+    capture: &Capture,
+    params: &BuildParams,
+    position_bits: u8,
+) -> Result<ModelMesh, Error> {
+    let (bytes, coarse) = code_mesh(&capture.mesh, position_bits)?;
+    let (mesh, refine, refine_auto) = match params.mesh_refine {
+        MeshRefine::None => (coarse, 0, None),
+        MeshRefine::Pn => (refined_mesh(&coarse, 1)?, 1, None),
+        MeshRefine::Auto => {
+            let refined = refined_mesh(&coarse, 1)?;
+            let choice = auto_refine(capture, &coarse, &refined)?;
+            if choice.refined {
+                (refined, 1, Some(choice))
+            } else {
+                (coarse, 0, Some(choice))
+            }
+        }
+    };
+    Ok(ModelMesh {
+        bytes,
+        mesh,
+        refine,
+        refine_auto,
+    })
+}
+
 /// The residual of both components per texel-view: the unwrapped diffuse and specular
 /// observations minus the model's shading under the decoded parameters `decoded` (per view
 /// `conds[v]`, cast shadows `lit`), zero where a texel-view is unobserved. `progress` advances
@@ -790,23 +833,14 @@ impl Setup {
     ) -> Result<Setup, Error> {
         let method = separation_method(capture, params)?;
         let mesh_bits = params.mesh_bits.unwrap_or_else(|| auto_mesh_bits(capture));
-        let (mesh_bytes, mesh, mesh_refine, refine_auto) =
-            stages.run(progress, "mesh", 1, || -> Result<_, Error> {
-                let (bytes, coarse) = code_mesh(&capture.mesh, mesh_bits)?;
-                Ok(match params.mesh_refine {
-                    MeshRefine::None => (bytes, coarse, 0, None),
-                    MeshRefine::Pn => (bytes, refined_mesh(&coarse, 1)?, 1, None),
-                    MeshRefine::Auto => {
-                        let refined = refined_mesh(&coarse, 1)?;
-                        let choice = auto_refine(capture, &coarse, &refined)?;
-                        if choice.refined {
-                            (bytes, refined, 1, Some(choice))
-                        } else {
-                            (bytes, coarse, 0, Some(choice))
-                        }
-                    }
-                })
-            })?;
+        let ModelMesh {
+            bytes: mesh_bytes,
+            mesh,
+            refine: mesh_refine,
+            refine_auto,
+        } = stages.run(progress, "mesh", 1, || {
+            model_mesh(capture, params, mesh_bits)
+        })?;
         let conds: Vec<Condition> = decode_conditions(&encode_conditions(
             &capture
                 .views
