@@ -960,8 +960,19 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
             "mesh normals"
         }
     );
+    let refined = if m.mesh_refine > 0 {
+        format!(
+            " (the file's mesh refined {} on PN curves)",
+            match m.mesh_refine {
+                1 => "once".to_string(),
+                n => format!("{n} times"),
+            }
+        )
+    } else {
+        String::new()
+    };
     println!(
-        "  {} views of {} x {}, {} texels, {} triangles",
+        "  {} views of {} x {}, {} texels, {} triangles{refined}",
         m.views,
         m.width,
         m.height,
