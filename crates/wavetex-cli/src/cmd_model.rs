@@ -459,7 +459,10 @@ pub fn print_build_summary(output: &std::path::Path, r: &wavetex::BuildReport, k
     );
     if let Some(a) = &r.mesh_refine_auto {
         if a.views_with_masks == 0 {
-            println!("  mesh (auto): no object masks to compare outlines with: not refined");
+            println!(
+                "  mesh (auto): no object masks to compare outlines with: not refined \
+                 (--mesh-refine pn refines)"
+            );
         } else {
             println!(
                 "  mesh (auto): refined outline disagrees with the masks on {} pixels, the \
