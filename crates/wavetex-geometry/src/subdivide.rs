@@ -42,6 +42,8 @@ pub struct RefineParams {
     pub crease_deg: f64,
 }
 
+/// The defaults are part of the `.wtex` format (`wavetex-model/6`: a decoder refines the decoded
+/// mesh with them, docs/FORMAT.md "Refined mesh"); changing them changes what old files decode to.
 impl Default for RefineParams {
     fn default() -> Self {
         RefineParams {

@@ -60,12 +60,8 @@ pub struct RefineChoice {
     pub refined: bool,
 }
 
-/// The refinement levels of `choice` (what `Meta::mesh_refine` records).
-pub fn levels(refined: bool) -> u32 {
-    u32::from(refined)
-}
-
-/// `mesh` refined by `levels` levels (0: a copy), as encoder and decoder both do it.
+/// `mesh` refined by `levels` levels (0: a copy), as encoder and decoder both do it, with
+/// [`RefineParams::default`]'s crease angle (part of the file format).
 pub fn refined_mesh(mesh: &Mesh, levels: u32) -> Result<Mesh, Error> {
     Ok(refine_pn(
         mesh,
