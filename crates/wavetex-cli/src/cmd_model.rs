@@ -102,8 +102,8 @@ impl From<LayoutArg> for wavetex::Layout {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum NormalsArg {
     /// The photometric estimate when it claims shape the mesh lacks (median deviation of 1.25
-    /// degrees or more) and predicts held-out views better than the mesh normals (by 10%), else
-    /// the mesh's normals.
+    /// degrees or more) and predicts held-out views better than the mesh normals (by 10%), or
+    /// predicts them much better (by 20%) whatever its deviation; else the mesh's normals.
     Auto,
     /// The mesh's interpolated normals (the paper's model).
     Mesh,

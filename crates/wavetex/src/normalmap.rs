@@ -6,8 +6,9 @@
 //! - [`NormalSource::Photometric`]: per texel, estimated from the separated diffuse photographs
 //!   jointly with `K_d` ([`wavetex_reflectance::estimate_normals`]).
 //! - [`NormalSource::Auto`] (the default): the photometric estimate when it claims shape the mesh
-//!   lacks and predicts views it was not fitted to better than the mesh normals
-//!   ([`auto_choice`]: a mesh coarser than the object), else the mesh's normals.
+//!   lacks and predicts views it was not fitted to better than the mesh normals, or predicts
+//!   them much better however little it deviates ([`auto_choice`]: a mesh coarser than the
+//!   object), else the mesh's normals.
 //! - [`NormalSource::Baked`]: per texel, the normal of the closest point of a finer mesh of the
 //!   same object in the capture's frame ([`bake_normals`]; the normal-map baking of every
 //!   modelling tool): the mesh in the file stays light, the shading keeps the fine shape.
@@ -92,7 +93,7 @@ pub struct NormalsReport {
 pub struct AutoChoice {
     /// Median angle between the estimated and the mesh normals over the refined texels.
     pub deviation_median_deg: f64,
-    /// The hold-out check, run when the deviation reached [`AUTO_MIN_DEVIATION_DEG`].
+    /// The hold-out check (absent when no texel was refined).
     pub holdout: Option<HoldoutErrors>,
     /// Whether the estimate was taken.
     pub photometric: bool,
@@ -113,18 +114,27 @@ pub const AUTO_MIN_DEVIATION_DEG: f64 = 1.25;
 /// rendered from their own mesh.
 pub const AUTO_MAX_RATIO: f64 = 0.9;
 
+/// [`NormalSource::Auto`] takes the estimate whatever its deviation when its hold-out error is
+/// below this fraction of the mesh normals': small corrections that predict unseen views much
+/// better. Measured: 0.70 and 0.69 on two smooth objects whose decimated meshes are refined
+/// (`--mesh-refine auto`; deviation 0.50 and 0.51 degrees), where the estimate made relit views
+/// 0.2-0.36 better; the captures rendered from their own mesh are at 0.91 to 1.00.
+pub const AUTO_STRONG_RATIO: f64 = 0.8;
+
 /// Whether [`NormalSource::Auto`] takes the photometric estimate `report` (made from
 /// `observations`): its median deviation from the mesh reaches [`AUTO_MIN_DEVIATION_DEG`] (on
 /// an exact mesh, what the reflection model misses moves the estimate by a few tenths of a
 /// degree), and the hold-out check (estimate from the even views, the odd views' diffuse
-/// predicted) beats the mesh normals by [`AUTO_MAX_RATIO`].
+/// predicted) beats the mesh normals by [`AUTO_MAX_RATIO`]; or, whatever the deviation, the
+/// hold-out check beats them by [`AUTO_STRONG_RATIO`]. The check runs whenever some texel was
+/// refined (two more estimates).
 pub fn auto_choice(
     observations: &NormalInput,
     params: &NormalParams,
     report: &NormalReport,
 ) -> Result<AutoChoice, Error> {
     let deviation = report.deviation_median_deg;
-    if !(report.refined > 0 && deviation >= AUTO_MIN_DEVIATION_DEG) {
+    if report.refined == 0 {
         return Ok(AutoChoice {
             deviation_median_deg: deviation,
             holdout: None,
@@ -132,10 +142,13 @@ pub fn auto_choice(
         });
     }
     let holdout = holdout_errors(observations, params)?;
+    let ratio = holdout.ratio();
     Ok(AutoChoice {
         deviation_median_deg: deviation,
         holdout: Some(holdout),
-        photometric: holdout.texels > 0 && holdout.ratio() < AUTO_MAX_RATIO,
+        photometric: holdout.texels > 0
+            && (ratio < AUTO_STRONG_RATIO
+                || (deviation >= AUTO_MIN_DEVIATION_DEG && ratio < AUTO_MAX_RATIO)),
     })
 }
 
