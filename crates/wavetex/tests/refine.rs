@@ -72,12 +72,10 @@ fn auto_refines_a_decimated_torus_and_keeps_the_mesh_of_an_exact_blob() {
     assert_eq!(auto.model.meta.mesh_refine, 1);
     assert_eq!(auto.report.mesh_refine, 1);
     // The file holds the coarse mesh; the decoder refines it to the encoder's mesh, bit for bit.
-    let coarse = Model::from_bytes(
-        &build(&capture, &params(MeshRefine::None), &NoProgress)
-            .expect("build")
-            .bytes,
-    )
-    .expect("decode");
+    let unrefined = build(&capture, &params(MeshRefine::None), &NoProgress)
+        .expect("build")
+        .bytes;
+    let coarse = Model::from_bytes(&unrefined).expect("decode");
     let decoded = Model::from_bytes(&auto.bytes).expect("decode");
     assert_eq!(
         decoded.mesh.triangles.len(),
@@ -87,9 +85,7 @@ fn auto_refines_a_decimated_torus_and_keeps_the_mesh_of_an_exact_blob() {
     assert_eq!(decoded.mesh.triangles, auto.model.mesh.triangles);
     assert_eq!(
         Container::from_bytes(&auto.bytes).expect("c").get(b"MESH"),
-        Container::from_bytes(&coarse_bytes(&capture))
-            .expect("c")
-            .get(b"MESH")
+        Container::from_bytes(&unrefined).expect("c").get(b"MESH")
     );
     // And the input views are better for it, at about the same size.
     let (ra, rn) = (
@@ -121,12 +117,6 @@ fn auto_refines_a_decimated_torus_and_keeps_the_mesh_of_an_exact_blob() {
         sections_but_meta(&auto.bytes),
         sections_but_meta(&none.bytes)
     );
-}
-
-fn coarse_bytes(capture: &Capture) -> Vec<u8> {
-    build(capture, &params(MeshRefine::None), &NoProgress)
-        .expect("build")
-        .bytes
 }
 
 #[test]
