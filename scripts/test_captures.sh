@@ -3,7 +3,7 @@
 #
 #   scripts/test_captures.sh OUTDIR
 #
-# Builds the release binary and the eval_targets example, synthesizes seven captures with
+# Builds the release binary and the eval_targets example, synthesizes nine captures with
 # `wavetex synth` into OUTDIR (different shapes, sizes, bit depths and view counts; a few
 # seconds each), then runs scripts/av1_curve.py on them and on the shared fixtures spot-36 and
 # spot-36-coarse (../shared/fixtures, skipped with a message when absent). Curves go to
@@ -50,8 +50,13 @@ synth bumpy-128-36-mf600 --shape bumpy --mesh-faces 600 --views 36 --size 128
 # about a pixel): what `--mesh-refine auto` refines.
 synth torus-512-36-mf2000 --shape torus --mesh-faces 2000 --size 512 --views 36 --lobe ggx
 synth blob-256-60-mf1500 --shape blob --mesh-faces 1500 --size 256 --views 60
+# Two more 8-bit noisy captures of other shapes and noise levels: what `--specular-step auto`
+# coarsens (the fit's K_s standard error against the steps tied to keep).
+synth noisytorus-160-36-8bit --shape torus --size 160 --views 36 --eight-bit --noise 0.006 --seed 5
 if [ -f "$shared/spot-36-coarse/mesh.obj" ]; then
     synth spotmesh-160-40 --mesh "$shared/spot-36-coarse/mesh.obj" --size 160 --views 40 --lobe ggx
+    synth noisyspot-160-40-8bit --mesh "$shared/spot-36-coarse/mesh.obj" --size 160 --views 40 \
+        --lobe ggx --eight-bit --noise 0.003 --seed 7
 fi
 
 captures=()
@@ -63,7 +68,7 @@ for f in spot-36 spot-36-coarse; do
     fi
 done
 for name in blob-256-60 torus-128-36-ggx noisy-192-45-8bit spotmesh-160-40 bumpy-128-36-mf600 \
-    torus-512-36-mf2000 blob-256-60-mf1500; do
+    torus-512-36-mf2000 blob-256-60-mf1500 noisytorus-160-36-8bit noisyspot-160-40-8bit; do
     [ -f "$out/$name/capture.json" ] && captures+=("$out/$name")
 done
 

@@ -56,6 +56,24 @@ pub struct DomainArgs {
     /// largest coefficients (the paper's selection).
     #[arg(long, default_value_t = wavetex::BuildParams::default().rdo_lambda)]
     pub rdo_lambda: f64,
+    /// Quantizer steps of the specular maps (K_s, sigma): `auto` makes them no finer than the
+    /// fit's standard error of K_s allows (coarser on noisy photographs, the steps tied to
+    /// --keep otherwise), or a factor (1/16 to 64) times the steps tied to --keep.
+    #[arg(long, value_name = "auto|FACTOR", default_value = "auto", value_parser = parse_specular_step)]
+    pub specular_step: wavetex::specstep::SpecularStep,
+}
+
+/// `--specular-step`: `auto` or a factor in [1/16, 64].
+fn parse_specular_step(s: &str) -> Result<wavetex::specstep::SpecularStep, String> {
+    if s == "auto" {
+        return Ok(wavetex::specstep::SpecularStep::Auto);
+    }
+    match s.parse::<f32>() {
+        Ok(f) if f.is_finite() && (1.0 / 16.0..=64.0).contains(&f) => {
+            Ok(wavetex::specstep::SpecularStep::Factor(f))
+        }
+        _ => Err(format!("`auto` or a factor in [1/16, 64], got `{s}`")),
+    }
 }
 
 impl DomainArgs {
@@ -76,6 +94,7 @@ impl DomainArgs {
             anyhow::bail!("--rdo-lambda: must be in [0, 100], got {}", self.rdo_lambda);
         }
         p.rdo_lambda = self.rdo_lambda;
+        p.specular_step = self.specular_step;
         Ok(())
     }
 }
@@ -479,6 +498,15 @@ pub fn print_build_summary(output: &std::path::Path, r: &wavetex::BuildReport, k
         }
     } else if r.mesh_refine > 0 {
         println!("  mesh: refined (PN, 4x triangles)");
+    }
+    if let Some(c) = &r.specular_step_auto {
+        if c.factor > 1.0 {
+            println!(
+                "  specular steps (auto): {:.2}x those of --keep, no finer than the fit's K_s \
+                 standard error ({:.4}) allows",
+                c.factor, c.ks_se
+            );
+        }
     }
     if let Some(n) = &r.normals {
         if let Some(a) = &n.auto {

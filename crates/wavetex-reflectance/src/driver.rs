@@ -8,7 +8,7 @@ use crate::input::{FitError, FitInput};
 use crate::interpolate::fill;
 use crate::observe::{gather, lum, Obs};
 use crate::params::{FitParams, NoiseLevel, Parameters, TexelStatus};
-use crate::report::{FitReport, LmSummary, ResidualStats};
+use crate::report::{FitReport, LmSummary, ResidualStats, SpecularPrecision};
 use crate::specular::{fit_specular, SpecObs, SpecularFit, StopReason};
 
 /// Outcome of one texel before interpolation.
@@ -122,6 +122,8 @@ pub fn fit(input: &FitInput, params: &FitParams) -> Result<(Parameters, FitRepor
     let mut diffuse_rms = Vec::new();
     let mut specular_rms = Vec::new();
     let mut runs: Vec<(u32, StopReason)> = Vec::new();
+    // Standard errors of the accepted fits per unit noise: (K_s luma, sigma).
+    let mut unit_se: Vec<(f64, f64)> = Vec::new();
     for (t, o) in outcomes.iter().enumerate() {
         if let Some(d) = &o.diffuse {
             kd[t] = d.kd;
@@ -134,6 +136,9 @@ pub fn fit(input: &FitInput, params: &FitParams) -> Result<(Parameters, FitRepor
                 spec[t] = [f.ks[0], f.ks[1], f.ks[2], f.sigma];
                 spec_known[t] = true;
                 specular_rms.push(f.rms);
+                let u = &f.unit_se;
+                let ks = ((u.ks[0].powi(2) + u.ks[1].powi(2) + u.ks[2].powi(2)) / 3.0).sqrt();
+                unit_se.push((ks, f.sigma * u.ln_sigma));
             }
         }
     }
@@ -182,6 +187,7 @@ pub fn fit(input: &FitInput, params: &FitParams) -> Result<(Parameters, FitRepor
         diffuse_residual: ResidualStats::of(&diffuse_rms),
         specular_residual: ResidualStats::of(&specular_rms),
         lm: LmSummary::of(&runs, specular_rms.len()),
+        precision: SpecularPrecision::of(&unit_se, noise),
     };
     Ok((out, report))
 }

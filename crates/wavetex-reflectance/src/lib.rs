@@ -63,5 +63,5 @@ pub use normals::{
 };
 pub use params::{FitParams, LmParams, NoiseLevel, Parameters, TexelStatus};
 pub use render::{model_rmse, rmse, shade_texels, ModelRmse};
-pub use report::{FitReport, LmSummary, ResidualStats};
-pub use specular::StopReason;
+pub use report::{FitReport, LmSummary, ResidualStats, SpecularPrecision};
+pub use specular::{StopReason, UnitErrors};

@@ -113,4 +113,41 @@ pub struct FitReport {
     pub specular_residual: ResidualStats,
     /// Solver statistics.
     pub lm: LmSummary,
+    /// How precisely the data determine the specular parameters.
+    #[serde(default)]
+    pub precision: SpecularPrecision,
+}
+
+/// Medians over the fitted texels of the standard errors of the specular parameters, as the
+/// parameter maps code them: `K_s` in the luma of the opponent basis (`sum / sqrt(3)`) and
+/// `sigma` in radians.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, serde::Deserialize)]
+pub struct SpecularPrecision {
+    /// Fitted texels the medians are over.
+    pub texels: usize,
+    /// `K_s` luma, the noise per channel taken as `sqrt(3)` times the noise level (the level
+    /// is of the channel mean).
+    pub ks_se: f64,
+    /// `sigma`, with the same noise.
+    pub sigma_se: f64,
+}
+
+impl SpecularPrecision {
+    /// From `(K_s, sigma)` per fitted texel (errors per unit noise) and the noise level.
+    pub(crate) fn of(unit: &[(f64, f64)], noise: f64) -> Self {
+        let med = |f: &dyn Fn(&(f64, f64)) -> f64| {
+            let mut v: Vec<f64> = unit.iter().map(f).filter(|x| !x.is_nan()).collect();
+            if v.is_empty() {
+                return 0.0;
+            }
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let c = 3f64.sqrt() * noise;
+        Self {
+            texels: unit.len(),
+            ks_se: med(&|u| c * u.0),
+            sigma_se: med(&|u| c * u.1),
+        }
+    }
 }

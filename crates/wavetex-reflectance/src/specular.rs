@@ -91,6 +91,66 @@ pub struct SpecularFit {
     pub iterations: u32,
     /// Why LM stopped.
     pub stop: StopReason,
+    /// Standard errors of the solution per unit of observation noise (multiply by the noise's
+    /// standard deviation in radiance, per channel): `ln(sigma)` and `K_s` per channel, from the
+    /// sandwich form `sqrt(sum w^2 j^2) / sum w j^2` of weighted least squares, `j` the
+    /// derivative of the model at an observation (for `K_s`, with `sigma` held). Infinite where
+    /// the data do not determine the value (no lobe seen).
+    pub unit_se: UnitErrors,
+}
+
+/// Standard errors of a specular fit per unit of observation noise ([`SpecularFit::unit_se`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UnitErrors {
+    /// Of `ln(sigma)`.
+    pub ln_sigma: f64,
+    /// Of `K_s` per channel.
+    pub ks: [f64; 3],
+}
+
+/// [`UnitErrors`] of the projected problem at `t = ln(sigma)` with the `K_s` of `ev`: for
+/// `ln(sigma)` the projected Jacobian (the `K_s` re-solved with it, as the LM sees it, so the
+/// error is the marginal one), for `K_s` the linear one with `sigma` held.
+fn unit_errors(obs: &[SpecObs], t: f64, ev: &Eval, model: SpecularModel) -> UnitErrors {
+    let (mut saa, mut sw2aa) = ([0.0f64; 3], [0.0f64; 3]);
+    let (mut saa1, mut sa1s) = ([0.0f64; 3], [0.0f64; 3]);
+    for o in obs {
+        let (g, g1) = o.lobe(model, t);
+        for c in 0..3 {
+            let a = o.e[c] * g;
+            saa[c] += o.w * a * a;
+            sw2aa[c] += o.w * o.w * a * a;
+            saa1[c] += o.w * a * o.e[c] * g1;
+            sa1s[c] += o.w * o.e[c] * g1 * o.s[c];
+        }
+    }
+    let k1: [f64; 3] = std::array::from_fn(|c| {
+        if saa[c] > 1e-300 && ev.ks[c] > 0.0 {
+            (sa1s[c] - 2.0 * ev.ks[c] * saa1[c]) / saa[c]
+        } else {
+            0.0
+        }
+    });
+    let (mut sjj, mut sw2jj) = (0.0f64, 0.0f64);
+    for o in obs {
+        let (g, g1) = o.lobe(model, t);
+        for (c, k1c) in k1.iter().enumerate() {
+            let j = ev.ks[c] * o.e[c] * g1 + k1c * o.e[c] * g;
+            sjj += o.w * j * j;
+            sw2jj += o.w * o.w * j * j;
+        }
+    }
+    let se = |num: f64, den: f64| {
+        if den > 1e-300 && num.is_finite() {
+            num.sqrt() / den
+        } else {
+            f64::INFINITY
+        }
+    };
+    UnitErrors {
+        ln_sigma: se(sw2jj, sjj),
+        ks: std::array::from_fn(|c| se(sw2aa[c], saa[c])),
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -226,6 +286,7 @@ pub fn fit_specular(obs: &[SpecObs], threshold: f64, p: &FitParams) -> SpecularF
         rms: if rms.is_finite() { rms } else { 0.0 },
         iterations,
         stop,
+        unit_se: unit_errors(obs, t, &ev, model),
     }
 }
 
@@ -320,6 +381,54 @@ mod tests {
                 assert!((got - want).abs() <= 1e-6 + 1e-6 * want, "{f:?}");
             }
         }
+    }
+
+    /// The reported standard errors are those of the estimates: over 400 seeded trials of a
+    /// lobe observed with Gaussian noise, the spread of the fitted `ln(sigma)` and `K_s` is the
+    /// unit error times the noise, within 15% (the sampling error of a spread over 400 trials
+    /// is about 3.5%; the rest is the linearization of a nonlinear fit).
+    #[test]
+    fn standard_errors_match_the_spread_of_noisy_fits() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let p = FitParams::default();
+        let (ks, sigma, noise) = ([0.3, 0.2, 0.1], 0.12, 0.01);
+        let clean = synth(ks, sigma);
+        let exact = fit_specular(&clean, 1e-6, &p);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let normal = Normal::new(0.0, noise).expect("normal");
+        let (mut t, mut k0) = (Vec::new(), Vec::new());
+        for _ in 0..400 {
+            let obs: Vec<SpecObs> = clean
+                .iter()
+                .map(|o| {
+                    let mut o = *o;
+                    for c in 0..3 {
+                        o.s[c] += normal.sample(&mut rng);
+                    }
+                    o
+                })
+                .collect();
+            let f = fit_specular(&obs, 1e-6, &p);
+            t.push(f.sigma.ln());
+            k0.push(f.ks[0]);
+        }
+        let spread = |v: &[f64]| {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+        };
+        let (st, sk) = (spread(&t), spread(&k0));
+        let (pt, pk) = (noise * exact.unit_se.ln_sigma, noise * exact.unit_se.ks[0]);
+        eprintln!("ln sigma {st} vs {pt}, K_s {sk} vs {pk}");
+        assert!(
+            (st / pt - 1.0).abs() < 0.15,
+            "ln sigma: spread {st}, reported {pt}"
+        );
+        // `K_s`'s error is reported with `sigma` held, a lower bound of its marginal spread.
+        assert!(
+            sk >= 0.9 * pk && sk < 1.5 * pk,
+            "K_s: spread {sk}, reported {pk}"
+        );
     }
 
     #[test]

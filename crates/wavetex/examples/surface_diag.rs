@@ -192,6 +192,16 @@ fn main() {
             if std::env::var("STAGES").is_ok() {
                 eprintln!("stages: {:?}", built.report.seconds);
             }
+            eprintln!(
+                "fit noise {:.5} {:?} diffuse residual {:?} residual step {:.5}",
+                built.report.fit.noise_level,
+                built.report.fit.precision,
+                built.report.fit.diffuse_residual,
+                built.report.residual.step
+            );
+            if let Some(a) = &built.report.specular_step_auto {
+                eprintln!("specular step auto: {a:?}");
+            }
             if let Some(a) = built.report.mesh_refine_auto {
                 eprintln!("mesh refine auto: {a:?}");
             }

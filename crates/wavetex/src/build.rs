@@ -45,6 +45,7 @@ use crate::sections::{
 use crate::separation::{
     correct_linear, separate, LinearInput, Separated, Separation, SeparationInput, SeparationParams,
 };
+use crate::specstep::{specular_factor, SpecularStep, SpecularStepChoice};
 use crate::surface::{
     decode_params_surface, encode_params_surface, encode_surface_observed, surface_weights,
     SurfaceParams,
@@ -69,8 +70,12 @@ pub struct BuildParams {
     /// Bits per mesh coordinate (`None`: the fewest that keep the quantization under a quarter
     /// of a pixel in every view).
     pub mesh_bits: Option<u8>,
-    /// Parameter-map quantizer steps (`None`: tied to `keep`).
+    /// Parameter-map quantizer steps (`None`: tied to `keep`, the specular ones as
+    /// [`BuildParams::specular_step`] says).
     pub param_steps: Option<ParamSteps>,
+    /// The `K_s` and `sigma` steps' factor over those tied to `keep` (`--specular-step`;
+    /// [`crate::specstep`]); ignored when [`BuildParams::param_steps`] is given.
+    pub specular_step: SpecularStep,
     /// Reflectance fitting options.
     pub fit: FitParams,
     /// Shadow map resolution for the cast-shadow test.
@@ -161,6 +166,7 @@ impl Default for BuildParams {
             step_ratio: 1.0,
             mesh_bits: None,
             param_steps: None,
+            specular_step: SpecularStep::Auto,
             fit: FitParams::default(),
             shadow_resolution: 1024,
             specular_smoothing: 0,
@@ -221,6 +227,8 @@ pub struct BuildReport {
     pub mesh_refine: u32,
     /// What [`MeshRefine::Auto`] measured (absent for the other choices).
     pub mesh_refine_auto: Option<RefineChoice>,
+    /// How [`SpecularStep::Auto`] set the specular steps' factor.
+    pub specular_step_auto: Option<SpecularStepChoice>,
     /// Texels of the atlas.
     pub texels: usize,
     /// Seconds per stage.
@@ -923,6 +931,8 @@ pub struct FitOutcome {
     pub fit_report: FitReport,
     /// Quantizer steps of the parameter maps.
     pub steps: ParamSteps,
+    /// How [`SpecularStep::Auto`] set the specular steps' factor.
+    pub specular_step_auto: Option<SpecularStepChoice>,
     /// The PARM section.
     pub param_bytes: Vec<u8>,
     /// The parameter maps as decoded ([`decode_parameters`]).
@@ -1125,9 +1135,15 @@ pub fn fit_stage(
     smooth_specular(&mut fitted, &graph, params.specular_smoothing);
     fitted.normals.clone_from(&normals);
     // 5. Parameter maps, coded; continue with the decoded ones.
-    let steps = params
-        .param_steps
-        .unwrap_or_else(|| ParamSteps::for_keep(params.keep));
+    let keep_steps = ParamSteps::for_keep(params.keep);
+    let (steps, specular_step_auto) = match (params.param_steps, params.specular_step) {
+        (Some(s), _) => (s, None),
+        (None, SpecularStep::Factor(f)) => (keep_steps.with_specular_factor(f), None),
+        (None, SpecularStep::Auto) => {
+            let choice = specular_factor(&fit_report.precision, &keep_steps);
+            (keep_steps.with_specular_factor(choice.factor), Some(choice))
+        }
+    };
     let param_bytes = stages.run(progress, "parameters", 1, || -> Result<_, Error> {
         match params.layout {
             Layout::Patches => encode_params(atlas, &fitted, &steps, &params.wavelet),
@@ -1158,6 +1174,7 @@ pub fn fit_stage(
             normal_report,
             fit_report,
             steps,
+            specular_step_auto,
             param_bytes,
             decoded,
             surface_w,
@@ -1310,6 +1327,7 @@ pub fn finish(
         normals: fit.normal_report.clone(),
         mesh_refine: setup.mesh_refine,
         mesh_refine_auto: setup.refine_auto,
+        specular_step_auto: fit.specular_step_auto,
         texels: nt,
         seconds: stages.to_map(),
     };

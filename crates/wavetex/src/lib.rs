@@ -41,6 +41,7 @@ pub mod sections;
 pub mod separation;
 pub mod sepreport;
 pub mod sequence;
+pub mod specstep;
 pub mod surface;
 #[cfg(feature = "synth")]
 pub mod synth;

@@ -500,6 +500,8 @@ struct FitExtras {
     normal_report: Option<NormalsReport>,
     lobe: SpecularModel,
     steps: ParamSteps,
+    #[serde(default)]
+    specular_step_auto: Option<crate::specstep::SpecularStepChoice>,
 }
 
 fn fit_merged(
@@ -553,6 +555,7 @@ fn fit_merged(
         normal_report: o.normal_report.clone(),
         lobe: o.decoded.lobe,
         steps: o.steps,
+        specular_step_auto: o.specular_step_auto,
     };
     let json =
         serde_json::to_vec(&extras).map_err(|e| Error::encode(ctx.fit_file(), e.to_string()))?;
@@ -615,6 +618,7 @@ fn read_fit(ctx: &Ctx<'_>) -> Result<FitOutcome, Error> {
         normal_report: extras.normal_report,
         fit_report: extras.fit_report,
         steps: extras.steps,
+        specular_step_auto: extras.specular_step_auto,
         param_bytes,
         decoded,
         surface_w,
