@@ -118,7 +118,7 @@ pub struct FitReport {
     pub precision: SpecularPrecision,
 }
 
-/// Medians over the fitted texels of the standard errors of the specular parameters, as the
+/// Medians over the fitted texels (those with finite errors) of the standard errors of the specular parameters, as the
 /// parameter maps code them: `K_s` in the luma of the opponent basis (`sum / sqrt(3)`) and
 /// `sigma` in radians.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, serde::Deserialize)]
@@ -136,7 +136,9 @@ impl SpecularPrecision {
     /// From `(K_s, sigma)` per fitted texel (errors per unit noise) and the noise level.
     pub(crate) fn of(unit: &[(f64, f64)], noise: f64) -> Self {
         let med = |f: &dyn Fn(&(f64, f64)) -> f64| {
-            let mut v: Vec<f64> = unit.iter().map(f).filter(|x| !x.is_nan()).collect();
+            // Finite only (a channel without light has no error to speak of), so the report
+            // stays valid JSON.
+            let mut v: Vec<f64> = unit.iter().map(f).filter(|x| x.is_finite()).collect();
             if v.is_empty() {
                 return 0.0;
             }
@@ -149,5 +151,30 @@ impl SpecularPrecision {
             ks_se: med(&|u| c * u.0),
             sigma_se: med(&|u| c * u.1),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn precision_is_finite_and_serializes_whatever_the_fits_gave() {
+        let unit = [
+            (1.0, 2.0),
+            (f64::INFINITY, 3.0),
+            (f64::NAN, f64::INFINITY),
+            (3.0, 4.0),
+        ];
+        let p = SpecularPrecision::of(&unit, 0.01);
+        let c = 3f64.sqrt() * 0.01;
+        assert_eq!(p.texels, 4);
+        assert!((p.ks_se - 3.0 * c).abs() < 1e-12, "{p:?}");
+        assert!((p.sigma_se - 3.0 * c).abs() < 1e-12, "{p:?}");
+        let none = SpecularPrecision::of(&[(f64::INFINITY, f64::NAN)], 0.01);
+        assert_eq!((none.ks_se, none.sigma_se), (0.0, 0.0));
+        let json = serde_json::to_string(&p).expect("json");
+        let back: SpecularPrecision = serde_json::from_str(&json).expect("back");
+        assert_eq!(back, p);
     }
 }
