@@ -56,6 +56,12 @@ fn print_text(s: &FitSummary, args: &FitArgs) {
         "sigma range: {:.4} .. {:.4} rad (sigma.png black .. white)",
         m.sigma_min, m.sigma_max
     );
+    let p = &s.fit.precision;
+    println!(
+        "specular noise level {:.5}; standard errors (median of {} fitted texels): K_s luma \
+         {:.5}, sigma {:.4} rad",
+        s.fit.noise_level, p.texels, p.ks_se, p.sigma_se
+    );
     let r = &s.patch_rmse;
     println!(
         "patch-space model-only RMSE (decoded parameters, {} observed texel-views):",
