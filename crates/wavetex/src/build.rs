@@ -1334,6 +1334,69 @@ pub fn finish(
     Ok((bytes, model, report))
 }
 
+/// The start of a build that does not depend on `keep`: the [`Setup`] (coded mesh, atlas
+/// settings, conditions) and the unwrapped views. [`build_prepared`] builds any keep from it with
+/// the same bytes as [`build`]; `eval` prepares once for all its keeps.
+pub struct Prepared {
+    setup: Setup,
+    unwrapped: Unwrapped,
+    /// The options it was prepared with.
+    params: BuildParams,
+    /// The times of its stages, which every build from it reports as its own.
+    stages: Stages,
+}
+
+/// Stages 1 and 2 of [`build`] (mesh and unwrapping) for `params`, whose `keep` does not matter.
+pub fn prepare(
+    capture: &Capture,
+    params: &BuildParams,
+    progress: &dyn Progress,
+) -> Result<Prepared, Error> {
+    let mut stages = Stages::default();
+    let nv = capture.views.len();
+    // 1. Mesh: code it, and continue with exactly what the decoder will see.
+    let setup = Setup::new(capture, params, &mut stages, progress)?;
+    // 2. Unwrap.
+    let unwrapped = stages.run(progress, "unwrap", nv as u64, || {
+        unwrap_mesh(capture, &setup.mesh, &setup.unwrap, &|| progress.advance(1))
+    })?;
+    Ok(Prepared {
+        setup,
+        unwrapped,
+        params: params.clone(),
+        stages,
+    })
+}
+
+/// [`build`] from `prepared`, which must have been prepared from `capture` with `params` but for
+/// `keep` (an error otherwise). The unwrapped views are copied, so `prepared` serves again; the
+/// report's stage times include the preparation's.
+pub fn build_prepared(
+    capture: &Capture,
+    prepared: &Prepared,
+    params: &BuildParams,
+    progress: &dyn Progress,
+) -> Result<Built, Error> {
+    let same = BuildParams {
+        keep: prepared.params.keep,
+        ..params.clone()
+    };
+    if same != prepared.params {
+        return Err(Error::option(
+            "prepared",
+            "prepared with other options than keep's: prepare again",
+        ));
+    }
+    build_from(
+        capture,
+        &prepared.setup,
+        prepared.unwrapped.clone(),
+        prepared.stages.clone(),
+        params,
+        progress,
+    )
+}
+
 /// Builds a model of `capture`: [`Setup`], unwrapping, [`fit_stage`], the residual and
 /// [`finish`], in one process ([`crate::chunked`] runs the same stages as separate jobs).
 pub fn build(
@@ -1341,14 +1404,25 @@ pub fn build(
     params: &BuildParams,
     progress: &dyn Progress,
 ) -> Result<Built, Error> {
-    let mut stages = Stages::default();
+    let Prepared {
+        setup,
+        unwrapped,
+        stages,
+        ..
+    } = prepare(capture, params, progress)?;
+    build_from(capture, &setup, unwrapped, stages, params, progress)
+}
+
+/// Stages 3-7 of [`build`] from its setup and unwrapped views.
+fn build_from(
+    capture: &Capture,
+    setup: &Setup,
+    u: Unwrapped,
+    mut stages: Stages,
+    params: &BuildParams,
+    progress: &dyn Progress,
+) -> Result<Built, Error> {
     let nv = capture.views.len();
-    // 1. Mesh: code it, and continue with exactly what the decoder will see.
-    let setup = Setup::new(capture, params, &mut stages, progress)?;
-    // 2. Unwrap.
-    let u = stages.run(progress, "unwrap", nv as u64, || {
-        unwrap_mesh(capture, &setup.mesh, &setup.unwrap, &|| progress.advance(1))
-    })?;
     // One layout from here to the coders: view-major, as unwrapping wrote it.
     let Unwrapped {
         atlas,
@@ -1367,7 +1441,7 @@ pub fn build(
     } = fit_stage(
         FitStageInput {
             capture,
-            setup: &setup,
+            setup,
             atlas,
             diffuse,
             specular,
@@ -1423,7 +1497,7 @@ pub fn build(
     let (bytes, model, report) = finish(
         &FinishInput {
             capture,
-            setup: &setup,
+            setup,
             atlas,
             fit: &fit,
             residual: &residual,
@@ -1442,7 +1516,7 @@ pub fn build(
             weight: fit.weight,
             residual,
             fitted,
-            conditions: setup.conds,
+            conditions: setup.conds.clone(),
             lit: fit.lit,
         },
     })

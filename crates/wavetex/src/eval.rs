@@ -796,19 +796,26 @@ mod run {
                 points: Vec::new(),
             }))
             .collect();
+        // The mesh and the unwrapped views do not depend on keep: made once, and each keep's
+        // build starts from them (the same bytes as a build of its own). Its time is counted in
+        // the first keep's build time.
+        let mut base = params.build.clone();
+        if !params.codecs.is_empty() || params.raw {
+            // Table 1 compares codecs on one residual: every codec of `crate::table1` codes
+            // the linear residual, so the build's own does too.
+            base.residual_domain = crate::ResidualDomain::Linear;
+        }
+        let t = std::time::Instant::now();
+        let prepared = crate::build::prepare(&capture, &base, progress)?;
+        let mut prepare_s = t.elapsed().as_secs_f64();
         for &keep in &keeps {
             let t = std::time::Instant::now();
-            let mut build_params = BuildParams {
+            let build_params = BuildParams {
                 keep,
-                ..params.build.clone()
+                ..base.clone()
             };
-            if !params.codecs.is_empty() || params.raw {
-                // Table 1 compares codecs on one residual: every codec of `crate::table1`
-                // codes the linear residual, so the build's own does too.
-                build_params.residual_domain = crate::ResidualDomain::Linear;
-            }
-            let built = build(&capture, &build_params, progress)?;
-            let build_s = t.elapsed().as_secs_f64();
+            let built = crate::build::build_prepared(&capture, &prepared, &build_params, progress)?;
+            let build_s = t.elapsed().as_secs_f64() + std::mem::take(&mut prepare_s);
             let t = std::time::Instant::now();
             let pass = render_pass(&built.model, &targets, &opts)?;
             let render_s = t.elapsed().as_secs_f64();

@@ -24,7 +24,7 @@ impl Progress for NoProgress {
 }
 
 /// Times stages and records them in order.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 pub struct Stages {
     entries: Vec<(String, f64)>,
 }

@@ -1,0 +1,38 @@
+//! `build::prepare` + `build::build_prepared` (what `eval` runs for its keeps) give the bytes of
+//! `build` at every keep, and refuse options other than keep's.
+
+use wavetex::build::{build_prepared, prepare};
+use wavetex::synth::{synthesize, SynthParams};
+use wavetex::{build, BuildParams, NoProgress};
+use wavetex_capture::Capture;
+
+#[test]
+fn builds_from_one_preparation_equal_builds_of_their_own() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = SynthParams {
+        views: 8,
+        ..SynthParams::default()
+    };
+    synthesize(dir.path(), &p).expect("synthesize");
+    let capture = Capture::open(dir.path()).expect("open");
+    let base = BuildParams::default();
+    let prepared = prepare(&capture, &base, &NoProgress).expect("prepare");
+    for keep in [0.5, 2.0, 10.0] {
+        let params = BuildParams {
+            keep,
+            ..base.clone()
+        };
+        let own = build(&capture, &params, &NoProgress).expect("build");
+        let from = build_prepared(&capture, &prepared, &params, &NoProgress).expect("build");
+        assert_eq!(own.bytes, from.bytes, "keep {keep}");
+        assert!(from.report.seconds.contains_key("unwrap"));
+    }
+    let other = BuildParams {
+        texels_per_pixel: 0.5,
+        ..base
+    };
+    let Err(err) = build_prepared(&capture, &prepared, &other, &NoProgress) else {
+        panic!("other options than keep's accepted");
+    };
+    assert!(err.to_string().contains("prepare"), "{err}");
+}
