@@ -798,7 +798,8 @@ mod run {
             .collect();
         // The mesh and the unwrapped views do not depend on keep: made once, and each keep's
         // build starts from them (the same bytes as a build of its own). Its time is counted in
-        // the first keep's build time.
+        // the first keep's build time. The preparation is held beside each build's copy of it:
+        // eval holds the unwrapped views twice.
         let mut base = params.build.clone();
         if !params.codecs.is_empty() || params.raw {
             // Table 1 compares codecs on one residual: every codec of `crate::table1` codes

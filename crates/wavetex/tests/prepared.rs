@@ -1,20 +1,18 @@
 //! `build::prepare` + `build::build_prepared` (what `eval` runs for its keeps) give the bytes of
 //! `build` at every keep, and refuse options other than keep's.
 
+mod common;
+
 use wavetex::build::{build_prepared, prepare};
-use wavetex::synth::{synthesize, SynthParams};
+use wavetex::synth::SynthParams;
 use wavetex::{build, BuildParams, NoProgress};
-use wavetex_capture::Capture;
 
 #[test]
 fn builds_from_one_preparation_equal_builds_of_their_own() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let p = SynthParams {
+    let (_dir, capture) = common::synth_capture(&SynthParams {
         views: 8,
         ..SynthParams::default()
-    };
-    synthesize(dir.path(), &p).expect("synthesize");
-    let capture = Capture::open(dir.path()).expect("open");
+    });
     let base = BuildParams::default();
     let prepared = prepare(&capture, &base, &NoProgress).expect("prepare");
     for keep in [0.5, 2.0, 10.0] {

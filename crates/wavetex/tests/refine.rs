@@ -2,9 +2,12 @@
 //! decimated mesh of a smooth object and keeps the mesh the images were made from; the file
 //! keeps the coarse mesh and the decoder refines it as the encoder did.
 
+mod common;
+
+use common::input_rmse;
 use wavetex::model::{Meta, MODEL_FORMAT_DISPLAY, MODEL_FORMAT_REFINED};
 use wavetex::synth::{synthesize, Rig, Shape, SynthParams};
-use wavetex::{build, BuildParams, MeshRefine, Model, NoProgress, RenderOptions};
+use wavetex::{build, BuildParams, MeshRefine, Model, NoProgress};
 use wavetex_capture::Capture;
 use wavetex_codec::container::Container;
 
@@ -23,14 +26,6 @@ fn sections_but_meta(bytes: &[u8]) -> Vec<([u8; 4], Vec<u8>)> {
         .filter(|s| &s.tag != b"META")
         .map(|s| (s.tag, s.data))
         .collect()
-}
-
-fn input_rmse(m: &Model, capture: &Capture) -> f64 {
-    let inputs = wavetex::eval::capture_targets(capture).expect("targets");
-    wavetex::eval::score(m, &inputs, &RenderOptions::default())
-        .expect("score")
-        .0
-        .rmse8
 }
 
 fn with_meta(bytes: &[u8], edit: impl Fn(&mut Meta)) -> Vec<u8> {
@@ -121,13 +116,10 @@ fn auto_refines_a_decimated_torus_and_keeps_the_mesh_of_an_exact_blob() {
 
 #[test]
 fn the_refined_format_and_the_levels_must_agree() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let p = SynthParams {
+    let (_dir, capture) = common::synth_capture(&SynthParams {
         views: 8,
         ..SynthParams::default()
-    };
-    synthesize(dir.path(), &p).expect("synthesize");
-    let capture = Capture::open(dir.path()).expect("open");
+    });
     let b = build(&capture, &params(MeshRefine::Pn), &NoProgress).expect("build");
     assert_eq!(b.model.meta.format, MODEL_FORMAT_REFINED);
     assert!(b.report.mesh_refine_auto.is_none());

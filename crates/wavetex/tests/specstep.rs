@@ -3,9 +3,12 @@
 //! about the same input error; untouched on a clean one, whose file stays byte for byte the
 //! file of the steps tied to keep.
 
+mod common;
+
+use common::input_rmse;
 use wavetex::specstep::SpecularStep;
-use wavetex::synth::{synthesize, Effects, Rig, SynthParams};
-use wavetex::{build, BuildParams, Model, NoProgress, RenderOptions};
+use wavetex::synth::{Effects, Rig, SynthParams};
+use wavetex::{build, BuildParams, Model, NoProgress};
 use wavetex_capture::Capture;
 
 fn params(specular_step: SpecularStep) -> BuildParams {
@@ -20,17 +23,8 @@ fn section(m: &Model, tag: &str) -> usize {
     m.sections.iter().find(|s| s.0 == tag).map_or(0, |s| s.1)
 }
 
-fn input_rmse(m: &Model, capture: &Capture) -> f64 {
-    let inputs = wavetex::eval::capture_targets(capture).expect("targets");
-    wavetex::eval::score(m, &inputs, &RenderOptions::default())
-        .expect("score")
-        .0
-        .rmse8
-}
-
 fn capture(effects: Effects) -> (tempfile::TempDir, Capture) {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let p = SynthParams {
+    common::synth_capture(&SynthParams {
         views: 24,
         rig: Rig {
             size: 96,
@@ -39,10 +33,7 @@ fn capture(effects: Effects) -> (tempfile::TempDir, Capture) {
         effects,
         seed: 3,
         ..SynthParams::default()
-    };
-    synthesize(dir.path(), &p).expect("synthesize");
-    let c = Capture::open(dir.path()).expect("open");
-    (dir, c)
+    })
 }
 
 #[test]
