@@ -3,7 +3,7 @@
 #
 #   scripts/test_captures.sh OUTDIR
 #
-# Builds the release binary and the eval_targets example, synthesizes nine captures with
+# Builds the release binary and the eval_targets example, synthesizes ten captures with
 # `wavetex synth` into OUTDIR (different shapes, sizes, bit depths and view counts; a few
 # seconds each), then runs scripts/av1_curve.py on them and on the shared fixtures spot-36 and
 # spot-36-coarse (../shared/fixtures, skipped with a message when absent). Curves go to
@@ -53,6 +53,9 @@ synth blob-256-60-mf1500 --shape blob --mesh-faces 1500 --size 256 --views 60
 # Two more 8-bit noisy captures of other shapes and noise levels: what `--specular-step auto`
 # coarsens (the fit's K_s standard error against the steps tied to keep).
 synth noisytorus-160-36-8bit --shape torus --size 160 --views 36 --eight-bit --noise 0.006 --seed 5
+# Two specular materials (a glossy second coat over a coarse checker of the surface): what
+# `--specular-sharing regions` has to keep apart.
+synth twocoat-160-40 --shape blob --size 160 --views 40 --second-coat 0.3,0.06
 if [ -f "$shared/spot-36-coarse/mesh.obj" ]; then
     synth spotmesh-160-40 --mesh "$shared/spot-36-coarse/mesh.obj" --size 160 --views 40 --lobe ggx
     synth noisyspot-160-40-8bit --mesh "$shared/spot-36-coarse/mesh.obj" --size 160 --views 40 \
@@ -68,7 +71,8 @@ for f in spot-36 spot-36-coarse; do
     fi
 done
 for name in blob-256-60 torus-128-36-ggx noisy-192-45-8bit spotmesh-160-40 bumpy-128-36-mf600 \
-    torus-512-36-mf2000 blob-256-60-mf1500 noisytorus-160-36-8bit noisyspot-160-40-8bit; do
+    torus-512-36-mf2000 blob-256-60-mf1500 noisytorus-160-36-8bit noisyspot-160-40-8bit \
+    twocoat-160-40; do
     [ -f "$out/$name/capture.json" ] && captures+=("$out/$name")
 done
 

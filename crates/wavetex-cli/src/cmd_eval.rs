@@ -259,6 +259,10 @@ pub struct SynthArgs {
     /// Specular lobe.
     #[arg(long, value_enum, default_value_t = LobeArg::TorranceSparrow)]
     pub lobe: LobeArg,
+    /// A second specular coating `KS,SIGMA` (grey `K_s`, lobe width in radians) over a coarse
+    /// checker of the surface: an object of two materials.
+    #[arg(long, value_name = "KS,SIGMA", value_parser = parse_coat)]
+    pub second_coat: Option<wavetex::synth::Coat>,
     /// Ambient light (fraction of the point light's irradiance).
     #[arg(long, default_value_t = 0.0)]
     pub ambient: f64,
@@ -303,6 +307,22 @@ pub struct SynthArgs {
     pub quiet: bool,
 }
 
+/// `--second-coat KS,SIGMA`: both finite, `KS` >= 0, `SIGMA` in (0, 1.5].
+fn parse_coat(s: &str) -> Result<wavetex::synth::Coat, String> {
+    let (k, w) = s
+        .split_once(',')
+        .ok_or_else(|| format!("expected KS,SIGMA, got {s:?}"))?;
+    let ks: f64 = k.trim().parse().map_err(|e| format!("KS {k:?}: {e}"))?;
+    let sigma: f64 = w.trim().parse().map_err(|e| format!("SIGMA {w:?}: {e}"))?;
+    if !(ks.is_finite() && ks >= 0.0) {
+        return Err(format!("KS must be finite and >= 0, got {ks}"));
+    }
+    if !(sigma > 0.0 && sigma <= 1.5) {
+        return Err(format!("SIGMA must be in (0, 1.5] radians, got {sigma}"));
+    }
+    Ok(wavetex::synth::Coat { ks: [ks; 3], sigma })
+}
+
 /// Whether `dir` exists and holds anything.
 fn non_empty(dir: &std::path::Path) -> anyhow::Result<bool> {
     match std::fs::read_dir(dir) {
@@ -328,6 +348,7 @@ pub fn synth_cmd(a: SynthArgs) -> anyhow::Result<()> {
         ..SynthParams::default()
     };
     p.rig.size = a.size;
+    p.materials.second_coat = a.second_coat;
     p.effects.lobe = match a.lobe {
         LobeArg::TorranceSparrow => Lobe::TorranceSparrow,
         LobeArg::Ggx => Lobe::GgxFresnel {

@@ -62,6 +62,9 @@ fn print_text(s: &FitSummary, args: &FitArgs) {
          {:.5}, sigma {:.4} rad",
         s.fit.noise_level, p.texels, p.ks_se, p.sigma_se
     );
+    if let Some(m) = &s.fit.materials {
+        println!("specular: {}", crate::cmd_model::describe_materials(m));
+    }
     let r = &s.patch_rmse;
     println!(
         "patch-space model-only RMSE (decoded parameters, {} observed texel-views):",

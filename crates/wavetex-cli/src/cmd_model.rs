@@ -162,6 +162,16 @@ pub enum SpecularArg {
     Ggx,
 }
 
+/// Where the specular lobe's `K_s`, `sigma` come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SpecularMapArg {
+    /// A few materials shared by the texels, as many as cross-validation across the views
+    /// supports.
+    Materials,
+    /// Every texel's own fit (the paper's).
+    Texel,
+}
+
 /// How diffuse and specular reflection are separated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum SeparationArg {
@@ -190,6 +200,12 @@ pub struct ShadingArgs {
     /// Specular lobe fitted and stored in the file.
     #[arg(long, value_enum, default_value = "ts")]
     pub specular: SpecularArg,
+    /// The specular maps: a few materials shared by the texels (each lobe fitted to all of a
+    /// material's observations, their number chosen by cross-validation between the two halves
+    /// of the views), or every texel's own fit from the one to three views that saw its
+    /// highlight.
+    #[arg(long, value_enum, default_value = "materials")]
+    pub specular_map: SpecularMapArg,
     /// Shading normals: the mesh's, estimated per texel from the photographs (for a mesh
     /// coarser than the object: scans, decimated or photogrammetry meshes), or the estimate
     /// where a check says the mesh is coarser than the object (auto).
@@ -268,8 +284,38 @@ impl ShadingArgs {
             SpecularArg::Ts => wavetex::SpecularModel::TorranceSparrow,
             SpecularArg::Ggx => wavetex::SpecularModel::Ggx,
         };
+        p.fit.specular_sharing = match self.specular_map {
+            SpecularMapArg::Materials => wavetex::SpecularSharing::Materials,
+            SpecularMapArg::Texel => wavetex::SpecularSharing::Texel,
+        };
         Ok(())
     }
+}
+
+/// One line on the shared specular materials: each one's `K_s` (channel mean), `sigma` and
+/// texels, and the cross-validated error per count tried.
+pub fn describe_materials(m: &wavetex::MaterialsReport) -> String {
+    let list: Vec<String> = m
+        .materials
+        .iter()
+        .map(|x| {
+            format!(
+                "K_s {:.3} sigma {:.3} ({} texels)",
+                (x.ks[0] + x.ks[1] + x.ks[2]) / 3.0,
+                x.sigma,
+                x.texels
+            )
+        })
+        .collect();
+    let cv: Vec<String> = m.cv_rms.iter().map(|e| format!("{e:.5}")).collect();
+    format!(
+        "{} material{} shared by the fitted texels: {}; cross-validated error for 1, 2, .. \
+         materials {} (--specular-map texel keeps every texel's own fit)",
+        m.materials.len(),
+        if m.materials.len() == 1 { "" } else { "s" },
+        list.join(", "),
+        cv.join(" ")
+    )
 }
 
 /// `wavetex build`.
@@ -476,6 +522,9 @@ pub fn print_build_summary(output: &std::path::Path, r: &wavetex::BuildReport, k
         "  texels {}: {} fitted, {} interpolated, {} unobserved",
         r.texels, r.fit.fitted, r.fit.interpolated, r.fit.unobserved
     );
+    if let Some(m) = &r.fit.materials {
+        println!("  specular: {}", describe_materials(m));
+    }
     if let Some(a) = &r.mesh_refine_auto {
         if a.views_with_masks == 0 {
             println!(

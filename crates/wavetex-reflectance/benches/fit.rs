@@ -1,8 +1,10 @@
-//! Full fit on a synthetic input the size of spot-36's atlas (100 x 200 = 20,000 texels x 36 views).
+//! Full fit on a synthetic input the size of spot-36's atlas (100 x 200 = 20,000 texels x 36 views),
+//! with the default shared materials and with every texel's own fit (the difference is the
+//! materials' clustering and cross-validation).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use wavetex_reflectance::specular::{fit_specular, SpecObs};
-use wavetex_reflectance::{fit, FitParams, ShadingGeometry, SpecularModel};
+use wavetex_reflectance::{fit, FitParams, ShadingGeometry, SpecularModel, SpecularSharing};
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -15,6 +17,13 @@ fn bench_fit(c: &mut Criterion) {
     g.sample_size(10);
     g.bench_function("sphere_20000x36_noise0.005", |b| {
         b.iter(|| fit(&input, &params).map(|r| r.1.fitted))
+    });
+    let texel = FitParams {
+        specular_sharing: SpecularSharing::Texel,
+        ..params
+    };
+    g.bench_function("sphere_20000x36_noise0.005_texel", |b| {
+        b.iter(|| fit(&input, &texel).map(|r| r.1.fitted))
     });
     g.finish();
 }

@@ -6,6 +6,7 @@ use rayon::prelude::*;
 use crate::diffuse::{fit_diffuse, DiffuseFit};
 use crate::input::{FitError, FitInput};
 use crate::interpolate::fill;
+use crate::materials::{share_materials, specular_usable, SpecularSharing};
 use crate::observe::{gather, lum, Obs};
 use crate::params::{FitParams, NoiseLevel, Parameters, TexelStatus};
 use crate::report::{FitReport, LmSummary, ResidualStats, SpecularPrecision};
@@ -61,7 +62,7 @@ fn fit_texel(
     let mut n_sig = 0usize;
     let mut min_alpha_sig = f64::INFINITY;
     for o in obs.iter() {
-        if o.g.cos_r > p.min_cos_r_specular && o.g.alpha < p.max_alpha {
+        if specular_usable(o, p) {
             spec.push(SpecObs::from_obs(o));
             if lum(&o.s) > threshold {
                 n_sig += 1;
@@ -89,7 +90,9 @@ fn finite_or(x: f64, fallback: f64) -> f64 {
 }
 
 /// Fits `K_d` per texel (closed form), then `K_s`, `sigma` where a highlight was observed
-/// (variable-projection LM), interpolates the rest over `input.graph`, and reports.
+/// (variable-projection LM), replaces them by a few shared materials
+/// ([`FitParams::specular_sharing`], [`crate::materials`]), interpolates the rest over
+/// `input.graph`, and reports.
 /// Deterministic for any thread count. Errors only on inconsistent input sizes.
 pub fn fit(input: &FitInput, params: &FitParams) -> Result<(Parameters, FitReport), FitError> {
     input.validate()?;
@@ -142,6 +145,10 @@ pub fn fit(input: &FitInput, params: &FitParams) -> Result<(Parameters, FitRepor
             }
         }
     }
+    let materials = match p.specular_sharing {
+        SpecularSharing::Materials => share_materials(input, &spec_known, &mut spec, threshold, &p),
+        SpecularSharing::Texel => None,
+    };
     let unreachable_spec = fill(&input.graph, input.positions, &spec_known, &mut spec);
     let unreachable_kd = fill(&input.graph, input.positions, &kd_known, &mut kd);
     let any_spec = spec_known.iter().any(|&k| k);
@@ -188,6 +195,7 @@ pub fn fit(input: &FitInput, params: &FitParams) -> Result<(Parameters, FitRepor
         specular_residual: ResidualStats::of(&specular_rms),
         lm: LmSummary::of(&runs, specular_rms.len()),
         precision: SpecularPrecision::of(&unit_se, noise),
+        materials,
     };
     Ok((out, report))
 }

@@ -27,7 +27,10 @@
 //!    least squares (weights `cos theta_r`), then — when enough observations have significant
 //!    specular — `K_s`, `sigma` by variable-projection Levenberg–Marquardt ([`specular`]); the
 //!    fit is kept only if an observation lay near the mirror direction;
-//! 3. the remaining texels get `K_s`, `sigma` (and `K_d` where unobserved) by ring-wise
+//! 3. by default ([`SpecularSharing::Materials`]) the fitted texels then share a few specular
+//!    materials, lobes fitted to all the observations of their texels, as many as a
+//!    cross-validation between the two halves of the views keeps ([`materials`]);
+//! 4. the remaining texels get `K_s`, `sigma` (and `K_d` where unobserved) by ring-wise
 //!    inverse-distance interpolation over the graph ([`interpolate`]);
 //!
 //! → [`Parameters`] (`kd`, `ks`, `sigma`, [`TexelStatus`]) and a [`FitReport`].
@@ -42,6 +45,7 @@ mod driver;
 pub mod holdout;
 pub mod input;
 pub mod interpolate;
+pub mod materials;
 pub mod model;
 pub mod normals;
 mod observe;
@@ -53,6 +57,7 @@ pub mod specular;
 pub use driver::{estimate_noise, fit};
 pub use holdout::{holdout_errors, HoldoutErrors};
 pub use input::{FitError, FitInput, TexelGraph, ViewCondition};
+pub use materials::{Material, MaterialsReport, SpecularSharing};
 pub use model::{
     ggx_geom, ggx_lobe_dt, irradiance, lambert, specular_geom, specular_lobe, torrance_sparrow,
     torrance_sparrow_geom, unit, ShadingGeometry, SpecularModel, GGX_F0, MIN_COS_R,

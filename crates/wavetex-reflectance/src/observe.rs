@@ -17,6 +17,8 @@ pub(crate) struct Obs {
     pub s: [f64; 3],
     /// Observation weight (> 0).
     pub w: f64,
+    /// The view it was made in.
+    pub view: usize,
 }
 
 /// Mean of the three channels (the "luminance" used for thresholds).
@@ -60,6 +62,13 @@ pub(crate) fn gather(input: &FitInput, t: usize, p: &FitParams, out: &mut Vec<Ob
         if !usable {
             continue;
         }
-        out.push(Obs { g, e, d, s, w });
+        out.push(Obs {
+            g,
+            e,
+            d,
+            s,
+            w,
+            view: v,
+        });
     }
 }

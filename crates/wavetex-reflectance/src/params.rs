@@ -2,6 +2,7 @@
 
 use nalgebra::Vector3;
 
+use crate::materials::SpecularSharing;
 use crate::model::SpecularModel;
 use serde::Serialize;
 
@@ -79,6 +80,8 @@ pub struct FitParams {
     pub lm: LmParams,
     /// The specular lobe to fit.
     pub specular: SpecularModel,
+    /// Whether fitted texels keep their own `K_s`, `sigma` or share a few materials.
+    pub specular_sharing: SpecularSharing,
 }
 
 impl Default for FitParams {
@@ -100,6 +103,7 @@ impl Default for FitParams {
             default_sigma: 0.2,
             lm: LmParams::default(),
             specular: SpecularModel::default(),
+            specular_sharing: SpecularSharing::default(),
         }
     }
 }

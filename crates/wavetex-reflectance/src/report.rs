@@ -116,6 +116,10 @@ pub struct FitReport {
     /// How precisely the data determine the specular parameters.
     #[serde(default)]
     pub precision: SpecularPrecision,
+    /// The shared specular materials ([`crate::SpecularSharing::Materials`]; `None`: every
+    /// texel kept its own fit).
+    #[serde(default)]
+    pub materials: Option<crate::materials::MaterialsReport>,
 }
 
 /// Medians over the fitted texels (those with finite errors) of the standard errors of the specular parameters, as the

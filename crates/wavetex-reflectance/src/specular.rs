@@ -244,10 +244,8 @@ fn initial_sigma(obs: &[SpecObs], threshold: f64, p: &FitParams) -> f64 {
 /// Number of grid points of the start search.
 const GRID: usize = 8;
 
-/// Fits `K_s` (RGB) and `sigma` to one texel's observations `obs`; `threshold` is the
-/// significance threshold (channel-mean radiance) used for the initial guess. Uses
-/// `p.sigma_min`, `p.sigma_max`, `p.default_sigma` (must be positive) and `p.lm`.
-pub fn fit_specular(obs: &[SpecObs], threshold: f64, p: &FitParams) -> SpecularFit {
+/// `ln` of `p.sigma_min`, `p.sigma_max` made safe (positive, ordered).
+fn t_bounds(p: &FitParams) -> (f64, f64) {
     let lo = if p.sigma_min.is_finite() {
         p.sigma_min.max(1e-6)
     } else {
@@ -258,8 +256,14 @@ pub fn fit_specular(obs: &[SpecObs], threshold: f64, p: &FitParams) -> SpecularF
     } else {
         lo.max(1.0)
     };
-    let tmin = lo.ln();
-    let tmax = hi.ln();
+    (lo.ln(), hi.ln())
+}
+
+/// Fits `K_s` (RGB) and `sigma` to one texel's observations `obs`; `threshold` is the
+/// significance threshold (channel-mean radiance) used for the initial guess. Uses
+/// `p.sigma_min`, `p.sigma_max`, `p.default_sigma` (must be positive) and `p.lm`.
+pub fn fit_specular(obs: &[SpecObs], threshold: f64, p: &FitParams) -> SpecularFit {
+    let (tmin, tmax) = t_bounds(p);
     let model = p.specular;
     // The data-driven start reads the Gaussian width of the Torrance–Sparrow lobe; the GGX fit
     // starts from the default and the grid.
@@ -277,6 +281,11 @@ pub fn fit_specular(obs: &[SpecObs], threshold: f64, p: &FitParams) -> SpecularF
             ev = eg;
         }
     }
+    finish(obs, t, ev, tmin, tmax, p)
+}
+
+fn finish(obs: &[SpecObs], t: f64, ev: Eval, tmin: f64, tmax: f64, p: &FitParams) -> SpecularFit {
+    let model = p.specular;
     let (t, ev, iterations, stop) = lm_1d(obs, t, ev, tmin, tmax, &p.lm, model);
     let sw: f64 = obs.iter().map(|o| 3.0 * o.w).sum();
     let rms = (ev.cost.max(0.0) / sw).sqrt();
@@ -288,6 +297,23 @@ pub fn fit_specular(obs: &[SpecObs], threshold: f64, p: &FitParams) -> SpecularF
         stop,
         unit_se: unit_errors(obs, t, &ev, model),
     }
+}
+
+/// Weighted squared error `sum w |s - K_s E lobe|^2` of the lobe `(ks, sigma)` of `model` on
+/// `obs` (how well a fit predicts observations it was not fitted to).
+pub(crate) fn cost_at(obs: &[SpecObs], ks: &[f64; 3], sigma: f64, model: SpecularModel) -> f64 {
+    let t = sigma.ln();
+    obs.iter()
+        .map(|o| {
+            let (g, _) = o.lobe(model, t);
+            (0..3)
+                .map(|c| {
+                    let r = o.s[c] - ks[c] * o.e[c] * g;
+                    o.w * r * r
+                })
+                .sum::<f64>()
+        })
+        .sum()
 }
 
 /// Levenberg–Marquardt on the scalar `t` within `[tmin, tmax]`.

@@ -3,8 +3,17 @@
 mod common;
 
 use wavetex_reflectance::{
-    fit, model_rmse, rmse, shade_texels, FitParams, Parameters, TexelStatus,
+    fit, ggx_geom, model_rmse, rmse, shade_texels, FitInput, FitParams, Parameters,
+    ShadingGeometry, SpecularSharing, TexelGraph, TexelStatus,
 };
+
+/// The per-texel fit (the paper's): what recovers a texel's own parameters.
+fn texel_params() -> FitParams {
+    FitParams {
+        specular_sharing: SpecularSharing::Texel,
+        ..FitParams::default()
+    }
+}
 
 struct Errors {
     fitted: usize,
@@ -67,7 +76,7 @@ fn errors(syn: &common::Synthetic, p: &Parameters) -> Errors {
 #[test]
 fn exact_data_recovers_parameters() {
     let syn = common::sphere(30, 60, 36, 2, 0.0, 1);
-    let (p, report) = fit(&syn.input(), &FitParams::default()).unwrap();
+    let (p, report) = fit(&syn.input(), &texel_params()).unwrap();
     let e = errors(&syn, &p);
     println!("{}", serde_json::to_string(&report).unwrap());
     let n = syn.positions.len();
@@ -133,7 +142,7 @@ fn noise_degrades_gracefully() {
     let mut prev_ks_med = 0.0;
     for (k, &noise) in [0.0, 0.002, 0.005, 0.01, 0.02].iter().enumerate() {
         let syn = common::sphere(30, 60, 36, 2, noise, 10 + k as u64);
-        let (p, report) = fit(&syn.input(), &FitParams::default()).unwrap();
+        let (p, report) = fit(&syn.input(), &texel_params()).unwrap();
         let e = errors(&syn, &p);
         println!(
             "{noise:<9}  {:>6}  {:>6}  {:.5}  {:.5}  {:.5}  {:.5}  {:.5}  {:.5}  (noise est {:.5})",
@@ -199,4 +208,181 @@ fn deterministic_across_thread_counts() {
     let (p4, r4) = run(4);
     assert_eq!(p1, p4);
     assert_eq!(r1, r4);
+}
+
+/// Two coatings over a checker of 4 x 6 cells: a glossy one and a broad, weak one.
+const GLOSSY: ([f64; 3], f64) = ([0.30, 0.28, 0.26], 0.06);
+const BROAD: ([f64; 3], f64) = ([0.08, 0.08, 0.08], 0.20);
+
+fn two_coats(lat: f64, lon: f64) -> ([f64; 3], f64) {
+    let cu = (lon / std::f64::consts::PI * 3.0).floor() as i64;
+    let cv = ((lat + 1.3) / 2.6 * 4.0).floor() as i64;
+    if (cu + cv).rem_euclid(2) == 1 {
+        GLOSSY
+    } else {
+        BROAD
+    }
+}
+
+/// How far `(ks, sigma)` is from `truth`: the larger relative error of `K_s` (any channel) and
+/// `sigma`.
+fn coat_error(ks: &[f64; 3], sigma: f64, truth: &([f64; 3], f64)) -> f64 {
+    let k = (0..3).map(|c| rel(ks[c], truth.0[c])).fold(0.0, f64::max);
+    k.max(rel(sigma, truth.1))
+}
+
+/// An object of two specular materials gives two materials with the true lobes (3%), and every
+/// fitted texel takes its own coat's (98%).
+#[test]
+fn two_materials_are_found_and_recovered() {
+    let syn = common::sphere_with(30, 60, 36, 2, 0.002, 21, two_coats);
+    let (p, report) = fit(&syn.input(), &FitParams::default()).unwrap();
+    let m = report.materials.as_ref().expect("materials report");
+    println!("{}", serde_json::to_string(m).unwrap());
+    assert_eq!(m.materials.len(), 2, "{m:?}");
+    for truth in [GLOSSY, BROAD] {
+        let best = m
+            .materials
+            .iter()
+            .map(|x| coat_error(&x.ks, x.sigma, &truth))
+            .fold(f64::INFINITY, f64::min);
+        assert!(best < 0.03, "no material within 3% of {truth:?}: {m:?}");
+    }
+    let (mut right, mut fitted) = (0usize, 0usize);
+    for t in 0..syn.positions.len() {
+        if p.status[t] != TexelStatus::Fitted {
+            continue;
+        }
+        fitted += 1;
+        let ks = p.ks[t].map(|x| x as f64);
+        let truth = (syn.ks[t], syn.sigma[t]);
+        if coat_error(&ks, p.sigma[t] as f64, &truth) < 0.03 {
+            right += 1;
+        }
+    }
+    assert!(fitted > 200, "{fitted} fitted texels");
+    assert!(
+        right * 100 >= fitted * 98,
+        "{right} of {fitted} texels took their own coat"
+    );
+}
+
+/// One material stays one: with noise, and also when the lobe fitted (Torrance–Sparrow) is not
+/// the material's (GGX), where each texel's own fit trades `K_s` against `sigma` by the angles
+/// it saw.
+#[test]
+fn one_material_stays_one_even_with_the_wrong_lobe() {
+    let coat = |_: f64, _: f64| ([0.15, 0.12, 0.10], 0.11);
+    let syn = common::sphere_with(30, 60, 36, 2, 0.005, 22, coat);
+    let (_, report) = fit(&syn.input(), &FitParams::default()).unwrap();
+    let m = report.materials.as_ref().expect("materials report");
+    assert_eq!(m.materials.len(), 1, "{m:?}");
+    let x = &m.materials[0];
+    assert!(coat_error(&x.ks, x.sigma, &coat(0.0, 0.0)) < 0.03, "{m:?}");
+
+    let mut ggx = common::sphere_with(30, 60, 36, 2, 0.0, 23, coat);
+    let n = ggx.positions.len();
+    for (v, view) in ggx.views.iter().enumerate() {
+        for t in 0..n {
+            let idx = v * n + t;
+            if ggx.weight[idx] == 0.0 || !ggx.lit[idx] {
+                continue;
+            }
+            let (g, e) = ShadingGeometry::at(
+                &ggx.positions[t],
+                &ggx.normals[t],
+                &view.camera_center,
+                &view.light,
+            )
+            .unwrap();
+            // GGX roughness 0.15 with the peak of the coat's Torrance–Sparrow lobe.
+            let s = ggx_geom(
+                [0.15 * 0.15 * 0.9, 0.12 * 0.15 * 0.9, 0.10 * 0.15 * 0.9],
+                0.15,
+                e,
+                &g,
+            );
+            ggx.specular[idx] = s.map(|x| x as f32);
+        }
+    }
+    let (_, own) = fit(&ggx.input(), &texel_params()).unwrap();
+    let (_, shared) = fit(&ggx.input(), &FitParams::default()).unwrap();
+    let m = shared.materials.as_ref().expect("materials report");
+    println!(
+        "GGX data: {m:?}; own fits' specular residual {:?}",
+        own.specular_residual
+    );
+    assert_eq!(m.materials.len(), 1, "{m:?}");
+}
+
+/// The first `views` views of `syn` as a fit input (the arrays are view-major).
+fn first_views(syn: &common::Synthetic, views: usize) -> FitInput<'_> {
+    let m = views * syn.positions.len();
+    FitInput {
+        positions: &syn.positions,
+        normals: &syn.normals,
+        views: &syn.views[..views],
+        diffuse: &syn.diffuse[..m],
+        specular: &syn.specular[..m],
+        weight: &syn.weight[..m],
+        lit: &syn.lit[..m],
+        graph: TexelGraph {
+            offsets: &syn.offsets,
+            neighbors: &syn.neighbors,
+        },
+    }
+}
+
+/// Specular RMSE of `p` over views `views..` of `syn`, over the texels fitted from their own
+/// observations (the others take their neighbours' values either way).
+fn specular_rmse_from(syn: &common::Synthetic, p: &Parameters, views: usize) -> f64 {
+    let n = syn.positions.len();
+    let mut pd = vec![[0f32; 3]; syn.diffuse.len()];
+    let mut ps = pd.clone();
+    let mut w = syn.weight.clone();
+    for (v, view) in syn.views.iter().enumerate() {
+        let r = v * n..(v + 1) * n;
+        if v < views {
+            w[r].iter_mut().for_each(|x| *x = 0.0);
+            continue;
+        }
+        for t in 0..n {
+            if p.status[t] != TexelStatus::Fitted {
+                w[v * n + t] = 0.0;
+            }
+        }
+        shade_texels(
+            &syn.positions,
+            &syn.normals,
+            p,
+            view,
+            &syn.lit[r.clone()],
+            &mut pd[r.clone()],
+            &mut ps[r],
+        )
+        .unwrap();
+    }
+    rmse(&ps, &syn.specular, &w).unwrap()[3]
+}
+
+/// Relighting: fitted to two turns of views with the light at two offsets from the camera, the
+/// shared materials predict a third turn lit from another offset better than the texels' own
+/// fits (noise 0.01, a few percent of the highlights' peak; scored against the noiseless views).
+#[test]
+fn shared_materials_predict_a_moved_light_better() {
+    let syn = common::sphere_with(30, 60, 36, 3, 0.01, 24, two_coats);
+    let input = first_views(&syn, 72);
+    let (own, _) = fit(&input, &texel_params()).unwrap();
+    let (shared, report) = fit(&input, &FitParams::default()).unwrap();
+    // Scored against the same views without noise.
+    let clean = common::sphere_with(30, 60, 36, 3, 0.0, 24, two_coats);
+    let (e_own, e_shared) = (
+        specular_rmse_from(&clean, &own, 72),
+        specular_rmse_from(&clean, &shared, 72),
+    );
+    println!(
+        "relit specular RMSE: own fits {e_own:.5}, shared {e_shared:.5}; {:?}",
+        report.materials
+    );
+    assert!(e_shared < 0.5 * e_own, "own {e_own}, shared {e_shared}");
 }

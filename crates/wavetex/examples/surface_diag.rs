@@ -140,6 +140,9 @@ fn main() {
             if std::env::var("NOPRED").is_ok() {
                 p.map_prediction = false;
             }
+            if std::env::var("SHARE_TEXEL").is_ok() {
+                p.fit.specular_sharing = wavetex_reflectance::SpecularSharing::Texel;
+            }
             if std::env::var("NOFLAT").is_ok() {
                 p.flatten_weak_sigma = false;
             }
@@ -192,6 +195,7 @@ fn main() {
             if std::env::var("STAGES").is_ok() {
                 eprintln!("stages: {:?}", built.report.seconds);
             }
+            eprintln!("materials {:?}", built.report.fit.materials);
             eprintln!(
                 "fit noise {:.5} {:?} diffuse residual {:?} residual step {:.5}",
                 built.report.fit.noise_level,

@@ -58,4 +58,4 @@ pub use progress::{NoProgress, Progress};
 pub use refine::{MeshRefine, RefineChoice};
 pub use separation::{Separation, SeparationParams};
 pub use wavetex_codec::Limits;
-pub use wavetex_reflectance::{NormalParams, SpecularModel};
+pub use wavetex_reflectance::{MaterialsReport, NormalParams, SpecularModel, SpecularSharing};

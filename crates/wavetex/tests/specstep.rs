@@ -1,7 +1,9 @@
 //! The specular maps' steps no finer than the fit's precision (`--specular-step auto`,
 //! `wavetex::specstep`): coarser on a noisy 8-bit capture, where it saves parameter bytes at
 //! about the same input error; untouched on a clean one, whose file stays byte for byte the
-//! file of the steps tied to keep.
+//! file of the steps tied to keep. Built with every texel's own specular fit
+//! (`SpecularSharing::Texel`): the shared materials of the default leave the fitted texels no
+//! noise to code.
 
 mod common;
 
@@ -12,11 +14,13 @@ use wavetex::{build, BuildParams, Model, NoProgress};
 use wavetex_capture::Capture;
 
 fn params(specular_step: SpecularStep) -> BuildParams {
-    BuildParams {
+    let mut p = BuildParams {
         keep: 1.0,
         specular_step,
         ..BuildParams::default()
-    }
+    };
+    p.fit.specular_sharing = wavetex::SpecularSharing::Texel;
+    p
 }
 
 fn section(m: &Model, tag: &str) -> usize {

@@ -86,6 +86,21 @@ pub fn sphere(
     noise: f64,
     seed: u64,
 ) -> Synthetic {
+    sphere_with(n_lat, n_lon, n_views, passes, noise, seed, |_, lon| {
+        ([0.15, 0.12, 0.10], 0.11 + 0.03 * lon.sin())
+    })
+}
+
+/// [`sphere`] with the specular `(K_s, sigma)` of each texel given by `coat(lat, lon)`.
+pub fn sphere_with(
+    n_lat: usize,
+    n_lon: usize,
+    n_views: usize,
+    passes: usize,
+    noise: f64,
+    seed: u64,
+    coat: impl Fn(f64, f64) -> ([f64; 3], f64),
+) -> Synthetic {
     let n = n_lat * n_lon;
     let mut positions = Vec::with_capacity(n);
     let mut kd = Vec::with_capacity(n);
@@ -105,8 +120,9 @@ pub fn sphere(
                 0.4 + 0.15 * (5.0 * lat).cos(),
                 0.25 + 0.1 * (lon + lat).sin(),
             ]);
-            ks.push([0.15, 0.12, 0.10]);
-            sigma.push(0.11 + 0.03 * lon.sin());
+            let (k, w) = coat(lat, lon);
+            ks.push(k);
+            sigma.push(w);
         }
     }
     let normals: Vec<Vector3<f64>> = positions.iter().map(|p| p.coords).collect();

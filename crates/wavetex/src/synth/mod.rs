@@ -31,7 +31,7 @@ use wavetex_geometry::{Camera, Light, Mesh, ShadowMap, ShadowParams};
 use wavetex_reflectance::model::{lambert, torrance_sparrow};
 use wavetex_render::{render_surface, RenderParams, SurfaceHit};
 
-pub use scene::{Effects, Lobe, Materials, Pattern, Rig};
+pub use scene::{Coat, Effects, Lobe, Materials, Pattern, Rig};
 pub use shapes::Shape;
 
 use crate::io::{srgb_encode, write_png_atomic, PngDepth};
@@ -224,14 +224,13 @@ fn render_layers(mesh: &Mesh, params: &SynthParams, cond: &Condition) -> Layers 
             [0.0; 3]
         } else {
             match fx.lobe {
-                Lobe::TorranceSparrow => torrance_sparrow(mats.ks, mats.sigma(&p), e, &n, &l, &v),
+                Lobe::TorranceSparrow => {
+                    torrance_sparrow(mats.ks_at(&p), mats.sigma(&p), e, &n, &l, &v)
+                }
                 Lobe::GgxFresnel { alpha, f0 } => {
                     let k = scene::ggx_lobe(alpha, f0, &n, &l, &v);
-                    [
-                        mats.ks[0] * e[0] * k,
-                        mats.ks[1] * e[1] * k,
-                        mats.ks[2] * e[2] * k,
-                    ]
+                    let ks = mats.ks_at(&p);
+                    [ks[0] * e[0] * k, ks[1] * e[1] * k, ks[2] * e[2] * k]
                 }
             }
         };
@@ -528,8 +527,9 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
     } else {
         None
     };
-    // The true parameter maps, sampled at the mesh vertices (`mesh.obj` order); `K_s` is
-    // constant; the albedo and sigma functions are `Materials::kd` and `Materials::sigma`.
+    // The true parameter maps, sampled at the mesh vertices (`mesh.obj` order): the albedo,
+    // sigma and K_s functions are `Materials::kd`, `Materials::sigma` and `Materials::ks_at`
+    // (`ks` is the first coat's; `ks_vertices` is there when a second coat is).
     let mats = &params.materials;
     let kd_vertices: Vec<[f64; 3]> = written.mesh.positions.iter().map(|p| mats.kd(p)).collect();
     let sigma_vertices: Vec<f64> = written
@@ -538,6 +538,14 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
         .iter()
         .map(|p| mats.sigma(p))
         .collect();
+    let ks_vertices: Option<Vec<[f64; 3]>> = mats.second_coat.is_some().then(|| {
+        written
+            .mesh
+            .positions
+            .iter()
+            .map(|p| mats.ks_at(p))
+            .collect()
+    });
     let mut truth = json!({
         "renderer": "wavetex synth",
         "params": params,
@@ -549,6 +557,9 @@ pub fn synthesize(dir: &Path, params: &SynthParams) -> Result<SynthOutput, Error
         "kd_vertices": kd_vertices,
         "sigma_vertices": sigma_vertices,
     });
+    if let Some(ks) = ks_vertices {
+        truth["ks_vertices"] = json!(ks);
+    }
     if let Some(fine) = &written.fine_normals {
         // The normal of the rendered (fine) surface at every vertex of `mesh.obj`.
         let fine: Vec<[f64; 3]> = fine.iter().map(|n| [n.x, n.y, n.z]).collect();

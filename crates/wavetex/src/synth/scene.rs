@@ -70,6 +70,20 @@ pub struct Materials {
     pub ks: [f64; 3],
     /// `sigma` at the bottom and at the top of the object; varies linearly with height.
     pub sigma_range: [f64; 2],
+    /// A second coating over a coarse checker of the surface (3 sectors in longitude per half
+    /// turn x 4 bands in latitude, independent of the albedo's checker): an object of two
+    /// specular materials. `None`: one coating everywhere.
+    #[serde(default)]
+    pub second_coat: Option<Coat>,
+}
+
+/// A specular coating: `K_s` per channel and the lobe width.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Coat {
+    /// `K_s` per channel.
+    pub ks: [f64; 3],
+    /// `sigma` (radians).
+    pub sigma: f64,
 }
 
 impl Default for Materials {
@@ -78,6 +92,7 @@ impl Default for Materials {
             pattern: Pattern::Checker,
             ks: [0.08, 0.08, 0.08],
             sigma_range: [0.12, 0.2],
+            second_coat: None,
         }
     }
 }
@@ -104,10 +119,30 @@ impl Materials {
         }
     }
 
-    /// `sigma` at `p` (linear in height between the two ends of `sigma_range`).
+    /// `sigma` at `p`: linear in height between the two ends of `sigma_range`, or the second
+    /// coat's where it lies.
     pub fn sigma(&self, p: &Point3<f64>) -> f64 {
+        if let Some(c) = self.coat_at(p) {
+            return c.sigma;
+        }
         let t = ((p.y + 0.5) / 1.0).clamp(0.0, 1.0);
         self.sigma_range[0] + t * (self.sigma_range[1] - self.sigma_range[0])
+    }
+
+    /// `K_s` at `p`: `ks`, or the second coat's where it lies.
+    pub fn ks_at(&self, p: &Point3<f64>) -> [f64; 3] {
+        self.coat_at(p).map_or(self.ks, |c| c.ks)
+    }
+
+    /// The second coat where it covers `p`.
+    fn coat_at(&self, p: &Point3<f64>) -> Option<&Coat> {
+        let c = self.second_coat.as_ref()?;
+        let r = p.coords.norm().max(1e-12);
+        let lat = (p.y / r).clamp(-1.0, 1.0).asin();
+        let lon = p.z.atan2(p.x);
+        let cu = (lon / std::f64::consts::PI * 3.0).floor() as i64;
+        let cv = (lat / std::f64::consts::PI * 4.0).floor() as i64;
+        ((cu + cv).rem_euclid(2) == 1).then_some(c)
     }
 }
 
