@@ -1,4 +1,4 @@
-//! Specular materials shared by the texels ([`share_materials`], [`SpecularSharing::Materials`]):
+//! Specular materials shared by the texels (`share_materials`, [`SpecularSharing::Materials`]):
 //! a few lobes, each fitted to all the observations of the texels that take it, in place of one
 //! `K_s`, `sigma` per texel.
 //!
