@@ -168,6 +168,9 @@ pub enum SpecularMapArg {
     /// A few materials shared by the texels, as many as cross-validation across the views
     /// supports.
     Materials,
+    /// The materials' lobe widths, each texel's own K_s on its material's lobe (more bytes,
+    /// better relit views on a decimated mesh).
+    TexelKs,
     /// Every texel's own fit (the paper's).
     Texel,
 }
@@ -286,6 +289,7 @@ impl ShadingArgs {
         };
         p.fit.specular_sharing = match self.specular_map {
             SpecularMapArg::Materials => wavetex::SpecularSharing::Materials,
+            SpecularMapArg::TexelKs => wavetex::SpecularSharing::TexelKs,
             SpecularMapArg::Texel => wavetex::SpecularSharing::Texel,
         };
         Ok(())
@@ -309,10 +313,15 @@ pub fn describe_materials(m: &wavetex::MaterialsReport) -> String {
         .collect();
     let cv: Vec<String> = m.cv_rms.iter().map(|e| format!("{e:.5}")).collect();
     format!(
-        "{} material{} shared by the fitted texels: {}; cross-validated error for 1, 2, .. \
+        "{} material{} shared by the fitted texels{}: {}; cross-validated error for 1, 2, .. \
          materials {} (--specular-map texel keeps every texel's own fit)",
         m.materials.len(),
         if m.materials.len() == 1 { "" } else { "s" },
+        if m.texel_ks {
+            " (lobe widths; each texel's own K_s)"
+        } else {
+            ""
+        },
         list.join(", "),
         cv.join(" ")
     )

@@ -172,3 +172,47 @@ fn shared_spot_12_small_counts_agree() {
         count_after(&check, "texels (capture mesh)")
     );
 }
+
+/// `synth --second-coat` makes an object of two specular materials, and `build` says so: the
+/// summary names two materials (the default `--specular-map materials`); `texel-ks` and
+/// `texel` build other files; a malformed coat is refused naming the option's form.
+#[test]
+fn a_two_coat_object_builds_with_two_materials_and_the_specular_map_options() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cap = dir.path().join("cap");
+    ok(&[
+        "synth",
+        s(&cap),
+        "--views",
+        "36",
+        "--size",
+        "128",
+        "--second-coat",
+        "0.3,0.06",
+        "--quiet",
+    ]);
+    let mut files = Vec::new();
+    for map in ["materials", "texel-ks", "texel"] {
+        let out = dir.path().join(format!("{map}.wtex"));
+        let o = ok(&["build", s(&cap), "-o", s(&out), "--specular-map", map]);
+        let t = text(&o);
+        let line = t.lines().find(|l| l.contains("specular:"));
+        match map {
+            "texel" => assert!(line.is_none(), "{t}"),
+            _ => {
+                let line = line.unwrap_or_else(|| panic!("no specular line:\n{t}"));
+                assert!(line.contains("2 materials"), "{line}");
+                assert_eq!(map == "texel-ks", line.contains("own K_s"), "{line}");
+            }
+        }
+        files.push(std::fs::read(&out).expect("model"));
+    }
+    assert_ne!(files[0], files[1]);
+    assert_ne!(files[0], files[2]);
+    for bad in ["0.3", "0.3,0", "-1,0.1", "x,0.1"] {
+        let o = wavetex(&["synth", s(&dir.path().join("bad")), "--second-coat", bad]);
+        assert!(!o.status.success(), "--second-coat {bad} accepted");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("--second-coat") && err.contains("KS"), "{err}");
+    }
+}

@@ -146,7 +146,9 @@ pub fn fit(input: &FitInput, params: &FitParams) -> Result<(Parameters, FitRepor
         }
     }
     let materials = match p.specular_sharing {
-        SpecularSharing::Materials => share_materials(input, &spec_known, &mut spec, threshold, &p),
+        SpecularSharing::Materials | SpecularSharing::TexelKs => {
+            share_materials(input, &spec_known, &mut spec, threshold, &p)
+        }
         SpecularSharing::Texel => None,
     };
     let unreachable_spec = fill(&input.graph, input.positions, &spec_known, &mut spec);

@@ -24,7 +24,8 @@
 //!    found again (same seeds, same rounds) from one half of the views, texels assigned by that
 //!    half, and scored on the other half. A split is kept while it lowers that error by at least
 //!    [`MIN_GAIN`]; at most [`MAX_MATERIALS`].
-//! 4. Every fitted texel then takes the material that fits its own observations best.
+//! 4. Every fitted texel then takes the material that fits its own observations best
+//!    ([`SpecularSharing::TexelKs`]: its lobe width, with the texel's own `K_s` on it).
 //!
 //! A split into lobes that only fit the angles one half of the views saw does not predict the
 //! other half, so a single material with a lobe that does not quite match it stays one material;
@@ -37,9 +38,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::input::FitInput;
-use crate::observe::{gather, Obs};
+use crate::observe::{gather, lum, Obs};
 use crate::params::FitParams;
-use crate::specular::{cost_at, fit_specular, SpecObs};
+use crate::specular::{cost_at, fit_specular, ks_for, SpecObs};
 
 /// Most texels the materials are found from.
 pub const SAMPLE: usize = 2048;
@@ -63,6 +64,9 @@ pub enum SpecularSharing {
     /// ([`crate::materials`]).
     #[default]
     Materials,
+    /// The materials' lobe widths, with each fitted texel's own `K_s` on its material's lobe
+    /// (where the texel saw that lobe's peak; else the material's `K_s`).
+    TexelKs,
 }
 
 /// One shared material.
@@ -86,6 +90,10 @@ pub struct MaterialsReport {
     pub cv_rms: Vec<f64>,
     /// Texels the materials were found from.
     pub sample_texels: usize,
+    /// Whether the fitted texels kept their own `K_s` on their material's lobe
+    /// ([`SpecularSharing::TexelKs`]).
+    #[serde(default)]
+    pub texel_ks: bool,
 }
 
 /// Whether an observation enters the specular fit (not grazing, within the lobe's reach).
@@ -282,6 +290,20 @@ fn best_lobe(lobes: &[Lobe], cost: impl Fn(&Lobe) -> f64) -> usize {
     best.0
 }
 
+/// A texel's own `K_s` (least squares, per channel) on the lobe of `l`, where one of its
+/// significant observations lies within the fit's peak offset of that lobe (as
+/// [`crate::fit`] accepts a texel's fit); `None` (the material's `K_s`) elsewhere.
+fn texel_ks(obs: &[SpecObs], l: &Lobe, threshold: f64, p: &FitParams) -> Option<[f64; 3]> {
+    let seen = obs
+        .iter()
+        .any(|o| lum(&o.s) > threshold && o.alpha2.sqrt() <= p.max_peak_offset * l.sigma);
+    if !seen {
+        return None;
+    }
+    let ks = ks_for(obs, l.sigma, p.specular);
+    ks.iter().all(|k| k.is_finite()).then_some(ks)
+}
+
 /// A texel's specular observations as the fit uses them, all and per half of the views.
 fn texel_obs(input: &FitInput, t: usize, p: &FitParams, buf: &mut Vec<Obs>) -> TexelObs {
     gather(input, t, p, buf);
@@ -299,7 +321,8 @@ fn texel_obs(input: &FitInput, t: usize, p: &FitParams, buf: &mut Vec<Obs>) -> T
 }
 
 /// Replaces the specular parameters `spec[t] = [K_s r, g, b, sigma]` of the fitted texels
-/// (`known[t]`) by the material that fits each best, the materials found as
+/// (`known[t]`) by the material that fits each best (with [`SpecularSharing::TexelKs`], its
+/// lobe width and the texel's own `K_s` on it), the materials found as
 /// [`crate::materials`] describes. `threshold` is the fit's significance threshold. `None`
 /// (nothing changed) with fewer than [`MIN_TEXELS`] fitted texels.
 pub(crate) fn share_materials(
@@ -350,11 +373,16 @@ pub(crate) fn share_materials(
         halves = next;
     }
     let lobes = all.lobes;
-    let choice: Vec<usize> = fitted
+    let own_ks = p.specular_sharing == SpecularSharing::TexelKs;
+    let choice: Vec<(usize, Option<[f64; 3]>)> = fitted
         .par_iter()
         .map_init(Vec::new, |buf, &t| {
             let obs = texel_obs(input, t, p, buf);
-            best_lobe(&lobes, |l| ctx.cost(&obs.all, l))
+            let c = best_lobe(&lobes, |l| ctx.cost(&obs.all, l));
+            let ks = own_ks
+                .then(|| texel_ks(&obs.all, &lobes[c], threshold, p))
+                .flatten();
+            (c, ks)
         })
         .collect();
     let mut materials: Vec<Material> = lobes
@@ -365,14 +393,16 @@ pub(crate) fn share_materials(
             texels: 0,
         })
         .collect();
-    for (&t, &c) in fitted.iter().zip(&choice) {
+    for (&t, &(c, ks)) in fitted.iter().zip(&choice) {
         let l = &lobes[c];
-        spec[t] = [l.ks[0], l.ks[1], l.ks[2], l.sigma];
+        let k = ks.unwrap_or(l.ks);
+        spec[t] = [k[0], k[1], k[2], l.sigma];
         materials[c].texels += 1;
     }
     Some(MaterialsReport {
         materials,
         cv_rms: cv.iter().map(|e| (e / 3.0).max(0.0).sqrt()).collect(),
         sample_texels: m,
+        texel_ks: own_ks,
     })
 }

@@ -299,6 +299,11 @@ fn finish(obs: &[SpecObs], t: f64, ev: Eval, tmin: f64, tmax: f64, p: &FitParams
     }
 }
 
+/// The least-squares `K_s` (per channel, >= 0) of the lobe of width `sigma` on `obs`.
+pub(crate) fn ks_for(obs: &[SpecObs], sigma: f64, model: SpecularModel) -> [f64; 3] {
+    evaluate(obs, sigma.ln(), model).ks
+}
+
 /// Weighted squared error `sum w |s - K_s E lobe|^2` of the lobe `(ks, sigma)` of `model` on
 /// `obs` (how well a fit predicts observations it was not fitted to).
 pub(crate) fn cost_at(obs: &[SpecObs], ks: &[f64; 3], sigma: f64, model: SpecularModel) -> f64 {

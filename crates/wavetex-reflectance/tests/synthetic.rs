@@ -386,3 +386,45 @@ fn shared_materials_predict_a_moved_light_better() {
     );
     assert!(e_shared < 0.5 * e_own, "own {e_own}, shared {e_shared}");
 }
+
+/// `SpecularSharing::TexelKs`: one lobe width, `K_s` varying over the surface (30% with
+/// longitude) kept per texel: within 5% (median 1%) on the fitted texels, and closer than the
+/// few `K_s` values of `Materials` (which splits the variation into materials; measured max
+/// errors 0.0004 against 0.041).
+#[test]
+fn texel_ks_keeps_a_varying_ks_on_the_shared_lobe_width() {
+    let coat = |_: f64, lon: f64| {
+        let k = 0.15 * (1.0 + 0.3 * (3.0 * lon).sin());
+        ([k, 0.8 * k, 0.7 * k], 0.11)
+    };
+    let syn = common::sphere_with(30, 60, 36, 2, 0.0, 25, coat);
+    let ks_errors = |p: &Parameters| {
+        let mut e: Vec<f64> = (0..syn.positions.len())
+            .filter(|&t| p.status[t] == TexelStatus::Fitted)
+            .map(|t| {
+                (0..3)
+                    .map(|c| rel(p.ks[t][c] as f64, syn.ks[t][c]))
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        e.sort_by(f64::total_cmp);
+        (e[e.len() / 2], e[e.len() - 1])
+    };
+    let params = FitParams {
+        specular_sharing: SpecularSharing::TexelKs,
+        ..FitParams::default()
+    };
+    let (own, report) = fit(&syn.input(), &params).unwrap();
+    let m = report.materials.as_ref().expect("materials report");
+    assert!(m.texel_ks, "{m:?}");
+    for x in &m.materials {
+        assert!(rel(x.sigma, 0.11) < 0.03, "{m:?}");
+    }
+    println!("{m:?}");
+    let (shared, _) = fit(&syn.input(), &FitParams::default()).unwrap();
+    let (own_med, own_max) = ks_errors(&own);
+    let (shared_med, shared_max) = ks_errors(&shared);
+    println!("K_s error: texel K_s median {own_med:.4} max {own_max:.4}; shared median {shared_med:.4} max {shared_max:.4}");
+    assert!(own_med < 0.01 && own_max < 0.05, "{own_med} {own_max}");
+    assert!(own_max < 0.5 * shared_max, "{own_max} against {shared_max}");
+}

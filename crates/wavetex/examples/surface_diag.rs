@@ -143,6 +143,9 @@ fn main() {
             if std::env::var("SHARE_TEXEL").is_ok() {
                 p.fit.specular_sharing = wavetex_reflectance::SpecularSharing::Texel;
             }
+            if std::env::var("SHARE_TEXEL_KS").is_ok() {
+                p.fit.specular_sharing = wavetex_reflectance::SpecularSharing::TexelKs;
+            }
             if std::env::var("NOFLAT").is_ok() {
                 p.flatten_weak_sigma = false;
             }
@@ -224,7 +227,7 @@ fn main() {
                 );
             }
             println!(
-                "{layout:8} {keep:5.2} {:8} {:6.3} {:6.3} {:6.3} {:6.3} | {:?} ({secs:.2}s) kept {} ({:.2} bits each)",
+                "{layout:8} {keep:5.2} {:8} {:6.3} {:6.3} {:6.3} {:6.3} | {:?} ({secs:.2}s) kept {} ({:.2} bits each) relit model {:.3}",
                 built.bytes.len(),
                 rmse_black(m, &targets, true),
                 rmse_black(m, &novel, true),
@@ -237,6 +240,7 @@ fn main() {
                     .collect::<Vec<_>>(),
                 built.report.residual.kept,
                 8.0 * built.report.residual.bytes as f64 / built.report.residual.kept.max(1) as f64,
+                rmse_black(m, &relit, false),
             );
         }
     }
