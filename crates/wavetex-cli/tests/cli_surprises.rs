@@ -174,7 +174,8 @@ fn shared_spot_12_small_counts_agree() {
 }
 
 /// `synth --second-coat` makes an object of two specular materials, and `build` says so: the
-/// summary names two materials (the default `--specular-map materials`); `texel-ks` and
+/// summary names the glossy coat's material and the first coat's (the default
+/// `--specular-map materials`); `texel-ks` and
 /// `texel` build other files; a malformed coat is refused naming the option's form.
 #[test]
 fn a_two_coat_object_builds_with_two_materials_and_the_specular_map_options() {
@@ -201,7 +202,16 @@ fn a_two_coat_object_builds_with_two_materials_and_the_specular_map_options() {
             "texel" => assert!(line.is_none(), "{t}"),
             _ => {
                 let line = line.unwrap_or_else(|| panic!("no specular line:\n{t}"));
-                assert!(line.contains("2 materials"), "{line}");
+                // The glossy coat (sigma 0.06) and the first one (sigma 0.12 to 0.2 with
+                // height, which may take more than one material).
+                let sigmas: Vec<f64> = line
+                    .split("sigma ")
+                    .skip(1)
+                    .filter_map(|x| x.split_whitespace().next()?.parse().ok())
+                    .collect();
+                assert!(sigmas.len() >= 2, "{line}");
+                assert!(sigmas.iter().any(|&x| (0.05..0.07).contains(&x)), "{line}");
+                assert!(sigmas.iter().any(|&x| (0.12..0.2).contains(&x)), "{line}");
                 assert_eq!(map == "texel-ks", line.contains("own K_s"), "{line}");
             }
         }
@@ -210,7 +220,8 @@ fn a_two_coat_object_builds_with_two_materials_and_the_specular_map_options() {
     assert_ne!(files[0], files[1]);
     assert_ne!(files[0], files[2]);
     for bad in ["0.3", "0.3,0", "-1,0.1", "x,0.1"] {
-        let o = wavetex(&["synth", s(&dir.path().join("bad")), "--second-coat", bad]);
+        let arg = format!("--second-coat={bad}");
+        let o = wavetex(&["synth", s(&dir.path().join("bad")), &arg]);
         assert!(!o.status.success(), "--second-coat {bad} accepted");
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains("--second-coat") && err.contains("KS"), "{err}");

@@ -21,8 +21,9 @@
 //!    ([`LLOYD_ROUNDS`]): every texel takes the lobe that fits its observations best, every lobe
 //!    is refitted to its texels' observations.
 //! 3. Each count is scored by two-fold cross-validation across the halves: the materials are
-//!    found again (same seeds, same rounds) from one half of the views, texels assigned by that
-//!    half, and scored on the other half. A split is kept while it lowers that error by at least
+//!    refitted (Lloyd rounds from the same lobes) to one half of the views, texels assigned by
+//!    that half, and scored on the other half, over the texels that saw a highlight in the
+//!    half they were assigned by. A split is kept while it lowers that error by at least
 //!    [`MIN_GAIN`]; at most [`MAX_MATERIALS`].
 //! 4. Every fitted texel then takes the material that fits its own observations best
 //!    ([`SpecularSharing::TexelKs`]: its lobe width, with the texel's own `K_s` on it).
@@ -50,8 +51,11 @@ pub const FIT_TEXELS: usize = 512;
 pub const MAX_MATERIALS: usize = 8;
 /// Rounds of assignment and refit after each split.
 pub const LLOYD_ROUNDS: usize = 4;
-/// A split is kept when it lowers the cross-validated error by at least this fraction.
-pub const MIN_GAIN: f64 = 0.02;
+/// A split is kept when it lowers the cross-validated mean-square error by at least this
+/// fraction. Smaller gains cost more in the maps' bytes than they return in the views: on
+/// twocoat-160-40 a fourth material gained 2% and the file grew 8% at keep 0.35 for relit views
+/// 0.01 worse (`docs/RESULTS.md`).
+pub const MIN_GAIN: f64 = 0.05;
 /// Fewer fitted texels than this keep their own fits.
 pub const MIN_TEXELS: usize = 32;
 
@@ -111,6 +115,8 @@ struct Lobe {
 struct TexelObs {
     all: Vec<SpecObs>,
     half: [Vec<SpecObs>; 2],
+    /// Whether each half holds a significant observation (a highlight seen).
+    seen: [bool; 2],
 }
 
 /// Which observations of each texel a step uses.
@@ -246,24 +252,30 @@ impl Ctx<'_> {
     /// Two-fold cross-validated error per unit weight: the materials found from each half of
     /// the views (texels assigned by that half) scored on the other half.
     fn cv(&self, halves: &[Grown; 2]) -> f64 {
-        let mut err = 0.0;
+        let (mut err, mut w) = (0.0, 0.0);
         for (k, g) in halves.iter().enumerate() {
+            // Only texels that saw a highlight in the training half: in the build every texel
+            // takes its material by observations that hold its highlight, and a texel that
+            // saw none in one half has nothing there to choose a material by.
             // Collected, then summed in texel order: a parallel sum's order (and so its
             // rounding) would follow the thread count.
-            let per_texel: Vec<f64> = self
+            let per_texel: Vec<(f64, f64)> = self
                 .texels
                 .par_iter()
                 .zip(&g.assign)
-                .map(|(t, &a)| self.cost(&t.half[1 - k], &g.lobes[a]))
+                .map(|(t, &a)| {
+                    if !t.seen[k] {
+                        return (0.0, 0.0);
+                    }
+                    let test = &t.half[1 - k];
+                    (self.cost(test, &g.lobes[a]), test.iter().map(|o| o.w).sum())
+                })
                 .collect();
-            err += per_texel.iter().sum::<f64>();
+            for (e, x) in per_texel {
+                err += e;
+                w += x;
+            }
         }
-        let w: f64 = self
-            .texels
-            .iter()
-            .flat_map(|t| t.all.iter())
-            .map(|o| o.w)
-            .sum();
         if w > 0.0 {
             err / w
         } else {
@@ -305,17 +317,26 @@ fn texel_ks(obs: &[SpecObs], l: &Lobe, threshold: f64, p: &FitParams) -> Option<
 }
 
 /// A texel's specular observations as the fit uses them, all and per half of the views.
-fn texel_obs(input: &FitInput, t: usize, p: &FitParams, buf: &mut Vec<Obs>) -> TexelObs {
+fn texel_obs(
+    input: &FitInput,
+    t: usize,
+    threshold: f64,
+    p: &FitParams,
+    buf: &mut Vec<Obs>,
+) -> TexelObs {
     gather(input, t, p, buf);
     let nv = input.n_views().max(1);
     let mut out = TexelObs {
         all: Vec::new(),
         half: [Vec::new(), Vec::new()],
+        seen: [false; 2],
     };
     for o in buf.iter().filter(|o| specular_usable(o, p)) {
         let s = SpecObs::from_obs(o);
+        let h = (o.view * 2 / nv).min(1);
         out.all.push(s);
-        out.half[(o.view * 2 / nv).min(1)].push(s);
+        out.half[h].push(s);
+        out.seen[h] |= lum(&o.s) > threshold;
     }
     out
 }
@@ -341,7 +362,7 @@ pub(crate) fn share_materials(
     let texels: Vec<TexelObs> = (0..m)
         .into_par_iter()
         .map_init(Vec::new, |buf, k| {
-            texel_obs(input, fitted[k * n / m], p, buf)
+            texel_obs(input, fitted[k * n / m], threshold, p, buf)
         })
         .collect();
     let ctx = Ctx {
@@ -349,35 +370,35 @@ pub(crate) fn share_materials(
         threshold,
         p,
     };
-    // The materials from all the observations and, in lockstep, from each half of the views
-    // (the cross-validation's), one split at a time.
+    // The materials from all the observations, one split at a time; each count scored by
+    // refitting them to each half of the views (from the same lobes, so both halves keep the
+    // materials' identity, which two separate searches would not) and predicting the other half.
+    let halves_of = |g: &Grown| {
+        [0, 1].map(|k| {
+            let (lobes, assign) = ctx.lloyd(g.lobes.clone(), Part::Half(k));
+            Grown { lobes, assign }
+        })
+    };
     let mut all = ctx.start(Part::All);
-    let mut halves = [ctx.start(Part::Half(0)), ctx.start(Part::Half(1))];
-    let mut cv = vec![ctx.cv(&halves)];
+    let mut cv = vec![ctx.cv(&halves_of(&all))];
     while all.lobes.len() < MAX_MATERIALS {
-        let (Some(a), Some(h0), Some(h1)) = (
-            ctx.grow(&all, Part::All),
-            ctx.grow(&halves[0], Part::Half(0)),
-            ctx.grow(&halves[1], Part::Half(1)),
-        ) else {
+        let Some(next) = ctx.grow(&all, Part::All) else {
             break;
         };
-        let next = [h0, h1];
-        let e = ctx.cv(&next);
+        let e = ctx.cv(&halves_of(&next));
         let last = cv[cv.len() - 1];
         cv.push(e);
         if e > last * (1.0 - MIN_GAIN) {
             break;
         }
-        all = a;
-        halves = next;
+        all = next;
     }
     let lobes = all.lobes;
     let own_ks = p.specular_sharing == SpecularSharing::TexelKs;
     let choice: Vec<(usize, Option<[f64; 3]>)> = fitted
         .par_iter()
         .map_init(Vec::new, |buf, &t| {
-            let obs = texel_obs(input, t, p, buf);
+            let obs = texel_obs(input, t, threshold, p, buf);
             let c = best_lobe(&lobes, |l| ctx.cost(&obs.all, l));
             let ks = own_ks
                 .then(|| texel_ks(&obs.all, &lobes[c], threshold, p))
