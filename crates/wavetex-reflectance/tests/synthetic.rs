@@ -93,30 +93,7 @@ fn exact_data_recovers_parameters() {
     let rm = model_rmse(&syn.input(), &p).unwrap();
     println!("model rmse (all observations): {rm:?}");
     // Over the observations of texels with their own fit the model reproduces the data.
-    let n = syn.positions.len();
-    let mut pd = vec![[0f32; 3]; syn.diffuse.len()];
-    let mut ps = pd.clone();
-    let mut w = syn.weight.clone();
-    for (v, view) in syn.views.iter().enumerate() {
-        let r = v * n..(v + 1) * n;
-        shade_texels(
-            &syn.positions,
-            &syn.normals,
-            &p,
-            view,
-            &syn.lit[r.clone()],
-            &mut pd[r.clone()],
-            &mut ps[r],
-        )
-        .unwrap();
-        for t in 0..n {
-            if p.status[t] != TexelStatus::Fitted {
-                w[v * n + t] = 0.0;
-            }
-        }
-    }
-    let rd = rmse(&pd, &syn.diffuse, &w).unwrap();
-    let rs = rmse(&ps, &syn.specular, &w).unwrap();
+    let (rd, rs) = fitted_rmse(&syn, &p, 0);
     println!("fitted texels: diffuse rmse {rd:?} specular rmse {rs:?}");
     assert!(rd[3] < 1e-5 && rs[3] < 1e-5, "{rd:?} {rs:?}");
 }
@@ -333,16 +310,16 @@ fn first_views(syn: &common::Synthetic, views: usize) -> FitInput<'_> {
     }
 }
 
-/// Specular RMSE of `p` over views `views..` of `syn`, over the texels fitted from their own
-/// observations (the others take their neighbours' values either way).
-fn specular_rmse_from(syn: &common::Synthetic, p: &Parameters, views: usize) -> f64 {
+/// Diffuse and specular RMSE (per channel and overall) of `p` over views `from..` of `syn`, over
+/// the texels fitted from their own observations (the others take their neighbours' values).
+fn fitted_rmse(syn: &common::Synthetic, p: &Parameters, from: usize) -> ([f64; 4], [f64; 4]) {
     let n = syn.positions.len();
     let mut pd = vec![[0f32; 3]; syn.diffuse.len()];
     let mut ps = pd.clone();
     let mut w = syn.weight.clone();
     for (v, view) in syn.views.iter().enumerate() {
         let r = v * n..(v + 1) * n;
-        if v < views {
+        if v < from {
             w[r].iter_mut().for_each(|x| *x = 0.0);
             continue;
         }
@@ -362,7 +339,10 @@ fn specular_rmse_from(syn: &common::Synthetic, p: &Parameters, views: usize) -> 
         )
         .unwrap();
     }
-    rmse(&ps, &syn.specular, &w).unwrap()[3]
+    (
+        rmse(&pd, &syn.diffuse, &w).unwrap(),
+        rmse(&ps, &syn.specular, &w).unwrap(),
+    )
 }
 
 /// Relighting: fitted to two turns of views with the light at two offsets from the camera, the
@@ -377,8 +357,8 @@ fn shared_materials_predict_a_moved_light_better() {
     // Scored against the same views without noise.
     let clean = common::sphere_with(30, 60, 36, 3, 0.0, 24, two_coats);
     let (e_own, e_shared) = (
-        specular_rmse_from(&clean, &own, 72),
-        specular_rmse_from(&clean, &shared, 72),
+        fitted_rmse(&clean, &own, 72).1[3],
+        fitted_rmse(&clean, &shared, 72).1[3],
     );
     println!(
         "relit specular RMSE: own fits {e_own:.5}, shared {e_shared:.5}; {:?}",
