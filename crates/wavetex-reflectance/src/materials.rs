@@ -39,7 +39,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::input::FitInput;
-use crate::observe::{gather, lum, Obs};
+use crate::observe::{gather, lum, specular_usable, Obs};
 use crate::params::FitParams;
 use crate::specular::{cost_at, fit_specular, ks_for, SpecObs};
 
@@ -98,11 +98,6 @@ pub struct MaterialsReport {
     /// ([`SpecularSharing::TexelKs`]).
     #[serde(default)]
     pub texel_ks: bool,
-}
-
-/// Whether an observation enters the specular fit (not grazing, within the lobe's reach).
-pub(crate) fn specular_usable(o: &Obs, p: &FitParams) -> bool {
-    o.g.cos_r > p.min_cos_r_specular && o.g.alpha < p.max_alpha
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -21,6 +21,11 @@ pub(crate) struct Obs {
     pub view: usize,
 }
 
+/// Whether an observation enters the specular fit (not grazing, within the lobe's reach).
+pub(crate) fn specular_usable(o: &Obs, p: &FitParams) -> bool {
+    o.g.cos_r > p.min_cos_r_specular && o.g.alpha < p.max_alpha
+}
+
 /// Mean of the three channels (the "luminance" used for thresholds).
 pub(crate) fn lum(x: &[f64; 3]) -> f64 {
     (x[0] + x[1] + x[2]) / 3.0
