@@ -205,19 +205,29 @@ impl Ctx<'_> {
         }
         let worst =
             (0..lobes.len()).max_by(|&a, &b| total[a].total_cmp(&total[b]).then(b.cmp(&a)))?;
-        let per_weight = |t: usize| {
-            let w: f64 = self.texels[t].get(part).iter().map(|o| o.w).sum();
-            if w > 0.0 {
-                costs[t] / w
-            } else {
-                0.0
-            }
-        };
-        let mut members: Vec<usize> = (0..assign.len()).filter(|&t| assign[t] == worst).collect();
+        let members: Vec<usize> = (0..assign.len()).filter(|&t| assign[t] == worst).collect();
         if members.len() < 2 {
             return None;
         }
-        members.sort_by(|&a, &b| per_weight(b).total_cmp(&per_weight(a)).then(a.cmp(&b)));
+        // Error per unit weight, once per member (not per comparison of the sort).
+        let per_weight: Vec<f64> = members
+            .iter()
+            .map(|&t| {
+                let w: f64 = self.texels[t].get(part).iter().map(|o| o.w).sum();
+                if w > 0.0 {
+                    costs[t] / w
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let mut order: Vec<usize> = (0..members.len()).collect();
+        order.sort_by(|&a, &b| {
+            per_weight[b]
+                .total_cmp(&per_weight[a])
+                .then(members[a].cmp(&members[b]))
+        });
+        let mut members: Vec<usize> = order.iter().map(|&i| members[i]).collect();
         members.truncate((members.len() / 4).max(1));
         members.sort_unstable();
         let seed = self.fit(&members, part)?;
