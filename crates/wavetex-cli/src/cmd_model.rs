@@ -233,6 +233,12 @@ pub struct ShadingArgs {
     /// otherwise tilt the estimated normals; 0 for a bare surface.
     #[arg(long, default_value_t = 0.0)]
     pub coat_ior: f64,
+    /// Keep the photometric normals as estimated from the diffuse photographs, instead of
+    /// refining them from the highlights on the shared specular lobes and refitting (the
+    /// default where the build takes photometric normals: better relit views and smaller
+    /// files on a mesh coarser than the object).
+    #[arg(long)]
+    pub no_highlight_normals: bool,
     /// Refine the capture mesh after decoding (the file keeps the coarse mesh and the number
     /// of levels).
     #[arg(long, value_enum, default_value = "auto")]
@@ -283,6 +289,9 @@ impl ShadingArgs {
             NormalRefineArg::All => wavetex::NormalParams::default(),
         };
         p.normal_estimate.fresnel_ior = self.coat_ior;
+        if self.no_highlight_normals {
+            p.highlight_normals = None;
+        }
         p.fit.specular = match self.specular {
             SpecularArg::Ts => wavetex::SpecularModel::TorranceSparrow,
             SpecularArg::Ggx => wavetex::SpecularModel::Ggx,
@@ -602,6 +611,19 @@ pub fn print_build_summary(output: &std::path::Path, r: &wavetex::BuildReport, k
                 n.kept_mesh,
                 100.0 * n.median_distance
             ),
+        }
+        if let Some(h) = &n.highlights {
+            println!(
+                "  normals: {} texels refined from their highlights on the shared lobes (change \
+                 median {:.1} deg, p90 {:.1}; specular RMS {:.4} -> {:.4}), {} neighbours took \
+                 their correction (--no-highlight-normals keeps the diffuse estimate)",
+                h.searched,
+                h.change_median_deg,
+                h.change_p90_deg,
+                h.rms_before,
+                h.rms_after,
+                h.filled
+            );
         }
     }
 }

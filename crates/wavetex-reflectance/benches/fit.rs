@@ -1,10 +1,14 @@
 //! Full fit on a synthetic input the size of spot-36's atlas (100 x 200 = 20,000 texels x 36 views),
 //! with the default shared materials and with every texel's own fit (the difference is the
-//! materials' clustering and cross-validation).
+//! materials' clustering and cross-validation); then the normals refined from the highlights
+//! on the fitted lobe.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use wavetex_reflectance::specular::{fit_specular, SpecObs};
-use wavetex_reflectance::{fit, FitParams, ShadingGeometry, SpecularModel, SpecularSharing};
+use wavetex_reflectance::{
+    fit, refine_from_highlights, FitParams, HighlightParams, ShadingGeometry, SpecularModel,
+    SpecularSharing,
+};
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -24,6 +28,15 @@ fn bench_fit(c: &mut Criterion) {
     };
     g.bench_function("sphere_20000x36_noise0.005_texel", |b| {
         b.iter(|| fit(&input, &texel).map(|r| r.1.fitted))
+    });
+    // The normals' search from the highlights on the shared lobe (after the fit above).
+    let (fitted, report) = fit(&input, &params).expect("fit");
+    let hp = HighlightParams::default();
+    g.bench_function("highlight_normals_sphere_20000x36", |b| {
+        b.iter(|| {
+            refine_from_highlights(&input, &fitted, report.noise_level, &params, &hp)
+                .map(|r| r.1.searched)
+        })
     });
     g.finish();
 }

@@ -42,6 +42,7 @@
 
 mod diffuse;
 mod driver;
+pub mod highlights;
 pub mod holdout;
 pub mod input;
 pub mod interpolate;
@@ -55,6 +56,7 @@ pub mod report;
 pub mod specular;
 
 pub use driver::{estimate_noise, fit};
+pub use highlights::{refine_from_highlights, HighlightParams, HighlightReport};
 pub use holdout::{holdout_errors, HoldoutErrors};
 pub use input::{FitError, FitInput, TexelGraph, ViewCondition};
 pub use materials::{Material, MaterialsReport, SpecularSharing};

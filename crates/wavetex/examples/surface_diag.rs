@@ -185,6 +185,18 @@ fn main() {
                 p.normal_estimate.rounds = x[0];
                 p.normal_estimate.irls_iterations = x[1];
             }
+            if std::env::var("NOHL").is_ok() {
+                p.highlight_normals = None;
+            }
+            if let Ok(v) = std::env::var("HL") {
+                let x: Vec<f64> = v.split(',').map(|s| s.parse().unwrap()).collect();
+                p.highlight_normals = Some(wavetex_reflectance::HighlightParams {
+                    prior_deg: x[0],
+                    relative_floor: x[1],
+                    max_deviation_deg: x[2],
+                    fill_rings: x[3] as u32,
+                });
+            }
             if let Ok(v) = std::env::var("NSTEP") {
                 p.normal_step = Some(v.parse().expect("NSTEP"));
             }

@@ -131,6 +131,9 @@ pub struct BuildParams {
     pub normal_estimate: NormalParams,
     /// Settings of baking normals from a finer mesh.
     pub normal_bake: BakeParams,
+    /// Normals refined from the highlights on the fitted lobes, then the model refitted
+    /// ([`wavetex_reflectance::highlights`]); `None`: not refined.
+    pub highlight_normals: Option<wavetex_reflectance::HighlightParams>,
     /// How diffuse and specular are separated (`--separation`; [`crate::separation`]); `None`
     /// follows the capture's kind (circular or linear; a capture of kind `none` must choose
     /// color or multiview).
@@ -188,6 +191,7 @@ impl Default for BuildParams {
             normal_step: None,
             normal_estimate: NormalParams::constrained(),
             normal_bake: BakeParams::default(),
+            highlight_normals: Some(wavetex_reflectance::HighlightParams::default()),
             separation: None,
             separation_params: SeparationParams::default(),
         }
@@ -1080,9 +1084,9 @@ pub fn fit_stage(
         }
     };
     let StageNormals {
-        bytes: normal_bytes,
-        normals,
-        report: normal_report,
+        bytes: mut normal_bytes,
+        mut normals,
+        report: mut normal_report,
     } = stages.run(progress, "normals", 1, || {
         shading_normals(&NormalStage {
             source,
@@ -1108,12 +1112,7 @@ pub fn fit_stage(
             map: params.map_params(),
         })
     })?;
-    let shade_normals: &[nalgebra::Vector3<f64>] = if normals.is_empty() {
-        atlas.texel_normals()
-    } else {
-        &normals
-    };
-    let (fitted, fit_report) = stages.run(progress, "fit", nt as u64, || {
+    let fit_input = |shade_normals: &[nalgebra::Vector3<f64>]| {
         fit(
             &FitInput {
                 positions: atlas.texel_positions(),
@@ -1130,7 +1129,62 @@ pub fn fit_stage(
             },
             &params.fit,
         )
-    })?;
+    };
+    let shade_normals: &[nalgebra::Vector3<f64>] = if normals.is_empty() {
+        atlas.texel_normals()
+    } else {
+        &normals
+    };
+    let (mut fitted, mut fit_report) =
+        stages.run(progress, "fit", nt as u64, || fit_input(shade_normals))?;
+    let photometric = normal_report
+        .as_ref()
+        .is_some_and(|r| r.estimate.is_some() && !normals.is_empty());
+    if let (Some(hp), true) = (&params.highlight_normals, photometric) {
+        let refined = stages.run(progress, "highlight normals", 1, || -> Result<_, Error> {
+            let shade_normals: &[nalgebra::Vector3<f64>] = if normals.is_empty() {
+                atlas.texel_normals()
+            } else {
+                &normals
+            };
+            let (refined, hrep) = wavetex_reflectance::refine_from_highlights(
+                &FitInput {
+                    positions: atlas.texel_positions(),
+                    normals: shade_normals,
+                    views: &views,
+                    diffuse: &diffuse.data,
+                    specular: &specular.data,
+                    weight: &weight,
+                    lit: &lit,
+                    graph: TexelGraph {
+                        offsets: &graph.offsets,
+                        neighbors: &graph.neighbors,
+                    },
+                },
+                &fitted,
+                fit_report.noise_level,
+                &params.fit,
+                hp,
+            )?;
+            let bytes = crate::surface::encode_normals_surface(
+                atlas,
+                &refined,
+                &surface_w,
+                params.effective_normal_step(),
+                &params.map_params(),
+            )?;
+            let decoded = crate::surface::decode_normals_surface(atlas, &bytes, &surface_w)?;
+            Ok((bytes, decoded, hrep))
+        })?;
+        let (bytes, decoded, hrep) = refined;
+        (fitted, fit_report) = stages.run(progress, "refit", nt as u64, || fit_input(&decoded))?;
+        if let Some(r) = normal_report.as_mut() {
+            r.bytes = bytes.len();
+            r.highlights = Some(hrep);
+        }
+        normal_bytes = Some(bytes);
+        normals = decoded;
+    }
     let mut fitted = fitted;
     smooth_specular(&mut fitted, &graph, params.specular_smoothing);
     fitted.normals.clone_from(&normals);

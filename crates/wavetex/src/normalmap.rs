@@ -86,6 +86,10 @@ pub struct NormalsReport {
     /// With [`NormalSource::Auto`]: what decided.
     #[serde(default)]
     pub auto: Option<AutoChoice>,
+    /// The refinement from the highlights ([`crate::build::BuildParams::highlight_normals`]),
+    /// when it ran; `bytes` is then the refined map's.
+    #[serde(default)]
+    pub highlights: Option<wavetex_reflectance::HighlightReport>,
 }
 
 /// The decision of [`NormalSource::Auto`] ([`auto_choice`]).
@@ -256,6 +260,7 @@ pub fn shading_normals(s: &NormalStage) -> Result<StageNormals, Error> {
                             median_distance: 0.0,
                             bytes: 0,
                             auto,
+                            highlights: None,
                         }),
                         ..StageNormals::default()
                     });
@@ -286,6 +291,7 @@ pub fn shading_normals(s: &NormalStage) -> Result<StageNormals, Error> {
         median_distance: median,
         bytes: bytes.len(),
         auto,
+        highlights: None,
     };
     Ok(StageNormals {
         bytes: Some(bytes),

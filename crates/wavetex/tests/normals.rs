@@ -394,3 +394,73 @@ fn the_ggx_lobe_is_stored_and_decoded() {
     let err = Model::from_bytes(&relabelled.to_bytes().expect("bytes")).unwrap_err();
     assert!(format!("{err:#}").contains("META"), "{err:#}");
 }
+
+/// On the coarse fixture the photometric normals are refined from the highlights by default:
+/// over the fitted texels they come closer to the fine surface's normals (baked into the same
+/// atlas) than the diffuse estimate alone, and the relit views are better; the file decodes to
+/// the refined normals.
+#[test]
+fn highlights_bring_the_photometric_normals_toward_the_fine_surface() {
+    let f = fixture();
+    let with = build(&f.capture, &params(NormalSource::Photometric), &NoProgress).expect("build");
+    let report = with.report.normals.as_ref().expect("normal report");
+    let h = report.highlights.expect("highlight refinement ran");
+    assert!(h.searched > 100, "{h:?}");
+    assert!(h.rms_after < h.rms_before, "{h:?}");
+    assert_eq!(
+        report.bytes,
+        with.model
+            .sections
+            .iter()
+            .find(|s| s.0 == "NRML")
+            .unwrap()
+            .1
+    );
+    let again = Model::from_bytes(&with.bytes).expect("decode");
+    assert_eq!(again.params.normals, with.model.params.normals);
+    let without = build(
+        &f.capture,
+        &BuildParams {
+            highlight_normals: None,
+            ..params(NormalSource::Photometric)
+        },
+        &NoProgress,
+    )
+    .expect("build");
+    assert!(without
+        .report
+        .normals
+        .as_ref()
+        .unwrap()
+        .highlights
+        .is_none());
+    let fine = build(
+        &f.capture,
+        &params(NormalSource::Baked(f.dir.path().join("fine.obj"))),
+        &NoProgress,
+    )
+    .expect("build");
+    // Baked normals are not refined: the user gave the surface.
+    assert!(fine.report.normals.as_ref().unwrap().highlights.is_none());
+    let truth = &fine.model.params.normals;
+    let median_error = |m: &Model| {
+        let mut a: Vec<f64> = (0..m.atlas.texel_count)
+            .filter(|&t| with.model.params.status[t] == wavetex_reflectance::TexelStatus::Fitted)
+            .map(|t| angle_deg(&m.params.normals[t], &truth[t]))
+            .collect();
+        a.sort_by(f64::total_cmp);
+        a[a.len() / 2]
+    };
+    let (e_with, e_without) = (median_error(&with.model), median_error(&without.model));
+    let (relit_with, _) = relit_and_model_only(f, &with.model);
+    let (relit_without, _) = relit_and_model_only(f, &without.model);
+    eprintln!(
+        "median angle to the fine normals {e_with:.2} (diffuse estimate {e_without:.2}) deg; \
+         relit {relit_with:.3} ({relit_without:.3}); {h:?}"
+    );
+    assert!(e_with < e_without, "{e_with} vs {e_without}");
+    assert!(
+        relit_with < relit_without,
+        "{relit_with} vs {relit_without}"
+    );
+}
