@@ -27,7 +27,7 @@ fn pct(mut v: Vec<f64>, q: f64) -> f64 {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let cap = Capture::load(&args[1]).expect("capture");
+    let cap = Capture::open(std::path::Path::new(&args[1])).expect("capture");
     let fine = std::path::PathBuf::from(&args[2]);
     let keep: f64 = args.get(3).map_or(1.0, |k| k.parse().expect("KEEP"));
     let base = BuildParams {

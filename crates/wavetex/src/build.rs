@@ -1185,7 +1185,6 @@ pub fn fit_stage(
         normal_bytes = Some(bytes);
         normals = decoded;
     }
-    let mut fitted = fitted;
     smooth_specular(&mut fitted, &graph, params.specular_smoothing);
     fitted.normals.clone_from(&normals);
     // 5. Parameter maps, coded; continue with the decoded ones.
