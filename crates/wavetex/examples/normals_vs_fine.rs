@@ -30,11 +30,15 @@ fn main() {
     let cap = Capture::open(std::path::Path::new(&args[1])).expect("capture");
     let fine = std::path::PathBuf::from(&args[2]);
     let keep: f64 = args.get(3).map_or(1.0, |k| k.parse().expect("KEEP"));
-    let base = BuildParams {
+    let mut base = BuildParams {
         keep,
         ..BuildParams::default()
     };
-    let run = |p: &BuildParams| build(&cap, p, &NoProgress).expect("build").model;
+    // FILL_RINGS: the neighbours' rings of the highlight refinement (default 3).
+    if let (Ok(v), Some(h)) = (std::env::var("FILL_RINGS"), base.highlight_normals.as_mut()) {
+        h.fill_rings = v.parse().expect("FILL_RINGS");
+    }
+    let run = |p: &BuildParams| build(&cap, p, &NoProgress).expect("build");
     let baked = run(&BuildParams {
         normals: NormalSource::Baked(fine),
         ..base.clone()
@@ -44,10 +48,11 @@ fn main() {
         highlight_normals: None,
         ..base.clone()
     });
+    let status = &default.encoder.fitted.status;
+    let (baked, default, diffuse_only) = (baked.model, default.model, diffuse_only.model);
     let atlas = &default.atlas;
     let mesh_n = atlas.texel_normals();
     let truth = baked.params.shading_normals(baked.atlas.texel_normals());
-    let status = &default.params.status;
     for (name, m) in [
         ("mesh", None),
         ("diffuse estimate", Some(&diffuse_only)),

@@ -445,7 +445,7 @@ fn highlights_bring_the_photometric_normals_toward_the_fine_surface() {
     let truth = &fine.model.params.normals;
     let median_error = |m: &Model| {
         let mut a: Vec<f64> = (0..m.atlas.texel_count)
-            .filter(|&t| with.model.params.status[t] == wavetex_reflectance::TexelStatus::Fitted)
+            .filter(|&t| with.encoder.fitted.status[t] == wavetex_reflectance::TexelStatus::Fitted)
             .map(|t| angle_deg(&m.params.normals[t], &truth[t]))
             .collect();
         a.sort_by(f64::total_cmp);
