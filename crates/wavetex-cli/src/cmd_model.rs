@@ -168,8 +168,8 @@ pub enum SpecularMapArg {
     /// A few materials shared by the texels, as many as cross-validation across the views
     /// supports.
     Materials,
-    /// The materials' lobe widths, each texel's own K_s on its material's lobe (more bytes,
-    /// better relit views on a decimated mesh).
+    /// The materials' lobe widths, each texel's own K_s on its material's lobe (more bytes;
+    /// where a texel's normal is wrong its K_s makes up for part of it).
     TexelKs,
     /// Every texel's own fit (the paper's).
     Texel,

@@ -86,6 +86,7 @@ pub struct HighlightReport {
     pub rms_after: f64,
 }
 
+#[derive(Clone, Copy)]
 /// One specular observation with its unit directions toward the light and the viewer, their
 /// half vector, and the luminance of `K_s E` (the lobe is scalar).
 struct HObs {
@@ -183,6 +184,21 @@ fn search_texel(
     let scale = obs.len() as f64 / (wsum * sr * sr);
     let prior = hp.prior_deg.to_radians().max(1e-9);
     let max_dev = hp.max_deviation_deg.to_radians();
+    // Observations whose half vector lies farther from every candidate than the lobe reaches
+    // (4 widths of Torrance–Sparrow's Gaussian: 3e-4 of its peak; 6 roughnesses of GGX's
+    // tail: 7e-4) add the same cost to every candidate: searched without them (measured 3x
+    // faster on spot-36-coarse), scored with them.
+    let reach = max_dev
+        + sigma
+            * match fp.specular {
+                SpecularModel::TorranceSparrow => 4.0,
+                SpecularModel::Ggx => 6.0,
+            };
+    let near: Vec<HObs> = obs
+        .iter()
+        .filter(|o| angle(&n0, &o.h) <= reach)
+        .copied()
+        .collect();
     // Tangent frame at n0.
     let a = if n0.x.abs() < 0.9 {
         Vector3::x()
@@ -196,7 +212,7 @@ fn search_texel(
         if x * x + y * y > max_dev * max_dev {
             return f64::INFINITY;
         }
-        specular_sse(&at(x, y), &obs, sigma, fp.specular) * scale
+        specular_sse(&at(x, y), &near, sigma, fp.specular) * scale
             + (x * x + y * y) / (prior * prior)
     };
     let c0 = cost(0.0, 0.0);
