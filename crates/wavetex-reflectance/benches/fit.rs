@@ -34,8 +34,7 @@ fn bench_fit(c: &mut Criterion) {
     let hp = HighlightParams::default();
     g.bench_function("highlight_normals_sphere_20000x36", |b| {
         b.iter(|| {
-            refine_from_highlights(&input, &fitted, report.noise_level, &params, &hp)
-                .map(|r| r.1.searched)
+            refine_from_highlights(&input, &fitted, &report, &params, &hp).map(|r| r.1.searched)
         })
     });
     g.finish();

@@ -10,8 +10,12 @@
 //!
 //! # Estimate per texel
 //!
-//! For every texel whose specular fit was accepted ([`TexelStatus::Fitted`]), with its
-//! parameters ([`Parameters`]: the material's lobe after sharing) fixed, the normal minimises
+//! For every texel that saw a highlight's peak ([`HighlightParams::min_highlights`] usable
+//! specular observations above the fit's significance threshold, one of them within
+//! [`FitParams::max_peak_offset`] lobe widths of the mirror direction: every texel whose own
+//! specular fit was accepted, and those with one or two such observations, whose parameters
+//! come from their neighbours), with its parameters ([`Parameters`]: the material's lobe after
+//! sharing) fixed, the normal minimises
 //!
 //! `sum_v w_v (s_v - S_v(N))^2 / (W sigma_r^2 / n) + (angle(N, N_0) / prior)^2`
 //!
@@ -40,6 +44,7 @@ use crate::input::{FitError, FitInput};
 use crate::model::{ggx_lobe_dt, irradiance, specular_lobe, unit, ShadingGeometry, SpecularModel};
 use crate::observe::{gather, lum, specular_usable, Obs};
 use crate::params::{FitParams, Parameters, TexelStatus};
+use crate::report::FitReport;
 
 /// Settings of [`refine_from_highlights`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -51,6 +56,12 @@ pub struct HighlightParams {
     pub prior_deg: f64,
     /// Floor of the observation error relative to the texel's brightest specular observation.
     pub relative_floor: f64,
+    /// Texels with at least this many usable specular observations above the fit's
+    /// significance threshold, one of them near the lobe's peak, are searched (at least 1; a
+    /// texel whose own fit was accepted saw at least [`FitParams::min_specular_obs`]). Texels
+    /// that saw only a highlight's tail are not: there the lobe's shape (a Gaussian against a
+    /// real coating's longer tail) would move the normal.
+    pub min_highlights: usize,
     /// Rings of the texel graph over which unrefined texels take their refined neighbours' mean
     /// correction (0: none).
     pub fill_rings: u32,
@@ -62,6 +73,7 @@ impl Default for HighlightParams {
             max_deviation_deg: 6.0,
             prior_deg: 2.0,
             relative_floor: 0.1,
+            min_highlights: 1,
             fill_rings: 3,
         }
     }
@@ -70,7 +82,7 @@ impl Default for HighlightParams {
 /// Figures of [`refine_from_highlights`].
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct HighlightReport {
-    /// Texels whose normal was searched (fitted specular).
+    /// Texels whose normal was searched (they saw a highlight).
     pub searched: usize,
     /// Texels whose normal moved.
     pub moved: usize,
@@ -143,13 +155,26 @@ fn search_texel(
     t: usize,
     fp: &FitParams,
     hp: &HighlightParams,
-    noise: f64,
+    (noise, threshold): (f64, f64),
     buf: &mut Vec<Obs>,
 ) -> Option<Searched> {
-    if fitted.status.get(t) != Some(&TexelStatus::Fitted) {
+    if fitted.status.get(t)? == &TexelStatus::Unobserved {
         return None;
     }
     gather(input, t, fp, buf);
+    // The highlights seen, and whether one lay near the lobe's peak (as the fit accepts its
+    // own: within `max_peak_offset` widths of the mirror direction).
+    let sigma_t = fitted.sigma[t] as f64;
+    let (mut highlights, mut peak_seen) = (0usize, false);
+    for o in buf.iter() {
+        if specular_usable(o, fp) && lum(&o.s) > threshold {
+            highlights += 1;
+            peak_seen |= o.g.alpha <= fp.max_peak_offset * sigma_t;
+        }
+    }
+    if highlights < hp.min_highlights.max(1) || !peak_seen {
+        return None;
+    }
     let n0 = unit(&input.normals[t])?;
     let pos = input.positions[t];
     let ks = fitted.ks[t].map(|k| k as f64);
@@ -252,12 +277,13 @@ fn search_texel(
 }
 
 /// Normals of `input` refined from the highlights on the lobes of `fitted` (see the module
-/// documentation); `noise` is the specular noise level ([`crate::FitReport::noise_level`]).
+/// documentation); `report` is the fit's, for the specular noise level and significance
+/// threshold.
 /// Texels that were not searched keep `input.normals` (or their neighbours' correction).
 pub fn refine_from_highlights(
     input: &FitInput,
     fitted: &Parameters,
-    noise: f64,
+    report: &FitReport,
     fit: &FitParams,
     params: &HighlightParams,
 ) -> Result<(Vec<Vector3<f64>>, HighlightReport), FitError> {
@@ -272,10 +298,11 @@ pub fn refine_from_highlights(
             ),
         });
     }
+    let levels = (report.noise_level, report.significance_threshold);
     let searched: Vec<Option<Searched>> = (0..n)
         .into_par_iter()
         .map_init(Vec::new, |buf, t| {
-            search_texel(input, fitted, t, fit, params, noise, buf)
+            search_texel(input, fitted, t, fit, params, levels, buf)
         })
         .collect();
     let mut normals: Vec<Vector3<f64>> = input.normals.to_vec();

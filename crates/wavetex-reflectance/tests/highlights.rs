@@ -39,7 +39,7 @@ fn tilted(normals: &[Vector3<f64>], positions: &[nalgebra::Point3<f64>]) -> Vec<
 /// Fitted with the tilted normals (one shared material), the highlights bring the searched
 /// texels' normals back: median error below 1 degree and 90th percentile below 2 (from about
 /// 2.8; the prior toward the given normal keeps a bias of about a sixth of the tilt: measured
-/// 0.51 and 1.39), and the texels next to them closer than they started on average.
+/// 0.51 and 1.39), and the other texels that moved closer than they started on average.
 #[test]
 fn tilted_normals_are_recovered_from_the_highlights() {
     let coat = |_: f64, _: f64| ([0.15, 0.12, 0.10], 0.1);
@@ -52,13 +52,14 @@ fn tilted_normals_are_recovered_from_the_highlights() {
     assert_eq!(m.materials.len(), 1, "{m:?}");
     let hp = HighlightParams::default();
     let (refined, hrep) =
-        refine_from_highlights(&syn.input(), &fitted, report.noise_level, &params, &hp).unwrap();
+        refine_from_highlights(&syn.input(), &fitted, &report, &params, &hp).unwrap();
     println!("{hrep:?}");
     let searched: Vec<usize> = (0..truth.len())
         .filter(|&t| fitted.status[t] == TexelStatus::Fitted)
         .collect();
-    assert_eq!(hrep.searched, searched.len());
-    assert!(searched.len() > 200, "{} searched texels", searched.len());
+    // Every fitted texel is searched, and some that saw one or two highlights.
+    assert!(hrep.searched > searched.len(), "{hrep:?}");
+    assert!(searched.len() > 200, "{} fitted texels", searched.len());
     let before: Vec<f64> = searched
         .iter()
         .map(|&t| angle_deg(&syn.normals[t], &truth[t]))
@@ -77,22 +78,26 @@ fn tilted_normals_are_recovered_from_the_highlights() {
     assert!(a50 < 1.0, "median error after {a50} degrees");
     assert!(a90 < 2.0, "90th percentile after {a90} degrees");
     assert!(hrep.rms_after < hrep.rms_before, "{hrep:?}");
-    // Texels next to searched ones took their correction: closer to the truth than given.
-    let filled: Vec<usize> = (0..truth.len())
+    // The texels that were not fitted but moved (searched with their neighbours' lobe, or
+    // given their neighbours' correction) came closer to the truth on average.
+    let others: Vec<usize> = (0..truth.len())
         .filter(|&t| fitted.status[t] != TexelStatus::Fitted && refined[t] != syn.normals[t])
         .collect();
-    assert_eq!(filled.len(), hrep.filled);
-    if !filled.is_empty() {
-        let gain: f64 = filled
-            .iter()
-            .map(|&t| angle_deg(&syn.normals[t], &truth[t]) - angle_deg(&refined[t], &truth[t]))
-            .sum::<f64>()
-            / filled.len() as f64;
-        assert!(
-            gain > 0.0,
-            "filled texels moved away from the truth by {gain} degrees"
-        );
-    }
+    assert!(others.len() >= hrep.filled, "{hrep:?}");
+    let gain: f64 = others
+        .iter()
+        .map(|&t| angle_deg(&syn.normals[t], &truth[t]) - angle_deg(&refined[t], &truth[t]))
+        .sum::<f64>()
+        / others.len().max(1) as f64;
+    println!(
+        "{} other texels moved, {gain:.2} degrees closer on average",
+        others.len()
+    );
+    assert!(
+        gain > 0.0,
+        "the other texels moved away from the truth by {}",
+        -gain
+    );
 }
 
 /// Given the normals the images were rendered with, the search leaves them within the noise:
@@ -106,7 +111,7 @@ fn exact_normals_stay() {
     let (_, hrep) = refine_from_highlights(
         &syn.input(),
         &fitted,
-        report.noise_level,
+        &report,
         &params,
         &HighlightParams::default(),
     )

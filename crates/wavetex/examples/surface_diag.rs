@@ -195,6 +195,7 @@ fn main() {
                     relative_floor: x[1],
                     max_deviation_deg: x[2],
                     fill_rings: x[3] as u32,
+                    min_highlights: x.get(4).map_or(1, |v| *v as usize),
                 });
             }
             if let Ok(v) = std::env::var("NSTEP") {

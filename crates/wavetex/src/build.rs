@@ -1162,7 +1162,7 @@ pub fn fit_stage(
                     },
                 },
                 &fitted,
-                fit_report.noise_level,
+                &fit_report,
                 &params.fit,
                 hp,
             )?;
