@@ -221,7 +221,7 @@ pub struct ShadingArgs {
     #[arg(long, value_enum, default_value = "varied")]
     pub normal_refine: NormalRefineArg,
     /// Quantizer step of the normal map, in slope units (0.02 is about 1.1 degrees); by default
-    /// 0.08 at keep 2, scaled with the keep as the parameter maps' steps are.
+    /// 0.08 at keep 2, scaled with the keep as the parameter maps' steps are, at most 0.16.
     #[arg(long)]
     pub normal_step: Option<f32>,
     /// Bake the shading normals from this finer mesh of the object (OBJ or PLY, in the

@@ -149,12 +149,23 @@ pub struct BuildParams {
 /// small; tied to keep, within 1.6% of the mesh normals' bytes there and fewer from RMSE 4 down.
 pub const NORMAL_STEP_AT_KEEP_2: f32 = 0.08;
 
+/// The normal map's step is no coarser than this (slope units; about 9 degrees), whatever the
+/// keep: [`NORMAL_STEP_AT_KEEP_2`] scaled by [`ParamSteps::keep_factor`] reaches it at keep
+/// 0.5 (0.36 at keep 0.1). Measured with the normals refined from the highlights
+/// (docs/RESULTS.md, "Normals refined from the highlights"), bytes at equal input RMSE against
+/// the uncapped step: spot-36-coarse -3.6% at RMSE 5.0 (relit 6.87 -> 6.62),
+/// blob-256-60-mf1500 -5% at 2.1 and -2.3% at 1.9, bumpy-128-36-mf600 +0.7-1% at 8.1-6.9
+/// (relit equal or better).
+pub const NORMAL_STEP_MAX: f32 = 0.16;
+
 impl BuildParams {
     /// The normal map's quantizer step: [`BuildParams::normal_step`], or
-    /// [`NORMAL_STEP_AT_KEEP_2`] scaled like the parameter maps' steps.
+    /// [`NORMAL_STEP_AT_KEEP_2`] scaled like the parameter maps' steps, at most
+    /// [`NORMAL_STEP_MAX`].
     pub fn effective_normal_step(&self) -> f32 {
-        self.normal_step
-            .unwrap_or_else(|| NORMAL_STEP_AT_KEEP_2 * ParamSteps::keep_factor(self.keep))
+        self.normal_step.unwrap_or_else(|| {
+            (NORMAL_STEP_AT_KEEP_2 * ParamSteps::keep_factor(self.keep)).min(NORMAL_STEP_MAX)
+        })
     }
 }
 
