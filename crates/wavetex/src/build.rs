@@ -1123,55 +1123,35 @@ pub fn fit_stage(
             map: params.map_params(),
         })
     })?;
-    let fit_input = |shade_normals: &[nalgebra::Vector3<f64>]| {
-        fit(
-            &FitInput {
-                positions: atlas.texel_positions(),
-                normals: shade_normals,
-                views: &views,
-                diffuse: &diffuse.data,
-                specular: &specular.data,
-                weight: &weight,
-                lit: &lit,
-                graph: TexelGraph {
-                    offsets: &graph.offsets,
-                    neighbors: &graph.neighbors,
-                },
-            },
-            &params.fit,
-        )
-    };
     let shade_normals: &[nalgebra::Vector3<f64>] = if normals.is_empty() {
         atlas.texel_normals()
     } else {
         &normals
     };
+    // The fit's view of the observations (the refinement and the refit change the normals).
+    let observed = FitInput {
+        positions: atlas.texel_positions(),
+        normals: shade_normals,
+        views: &views,
+        diffuse: &diffuse.data,
+        specular: &specular.data,
+        weight: &weight,
+        lit: &lit,
+        graph: TexelGraph {
+            offsets: &graph.offsets,
+            neighbors: &graph.neighbors,
+        },
+    };
     let (mut fitted, mut fit_report) =
-        stages.run(progress, "fit", nt as u64, || fit_input(shade_normals))?;
+        stages.run(progress, "fit", nt as u64, || fit(&observed, &params.fit))?;
+    // Photometric normals (the diffuse estimate) are refined from the highlights.
     let photometric = normal_report
         .as_ref()
         .is_some_and(|r| r.estimate.is_some() && !normals.is_empty());
     if let (Some(hp), true) = (&params.highlight_normals, photometric) {
         let refined = stages.run(progress, "highlight normals", 1, || -> Result<_, Error> {
-            let shade_normals: &[nalgebra::Vector3<f64>] = if normals.is_empty() {
-                atlas.texel_normals()
-            } else {
-                &normals
-            };
             let (refined, hrep) = wavetex_reflectance::refine_from_highlights(
-                &FitInput {
-                    positions: atlas.texel_positions(),
-                    normals: shade_normals,
-                    views: &views,
-                    diffuse: &diffuse.data,
-                    specular: &specular.data,
-                    weight: &weight,
-                    lit: &lit,
-                    graph: TexelGraph {
-                        offsets: &graph.offsets,
-                        neighbors: &graph.neighbors,
-                    },
-                },
+                &observed,
                 &fitted,
                 &fit_report,
                 &params.fit,
@@ -1188,7 +1168,13 @@ pub fn fit_stage(
             Ok((bytes, decoded, hrep))
         })?;
         let (bytes, decoded, hrep) = refined;
-        (fitted, fit_report) = stages.run(progress, "refit", nt as u64, || fit_input(&decoded))?;
+        (fitted, fit_report) = stages.run(progress, "refit", nt as u64, || {
+            let input = FitInput {
+                normals: &decoded,
+                ..observed
+            };
+            fit(&input, &params.fit)
+        })?;
         if let Some(r) = normal_report.as_mut() {
             r.bytes = bytes.len();
             r.highlights = Some(hrep);
