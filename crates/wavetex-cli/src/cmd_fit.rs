@@ -65,6 +65,13 @@ fn print_text(s: &FitSummary, args: &FitArgs) {
     if let Some(m) = &s.fit.materials {
         println!("specular: {}", crate::cmd_model::describe_materials(m));
     }
+    if let Some(h) = s.normals.as_ref().and_then(|n| n.highlights) {
+        println!(
+            "normals: {} texels refined from their highlights (change median {:.1} deg, p90 \
+             {:.1}; specular RMS {:.4} -> {:.4}), {} neighbours took their correction",
+            h.searched, h.change_median_deg, h.change_p90_deg, h.rms_before, h.rms_after, h.filled
+        );
+    }
     let r = &s.patch_rmse;
     println!(
         "patch-space model-only RMSE (decoded parameters, {} observed texel-views):",

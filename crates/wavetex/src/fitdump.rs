@@ -196,6 +196,8 @@ pub struct FitSummary {
     pub height_px: u32,
     /// The reflectance fit report.
     pub fit: FitReport,
+    /// The normal stage's report (absent with the mesh normals).
+    pub normals: Option<crate::normalmap::NormalsReport>,
     /// Texel counts.
     pub texels: TexelCounts,
     /// Value ranges of the fitted maps.
@@ -484,6 +486,7 @@ pub fn fit_dump(
         width_px: wpx,
         height_px: hpx,
         fit: built.report.fit.clone(),
+        normals: built.report.normals.clone(),
         texels,
         maps,
         patch_rmse: patch,
