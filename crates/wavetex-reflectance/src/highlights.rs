@@ -49,7 +49,7 @@ use crate::report::FitReport;
 /// Settings of [`refine_from_highlights`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct HighlightParams {
-    /// Largest change of a normal (degrees).
+    /// Largest change of a normal (degrees; at most 60 is used).
     pub max_deviation_deg: f64,
     /// Width of the prior toward the current normal (degrees): a change by this much costs as
     /// much as one observation off by `sigma_r`.
@@ -98,9 +98,9 @@ pub struct HighlightReport {
     pub rms_after: f64,
 }
 
-#[derive(Clone, Copy)]
 /// One specular observation with its unit directions toward the light and the viewer, their
 /// half vector, and the luminance of `K_s E` (the lobe is scalar).
+#[derive(Clone, Copy)]
 struct HObs {
     l: Vector3<f64>,
     v: Vector3<f64>,
@@ -164,12 +164,12 @@ fn search_texel(
     gather(input, t, fp, buf);
     // The highlights seen, and whether one lay near the lobe's peak (as the fit accepts its
     // own: within `max_peak_offset` widths of the mirror direction).
-    let sigma_t = fitted.sigma[t] as f64;
+    let sigma = fitted.sigma[t] as f64;
     let (mut highlights, mut peak_seen) = (0usize, false);
     for o in buf.iter() {
         if specular_usable(o, fp) && lum(&o.s) > threshold {
             highlights += 1;
-            peak_seen |= o.g.alpha <= fp.max_peak_offset * sigma_t;
+            peak_seen |= o.g.alpha <= fp.max_peak_offset * sigma;
         }
     }
     if highlights < hp.min_highlights.max(1) || !peak_seen {
@@ -201,14 +201,14 @@ fn search_texel(
     if obs.is_empty() {
         return None;
     }
-    let sigma = fitted.sigma[t] as f64;
     let wsum: f64 = obs.iter().map(|o| o.w).sum();
     let peak = obs.iter().map(|o| o.s.abs()).fold(0.0, f64::max);
     let sr = noise.max(hp.relative_floor * peak).max(1e-12);
     // Cost normalised so that one observation of mean weight off by `sr` costs 1.
     let scale = obs.len() as f64 / (wsum * sr * sr);
     let prior = hp.prior_deg.to_radians().max(1e-9);
-    let max_dev = hp.max_deviation_deg.to_radians();
+    // At most 60 degrees: the slopes' tangents stay finite.
+    let max_dev = hp.max_deviation_deg.clamp(0.0, 60.0).to_radians();
     // Observations whose half vector lies farther from every candidate than the lobe reaches
     // (4 widths of Torrance–Sparrow's Gaussian: 3e-4 of its peak; 6 roughnesses of GGX's
     // tail: 7e-4) add the same cost to every candidate: searched without them (measured 3x
