@@ -677,6 +677,40 @@ fn code_map(
     Ok((mask, stream))
 }
 
+/// [`code_map`] for the map `what`, its failure named: the map, and the channel and texel of
+/// its largest value in quantizer steps (a value beyond what the tree coder holds comes from a
+/// step far too fine for the map, or from parameters gone astray).
+fn code_named_map(
+    what: &str,
+    names: &[&str],
+    (raht, coder): (&Raht, &TreeCoder),
+    values: &[f32],
+    predictive: bool,
+) -> Result<(u8, Vec<u8>), Error> {
+    let channels = names.len();
+    code_map(raht, coder, values, channels, predictive).map_err(|e| {
+        let largest = values
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.is_finite())
+            .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+            .map_or(String::new(), |(i, v)| {
+                format!(
+                    " (largest: {} at texel {}, {v:.4e} quantizer steps)",
+                    names[i % channels],
+                    i / channels
+                )
+            });
+        let cause = match e {
+            Error::Codec(CodecError::InvalidInput { what }) => what,
+            e => e.to_string(),
+        };
+        Error::Codec(CodecError::InvalidInput {
+            what: format!("{what}{largest}: {cause}"),
+        })
+    })
+}
+
 /// Inverse of [`code_map`]: the map in step units.
 fn decode_map(
     raht: &Raht,
@@ -796,7 +830,13 @@ pub fn encode_params_surface(
             dst[c] = v[c] / steps[c];
         }
     }
-    let (mask, stream) = code_map(&raht, &coder, &values, PARAM_CHANNELS, map.predictive)?;
+    let (mask, stream) = code_named_map(
+        "parameter maps (PARM)",
+        &["K_d", "K_d", "K_d", "K_s", "K_s", "K_s", "sigma"],
+        (&raht, &coder),
+        &values,
+        map.predictive,
+    )?;
     let mut out = Vec::with_capacity(stream.len() + 2 + 4 * PARAM_CHANNELS);
     write_map_header(&mut out, map.grid_bits, mask);
     for s in steps {
@@ -913,7 +953,14 @@ pub fn encode_normals_surface(
         dst[0] = (s[0] / f64::from(step)) as f32;
         dst[1] = (s[1] / f64::from(step)) as f32;
     }
-    let (mask, stream) = code_map(&raht, &coder, &values, 2, map.predictive)?;
+    let what = format!("normal map (NRML) at step {step}");
+    let (mask, stream) = code_named_map(
+        &what,
+        &["slope a", "slope b"],
+        (&raht, &coder),
+        &values,
+        map.predictive,
+    )?;
     let mut out = Vec::with_capacity(stream.len() + 6);
     write_map_header(&mut out, map.grid_bits, mask);
     out.extend_from_slice(&step.to_le_bytes());

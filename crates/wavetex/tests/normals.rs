@@ -128,6 +128,14 @@ fn normal_map_round_trips_within_its_step() {
         fine.len()
     );
     assert!(encode_normals_surface(&m.atlas, &normals, &w, 0.0, &MapParams::default()).is_err());
+    // A step so fine that the slopes leave the coder's range: the error names the map.
+    let err = encode_normals_surface(&m.atlas, &normals, &w, 1e-12, &MapParams::default())
+        .expect_err("slopes beyond the coder's range")
+        .to_string();
+    assert!(
+        err.contains("normal map (NRML)") && err.contains("slope"),
+        "{err}"
+    );
     assert!(
         encode_normals_surface(&m.atlas, &normals[1..], &w, 0.01, &MapParams::default()).is_err()
     );
