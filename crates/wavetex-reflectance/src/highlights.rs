@@ -31,8 +31,8 @@
 //!
 //! # Neighbours
 //!
-//! Texels that saw no highlight keep their normal plus the mean correction (a rotation, as the
-//! difference of unit vectors) of their refined neighbours within [`HighlightParams::fill_rings`]
+//! Texels not searched (no highlight's peak seen) keep their normal plus the mean correction (a
+//! rotation, as the difference of unit vectors) of their searched neighbours within [`HighlightParams::fill_rings`]
 //! rings of the texel graph: a coarse mesh's error is smooth over a triangle, and relit views
 //! put highlights where the captured views had none.
 

@@ -1144,7 +1144,9 @@ pub fn fit_stage(
     };
     let (mut fitted, mut fit_report) =
         stages.run(progress, "fit", nt as u64, || fit(&observed, &params.fit))?;
-    // Photometric normals (the diffuse estimate) are refined from the highlights.
+    // Photometric normals (the diffuse estimate) are refined from the highlights. The first fit
+    // ran on the estimate as decoded (its map, coded in the normal stage, is then replaced), so
+    // the lobes the search holds fixed are the ones a build without the refinement codes.
     let photometric = normal_report
         .as_ref()
         .is_some_and(|r| r.estimate.is_some() && !normals.is_empty());
