@@ -403,21 +403,32 @@ impl Mesh {
     /// A sphere containing all vertices used by triangles: `(centre, radius)` with the centre at
     /// the bounding box centre.
     pub fn bounding_sphere(&self) -> (Point3<f64>, f64) {
-        let mut lo = Vector3::repeat(f64::INFINITY);
-        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        // Each used vertex once (minimum, maximum and the largest distance do not depend on
+        // the order or on repeats, so this is the same sphere as visiting every corner, with a
+        // sixth of the work: renders ask for it several times per frame).
+        let mut used = vec![false; self.positions.len()];
         for tri in &self.triangles {
             for &v in tri {
-                let p = self.positions[v as usize].coords;
-                lo = lo.inf(&p);
-                hi = hi.sup(&p);
+                used[v as usize] = true;
             }
+        }
+        let used = || {
+            self.positions
+                .iter()
+                .zip(&used)
+                .filter(|(_, &u)| u)
+                .map(|(p, _)| p)
+        };
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        for p in used() {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
         }
         let c = Point3::from((lo + hi) * 0.5);
         let mut r: f64 = 0.0;
-        for tri in &self.triangles {
-            for &v in tri {
-                r = r.max((self.positions[v as usize] - c).norm());
-            }
+        for p in used() {
+            r = r.max((p - c).norm());
         }
         (c, r)
     }

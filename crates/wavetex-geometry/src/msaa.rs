@@ -3,9 +3,10 @@
 //!
 //! [`rasterize_visibility`] scans the triangles of [`crate::rasterize`] with the same edge
 //! functions, coverage rule and spans, so every sub-sample is covered by the same triangles,
-//! but it keeps per sub-sample only the nearest triangle and its `1 / Z`, interpolated linearly
-//! in the image (one multiply-add per vertex, no division per sub-sample; `rasterize` divides
-//! per sub-sample to store `Z` and the barycentrics of every triangle that wins a depth test).
+//! but it keeps per sub-sample only the nearest triangle and its `1 / Z`, linear in the image
+//! and stepped along each row's covered samples (one addition per sub-sample, no division;
+//! `rasterize` divides per sub-sample to store `Z` and the barycentrics of every triangle that
+//! wins a depth test), and only for the rectangle of pixels the triangles reach.
 //! [`VisibilityBuffer::texels_to_pixels`] then resolves each pixel:
 //! - its coverage is that of `rasterize` (same sub-samples hit);
 //! - a pixel whose covered sub-samples all see one triangle (most of them) is shaded once: the
@@ -16,7 +17,7 @@
 //! The image differs from `texels_to_pixels` of `rasterize` by that centroid lookup (a bilinear
 //! at the centre of four points against its mean over them: within one texel's variation) and
 //! where two surfaces are within rounding of the same depth. On spot-36 at 512 x 512 with 2 x 2
-//! sub-samples it is about 3x faster (docs/RESULTS.md, "Viewer frames").
+//! sub-samples it is about 4x faster (docs/RESULTS.md, "Viewer frames").
 
 use rayon::prelude::*;
 
@@ -30,13 +31,19 @@ use crate::sampling::{texels_of_triangles, uv_taps, PatchOf};
 /// Bytes per sub-sample of a [`VisibilityBuffer`] (the setup index and `1 / Z`).
 pub const VISIBILITY_BYTES_PER_SAMPLE: u64 = 8;
 
-/// Per sub-sample of a view, the nearest triangle (same layout as [`crate::Raster`]: pixel by
-/// pixel, sub-samples row-major inside a pixel). See the module doc.
+/// Per sub-sample of a view, the nearest triangle. Stored for the pixels the triangles'
+/// bounding boxes reach alone (the others are background), in the layout of [`crate::Raster`]
+/// over that rectangle: pixel by pixel, sub-samples row-major inside a pixel. See the module
+/// doc.
 pub struct VisibilityBuffer {
     width: u32,
     height: u32,
     n: u32,
-    /// Per sub-sample, the index into `setups` of the nearest triangle (`u32::MAX`: none).
+    /// The stored rectangle of pixels: its columns and rows.
+    cols: std::ops::Range<usize>,
+    rows: std::ops::Range<usize>,
+    /// Per sub-sample of the rectangle, the index into `setups` of the nearest triangle
+    /// (`u32::MAX`: none).
     hit: Vec<u32>,
     setups: Vec<Setup>,
 }
@@ -74,29 +81,85 @@ pub fn rasterize_visibility(
     let (n, tris) = prepared(mesh, camera, params);
     let scanner = Scanner::new(&tris, camera.width, camera.height, n, true);
     let (width, height, spp) = (scanner.width, scanner.height, scanner.spp);
-    let total = width as usize * height as usize * spp;
+    // The rectangle the triangles reach, its first row moved up to a band's first: each band
+    // of the scanner is then one chunk of the rectangle's rows.
+    let (cols, reached) = reach(&scanner.setups, n, width, height);
+    let first_band = reached.start / BAND as usize;
+    let rows = (first_band * BAND as usize).min(reached.end)..reached.end;
+    let row_pixels = cols.len();
+    let total = row_pixels * rows.len() * spp;
     let mut hit = vec![u32::MAX; total];
     let mut inv_depth = vec![0.0f32; total];
-    let band_len = (BAND as usize * width as usize * spp).max(1);
+    // Per sample column, its offset in a row of the rectangle's pixels (only the columns the
+    // triangles reach are read).
+    let c0 = cols.start as u32;
+    let col_off: Vec<usize> = (0..width * n)
+        .map(|sx| (sx / n).saturating_sub(c0) as usize * spp + (sx % n) as usize)
+        .collect();
+    let layout = Layout {
+        n,
+        spp,
+        row_pixels,
+        col_off: &col_off,
+    };
+    let band_len = (BAND as usize * row_pixels * spp).max(1);
     let band_rows = BAND * n;
     hit.par_chunks_mut(band_len)
         .zip(inv_depth.par_chunks_mut(band_len))
         .enumerate()
-        .for_each(|(band, (hit, inv_depth))| {
+        .for_each(|(i, (hit, inv_depth))| {
+            let band = first_band + i;
             let y0 = band as u32 * band_rows;
             let y1 = ((band as u32 + 1) * BAND).min(height) * n; // exclusive, sample rows
             for &k in &scanner.band_lists[band] {
                 let su = &scanner.setups[k as usize];
-                draw_visibility(su, k, y0, y1, &scanner, hit, inv_depth);
+                draw_visibility(su, k, y0, y1, &layout, hit, inv_depth);
             }
         });
     VisibilityBuffer {
         width,
         height,
         n,
+        cols,
+        rows,
         hit,
         setups: scanner.setups,
     }
+}
+
+/// Where a band's sub-samples lie in a [`VisibilityBuffer`].
+struct Layout<'a> {
+    n: u32,
+    spp: usize,
+    /// Pixels per row of the stored rectangle.
+    row_pixels: usize,
+    /// Per sample column of the image, its offset in a row of the rectangle's pixels.
+    col_off: &'a [usize],
+}
+
+/// The columns and rows of pixels that the bounding boxes of `setups` (sample units, `n` per
+/// pixel axis) reach in a `width x height` image; empty ranges for none.
+fn reach(
+    setups: &[Setup],
+    n: u32,
+    width: u32,
+    height: u32,
+) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
+    let (mut px0, mut px1, mut py0, mut py1) = (u32::MAX, 0, u32::MAX, 0);
+    for su in setups {
+        px0 = px0.min(su.x0 / n);
+        px1 = px1.max(su.x1 / n);
+        py0 = py0.min(su.y0 / n);
+        py1 = py1.max(su.y1 / n);
+    }
+    let (w, h) = (width as usize, height as usize);
+    if px0 > px1 || py0 > py1 {
+        return (0..0, 0..0);
+    }
+    (
+        (px0 as usize).min(w)..(px1 as usize + 1).min(w),
+        (py0 as usize).min(h)..(py1 as usize + 1).min(h),
+    )
 }
 
 /// Draws setup `k` into one band (sample rows `y0..y1`).
@@ -105,7 +168,7 @@ fn draw_visibility(
     k: u32,
     y0: u32,
     y1: u32,
-    scanner: &Scanner,
+    layout: &Layout<'_>,
     hit: &mut [u32],
     inv_depth: &mut [f32],
 ) {
@@ -114,7 +177,7 @@ fn draw_visibility(
     if ya > yb || y1 == 0 {
         return;
     }
-    let (n, spp, row_pixels) = (scanner.n, scanner.spp, scanner.width as usize);
+    let (n, spp, row_pixels) = (layout.n, layout.spp, layout.row_pixels);
     // `sum q_k / z_k` over `sum q_k` is `1 / Z`; `sum q_k` is twice the signed area, the same
     // for every sample, so one scale per triangle replaces the division.
     let [e0, e1, e2] = su.e;
@@ -126,26 +189,28 @@ fn draw_visibility(
         return;
     }
     let iz = su.inv_z.map(|v| v / area2);
+    // `1 / Z` is affine in the sample position: along a row it steps by the sum of the edge
+    // functions' `x` coefficients over the vertices' depths. Coverage is `row_cover`'s, exact;
+    // `1 / Z` is stepped from the row's first sample, within rounding of evaluating it at each
+    // (which decides only between surfaces at the same depth).
+    let planes = [e0.plane(), e1.plane(), e2.plane()];
+    let step = planes[0][0] * iz[0] + planes[1][0] * iz[1] + planes[2][0] * iz[2];
     let mut rows = RowOffsets::new(ya - y0, n, row_pixels * spp);
     for sy in ya..=yb {
         let y = f64::from(sy);
         let row_off = rows.next_offset();
-        let Some((lo, hi)) = su.row_span(y) else {
+        let Some((lo, hi)) = su.row_cover(y) else {
             continue;
         };
+        let x = f64::from(lo);
+        let mut w = e0.eval(x, y) * iz[0] + e1.eval(x, y) * iz[1] + e2.eval(x, y) * iz[2];
         for sx in lo..=hi {
-            let x = f64::from(sx);
-            let q0 = e0.eval(x, y);
-            let q1 = e1.eval(x, y);
-            let q2 = e2.eval(x, y);
-            if !(e0.inside(q0) & e1.inside(q1) & e2.inside(q2)) {
-                continue;
-            }
-            let w = (q0 * iz[0] + q1 * iz[1] + q2 * iz[2]) as f32;
+            let wf = w as f32;
+            w += step;
             // Nearer is a larger 1 / Z; ties keep the earlier triangle, as `rasterize` does.
-            let idx = row_off + scanner.col_off[sx as usize];
-            if w > 0.0 && w > inv_depth[idx] {
-                inv_depth[idx] = w;
+            let idx = row_off + layout.col_off[sx as usize];
+            if wf > 0.0 && wf > inv_depth[idx] {
+                inv_depth[idx] = wf;
                 hit[idx] = k;
             }
         }
@@ -171,16 +236,22 @@ impl VisibilityBuffer {
     /// Per sub-sample, the mesh triangle it sees (`u32::MAX`: background), as
     /// [`crate::Raster::triangles`].
     pub fn triangles(&self) -> Vec<u32> {
-        self.hit
-            .iter()
-            .map(|&k| {
-                if k == u32::MAX {
-                    u32::MAX
-                } else {
-                    self.setups[k as usize].id
+        let spp = (self.n * self.n) as usize;
+        let w = self.width as usize;
+        let mut out = vec![u32::MAX; w * self.height as usize * spp];
+        let stored = self.cols.len() * spp;
+        if stored == 0 {
+            return out;
+        }
+        for (r, src) in self.rows.clone().zip(self.hit.chunks(stored)) {
+            let dst = &mut out[(r * w + self.cols.start) * spp..][..stored];
+            for (d, &k) in dst.iter_mut().zip(src) {
+                if k != u32::MAX {
+                    *d = self.setups[k as usize].id;
                 }
-            })
-            .collect()
+            }
+        }
+        out
     }
 
     /// Per texel of `atlas`: whether it belongs to a patch that a sub-sample sees, as
@@ -250,17 +321,8 @@ impl VisibilityBuffer {
         }
         let planes = self.uv_planes(atlas);
         let usable = |k: u32| planes.get(k as usize).is_some_and(|p| p.is_some());
-        // The pixels the triangles' bounding boxes reach (sample units, inclusive); the others
-        // are background.
-        let (mut px0, mut px1, mut py0, mut py1) = (u32::MAX, 0, u32::MAX, 0);
-        for su in &self.setups {
-            px0 = px0.min(su.x0 / n);
-            px1 = px1.max(su.x1 / n);
-            py0 = py0.min(su.y0 / n);
-            py1 = py1.max(su.y1 / n);
-        }
-        let cols = (px0 as usize).min(w)..(px1 as usize + 1).min(w);
-        let rows = (py0 as usize)..(py1 as usize + 1);
+        let (cols, rows) = (self.cols.clone(), self.rows.clone());
+        let row_samples = cols.len() * spp;
         rgb.par_chunks_mut(w)
             .zip(cov.par_chunks_mut(w))
             .enumerate()
@@ -290,27 +352,36 @@ impl VisibilityBuffer {
                 // Per pixel, its covered sub-samples grouped by triangle: (setup, count, sum of
                 // sub-sample columns, sum of rows).
                 let mut groups: Vec<(u32, u32, u32, u32)> = Vec::with_capacity(spp);
+                // The sums of the sub-sample columns (and rows) of a whole pixel.
+                let whole = n * n * (n - 1) / 2;
                 for x in cols.clone() {
-                    let first = (y * w + x) * spp;
+                    let first = (y - rows.start) * row_samples + (x - cols.start) * spp;
                     let samples = &self.hit[first..first + spp];
-                    if samples.iter().all(|&k| k == u32::MAX) {
-                        continue;
-                    }
                     groups.clear();
                     let mut hits = 0u32;
-                    for (s, &k) in samples.iter().enumerate() {
-                        if !usable(k) {
+                    let k0 = samples[0];
+                    if samples.iter().all(|&k| k == k0) {
+                        // One triangle (or none) over the whole pixel: most pixels.
+                        if !usable(k0) {
                             continue;
                         }
-                        hits += 1;
-                        let (i, j) = (s as u32 % n, s as u32 / n);
-                        match groups.iter_mut().find(|g| g.0 == k) {
-                            Some(g) => {
-                                g.1 += 1;
-                                g.2 += i;
-                                g.3 += j;
+                        hits = spp as u32;
+                        groups.push((k0, hits, whole, whole));
+                    } else {
+                        for (s, &k) in samples.iter().enumerate() {
+                            if !usable(k) {
+                                continue;
                             }
-                            None => groups.push((k, 1, i, j)),
+                            hits += 1;
+                            let (i, j) = (s as u32 % n, s as u32 / n);
+                            match groups.iter_mut().find(|g| g.0 == k) {
+                                Some(g) => {
+                                    g.1 += 1;
+                                    g.2 += i;
+                                    g.3 += j;
+                                }
+                                None => groups.push((k, 1, i, j)),
+                            }
                         }
                     }
                     let (bx, by) = (f64::from(x as u32 * n), f64::from(y as u32 * n));

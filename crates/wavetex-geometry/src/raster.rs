@@ -392,6 +392,112 @@ pub(crate) fn scan_depth(
     scan_impl(tris, width, height, n, perspective, None, true).depth
 }
 
+/// Samples of a one-sample-per-pixel image, chosen: a bit per sample, and per 64-bit word of a
+/// row the number of chosen samples before it (row-major), so that a chosen sample's index in
+/// the image's chosen samples is that count plus the bits below it in its word.
+pub(crate) struct ChosenSamples {
+    words_per_row: usize,
+    bits: Vec<u64>,
+    before: Vec<u32>,
+    count: usize,
+}
+
+impl ChosenSamples {
+    /// The distinct samples among `(column, row)` pairs (each inside a `width x height` image),
+    /// and per pair its index among them.
+    pub(crate) fn new(
+        width: u32,
+        height: u32,
+        pairs: &[(u32, u32)],
+    ) -> (ChosenSamples, Vec<usize>) {
+        let words_per_row = (width as usize).div_ceil(64);
+        let words = words_per_row * height as usize;
+        let mut bits = vec![0u64; words];
+        for &(x, y) in pairs {
+            bits[y as usize * words_per_row + x as usize / 64] |= 1 << (x % 64);
+        }
+        let mut before = vec![0u32; words];
+        let mut count = 0usize;
+        for (b, w) in before.iter_mut().zip(&bits) {
+            *b = count as u32;
+            count += w.count_ones() as usize;
+        }
+        let chosen = ChosenSamples {
+            words_per_row,
+            bits,
+            before,
+            count,
+        };
+        let index = pairs
+            .iter()
+            .map(|&(x, y)| {
+                chosen.index(y as usize * chosen.words_per_row + x as usize / 64, x % 64)
+            })
+            .collect();
+        (chosen, index)
+    }
+
+    /// Index of the chosen sample at bit `bit` of word `word`.
+    #[inline]
+    fn index(&self, word: usize, bit: u32) -> usize {
+        let below = self.bits[word] & ((1u64 << bit) - 1);
+        self.before[word] as usize + below.count_ones() as usize
+    }
+}
+
+/// The depths [`scan_depth`] (one sample per pixel) would give at `chosen` samples alone, in
+/// their order: the same triangles, coverage rule and arithmetic ([`Setup::depth_weights`]; a
+/// depth buffer keeps its minimum whatever the triangles' order), without drawing the samples
+/// nobody reads. Shadow tests read a few percent of a map's samples (docs/RESULTS.md, "Viewer
+/// frames: shadow tests at the texels alone").
+pub(crate) fn scan_depth_at(
+    tris: &[ScreenTri],
+    width: u32,
+    height: u32,
+    perspective: bool,
+    chosen: &ChosenSamples,
+) -> Vec<f32> {
+    let (wn, hn) = (f64::from(width), f64::from(height));
+    let mut depth = vec![f32::INFINITY; chosen.count];
+    let wpr = chosen.words_per_row;
+    for st in tris {
+        let Some(su) = Setup::new(st, wn, hn, perspective) else {
+            continue;
+        };
+        let [e0, e1, e2] = su.e;
+        let (w0, w1) = ((su.x0 / 64) as usize, (su.x1 / 64) as usize);
+        for sy in su.y0..=su.y1 {
+            let y = f64::from(sy);
+            let row = sy as usize * wpr;
+            // The chosen samples within the bounding box, each tested (a row of a small
+            // triangle holds about one: cheaper than finding the row's span).
+            for word in w0..=w1 {
+                let lo = if word == w0 { su.x0 % 64 } else { 0 };
+                let hi = if word == w1 { su.x1 % 64 } else { 63 };
+                let mask = (u64::MAX << lo) & (u64::MAX >> (63 - hi));
+                let mut m = chosen.bits[row + word] & mask;
+                while m != 0 {
+                    let bit = m.trailing_zeros();
+                    m &= m - 1;
+                    let x = f64::from(word as u32 * 64 + bit);
+                    let q = [e0.eval(x, y), e1.eval(x, y), e2.eval(x, y)];
+                    if !(e0.inside(q[0]) & e1.inside(q[1]) & e2.inside(q[2])) {
+                        continue;
+                    }
+                    if let Some((d, _)) = su.depth_weights(q) {
+                        let slot = &mut depth[chosen.index(row + word, bit)];
+                        let d32 = d as f32;
+                        if d32 < *slot {
+                            *slot = d32;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    depth
+}
+
 fn scan_impl(
     tris: &[ScreenTri],
     width: u32,
@@ -596,29 +702,73 @@ pub(crate) struct Setup {
 }
 
 impl Setup {
-    /// Conservative span of sample columns of sample row `y` (one sample of margin; the exact
-    /// edge test decides), `None` when the row misses the triangle.
-    ///
-    /// The edge's crossing is `ax + (y - ay) dx / dy` with `dx / dy` computed once per edge (a
-    /// division per edge and row before). It can differ from the per-row quotient in the last
-    /// bits, far inside the span's one-sample margin, so the samples tested and covered are
-    /// the same.
+    /// Depth and perspective-correct weights (`lambda_k / z_k`, normalised) of a covered
+    /// sample whose edge functions are `q`; `None` where the weights do not sum to a positive
+    /// number. The one arithmetic of every scan, dense or at chosen samples.
     #[inline(always)]
-    pub(crate) fn row_span(&self, y: f64) -> Option<(u32, u32)> {
-        let (mut lo, mut hi) = (self.x0 as f64, self.x1 as f64);
+    pub(crate) fn depth_weights(&self, q: [f64; 3]) -> Option<(f64, [f64; 3])> {
+        let w = [
+            q[0] * self.inv_z[0],
+            q[1] * self.inv_z[1],
+            q[2] * self.inv_z[2],
+        ];
+        let ws = w[0] + w[1] + w[2];
+        if ws.is_nan() || ws <= 0.0 {
+            return None;
+        }
+        let r = 1.0 / ws;
+        let w = [w[0] * r, w[1] * r, w[2] * r];
+        let depth = if self.perspective {
+            (q[0] + q[1] + q[2]) * r
+        } else {
+            w[0] * self.z[0] + w[1] * self.z[1] + w[2] * self.z[2]
+        };
+        Some((depth, w))
+    }
+
+    /// Exactly the sample columns of sample row `y` that the triangle covers (the samples whose
+    /// three edge functions are [`Edge::inside`]), as an inclusive range; `None` when none is.
+    ///
+    /// Within a row each edge function is monotone in `x`: `sign * (dx (y - ay) - dy (x - ax))`
+    /// rounds `x - ax`, the product by `dy` and the difference monotonically, so an edge's
+    /// inside samples are a prefix or a suffix of the row (all or none of it for a horizontal
+    /// edge) and the three edges' together an interval. Each end is found by testing that
+    /// edge alone inward from a bound one sample outside its crossing of the row (`ax + (y -
+    /// ay) dx / dy`, with `dx / dy` computed once per edge: it can differ from the per-row
+    /// quotient in the last bits, far inside that margin), so the samples between need no test:
+    /// the same samples as testing every one of the span, and the same depths and weights, with
+    /// fewer tests and no unpredictable branch per sample (docs/RESULTS.md, "Viewer frames:
+    /// shadow tests at the texels alone").
+    #[inline(always)]
+    pub(crate) fn row_cover(&self, y: f64) -> Option<(u32, u32)> {
+        let (mut lo, mut hi) = (f64::from(self.x0), f64::from(self.x1));
         for e in &self.e {
             let b = e.sign * e.dy;
-            if b != 0.0 {
-                let xb = e.ax + (y - e.ay) * e.slope;
-                if b > 0.0 {
-                    hi = hi.min(floor(xb) + 1.0);
-                } else {
-                    lo = lo.max(ceil(xb) - 1.0);
+            if b == 0.0 {
+                // `dy (x - ax)` is zero along the row: one test decides it all.
+                if !e.inside(e.eval(lo, y)) {
+                    return None;
                 }
+                continue;
             }
-        }
-        if lo.is_nan() || hi.is_nan() || lo > hi {
-            return None;
+            let xb = e.ax + (y - e.ay) * e.slope;
+            if b > 0.0 {
+                // Decreasing in `x`: inside up to a last sample.
+                let mut k = hi.min(floor(xb) + 1.0);
+                while k >= lo && !e.inside(e.eval(k, y)) {
+                    k -= 1.0;
+                }
+                hi = k;
+            } else {
+                let mut k = lo.max(ceil(xb) - 1.0);
+                while k <= hi && !e.inside(e.eval(k, y)) {
+                    k += 1.0;
+                }
+                lo = k;
+            }
+            if lo > hi {
+                return None;
+            }
         }
         Some((lo as u32, hi as u32))
     }
@@ -736,29 +886,14 @@ impl BandOut<'_> {
         for sy in ya..=yb {
             let y = sy as f64;
             let row_off = rows.next_offset();
-            let Some((lo, hi)) = su.row_span(y) else {
+            let Some((lo, hi)) = su.row_cover(y) else {
                 continue;
             };
             for sx in lo..=hi {
                 let x = sx as f64;
-                // All three edge functions, then one branch (the samples of a small triangle's
-                // span fall on either side unpredictably).
-                let (q0, q1, q2) = (e0.eval(x, y), e1.eval(x, y), e2.eval(x, y));
-                if !(e0.inside(q0) & e1.inside(q1) & e2.inside(q2)) {
+                let q = [e0.eval(x, y), e1.eval(x, y), e2.eval(x, y)];
+                let Some((depth, w)) = su.depth_weights(q) else {
                     continue;
-                }
-                // perspective-correct weights: lambda_k / z_k, normalised
-                let w = [q0 * su.inv_z[0], q1 * su.inv_z[1], q2 * su.inv_z[2]];
-                let ws = w[0] + w[1] + w[2];
-                if ws.is_nan() || ws <= 0.0 {
-                    continue;
-                }
-                let r = 1.0 / ws;
-                let w = [w[0] * r, w[1] * r, w[2] * r];
-                let depth = if su.perspective {
-                    (q0 + q1 + q2) * r
-                } else {
-                    w[0] * su.z[0] + w[1] * su.z[1] + w[2] * su.z[2]
                 };
                 let d32 = depth as f32;
                 let idx = row_off + self.col_off[sx as usize];
@@ -933,5 +1068,93 @@ pub fn rasterize(mesh: &Mesh, camera: &Camera, params: &RasterParams) -> Raster 
         depth: buf.depth,
         front: buf.front,
         planes,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Seeded triangles: small and large, slivers, vertices on sample centres (ties on edges),
+    /// both windings, partly outside the image.
+    fn triangles(count: usize, seed: u64) -> Vec<ScreenTri> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..count)
+            .map(|i| {
+                let c = [rng.random_range(-4.0..68.0), rng.random_range(-4.0..52.0)];
+                let size = [0.7, 3.0, 12.0, 40.0][i % 4];
+                let mut p = [[0.0; 2]; 3];
+                for v in &mut p {
+                    *v = [
+                        c[0] + rng.random_range(-size..size),
+                        c[1] + rng.random_range(-size..size),
+                    ];
+                    if i % 3 == 0 {
+                        *v = v.map(|x: f64| x.round());
+                    }
+                }
+                ScreenTri {
+                    p,
+                    z: [
+                        rng.random_range(1.0..3.0),
+                        rng.random_range(1.0..3.0),
+                        rng.random_range(1.0..3.0),
+                    ],
+                    attr: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+                    id: i as u32,
+                    front: true,
+                }
+            })
+            .collect()
+    }
+
+    fn inside(su: &Setup, x: u32, y: u32) -> bool {
+        let (x, y) = (f64::from(x), f64::from(y));
+        su.e.iter().all(|e| e.inside(e.eval(x, y)))
+    }
+
+    #[test]
+    fn row_cover_is_exactly_the_samples_inside() {
+        let (w, h) = (64u32, 48u32);
+        let mut rows = 0;
+        for st in triangles(4000, 11) {
+            let Some(su) = Setup::new(&st, f64::from(w), f64::from(h), true) else {
+                continue;
+            };
+            for sy in su.y0..=su.y1 {
+                let brute: Vec<u32> = (su.x0..=su.x1).filter(|&x| inside(&su, x, sy)).collect();
+                let got: Vec<u32> = match su.row_cover(f64::from(sy)) {
+                    Some((a, b)) => (a..=b).collect(),
+                    None => Vec::new(),
+                };
+                assert_eq!(got, brute, "triangle {} row {sy}", st.id);
+                rows += 1;
+            }
+        }
+        assert!(rows > 10_000, "{rows} rows checked");
+    }
+
+    #[test]
+    fn depths_at_chosen_samples_equal_the_dense_scan() {
+        let (w, h) = (64u32, 48u32);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for (seed, perspective) in [(1, true), (2, false), (3, true)] {
+            let tris = triangles(300, seed);
+            let dense = scan_depth(&tris, w, h, 1, perspective);
+            let pairs: Vec<(u32, u32)> = (0..900)
+                .map(|_| (rng.random_range(0..w), rng.random_range(0..h)))
+                .collect();
+            let (chosen, index) = ChosenSamples::new(w, h, &pairs);
+            let sparse = scan_depth_at(&tris, w, h, perspective, &chosen);
+            let mut covered = 0;
+            for (&(x, y), &k) in pairs.iter().zip(&index) {
+                let d = dense[(y * w + x) as usize];
+                assert_eq!(sparse[k].to_bits(), d.to_bits(), "sample ({x}, {y})");
+                covered += usize::from(d.is_finite());
+            }
+            assert!(covered > 300, "{covered} covered samples");
+        }
     }
 }

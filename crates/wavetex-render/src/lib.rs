@@ -24,7 +24,9 @@ pub mod view;
 pub use interp::{residual_weights, Condition, ViewWeights};
 pub use orbit::{framing_camera, resize_camera, Turntable};
 pub use raster::{render_texel_values, render_texel_values_interactive, Rendered};
-pub use relight::{add_residual, same_light_geometry, transfer_factors, ResidualViews};
+pub use relight::{
+    add_residual, same_light_geometry, transfer_factors, CapturedShading, ResidualViews,
+};
 pub use surface::{render_surface, RenderParams, SurfaceHit, SurfaceImage};
 pub use texels::{lit_mask, lit_mask_where, model_texels};
 pub use view::{ModelParts, ModelView, RenderOptions, RASTER_STRIP_BYTES};

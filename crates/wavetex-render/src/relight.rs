@@ -8,6 +8,7 @@
 //! the residual mostly corrects the specular lobe, which moved with the light).
 
 use std::borrow::Cow;
+use std::sync::OnceLock;
 
 use nalgebra::Point3;
 use wavetex_geometry::{Light, ShadowParams};
@@ -103,18 +104,79 @@ pub fn transfer_factors(
         .iter()
         .zip(captured_diffuse)
         .zip(captured_specular)
-        .map(|((d, dk), sk)| {
-            let (a, b) = (luma(d), luma(dk));
-            let spec = luma(sk);
-            let ratio = if b > 1e-6 {
-                (a / b).clamp(0.0, 4.0)
-            } else {
-                0.0
-            };
-            let diffuse_share = b / (b + 4.0 * spec + 1e-6);
-            ratio * diffuse_share
-        })
+        .map(|((d, dk), sk)| transfer_factor(d, [luma(dk), luma(sk)]))
         .collect()
+}
+
+/// [`transfer_factors`] of one texel, from the lumas of the captured diffuse and specular
+/// models.
+fn transfer_factor(diffuse: &[f32; 3], captured: [f32; 2]) -> f32 {
+    let (a, [b, spec]) = (luma(diffuse), captured);
+    let ratio = if b > 1e-6 {
+        (a / b).clamp(0.0, 4.0)
+    } else {
+        0.0
+    };
+    let diffuse_share = b / (b + 4.0 * spec + 1e-6);
+    ratio * diffuse_share
+}
+
+/// What relighting reads of the captured conditions, kept per view once computed: per texel
+/// the lumas of the captured diffuse and specular models (with the captured light's cast
+/// shadows). A viewer dragging under a moved light asks for the same two neighbours' values
+/// frame after frame; with this cache they cost their shadow tests and shading once
+/// (docs/RESULTS.md, "Viewer frames: shadow tests at the texels alone"). The values are those
+/// [`add_residual`] computes without it, bit for bit.
+///
+/// It belongs to one model (the renderer's [`ModelView::captured`]) whose parts stay as they
+/// are, and to the shadow parameters it first saw: asked with others, or for a model whose
+/// values would pass [`CapturedShading::MAX_BYTES`], it answers nothing and the renderer
+/// computes as without it.
+#[derive(Debug, Default)]
+pub struct CapturedShading {
+    views: OnceLock<(ShadowParams, Vec<CapturedLumas>)>,
+}
+
+/// One captured view's `[diffuse, specular]` lumas per texel, once computed.
+type CapturedLumas = OnceLock<Vec<[f32; 2]>>;
+
+impl CapturedShading {
+    /// Most bytes the cache holds (8 per texel and captured view).
+    pub const MAX_BYTES: usize = 64 << 20;
+
+    /// An empty cache.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The captured lumas of `view`, computed now if not yet.
+    fn get<R: ResidualViews + ?Sized>(
+        &self,
+        model: &ModelView<'_, R>,
+        view: usize,
+        shadow: &ShadowParams,
+    ) -> Option<&[[f32; 2]]> {
+        let (nt, nv) = (model.atlas.texel_count, model.conditions.len());
+        if nt.saturating_mul(nv).saturating_mul(8) > Self::MAX_BYTES {
+            return None;
+        }
+        let (params, views) = self
+            .views
+            .get_or_init(|| (shadow.clone(), (0..nv).map(|_| OnceLock::new()).collect()));
+        if params != shadow || views.len() != nv {
+            return None;
+        }
+        let slot = views.get(view)?;
+        Some(slot.get_or_init(|| {
+            let captured = &model.conditions[view];
+            let lit = lit_mask_where(model.mesh, model.atlas, &captured.light, shadow, None);
+            let (dk, sk) = model_texels(model.atlas, model.params, captured, &lit);
+            dk.iter()
+                .zip(&sk)
+                .map(|(d, s)| [luma(d), luma(s)])
+                .collect()
+        }))
+    }
 }
 
 /// Adds the model's residual for `cond` to `out` (one value per texel); `diffuse` is the
@@ -136,6 +198,13 @@ pub fn add_residual<R: ResidualViews + ?Sized>(
         let captured = &model.conditions[view];
         let relit = !same_light_geometry(captured, cond, &center);
         let transfer: Option<Vec<f32>> = relit.then(|| {
+            if let Some(c) = model.captured.and_then(|c| c.get(model, view, shadow)) {
+                return diffuse
+                    .iter()
+                    .zip(c)
+                    .map(|(d, &c)| transfer_factor(d, c))
+                    .collect();
+            }
             let lit_k = lit_mask_where(model.mesh, model.atlas, &captured.light, shadow, texels);
             let (dk, sk) = model_texels(model.atlas, model.params, captured, &lit_k);
             transfer_factors(diffuse, &dk, &sk)

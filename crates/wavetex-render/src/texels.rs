@@ -42,18 +42,14 @@ pub fn lit_mask_where(
             Light::Directional { .. } => true,
         };
     }
-    let map = ShadowMap::build(mesh, light, &shadow);
-    let pos = atlas.texel_positions();
-    let nrm = atlas.texel_normals();
-    match texels {
-        None => pos.iter().zip(nrm).map(|(p, n)| map.lit(p, n)).collect(),
-        Some(f) => pos
-            .iter()
-            .zip(nrm)
-            .enumerate()
-            .map(|(t, (p, n))| f.get(t) == Some(&true) && map.lit(p, n))
-            .collect(),
-    }
+    ShadowMap::lit_points(
+        mesh,
+        light,
+        &shadow,
+        atlas.texel_positions(),
+        atlas.texel_normals(),
+        texels,
+    )
 }
 
 /// Diffuse and specular model radiance per texel of `atlas` for a condition, shaded with the

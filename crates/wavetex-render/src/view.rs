@@ -11,7 +11,7 @@ use wavetex_reflectance::Parameters;
 
 use crate::interp::Condition;
 use crate::raster::Rendered;
-use crate::relight::{add_residual, ResidualViews};
+use crate::relight::{add_residual, CapturedShading, ResidualViews};
 use crate::texels::{lit_mask, lit_mask_where, model_texels};
 
 /// Most bytes of sub-sample raster [`ModelView::render`] holds at once: a larger view is
@@ -83,6 +83,9 @@ pub struct ModelView<'a, R: ?Sized> {
     pub conditions: &'a [Condition],
     /// Residual components.
     pub residual: &'a R,
+    /// A cache of the captured conditions' shading for relighting, kept by a caller that
+    /// renders this model many times (the viewer); `None` computes it per rendering.
+    pub captured: Option<&'a CapturedShading>,
 }
 
 /// The parts of a decoded model besides its residual.

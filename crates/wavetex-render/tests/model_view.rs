@@ -105,6 +105,7 @@ impl Fixture {
             params: &self.params,
             conditions: &self.conditions,
             residual: &self.residual,
+            captured: None,
         }
     }
 }
@@ -449,6 +450,7 @@ fn rendering_asks_only_for_the_texels_it_sees() {
         params: &f.params,
         conditions: &f.conditions,
         residual: &strict,
+        captured: None,
     };
     for (cam, deg) in [(f.cameras[1], 60.0), (f.cameras[4], 250.0)] {
         let light = f.conditions[1].light;
@@ -495,4 +497,64 @@ fn a_large_view_renders_in_strips_to_the_same_image() {
     let want = render_texel_values(&f.mesh, &f.atlas, &cam, &texels, 4);
     assert!(want.alpha.iter().filter(|&&a| a > 0.0).count() > 100_000);
     assert_eq!(r, want);
+}
+
+/// The captured conditions' shading kept across renderings gives the same images, bit for bit,
+/// under moved lights, with the texels a view sees alone or all of them; asked with other
+/// shadow parameters than it first saw, it steps aside (same images again).
+#[test]
+fn the_captured_shading_cache_renders_the_same_images() {
+    let f = fixture(6, 2, 0.4);
+    let cache = wavetex_render::CapturedShading::new();
+    let cached = ModelView {
+        captured: Some(&cache),
+        ..f.view()
+    };
+    let lights = [
+        Light::Point {
+            position: Point3::new(1.0, 4.0, -1.0),
+            intensity: [20.0, 18.0, 16.0],
+        },
+        Light::Point {
+            position: Point3::new(-3.0, 1.0, 2.0),
+            intensity: [15.0, 15.0, 15.0],
+        },
+    ];
+    let mut relit = 0;
+    for (i, deg) in [10.0, 75.0, 200.0, 75.0].into_iter().enumerate() {
+        let (cam, _) = turntable(deg);
+        let light = lights[i % 2];
+        let cond = Condition {
+            camera_center: cam.center(),
+            light,
+            turntable_deg: Some(deg),
+        };
+        relit += usize::from(!same_light_geometry(
+            &f.conditions[1],
+            &cond,
+            &Point3::origin(),
+        ));
+        for resolution in [256, 300] {
+            let opts = RenderOptions {
+                shadow_resolution: resolution,
+                samples_per_axis: 2,
+                ..RenderOptions::default()
+            };
+            let want = f.view().render(&cam, &light, Some(deg), &opts);
+            let got = cached.render(&cam, &light, Some(deg), &opts);
+            assert_eq!(
+                got.rgb, want.rgb,
+                "{deg} degrees, shadow maps of {resolution}"
+            );
+            assert_eq!(got.alpha, want.alpha);
+            let fast = cached.render_interactive(&cam, &light, Some(deg), &opts);
+            let slow = f.view().render_interactive(&cam, &light, Some(deg), &opts);
+            assert_eq!(fast.rgb, slow.rgb);
+            assert_eq!(
+                cached.texel_values(&cond, &opts),
+                f.view().texel_values(&cond, &opts)
+            );
+        }
+    }
+    assert!(relit >= 3, "{relit} relit conditions");
 }

@@ -7,7 +7,8 @@
 //! one (time, 8-bit RMSE over the object, coverage asserted equal). Environment: `SHADOW` (the
 //! viewer's shadow map resolution, default 512), `REF_SHADOW` (the exact reference's), `RELIT`
 //! (the light moved by 30 degrees in the drag), `ONDEMAND` (the residual on demand instead of
-//! whole), `STAGE=vis|resolve|raster|shadow` (loop one stage, for a profiler).
+//! whole), `STAGE=vis|resolve|raster|shadow|lit` (loop one stage, for a profiler), `DRAG_ONLY` (the
+//! drag alone, for a profiler).
 
 use std::time::Instant;
 
@@ -60,6 +61,12 @@ fn main() {
             std::hint::black_box(r.alpha.len());
         }
     });
+    if std::env::var("DRAG_ONLY").is_ok() {
+        let mut sorted = times.clone();
+        sorted.sort_by(f64::total_cmp);
+        println!("{frames} frames: median {:.2} ms", sorted[sorted.len() / 2]);
+        return;
+    }
     // Stage split of the default view (same calls as `ModelView::render`, one strip).
     let (camera, light, deg) = viewer.condition(&q0);
     let opts = viewer.render_options(wavetex_viewer::Mode::Full);
@@ -73,10 +80,7 @@ fn main() {
         light,
         turntable_deg: deg,
     };
-    let rp = wavetex_geometry::RasterParams {
-        samples_per_axis: opts.samples_per_axis,
-        ..Default::default()
-    };
+    let rp = opts.raster_params(&camera, viewer.model().mesh.bounding_sphere());
     let atlas = &viewer.model().atlas;
     let mesh = &viewer.model().mesh;
     let reps = 20;
@@ -143,6 +147,7 @@ fn main() {
             counts.iter().map(|&c| c as u64).sum::<u64>()
         );
         if let Ok(stage) = std::env::var("STAGE") {
+            let t = Instant::now();
             for _ in 0..300 {
                 match stage.as_str() {
                     "vis" => {
@@ -156,6 +161,18 @@ fn main() {
                     "shadow" => {
                         std::hint::black_box(shadow_map().resolution());
                     }
+                    "lit" => {
+                        std::hint::black_box(
+                            wavetex_render::lit_mask_where(
+                                mesh,
+                                atlas,
+                                &light,
+                                &opts.shadow_params(),
+                                Some(&vis),
+                            )
+                            .len(),
+                        );
+                    }
                     "raster" => {
                         std::hint::black_box(
                             wavetex_geometry::rasterize(mesh, &camera, &rp).width(),
@@ -164,6 +181,10 @@ fn main() {
                     _ => panic!("STAGE"),
                 }
             }
+            println!(
+                "  {stage}: {:.3} ms per call",
+                t.elapsed().as_secs_f64() * 1e3 / 300.0
+            );
             std::process::exit(0);
         }
         time("rasterize_visibility", &mut || {

@@ -170,6 +170,8 @@ pub struct Viewer {
     /// Whether the mesh is closed and outward ([`wavetex_geometry::Mesh::is_closed_outward`]):
     /// then frames skip back faces.
     closed: bool,
+    /// The captured conditions' shading, kept across frames for relighting.
+    captured: wavetex::model::CapturedShading,
 }
 
 impl Viewer {
@@ -248,6 +250,7 @@ impl Viewer {
         let closed = model.mesh.is_closed_outward();
         Ok(Viewer {
             closed,
+            captured: wavetex::model::CapturedShading::new(),
             model,
             name,
             base,
@@ -310,7 +313,10 @@ impl Viewer {
         let (camera, light, deg) = self.condition(q);
         let opts = self.render_options(q.mode);
         match q.mode {
-            Mode::Full | Mode::Model => self.model.render_interactive(&camera, &light, deg, &opts),
+            Mode::Full | Mode::Model => self
+                .model
+                .view_cached(&self.captured)
+                .render_interactive(&camera, &light, deg, &opts),
             Mode::Diffuse | Mode::Specular => {
                 let cond = wavetex_render::Condition {
                     camera_center: camera.center(),

@@ -170,6 +170,41 @@ fn benches(c: &mut Criterion) {
             },
         );
     }
+    // The viewer's frames as `wavetex view` draws them (`Model::view_cached`: the captured
+    // neighbours' shading kept across frames), 2 x 2, shadow maps of 1024, at a turntable angle
+    // between two captured views (5 degrees past view 0, the light turned with the camera) and
+    // with the light moved by 30 degrees; the cache is warm, as in a drag.
+    let tt = wavetex_render::Turntable::estimate(&model.conditions, &cam, &model.center());
+    let opts = RenderOptions {
+        samples_per_axis: 2,
+        shadow_resolution: 1024,
+        cull_back_faces: closed,
+        ..RenderOptions::default()
+    };
+    let novel_cam = tt.orbit_camera(&cam, 5.0);
+    let novel_light = tt.orbit_light(&v.light, 5.0);
+    let (laz, lel) = tt.light_angles(&novel_light, &novel_cam.center());
+    let moved_light = tt.light_at(
+        &novel_light,
+        tt.azimuth(&novel_cam.center()),
+        laz + 30.0,
+        lel,
+    );
+    let deg = v.turntable_deg.map(|d| d + 5.0);
+    let cache = wavetex::model::CapturedShading::new();
+    for (name, light) in [("novel", novel_light), ("moved_light", moved_light)] {
+        g.bench_function(format!("viewer_frame_512_one_core_2x2_{name}"), |b| {
+            b.iter(|| {
+                one.install(|| {
+                    model
+                        .view_cached(&cache)
+                        .render_interactive(&novel_cam, &light, deg, &opts)
+                        .alpha
+                        .len()
+                })
+            })
+        });
+    }
     // Timing splits of the 2 x 2 case: shadow test, model shading, rasterization, splat.
     let opts = RenderOptions {
         samples_per_axis: 2,

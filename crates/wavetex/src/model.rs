@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use wavetex_codec::container::Container;
 use wavetex_codec::mesh::decode_mesh_with;
 use wavetex_codec::Limits;
-use wavetex_geometry::{Atlas, Camera, Light, Mesh};
+use wavetex_geometry::{Atlas, Camera, Light, Mesh, ShadowMap};
 use wavetex_reflectance::{Parameters, SpecularModel};
 use wavetex_render::{Condition, ModelView, ResidualViews};
 
@@ -178,8 +178,8 @@ fn is_zero(x: &u32) -> bool {
 }
 
 pub use wavetex_render::{
-    lit_mask, model_texels, render_texel_values, render_texel_values_interactive, RenderOptions,
-    Rendered,
+    lit_mask, model_texels, render_texel_values, render_texel_values_interactive, CapturedShading,
+    RenderOptions, Rendered,
 };
 
 /// A decoded model.
@@ -617,6 +617,19 @@ impl Model {
             params: &self.params,
             conditions: &self.conditions,
             residual,
+            captured: None,
+        }
+    }
+
+    /// [`Model::view`] keeping the captured conditions' shading in `cache` for relighting
+    /// ([`CapturedShading`]: for a caller that renders the model, unchanged, many times).
+    pub fn view_cached<'a>(
+        &'a self,
+        cache: &'a CapturedShading,
+    ) -> ModelView<'a, dyn ResidualViews + Sync + 'a> {
+        ModelView {
+            captured: Some(cache),
+            ..self.view()
         }
     }
 
@@ -713,17 +726,18 @@ pub fn whole_decode_estimate(meta: &Meta) -> u64 {
     meta_decode_estimate(meta, components)
 }
 
-/// Bytes of one shadow map of the display domain's reference values (0 for a linear residual).
+/// Bytes of one view's shadow tests of the display domain's reference values (0 for a linear
+/// residual): [`ShadowMap::lit_points_bytes`] for every texel, with at most two triangles per
+/// texel (a patch holds one or two triangles and at least one texel).
 fn reference_shadow_map_bytes(meta: &Meta) -> u64 {
     if meta.residual_domain == ResidualDomain::Linear {
         return 0;
     }
-    let r = u64::from(
-        meta.shadow_resolution
-            .unwrap_or(0)
-            .min(MAX_SHADOW_RESOLUTION),
-    );
-    r * r * 4
+    let r = meta
+        .shadow_resolution
+        .unwrap_or(0)
+        .min(MAX_SHADOW_RESOLUTION);
+    ShadowMap::lit_points_bytes(r, meta.texels, meta.texels.saturating_mul(2))
 }
 
 /// Names the section whose decoder failed, so a user learns which part of the file is damaged.
