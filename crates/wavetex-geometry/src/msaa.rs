@@ -217,6 +217,53 @@ fn draw_visibility(
     }
 }
 
+/// A bilinear lookup whose four texels are all usable: texels `(i, j)`, `(i + 1, j)`, `(i, j +
+/// 1)`, `(i + 1, j + 1)` and the fractions along `i` and `j`.
+struct Inner {
+    t: [usize; 4],
+    fx: f64,
+    fy: f64,
+}
+
+/// The bilinear lookup of `uv_taps` at patch coordinates `(u, v)` of triangle `of` where its
+/// four texels all belong to the triangle or its joined partner and both weights of each axis
+/// are positive; `None` otherwise (the caller takes `uv_taps`, which renormalises over the
+/// texels it may use). Without the renormalisation the weights differ from `uv_taps`'s by
+/// rounding alone.
+#[inline(always)]
+fn inner_taps(of: &PatchOf, u: f64, v: f64) -> Option<Inner> {
+    let s = of.patch.size;
+    let sf = f64::from(s);
+    let x = u * sf - 0.5;
+    let y = v * sf - 0.5;
+    // Inside `[0, s - 1)` on both axes (NaN fails): the floor is the truncation.
+    if !(x > 0.0 && y > 0.0 && x < sf - 1.0 && y < sf - 1.0) {
+        return None;
+    }
+    let (i0, j0) = (x as u32, y as u32);
+    let (fx, fy) = (x - f64::from(i0), y - f64::from(j0));
+    if !(fx > 0.0 && fy > 0.0) {
+        return None;
+    }
+    // Texel `(i, j)` belongs to triangle A when `i + j < s` ([`crate::atlas::texel_in_a`]).
+    let owner = |i: u32, j: u32| of.patch.tris[usize::from(i + j >= s)];
+    let ours = |t: u32| t == of.tri || (t == of.partner && t != u32::MAX);
+    if !(ours(owner(i0, j0))
+        && ours(owner(i0 + 1, j0))
+        && ours(owner(i0, j0 + 1))
+        && ours(owner(i0 + 1, j0 + 1)))
+    {
+        return None;
+    }
+    let base = of.patch.first_texel + (j0 * s + i0) as usize;
+    let s = s as usize;
+    Some(Inner {
+        t: [base, base + 1, base + s, base + s + 1],
+        fx,
+        fy,
+    })
+}
+
 impl VisibilityBuffer {
     /// Image width in pixels.
     pub fn width(&self) -> u32 {
@@ -339,6 +386,19 @@ impl VisibilityBuffer {
                     }
                     let r = 1.0 / d;
                     let (u, v) = (at(&pl.nu) * r, at(&pl.nv) * r);
+                    if let Some(Inner { t, fx, fy }) = inner_taps(&pl.of, u, v) {
+                        // The 2 x 2 texels all the triangle's (or its partner's): the bilinear
+                        // weights need no renormalisation (most lookups).
+                        let at = |t: usize| texels.get(t).copied().unwrap_or([0.0; 3]);
+                        let (a, b, c, e) = (at(t[0]), at(t[1]), at(t[2]), at(t[3]));
+                        let (gx, gy) = (1.0 - fx, 1.0 - fy);
+                        for ch in 0..3 {
+                            let top = gx * f64::from(a[ch]) + fx * f64::from(b[ch]);
+                            let bottom = gx * f64::from(c[ch]) + fx * f64::from(e[ch]);
+                            px[ch] += weight * (gy * top + fy * bottom);
+                        }
+                        return true;
+                    }
                     let (taps, m) = uv_taps(atlas, &pl.of, u, v, weight);
                     for &(t, wt) in &taps[..m] {
                         if let Some(v) = texels.get(t as usize) {
