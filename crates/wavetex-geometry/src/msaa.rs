@@ -17,7 +17,7 @@
 //! The image differs from `texels_to_pixels` of `rasterize` by that centroid lookup (a bilinear
 //! at the centre of four points against its mean over them: within one texel's variation) and
 //! where two surfaces are within rounding of the same depth. On spot-36 at 512 x 512 with 2 x 2
-//! sub-samples it is about 4x faster (docs/RESULTS.md, "Viewer frames").
+//! sub-samples it is about 3x faster (docs/RESULTS.md, "Viewer frames").
 
 use rayon::prelude::*;
 
