@@ -967,6 +967,10 @@ pub struct ExportArgs {
     /// Factor from K_d to the base colour (pi: K_d = albedo / pi in consistent units).
     #[arg(long, default_value_t = std::f64::consts::PI)]
     pub albedo_scale: f64,
+    /// Also write the parameter maps as linear float OpenEXR images in the same texture layout
+    /// into this folder: kd.exr, ks.exr, sigma.exr and, with a normal map, normal.exr.
+    #[arg(long, value_name = "DIR")]
+    pub maps: Option<PathBuf>,
     /// Most memory decoding the model may take (as `inspect --max-memory`).
     #[arg(long, value_parser = wavetex::memory::parse_bytes, default_value = "1G")]
     pub max_memory: u64,
@@ -989,14 +993,27 @@ pub fn export(args: ExportArgs) -> anyhow::Result<()> {
         },
     )
     .with_context(|| format!("writing {}", args.output.display()))?;
+    let maps = match &args.maps {
+        Some(dir) => wavetex::export::write_maps(&model, dir)
+            .with_context(|| format!("writing the parameter maps into {}", dir.display()))?,
+        None => Vec::new(),
+    };
     if !args.quiet {
+        for m in &maps {
+            println!("wrote {}", m.display());
+        }
         println!(
-            "wrote {} ({} bytes): {} triangles, {} x {} textures; base colour clipped at 1 on {:.1}% of texels",
+            "wrote {} ({} bytes): {} triangles, {} x {} textures{}; base colour clipped at 1 on {:.1}% of texels",
             args.output.display(),
             r.bytes,
             r.triangles,
             r.texture_width,
             r.texture_height,
+            if r.normal_map {
+                " (with a normal map)"
+            } else {
+                ""
+            },
             100.0 * r.clipped_fraction
         );
     }

@@ -36,7 +36,8 @@ enum Command {
     View(cmd_view::ViewArgs),
     /// Show a model file's sections and options.
     Inspect(cmd_model::InspectArgs),
-    /// Export a model as glTF 2.0 (.glb): mesh, UV layout, base colour and roughness textures.
+    /// Export a model as glTF 2.0 (.glb): mesh, UV layout, base colour, roughness and specular
+    /// (KHR_materials_specular) textures, and a tangent-space normal map when the model has one.
     Export(cmd_model::ExportArgs),
     /// Build at several keep ratios and write an evaluation report.
     Eval(cmd_eval::EvalArgs),

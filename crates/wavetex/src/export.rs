@@ -16,12 +16,24 @@
 //!   taken as GGX `alpha = m`, and glTF's roughness is `sqrt(alpha)` (a `--specular ggx` model
 //!   stores `alpha` itself).
 //!
-//! Not exported: `K_s` (glTF's specular model is a Fresnel term, not a free lobe scale), the
-//! view-dependent residual, and a normal map (the model has none yet). The per-texel values are
-//! those the renderer uses; a viewer's own shading differs from wavetex's renderer.
+//! - `normalTexture` (linear PNG), for a model with a normal map (`NRML`, `--normals
+//!   photometric|auto|FILE`): each texel's normal in the tangent frame a glTF viewer builds at
+//!   that point (the interpolated vertex `NORMAL`; the `TANGENT` written per vertex, the
+//!   direction of increasing `u` made orthogonal to it; the bitangent `cross(N, T) w`, `w` the
+//!   sign that points it along decreasing `v`, glTF's "up"), `0.5 + 0.5 (n.T, n.B, n.N)`.
+//!
+//! - `KHR_materials_specular`: `specularColorTexture` (sRGB PNG) = the reflectance at normal
+//!   incidence `F0` that gives the lobe's peak, [`specular_f0`] (GGX: `K_s` itself; Torrance–
+//!   Sparrow: `8 pi sigma^2 K_s`, a Beckmann lobe of slope spread `sqrt(2) sigma` with `G = 1`),
+//!   clamped to `[0, 1]`; `specularColorFactor` 25 undoes the extension's dielectric
+//!   `((ior - 1) / (ior + 1))^2 = 0.04` (`ior` 1.5), so that a viewer's `F0` is the texture's.
+//!
+//! Not exported: the view-dependent residual. The per-texel values are those the renderer uses;
+//! a viewer's own shading differs from wavetex's renderer.
 
 use std::path::Path;
 
+use nalgebra::Vector3;
 use serde_json::json;
 use wavetex_geometry::atlas::bary_to_uv;
 
@@ -52,6 +64,8 @@ pub struct ExportReport {
     pub texture_height: u32,
     /// Triangles written.
     pub triangles: usize,
+    /// Whether a normal texture (and vertex tangents) was written: the model has a normal map.
+    pub normal_map: bool,
     /// Fraction of used texels whose base colour was clipped at 1 in some channel.
     pub clipped_fraction: f64,
     /// Bytes of the `.glb`.
@@ -118,6 +132,70 @@ fn texture(model: &Model, pk: &Packing, value: &dyn Fn(usize) -> [u8; 3]) -> ima
     img
 }
 
+/// [`texture`] of linear floats for the EXR maps, as a [`crate::Rendered`] image: coverage 1
+/// on every patch texel and gutter, 0 on the texture's unused area.
+fn float_texture(
+    model: &Model,
+    pk: &Packing,
+    value: &dyn Fn(usize) -> [f32; 3],
+) -> crate::Rendered {
+    let (w, h) = (pk.width as usize, pk.height as usize);
+    let mut rgb = vec![[0.0f32; 3]; w * h];
+    let mut alpha = vec![0.0f32; w * h];
+    for (p, patch) in model.atlas.patches.iter().enumerate() {
+        let s = patch.size as i64;
+        let (ox, oy) = pk.origin[p];
+        for j in -1..=s {
+            for i in -1..=s {
+                let (ci, cj) = (i.clamp(0, s - 1), j.clamp(0, s - 1));
+                let t = patch.first_texel + (cj * s + ci) as usize;
+                let at = (oy as i64 + j) as usize * w + (ox as i64 + i) as usize;
+                rgb[at] = value(t);
+                alpha[at] = 1.0;
+            }
+        }
+    }
+    crate::Rendered {
+        width: pk.width,
+        height: pk.height,
+        rgb,
+        alpha,
+    }
+}
+
+/// The parameter maps as linear float OpenEXR images in the `.glb`'s texture layout
+/// ([`glb_bytes`]; `wavetex export --maps DIR`), each written atomically into `dir` (created
+/// if missing): `kd.exr` (`K_d`), `ks.exr` (`K_s`), `sigma.exr` (the lobe width in all three
+/// channels: `sigma` of Torrance–Sparrow or GGX's `alpha`) and, for a model with a normal map,
+/// `normal.exr` (unit normals in the model's frame, not the tangent space of the `.glb`'s
+/// normal texture). Alpha is 1 on the patches and their gutters. Returns the files written.
+pub fn write_maps(model: &Model, dir: &Path) -> Result<Vec<std::path::PathBuf>, Error> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let pk = pack(model);
+    let p = &model.params;
+    let mut maps: Vec<(&str, crate::Rendered)> = vec![
+        ("kd.exr", float_texture(model, &pk, &|t| p.kd[t])),
+        ("ks.exr", float_texture(model, &pk, &|t| p.ks[t])),
+        ("sigma.exr", float_texture(model, &pk, &|t| [p.sigma[t]; 3])),
+    ];
+    if p.normals.len() == model.atlas.texel_count && !p.normals.is_empty() {
+        maps.push((
+            "normal.exr",
+            float_texture(model, &pk, &|t| {
+                let n = p.normals[t].try_normalize(1e-12).unwrap_or(Vector3::z());
+                [n.x as f32, n.y as f32, n.z as f32]
+            }),
+        ));
+    }
+    let mut written = Vec::new();
+    for (name, img) in maps {
+        let path = dir.join(name);
+        crate::io::write_rendered_exr(&path, &img, false)?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
 fn png_bytes(img: &image::RgbImage) -> Result<Vec<u8>, Error> {
     let mut out = std::io::Cursor::new(Vec::new());
     img.write_to(&mut out, image::ImageFormat::Png)
@@ -149,11 +227,22 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
     let mut nrm: Vec<f32> = Vec::with_capacity(nt * 9);
     let mut uv: Vec<f32> = Vec::with_capacity(nt * 6);
     let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+    let mut frames: Vec<(Vector3<f64>, f64)> = Vec::with_capacity(nt);
     for (t, tri) in mesh.triangles.iter().enumerate() {
         let slot = atlas.triangle_slot(t);
         let patch = &atlas.patches[slot.patch as usize];
         let s = f64::from(patch.size);
         let (ox, oy) = pk.origin[slot.patch as usize];
+        let tex = |k: usize| {
+            let mut b = [0.0; 3];
+            b[k] = 1.0;
+            let (u, v) = bary_to_uv(slot, b);
+            ((f64::from(ox) + u * s) / w, (f64::from(oy) + v * s) / h)
+        };
+        frames.push(tangent_frame(
+            tri.map(|v| mesh.positions[v as usize]),
+            [tex(0), tex(1), tex(2)],
+        ));
         for (k, &v) in tri.iter().enumerate() {
             let p = mesh.positions[v as usize];
             let n = mesh.normals[v as usize];
@@ -203,8 +292,44 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
         let r = alpha.sqrt().clamp(0.0, 1.0);
         [0, (r * 255.0).round() as u8, 0]
     });
+    let spec = texture(model, &pk, &|t| {
+        specular_f0(params_map.lobe, params_map.ks[t], params_map.sigma[t])
+            .map(|f| crate::io::linear_to_srgb8(f.clamp(0.0, 1.0) as f32))
+    });
     let base_png = png_bytes(&base)?;
     let rough_png = png_bytes(&rough)?;
+    let spec_png = png_bytes(&spec)?;
+    // The normal map, in each texel's tangent frame (module doc), and the vertex tangents.
+    let normals = &params_map.normals;
+    let has_normals = normals.len() == atlas.texel_count && atlas.texel_count > 0;
+    let normal_png = if has_normals {
+        let img = texture(model, &pk, &|t| {
+            let tri = atlas.texel_triangle(t);
+            let Some(&(tangent, sign)) = frames.get(tri as usize) else {
+                return [128, 128, 255];
+            };
+            let n_geo = atlas.texel_normal(t);
+            let (tn, bn) = tangent_basis(&n_geo, &tangent, sign);
+            let n = normals[t].try_normalize(1e-12).unwrap_or(n_geo);
+            let n_geo = n_geo.try_normalize(1e-12).unwrap_or(n);
+            [n.dot(&tn), n.dot(&bn), n.dot(&n_geo)]
+                .map(|c| ((0.5 + 0.5 * c.clamp(-1.0, 1.0)) * 255.0).round() as u8)
+        });
+        Some(png_bytes(&img)?)
+    } else {
+        None
+    };
+    let mut tan: Vec<f32> = Vec::new();
+    if has_normals {
+        tan.reserve(nt * 12);
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let (tangent, sign) = frames[t];
+            for &v in tri {
+                let (tv, _) = tangent_basis(&mesh.normals[v as usize], &tangent, sign);
+                tan.extend([tv.x as f32, tv.y as f32, tv.z as f32, sign as f32]);
+            }
+        }
+    }
     // Binary buffer: positions, normals, texcoords, two PNGs.
     let mut bin: Vec<u8> = Vec::new();
     let mut views = Vec::new();
@@ -225,9 +350,14 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
     let vt = push_view(&mut bin, &f32s(&uv), Some(34962));
     let vb = push_view(&mut bin, &base_png, None);
     let vr = push_view(&mut bin, &rough_png, None);
+    let vs = push_view(&mut bin, &spec_png, None);
+    let vtan = has_normals.then(|| push_view(&mut bin, &f32s(&tan), Some(34962)));
+    let vnrm = normal_png
+        .as_ref()
+        .map(|png| push_view(&mut bin, png, None));
     pad4(&mut bin, 0);
     let n_vert = nt * 3;
-    let doc = json!({
+    let mut doc = json!({
         "asset": {"version": "2.0", "generator": concat!("wavetex ", env!("CARGO_PKG_VERSION"))},
         "scene": 0,
         "scenes": [{"nodes": [0]}],
@@ -237,6 +367,7 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
             "material": 0,
             "mode": 4
         }]}],
+        "extensionsUsed": ["KHR_materials_specular"],
         "materials": [{
             "name": "wavetex reflectance",
             "pbrMetallicRoughness": {
@@ -244,14 +375,24 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
                 "metallicFactor": 0.0,
                 "roughnessFactor": 1.0,
                 "metallicRoughnessTexture": {"index": 1}
-            }
+            },
+            "extensions": {"KHR_materials_specular": {
+                "specularFactor": 1.0,
+                "specularColorFactor": [25.0, 25.0, 25.0],
+                "specularColorTexture": {"index": 2}
+            }}
         }],
         "samplers": [{"magFilter": 9729, "minFilter": 9729, "wrapS": 33071, "wrapT": 33071}],
         "images": [
             {"bufferView": vb, "mimeType": "image/png", "name": "base colour (K_d)"},
-            {"bufferView": vr, "mimeType": "image/png", "name": "roughness (sigma)"}
+            {"bufferView": vr, "mimeType": "image/png", "name": "roughness (sigma)"},
+            {"bufferView": vs, "mimeType": "image/png", "name": "specular F0 (K_s, sigma)"}
         ],
-        "textures": [{"sampler": 0, "source": 0}, {"sampler": 0, "source": 1}],
+        "textures": [
+            {"sampler": 0, "source": 0},
+            {"sampler": 0, "source": 1},
+            {"sampler": 0, "source": 2}
+        ],
         "accessors": [
             {"bufferView": vp, "componentType": 5126, "count": n_vert, "type": "VEC3",
              "min": lo, "max": hi},
@@ -261,6 +402,21 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
         "bufferViews": views,
         "buffers": [{"byteLength": bin.len()}]
     });
+    if let (Some(vtan), Some(vnrm)) = (vtan, vnrm) {
+        doc["accessors"].as_array_mut().expect("accessors").push(
+            json!({"bufferView": vtan, "componentType": 5126, "count": n_vert, "type": "VEC4"}),
+        );
+        doc["meshes"][0]["primitives"][0]["attributes"]["TANGENT"] = json!(3);
+        doc["images"]
+            .as_array_mut()
+            .expect("images")
+            .push(json!({"bufferView": vnrm, "mimeType": "image/png", "name": "normals (NRML)"}));
+        doc["textures"]
+            .as_array_mut()
+            .expect("textures")
+            .push(json!({"sampler": 0, "source": 3}));
+        doc["materials"][0]["normalTexture"] = json!({"index": 3});
+    }
     let mut js = serde_json::to_vec(&doc).map_err(|e| Error::encode("glTF JSON", e.to_string()))?;
     pad4(&mut js, b' ');
     let total = 12 + 8 + js.len() + 8 + bin.len();
@@ -278,10 +434,71 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
         texture_width: pk.width,
         texture_height: pk.height,
         triangles: nt,
+        normal_map: has_normals,
         clipped_fraction: clipped as f64 / n_used as f64,
         bytes: out.len(),
     };
     Ok((out, report))
+}
+
+/// The reflectance at normal incidence `F0` of a texel's specular lobe, per channel (module
+/// doc): GGX's `K_s` is `F0`; a Torrance–Sparrow lobe `K_s exp(-alpha^2 / (2 sigma^2)) /
+/// cos(theta_r)` has the peak of a Beckmann microfacet lobe of slope spread `m = sqrt(2) sigma`
+/// (`D(0) = 1 / (pi m^2)`, shadowing 1) with `F0 = 4 pi m^2 K_s = 8 pi sigma^2 K_s`.
+pub fn specular_f0(lobe: wavetex_reflectance::SpecularModel, ks: [f32; 3], sigma: f32) -> [f64; 3] {
+    let scale = match lobe {
+        wavetex_reflectance::SpecularModel::Ggx => 1.0,
+        wavetex_reflectance::SpecularModel::TorranceSparrow => {
+            8.0 * std::f64::consts::PI * f64::from(sigma) * f64::from(sigma)
+        }
+    };
+    ks.map(|k| f64::from(k) * scale)
+}
+
+/// A triangle's tangent (the direction of increasing texture `u` on its plane, unit) and the
+/// handedness `w` (+1 or -1) that makes `cross(n, tangent) w` point along decreasing texture `v`
+/// (glTF's texture "up"), from its corners `p` and their texture coordinates `uv`. A triangle
+/// without a usable texture mapping gets an edge direction and +1.
+fn tangent_frame(p: [nalgebra::Point3<f64>; 3], uv: [(f64, f64); 3]) -> (Vector3<f64>, f64) {
+    let (e1, e2) = (p[1] - p[0], p[2] - p[0]);
+    let (du1, dv1) = (uv[1].0 - uv[0].0, uv[1].1 - uv[0].1);
+    let (du2, dv2) = (uv[2].0 - uv[0].0, uv[2].1 - uv[0].1);
+    let det = du1 * dv2 - du2 * dv1;
+    let fallback = || (e1.try_normalize(1e-300).unwrap_or(Vector3::x()), 1.0);
+    if !(det.is_finite() && det != 0.0) {
+        return fallback();
+    }
+    let dp_du = (e1 * dv2 - e2 * dv1) / det;
+    let dp_dv = (e2 * du1 - e1 * du2) / det;
+    let Some(tangent) = dp_du.try_normalize(1e-300) else {
+        return fallback();
+    };
+    let face = e1.cross(&e2);
+    let sign = if face.cross(&tangent).dot(&-dp_dv) < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
+    (tangent, sign)
+}
+
+/// The unit tangent and bitangent a glTF viewer builds at a point with normal `n` from the
+/// triangle's `tangent` and handedness `sign`: the tangent made orthogonal to `n`, and
+/// `cross(n, t) sign`.
+fn tangent_basis(
+    n: &Vector3<f64>,
+    tangent: &Vector3<f64>,
+    sign: f64,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let n = n.try_normalize(1e-300).unwrap_or(Vector3::z());
+    let t = (tangent - n * n.dot(tangent))
+        .try_normalize(1e-12)
+        .unwrap_or_else(|| {
+            n.cross(&Vector3::x())
+                .try_normalize(1e-12)
+                .unwrap_or(Vector3::y())
+        });
+    (t, n.cross(&t) * sign)
 }
 
 /// Writes `model` as a binary glTF 2.0 file at `path` (atomically: a temporary file beside it,
