@@ -438,3 +438,30 @@ proptest! {
         }
     }
 }
+
+/// The PSNR plot draws the novel and the relit views as two curves (not one held-out curve)
+/// when the report has them apart, and labels every point of the input curve with its keep.
+#[test]
+fn the_psnr_plot_splits_novel_and_relit_views_and_labels_the_keeps() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut report = made_up_report();
+    for p in &mut report.points {
+        p.heldout_novel = Some(ImageScore::from_rmse8(p.input.rmse8 * 1.2));
+        p.heldout_relit = Some(ImageScore::from_rmse8(p.input.rmse8 * 1.8));
+    }
+    let keeps: Vec<f64> = report.points.iter().map(|p| p.keep).collect();
+    let images = made_up_images(3, 64, 48, &keeps);
+    write_report(dir.path(), &report, &images).unwrap();
+    let svg = std::fs::read_to_string(dir.path().join("psnr_bytes.svg")).unwrap();
+    assert!(svg.contains("vs novel views"), "no novel curve");
+    assert!(svg.contains("vs relit views"), "no relit curve");
+    assert!(!svg.contains("vs held-out views"), "the views are not split");
+    for label in ["keep 0.40%", "keep 2.0%", "keep 10%", "keep 26%", "keep 50%", "keep 100%"] {
+        assert!(svg.contains(label), "{label} missing");
+    }
+    // A report without the split keeps one held-out curve.
+    let dir = tempfile::tempdir().unwrap();
+    write_report(dir.path(), &made_up_report(), &images).unwrap();
+    let svg = std::fs::read_to_string(dir.path().join("psnr_bytes.svg")).unwrap();
+    assert!(svg.contains("vs held-out views") && !svg.contains("vs relit views"));
+}

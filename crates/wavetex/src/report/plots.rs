@@ -15,7 +15,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::font::{ensure_font, FAMILY};
-use super::{psnr_from_rmse8, EvalReport, ReportError, Rgb8Image};
+use super::{psnr_from_rmse8, EvalPoint, EvalReport, ImageScore, ReportError, Rgb8Image};
 
 const WIDTH: u32 = 900;
 const HEIGHT: u32 = 560;
@@ -33,6 +33,8 @@ struct Series {
     label: String,
     color: RGBColor,
     points: Vec<(f64, f64)>,
+    /// Text drawn beside each point (the keep ratio), or none.
+    point_labels: Vec<String>,
 }
 
 /// Data of one chart, backend independent.
@@ -118,6 +120,7 @@ fn codecs_chart(report: &EvalReport, heldout: bool, psnr: bool) -> Chart {
                     Some((p.bytes as f64, if psnr { s.psnr } else { s.rmse8 }))
                 })
                 .collect(),
+            point_labels: Vec::new(),
         })
         .collect();
     let views = if heldout { "held-out" } else { "input" };
@@ -166,11 +169,13 @@ fn residual_chart(report: &EvalReport) -> Chart {
                 label: "diffuse".into(),
                 color: BLUE_,
                 points: diffuse,
+                point_labels: Vec::new(),
             },
             Series {
                 label: "specular".into(),
                 color: ORANGE_,
                 points: specular,
+                point_labels: Vec::new(),
             },
         ],
         hline: None,
@@ -189,19 +194,41 @@ fn psnr_chart(report: &EvalReport) -> Chart {
             .iter()
             .map(|p| (p.bytes as f64, p.input.psnr))
             .collect(),
+        // Each point labelled with its keep ratio (the other curves share the file sizes).
+        point_labels: report
+            .points
+            .iter()
+            .map(|p| format!("keep {}", format_percent(&p.keep)))
+            .collect(),
     }];
-    let heldout: Vec<(f64, f64)> = report
-        .points
-        .iter()
-        .filter_map(|p| p.heldout.map(|h| (p.bytes as f64, h.psnr)))
-        .collect();
-    if !heldout.is_empty() {
-        series.push(Series {
-            label: "Wavelet-Texture vs held-out views".into(),
-            color: GREEN_,
-            points: heldout,
-        });
+    // Novel and relit views apart (a model predicts them differently); reports without the
+    // split have the held-out views together.
+    let held = |label: &str, color, f: &dyn Fn(&EvalPoint) -> Option<ImageScore>| {
+        let points: Vec<(f64, f64)> = report
+            .points
+            .iter()
+            .filter_map(|p| f(p).map(|h| (p.bytes as f64, h.psnr)))
+            .collect();
+        (!points.is_empty()).then(|| Series {
+            label: label.into(),
+            color,
+            points,
+            point_labels: Vec::new(),
+        })
+    };
+    let novel = held("Wavelet-Texture vs novel views", GREEN_, &|p| {
+        p.heldout_novel
+    });
+    let relit = held("Wavelet-Texture vs relit views", ORANGE_, &|p| {
+        p.heldout_relit
+    });
+    if novel.is_none() && relit.is_none() {
+        series.extend(held("Wavelet-Texture vs held-out views", GREEN_, &|p| {
+            p.heldout
+        }));
     }
+    series.extend(novel);
+    series.extend(relit);
     let mut by_label: BTreeMap<&str, Vec<(f64, f64)>> = BTreeMap::new();
     for r in &report.reference {
         by_label
@@ -215,6 +242,7 @@ fn psnr_chart(report: &EvalReport) -> Chart {
             label: label.to_string(),
             color: REFERENCE_COLORS[i % REFERENCE_COLORS.len()],
             points: pts,
+            point_labels: Vec::new(),
         });
     }
     Chart {
@@ -350,6 +378,15 @@ fn draw_chart<DB: DrawingBackend>(
                 PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))
             });
         ctx.draw_series(pts.iter().map(|&p| Circle::new(p, 5, color.filled())))?;
+        let labelled = s
+            .points
+            .iter()
+            .zip(&s.point_labels)
+            .filter(|((x, y), _)| x.is_finite() && *x > 0.0 && y.is_finite());
+        ctx.draw_series(labelled.map(|(&p, l)| {
+            EmptyElement::at(p)
+                + Text::new(l.clone(), (8, 6), (FAMILY, 14).into_font().color(&color))
+        }))?;
         any_label = true;
     }
     if let Some((label, y)) = chart.hline.as_ref().filter(|(_, y)| y.is_finite()) {
