@@ -737,6 +737,7 @@ mod run {
                     .iter()
                     .map(|(k, a, _)| (*k, a[slot].clone()))
                     .collect(),
+                mask: t.inputs[i].mask.clone(),
             });
         }
         for (slot, &i) in grid.1.iter().enumerate() {
@@ -749,6 +750,7 @@ mod run {
                     .iter()
                     .map(|(k, _, b)| (*k, b[slot].clone()))
                     .collect(),
+                mask: t.held[i].mask.clone(),
             });
         }
         views

@@ -109,6 +109,7 @@ fn made_up_images(seed: u64, w: u32, h: u32, keeps: &[f64]) -> ReportImages {
                 .iter()
                 .map(|&k| (k, gen_image(&mut rng, w, h)))
                 .collect(),
+            mask: Vec::new(),
         })
         .collect();
     ReportImages { views }
@@ -237,6 +238,7 @@ fn grids_upscale_by_integer_factor_and_keep_pixels() {
             (2.0, Rgb8Image::filled(w, h, colours[3])),
             (50.0, Rgb8Image::filled(w, h, colours[4])),
         ],
+        mask: Vec::new(),
     };
     let report = made_up_report();
     let dir = tempfile::tempdir().unwrap();
@@ -252,7 +254,12 @@ fn grids_upscale_by_integer_factor_and_keep_pixels() {
     for c in &colours[2..] {
         assert_eq!(count(&fig12, *c), expected, "colour {c:?} in fig12");
     }
-    assert!(fig10.width() >= 3 * 256);
+    // The fourth panel: |Wavelet-Texture - input| x 4, clamped.
+    let diff = std::array::from_fn(|c| {
+        ((u32::from(colours[1][c].abs_diff(colours[2][c])) * 4).min(255)) as u8
+    });
+    assert_eq!(count(&fig10, diff), expected, "difference panel {diff:?}");
+    assert!(fig10.width() >= 4 * 256);
     assert_eq!(files.grids.len(), 2);
 }
 
@@ -455,8 +462,18 @@ fn the_psnr_plot_splits_novel_and_relit_views_and_labels_the_keeps() {
     let svg = std::fs::read_to_string(dir.path().join("psnr_bytes.svg")).unwrap();
     assert!(svg.contains("vs novel views"), "no novel curve");
     assert!(svg.contains("vs relit views"), "no relit curve");
-    assert!(!svg.contains("vs held-out views"), "the views are not split");
-    for label in ["keep 0.40%", "keep 2.0%", "keep 10%", "keep 26%", "keep 50%", "keep 100%"] {
+    assert!(
+        !svg.contains("vs held-out views"),
+        "the views are not split"
+    );
+    for label in [
+        "keep 0.40%",
+        "keep 2.0%",
+        "keep 10%",
+        "keep 26%",
+        "keep 50%",
+        "keep 100%",
+    ] {
         assert!(svg.contains(label), "{label} missing");
     }
     // A report without the split keeps one held-out curve.

@@ -9,6 +9,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::font::{ensure_font, FAMILY};
+use super::metrics::try_rmse8;
 use super::plots::format_bytes;
 use super::{EvalPoint, ReportError, Rgb8Image, ViewImages};
 
@@ -62,15 +63,61 @@ struct Cell<'a> {
     image: &'a Rgb8Image,
 }
 
-/// Figure 10 for one view: reflection model only | Wavelet-Texture | input.
+/// Factor on the absolute differences of the difference panels.
+pub(crate) const DIFFERENCE_GAIN: u32 = 4;
+
+/// `", RMSE x.xx"` of `image` against the view's input over its mask (nothing when the sizes
+/// or the mask do not fit: the panel then shows its image alone).
+fn rmse_label(view: &ViewImages, image: &Rgb8Image) -> String {
+    let mask = (!view.mask.is_empty()).then_some(view.mask.as_slice());
+    try_rmse8(image, &view.input, mask)
+        .map(|r| format!(", RMSE {r:.2}"))
+        .unwrap_or_default()
+}
+
+/// `|a - b| x gain` per channel, clamped at 255; black outside the mask. `None` when the sizes
+/// differ.
+fn difference(a: &Rgb8Image, b: &Rgb8Image, mask: &[bool]) -> Option<Rgb8Image> {
+    if (a.width, a.height) != (b.width, b.height) || a.data.len() != b.data.len() {
+        return None;
+    }
+    let n = a.width as usize * a.height as usize;
+    let use_mask = mask.len() == n;
+    let data = a
+        .data
+        .iter()
+        .zip(&b.data)
+        .enumerate()
+        .map(|(k, (&x, &y))| {
+            if use_mask && !mask[k / 3] {
+                0
+            } else {
+                (u32::from(x.abs_diff(y)) * DIFFERENCE_GAIN).min(255) as u8
+            }
+        })
+        .collect();
+    Some(Rgb8Image {
+        width: a.width,
+        height: a.height,
+        data,
+    })
+}
+
+/// Figure 10 for one view: reflection model only | Wavelet-Texture | input | the difference of
+/// Wavelet-Texture and the input (x [`DIFFERENCE_GAIN`]), each rendering labelled with its RMSE
+/// against the input over the object pixels.
 pub(crate) fn fig10(view: &ViewImages, index: usize) -> Result<Rgb8Image, ReportError> {
-    let cells = [
+    let diff = difference(&view.wavelet_texture, &view.input, &view.mask);
+    let mut cells = vec![
         Cell {
-            label: "reflection model only".into(),
+            label: format!(
+                "reflection model only{}",
+                rmse_label(view, &view.model_only)
+            ),
             image: &view.model_only,
         },
         Cell {
-            label: "Wavelet-Texture".into(),
+            label: format!("Wavelet-Texture{}", rmse_label(view, &view.wavelet_texture)),
             image: &view.wavelet_texture,
         },
         Cell {
@@ -78,8 +125,15 @@ pub(crate) fn fig10(view: &ViewImages, index: usize) -> Result<Rgb8Image, Report
             image: &view.input,
         },
     ];
+    if let Some(d) = &diff {
+        cells.push(Cell {
+            label: format!("|difference| x {DIFFERENCE_GAIN}"),
+            image: d,
+        });
+    }
     let title = format!("{} (Figure 10)", shorten(&view.name));
-    compose(&format!("views[{index}] fig10"), &title, &cells, 3)
+    let columns = cells.len();
+    compose(&format!("views[{index}] fig10"), &title, &cells, columns)
 }
 
 /// Figure 12 for one view: the renderings per keep ratio, labelled with keep % and the file
@@ -99,7 +153,7 @@ pub(crate) fn fig12(
                 .map(|p| format!(", {}", format_bytes(&(p.bytes as f64))))
                 .unwrap_or_default();
             Cell {
-                label: format!("keep {keep}%{bytes}"),
+                label: format!("keep {keep}%{bytes}{}", rmse_label(view, image)),
                 image,
             }
         })

@@ -179,6 +179,8 @@ pub struct ViewImages {
     pub wavelet_texture: Rgb8Image,
     /// Wavelet-Texture renderings per keep ratio (percent, image), in display order.
     pub per_keep: Vec<(f64, Rgb8Image)>,
+    /// The object pixels (row-major) each panel's RMSE is taken over; empty: every pixel.
+    pub mask: Vec<bool>,
 }
 
 /// All views for the figure grids.
