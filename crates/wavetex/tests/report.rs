@@ -476,6 +476,14 @@ fn the_psnr_plot_splits_novel_and_relit_views_and_labels_the_keeps() {
     ] {
         assert!(svg.contains(label), "{label} missing");
     }
+    // The table lists them apart too.
+    let html = std::fs::read_to_string(dir.path().join("index.html")).unwrap();
+    assert!(html.contains("<th>novel RMSE (8-bit)</th><th>relit RMSE (8-bit)</th>"));
+    let first = &report.points[0];
+    for s in [first.heldout_novel, first.heldout_relit] {
+        let want = format!("<td>{:.3}</td>", s.unwrap().rmse8);
+        assert!(html.contains(&want), "{want} not in the table");
+    }
     // A report without the split keeps one held-out curve.
     let dir = tempfile::tempdir().unwrap();
     write_report(dir.path(), &made_up_report(), &images).unwrap();

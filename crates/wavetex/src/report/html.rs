@@ -136,16 +136,19 @@ pub(crate) fn index_html(report: &EvalReport, plot_files: &[&str], grids: &[Grid
         "<h2>All points</h2>\n<table>\n<tr><th>keep %</th><th>bytes</th><th>ratio</th>\
         <th>bits / coef.</th><th>residual RMSE diffuse</th><th>residual RMSE specular</th>\
         <th>input RMSE (8-bit)</th><th>input PSNR (dB)</th><th>held-out RMSE (8-bit)</th>\
-        <th>held-out PSNR (dB)</th><th>seconds</th><th>section bytes</th></tr>\n",
+        <th>held-out PSNR (dB)</th><th>novel RMSE (8-bit)</th><th>relit RMSE (8-bit)</th>\
+        <th>seconds</th><th>section bytes</th></tr>\n",
     );
     for p in &report.points {
         let (irm, ips) = score(Some(&p.input));
         let (hrm, hps) = score(p.heldout.as_ref());
+        let (nrm, _) = score(p.heldout_novel.as_ref());
+        let (rrm, _) = score(p.heldout_relit.as_ref());
         let _ = writeln!(
             h,
             "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
-             <td>{irm}</td><td>{ips}</td><td>{hrm}</td><td>{hps}</td><td class=\"l\">{}</td>\
-             <td class=\"l\">{}</td></tr>",
+             <td>{irm}</td><td>{ips}</td><td>{hrm}</td><td>{hps}</td><td>{nrm}</td>\
+             <td>{rrm}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>",
             num(p.keep, 3),
             p.bytes,
             num(p.ratio, 2),
