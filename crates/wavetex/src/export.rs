@@ -113,6 +113,25 @@ fn pack(model: &Model) -> Packing {
     }
 }
 
+/// The texel whose value texture cell `(i, j)` of `patch` shows: itself, or for the unused half
+/// of a lone triangle's patch its mirror image across the diagonal, a texel of the triangle
+/// (otherwise bilinear filtering along the triangle's long edge reads values nobody fitted:
+/// lines on the exported model).
+fn shown_texel(model: &Model, patch: &wavetex_geometry::atlas::Patch, i: i64, j: i64) -> usize {
+    let s = patch.size as i64;
+    let t = patch.first_texel + (j * s + i) as usize;
+    if model.atlas.is_texel_used(t) || s < 2 {
+        return t;
+    }
+    let (mi, mj) = (s - 1 - j, s - 1 - i);
+    let m = patch.first_texel + (mj * s + mi) as usize;
+    if model.atlas.is_texel_used(m) {
+        m
+    } else {
+        t
+    }
+}
+
 /// Fills an RGB8 texture with one value per texel (`value(texel) -> [u8; 3]`), gutters repeating
 /// the patch border.
 fn texture(model: &Model, pk: &Packing, value: &dyn Fn(usize) -> [u8; 3]) -> image::RgbImage {
@@ -123,7 +142,7 @@ fn texture(model: &Model, pk: &Packing, value: &dyn Fn(usize) -> [u8; 3]) -> ima
         for j in -1..=s {
             for i in -1..=s {
                 let (ci, cj) = (i.clamp(0, s - 1), j.clamp(0, s - 1));
-                let t = patch.first_texel + (cj * s + ci) as usize;
+                let t = shown_texel(model, patch, ci, cj);
                 let (x, y) = (i64::from(ox) + i, i64::from(oy) + j);
                 img.put_pixel(x as u32, y as u32, image::Rgb(value(t)));
             }
@@ -148,7 +167,7 @@ fn float_texture(
         for j in -1..=s {
             for i in -1..=s {
                 let (ci, cj) = (i.clamp(0, s - 1), j.clamp(0, s - 1));
-                let t = patch.first_texel + (cj * s + ci) as usize;
+                let t = shown_texel(model, patch, ci, cj);
                 let at = (oy as i64 + j) as usize * w + (ox as i64 + i) as usize;
                 rgb[at] = value(t);
                 alpha[at] = 1.0;
@@ -260,6 +279,15 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
             uv.push(((f64::from(oy) + vv * s) / h) as f32);
         }
     }
+    // One handedness per patch, its first triangle's (both triangles map with one orientation;
+    // a mixed pair would break the frame's continuity across the diagonal).
+    for t in 0..nt {
+        let slot = atlas.triangle_slot(t);
+        let first = atlas.patches[slot.patch as usize].tris[0] as usize;
+        if first < nt {
+            frames[t].1 = frames[first].1;
+        }
+    }
     // Textures.
     let params_map = &model.params;
     let mut clipped = 0usize;
@@ -302,12 +330,46 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
     // The normal map, in each texel's tangent frame (module doc), and the vertex tangents.
     let normals = &params_map.normals;
     let has_normals = normals.len() == atlas.texel_count && atlas.texel_count > 0;
+    // Per triangle corner, its vertex tangent: the triangle's own, or, at a vertex the two
+    // triangles of a patch share (the diagonal), their mean, so that the frame a viewer
+    // interpolates is continuous across the diagonal, where bilinear filtering mixes the two
+    // triangles' texels. The sign is the patch's (its two triangles map with one orientation).
+    let corner_tangents: Vec<[Vector3<f64>; 3]> = if has_normals {
+        mesh.triangles
+            .iter()
+            .enumerate()
+            .map(|(t, tri)| {
+                let slot = atlas.triangle_slot(t);
+                let patch = &atlas.patches[slot.patch as usize];
+                let partner = patch.tris[1 - slot.slot as usize];
+                let other = (slot.joined && (partner as usize) < nt)
+                    .then(|| (mesh.triangles[partner as usize], frames[partner as usize].0));
+                let (own, sign) = frames[t];
+                tri.map(|v| {
+                    let mut tg = own;
+                    if let Some((ptri, ptan)) = other {
+                        if ptri.contains(&v) {
+                            tg = (own + ptan).try_normalize(1e-12).unwrap_or(own);
+                        }
+                    }
+                    tangent_basis(&mesh.normals[v as usize], &tg, sign).0
+                })
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    // The normal map, in each texel's tangent frame (module doc): the corner tangents
+    // interpolated at the texel, as the viewer does.
     let normal_png = if has_normals {
         let img = texture(model, &pk, &|t| {
-            let tri = atlas.texel_triangle(t);
-            let Some(&(tangent, sign)) = frames.get(tri as usize) else {
+            let tri = atlas.texel_triangle(t) as usize;
+            let (Some(&(_, sign)), Some(corners)) = (frames.get(tri), corner_tangents.get(tri))
+            else {
                 return [128, 128, 255];
             };
+            let b = atlas.texel_barycentric(t);
+            let tangent = corners[0] * b[0] + corners[1] * b[1] + corners[2] * b[2];
             let n_geo = atlas.texel_normal(t);
             let (tn, bn) = tangent_basis(&n_geo, &tangent, sign);
             let n = normals[t].try_normalize(1e-12).unwrap_or(n_geo);
@@ -322,11 +384,10 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
     let mut tan: Vec<f32> = Vec::new();
     if has_normals {
         tan.reserve(nt * 12);
-        for (t, tri) in mesh.triangles.iter().enumerate() {
-            let (tangent, sign) = frames[t];
-            for &v in tri {
-                let (tv, _) = tangent_basis(&mesh.normals[v as usize], &tangent, sign);
-                tan.extend([tv.x as f32, tv.y as f32, tv.z as f32, sign as f32]);
+        for (t, corners) in corner_tangents.iter().enumerate() {
+            let sign = frames[t].1 as f32;
+            for tv in corners {
+                tan.extend([tv.x as f32, tv.y as f32, tv.z as f32, sign]);
             }
         }
     }

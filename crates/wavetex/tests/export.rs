@@ -251,9 +251,8 @@ fn the_normal_map_reads_back_as_the_model_normals() {
         errs[errs.len() - 1]
     );
     assert!(errs.len() > 1000);
-    // 8-bit components: about 0.3 degrees; the viewer's tangent interpolated across the
-    // triangle against the texel's own adds a little.
-    assert!(median < 0.5 && p99 < 1.0, "median {median}, p99 {p99}");
+    // 8-bit components: about 0.3 degrees at most.
+    assert!(median < 0.3 && p99 < 0.5, "median {median}, p99 {p99}");
 }
 
 /// The Khronos glTF-Validator (`npm install gltf-validator`, found by `node` from the working

@@ -355,7 +355,10 @@ fn normal_models_decode_within_their_estimate() {
 
 /// On demand (what `render` and `view` decode), the measured peak of decoding and reconstructing
 /// a captured view stays under the on-demand estimate plus what the residual section reserved,
-/// and below the whole decode's peak.
+/// and, where the residual outweighs the decode's fixed costs, below the whole decode's peak.
+/// (The small model's whole residual is 115 KB, 1,202 texels x 8 views, against 0.7-0.9 MB of
+/// everything else; since shadow tests hold no whole map, session 21, its whole decode measures
+/// 677-943 KB by thread scheduling, against 749 KB on demand, so that comparison says nothing.)
 #[test]
 fn on_demand_decodes_and_a_view_stay_within_their_estimate() {
     let _g = serial();
@@ -398,10 +401,12 @@ fn on_demand_decodes_and_a_view_stay_within_their_estimate() {
             (peak as u64) <= est + 2 * bytes.len() as u64,
             "peak {peak} B above the estimate {est} B"
         );
-        assert!(
-            peak < whole_peak,
-            "on demand {peak} B, whole {whole_peak} B"
-        );
+        if meta.texels * views as usize >= 100_000 {
+            assert!(
+                peak < whole_peak,
+                "on demand {peak} B, whole {whole_peak} B"
+            );
+        }
     }
 }
 
