@@ -132,10 +132,9 @@ fn shown_texel(model: &Model, patch: &wavetex_geometry::atlas::Patch, i: i64, j:
     }
 }
 
-/// Fills an RGB8 texture with one value per texel (`value(texel) -> [u8; 3]`), gutters repeating
-/// the patch border.
-fn texture(model: &Model, pk: &Packing, value: &dyn Fn(usize) -> [u8; 3]) -> image::RgbImage {
-    let mut img = image::RgbImage::new(pk.width, pk.height);
+/// Calls `cell(x, y, texel)` for every texture pixel a patch covers, its gutter included (a
+/// gutter pixel repeats the patch's border texel), with the texel it shows ([`shown_texel`]).
+fn for_each_cell(model: &Model, pk: &Packing, mut cell: impl FnMut(u32, u32, usize)) {
     for (p, patch) in model.atlas.patches.iter().enumerate() {
         let s = patch.size as i64;
         let (ox, oy) = pk.origin[p];
@@ -143,11 +142,19 @@ fn texture(model: &Model, pk: &Packing, value: &dyn Fn(usize) -> [u8; 3]) -> ima
             for i in -1..=s {
                 let (ci, cj) = (i.clamp(0, s - 1), j.clamp(0, s - 1));
                 let t = shown_texel(model, patch, ci, cj);
-                let (x, y) = (i64::from(ox) + i, i64::from(oy) + j);
-                img.put_pixel(x as u32, y as u32, image::Rgb(value(t)));
+                cell((i64::from(ox) + i) as u32, (i64::from(oy) + j) as u32, t);
             }
         }
     }
+}
+
+/// Fills an RGB8 texture with one value per texel (`value(texel) -> [u8; 3]`), gutters repeating
+/// the patch border.
+fn texture(model: &Model, pk: &Packing, value: &dyn Fn(usize) -> [u8; 3]) -> image::RgbImage {
+    let mut img = image::RgbImage::new(pk.width, pk.height);
+    for_each_cell(model, pk, |x, y, t| {
+        img.put_pixel(x, y, image::Rgb(value(t)))
+    });
     img
 }
 
@@ -161,19 +168,11 @@ fn float_texture(
     let (w, h) = (pk.width as usize, pk.height as usize);
     let mut rgb = vec![[0.0f32; 3]; w * h];
     let mut alpha = vec![0.0f32; w * h];
-    for (p, patch) in model.atlas.patches.iter().enumerate() {
-        let s = patch.size as i64;
-        let (ox, oy) = pk.origin[p];
-        for j in -1..=s {
-            for i in -1..=s {
-                let (ci, cj) = (i.clamp(0, s - 1), j.clamp(0, s - 1));
-                let t = shown_texel(model, patch, ci, cj);
-                let at = (oy as i64 + j) as usize * w + (ox as i64 + i) as usize;
-                rgb[at] = value(t);
-                alpha[at] = 1.0;
-            }
-        }
-    }
+    for_each_cell(model, pk, |x, y, t| {
+        let at = y as usize * w + x as usize;
+        rgb[at] = value(t);
+        alpha[at] = 1.0;
+    });
     crate::Rendered {
         width: pk.width,
         height: pk.height,
