@@ -144,10 +144,10 @@ impl ShadowMap {
     }
 
     /// Most bytes [`ShadowMap::lit_points`] holds for a map of `resolution` squared, `points`
-    /// points and a mesh of `triangles` triangles: the chosen samples (a bit and an eighth of
-    /// a count per map sample), per point its query, sample index, depth and answer, and the
-    /// triangles in map coordinates. (A whole map, [`ShadowMap::build`], holds 4 bytes per
-    /// sample.)
+    /// points and a mesh of `triangles` triangles: the chosen samples (a bit per map sample,
+    /// and a 4-byte count per 64 of them), per point its query, sample index, depth and answer,
+    /// and the triangles in map coordinates. (A whole map, [`ShadowMap::build`], holds 4 bytes
+    /// per sample.)
     pub fn lit_points_bytes(resolution: u32, points: usize, triangles: usize) -> u64 {
         let r = u64::from(resolution.max(1));
         let per_point = std::mem::size_of::<Query>()
