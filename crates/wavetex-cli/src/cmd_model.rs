@@ -1003,10 +1003,11 @@ pub fn export(args: ExportArgs) -> anyhow::Result<()> {
             println!("wrote {}", m.display());
         }
         println!(
-            "wrote {} ({} bytes): {} triangles, {} x {} textures{}; base colour clipped at 1 on {:.1}% of texels",
+            "wrote {} ({} bytes): {} triangles ({} unjoined pairs split), {} x {} textures{}; base colour clipped at 1 on {:.1}% of texels",
             args.output.display(),
             r.bytes,
             r.triangles,
+            r.split_pairs,
             r.texture_width,
             r.texture_height,
             if r.normal_map {

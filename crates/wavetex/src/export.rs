@@ -3,7 +3,11 @@
 //!
 //! Layout: every atlas patch (an `s x s` square of texels, [`wavetex_geometry::Atlas`]) is
 //! copied into one texture image with a one-texel gutter that repeats its border texels (so
-//! bilinear filtering at a patch edge does not read a neighbour), packed in shelves by size.
+//! bilinear filtering at a patch edge does not read a neighbour), packed in shelves by size. A
+//! patch whose two triangles are not mesh neighbours gets a square per triangle, the other half
+//! mirrored from the triangle's own texels, so that a lookup near its diagonal never reads the
+//! other triangle (a viewer cannot restrict its filtering to one triangle's texels as wavetex's
+//! renderer does).
 //! Each triangle gets its own three vertices (a triangle's corners sit in its patch), with the
 //! mesh's vertex normals and the patch-corner texture coordinates of its slot.
 //!
@@ -66,37 +70,100 @@ pub struct ExportReport {
     pub triangles: usize,
     /// Whether a normal texture (and vertex tangents) was written: the model has a normal map.
     pub normal_map: bool,
+    /// Patches whose two triangles do not share the diagonal, written as a texture square per
+    /// triangle (see `Packing`).
+    pub split_pairs: usize,
     /// Fraction of used texels whose base colour was clipped at 1 in some channel.
     pub clipped_fraction: f64,
     /// Bytes of the `.glb`.
     pub bytes: usize,
 }
 
-/// Where each patch lands in the texture: `(x, y)` of its first texel (inside the gutter).
+/// One square of the texture: a whole patch, or one triangle of a patch whose two triangles do
+/// not share its diagonal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Cell {
+    patch: u32,
+    /// `None`: the whole patch (a joined pair, or a lone triangle); `Some(slot)`: the triangle in
+    /// that slot alone, the other half of the square filled from it ([`shown_texel`]).
+    only: Option<u8>,
+}
+
+/// Where each cell lands in the texture: `(x, y)` of its first texel (inside the gutter).
+///
+/// A patch whose two triangles are not neighbours on the mesh (an unjoined pair) gets a cell per
+/// triangle: a viewer's texture lookup near the diagonal reads texels on both sides of it (a
+/// bilinear tap, or a nearest texel across the diagonal on `B`'s side), which for two unrelated
+/// triangles puts one triangle's colour along the other's edge: thin coloured lines on the
+/// exported model. wavetex's own renderer reads only a triangle's own texels.
 struct Packing {
+    cells: Vec<Cell>,
     origin: Vec<(u32, u32)>,
+    /// Per patch, its first cell (an unjoined pair's `B` is the next one).
+    first_cell: Vec<u32>,
     width: u32,
     height: u32,
 }
 
-/// Shelf packing of the patches (largest first), each with a one-texel gutter.
+impl Packing {
+    /// The texture origin of the cell holding the triangle in `slot`.
+    fn origin_of(&self, slot: &wavetex_geometry::atlas::TriSlot) -> (u32, u32) {
+        let first = self.first_cell[slot.patch as usize] as usize;
+        let c = if self.cells[first].only.is_some() {
+            first + usize::from(slot.slot)
+        } else {
+            first
+        };
+        self.origin[c]
+    }
+}
+
+/// Whether `patch` holds two triangles that do not share its diagonal.
+fn is_unjoined_pair(model: &Model, patch: &wavetex_geometry::atlas::Patch) -> bool {
+    patch.tris[1] != u32::MAX
+        && (patch.tris[0] as usize) < model.atlas.triangle_count()
+        && !model.atlas.triangle_slot(patch.tris[0] as usize).joined
+}
+
+/// Shelf packing of the cells (largest first), each with a one-texel gutter.
 fn pack(model: &Model) -> Packing {
     let patches = &model.atlas.patches;
-    let area: u64 = patches
+    let mut cells = Vec::with_capacity(patches.len());
+    let mut first_cell = Vec::with_capacity(patches.len());
+    for (p, patch) in patches.iter().enumerate() {
+        first_cell.push(cells.len() as u32);
+        if is_unjoined_pair(model, patch) {
+            cells.push(Cell {
+                patch: p as u32,
+                only: Some(0),
+            });
+            cells.push(Cell {
+                patch: p as u32,
+                only: Some(1),
+            });
+        } else {
+            cells.push(Cell {
+                patch: p as u32,
+                only: None,
+            });
+        }
+    }
+    let size = |c: &Cell| patches[c.patch as usize].size;
+    let area: u64 = cells
         .iter()
-        .map(|p| u64::from(p.size + 2) * u64::from(p.size + 2))
+        .map(|c| u64::from(size(c) + 2) * u64::from(size(c) + 2))
         .sum();
-    let max_cell = patches.iter().map(|p| p.size + 2).max().unwrap_or(3);
+    let max_cell = cells.iter().map(|c| size(c) + 2).max().unwrap_or(3);
     let width = ((area as f64 * 1.1).sqrt().ceil() as u32)
         .max(max_cell)
         .next_power_of_two()
         .max(64);
-    let mut order: Vec<usize> = (0..patches.len()).collect();
-    order.sort_by_key(|&i| (std::cmp::Reverse(patches[i].size), i));
-    let mut origin = vec![(0u32, 0u32); patches.len()];
+    let mut order: Vec<usize> = (0..cells.len()).collect();
+    order.sort_by_key(|&i| (std::cmp::Reverse(size(&cells[i])), i));
+    let mut origin = vec![(0u32, 0u32); cells.len()];
     let (mut x, mut y, mut shelf) = (0u32, 0u32, 0u32);
     for i in order {
-        let cell = patches[i].size + 2;
+        let cell = size(&cells[i]) + 2;
         if x + cell > width {
             x = 0;
             y += shelf;
@@ -107,41 +174,64 @@ fn pack(model: &Model) -> Packing {
         shelf = shelf.max(cell);
     }
     Packing {
+        cells,
         origin,
+        first_cell,
         width,
         height: (y + shelf).max(1),
     }
 }
 
-/// The texel whose value texture cell `(i, j)` of `patch` shows: itself, or for the unused half
-/// of a lone triangle's patch its mirror image across the diagonal, a texel of the triangle
-/// (otherwise bilinear filtering along the triangle's long edge reads values nobody fitted:
-/// lines on the exported model).
-fn shown_texel(model: &Model, patch: &wavetex_geometry::atlas::Patch, i: i64, j: i64) -> usize {
+/// The texel whose value texture pixel `(i, j)` of `cell` shows: the texel itself where it
+/// belongs to the cell's triangle(s); otherwise its mirror image across the diagonal, a texel of
+/// the triangle (for the unused half of a lone triangle's patch, and the other triangle's half
+/// in an unjoined pair's cell), or for `B`'s cell on the diagonal itself (texels that belong to
+/// `A`) the next texel of `B` along the row or column. Otherwise bilinear filtering along the
+/// triangle's edge reads values that are not the triangle's: lines on the exported model.
+fn shown_texel(
+    model: &Model,
+    patch: &wavetex_geometry::atlas::Patch,
+    only: Option<u8>,
+    i: i64,
+    j: i64,
+) -> usize {
     let s = patch.size as i64;
-    let t = patch.first_texel + (j * s + i) as usize;
-    if model.atlas.is_texel_used(t) || s < 2 {
+    let at = |i: i64, j: i64| patch.first_texel + (j * s + i) as usize;
+    let owner = match only {
+        Some(k) => patch.tris[usize::from(k)],
+        None => u32::MAX,
+    };
+    let belongs = |t: usize| match only {
+        Some(_) => model.atlas.texel_triangle(t) == owner,
+        None => model.atlas.is_texel_used(t),
+    };
+    let t = at(i, j);
+    if belongs(t) || s < 2 {
         return t;
     }
-    let (mi, mj) = (s - 1 - j, s - 1 - i);
-    let m = patch.first_texel + (mj * s + mi) as usize;
-    if model.atlas.is_texel_used(m) {
-        m
-    } else {
-        t
+    let m = at(s - 1 - j, s - 1 - i);
+    if belongs(m) {
+        return m;
     }
+    for (ni, nj) in [(i + 1, j), (i, j + 1)] {
+        if ni < s && nj < s && belongs(at(ni, nj)) {
+            return at(ni, nj);
+        }
+    }
+    t
 }
 
-/// Calls `cell(x, y, texel)` for every texture pixel a patch covers, its gutter included (a
-/// gutter pixel repeats the patch's border texel), with the texel it shows ([`shown_texel`]).
+/// Calls `cell(x, y, texel)` for every texture pixel a cell covers, its gutter included (a
+/// gutter pixel repeats the cell's border texel), with the texel it shows ([`shown_texel`]).
 fn for_each_cell(model: &Model, pk: &Packing, mut cell: impl FnMut(u32, u32, usize)) {
-    for (p, patch) in model.atlas.patches.iter().enumerate() {
+    for (c, cl) in pk.cells.iter().enumerate() {
+        let patch = &model.atlas.patches[cl.patch as usize];
         let s = patch.size as i64;
-        let (ox, oy) = pk.origin[p];
+        let (ox, oy) = pk.origin[c];
         for j in -1..=s {
             for i in -1..=s {
                 let (ci, cj) = (i.clamp(0, s - 1), j.clamp(0, s - 1));
-                let t = shown_texel(model, patch, ci, cj);
+                let t = shown_texel(model, patch, cl.only, ci, cj);
                 cell((i64::from(ox) + i) as u32, (i64::from(oy) + j) as u32, t);
             }
         }
@@ -250,7 +340,7 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
         let slot = atlas.triangle_slot(t);
         let patch = &atlas.patches[slot.patch as usize];
         let s = f64::from(patch.size);
-        let (ox, oy) = pk.origin[slot.patch as usize];
+        let (ox, oy) = pk.origin_of(slot);
         let tex = |k: usize| {
             let mut b = [0.0; 3];
             b[k] = 1.0;
@@ -495,6 +585,7 @@ pub fn glb_bytes(model: &Model, params: &ExportParams) -> Result<(Vec<u8>, Expor
         texture_height: pk.height,
         triangles: nt,
         normal_map: has_normals,
+        split_pairs: pk.cells.iter().filter(|c| c.only == Some(1)).count(),
         clipped_fraction: clipped as f64 / n_used as f64,
         bytes: out.len(),
     };

@@ -354,3 +354,77 @@ fn the_exr_maps_hold_the_parameters_in_the_texture_layout() {
         assert!(checked > 1000, "{checked} texels checked");
     }
 }
+
+/// A viewer's texture lookup anywhere inside a triangle (the four taps of bilinear filtering at
+/// points on a barycentric grid, its edges included) reads only base colours of that triangle's
+/// own texels (or, in a joined pair, its partner's, across the shared edge): never the other
+/// triangle of a patch whose two triangles are not mesh neighbours (those are split into a
+/// square each; before, their diagonal showed as coloured lines).
+#[test]
+fn lookups_inside_a_triangle_read_only_its_own_texels() {
+    let m = model();
+    let (bytes, report) = glb_bytes(m, &ExportParams::default()).expect("export");
+    assert!(report.split_pairs > 0, "the test model has unjoined pairs");
+    let g = parse(&bytes);
+    let uv = floats(&g, 2);
+    let base = image(&g, 0);
+    let colour = |t: usize| {
+        m.params.kd[t].map(|k| {
+            wavetex::io::linear_to_srgb8(
+                (f64::from(k) * std::f64::consts::PI).clamp(0.0, 1.0) as f32
+            )
+        })
+    };
+    let nt = m.mesh.triangles.len();
+    let mut own: Vec<std::collections::HashSet<[u8; 3]>> = vec![Default::default(); nt];
+    for t in (0..m.atlas.texel_count).filter(|&t| m.atlas.is_texel_used(t)) {
+        own[m.atlas.texel_triangle(t) as usize].insert(colour(t));
+    }
+    // A joined pair shares its diagonal (the mesh edge): each may read the other's texels there.
+    let mut allowed = own.clone();
+    for p in &m.atlas.patches {
+        let [a, b] = p.tris.map(|t| t as usize);
+        if b < nt && m.atlas.triangle_slot(a).joined {
+            let (ca, cb) = (own[a].clone(), own[b].clone());
+            allowed[a].extend(cb);
+            allowed[b].extend(ca);
+        }
+    }
+    let (w, h) = (f64::from(base.width()), f64::from(base.height()));
+    const N: usize = 12;
+    let (mut taps, mut foreign) = (0usize, 0usize);
+    for (tri, colours) in allowed.iter().enumerate() {
+        if own[tri].is_empty() {
+            continue;
+        }
+        for a in 0..=N {
+            for b in 0..=N - a {
+                let bc = [a as f64 / N as f64, b as f64 / N as f64, (N - a - b) as f64 / N as f64];
+                let (mut u, mut v) = (0.0, 0.0);
+                for k in 0..3 {
+                    u += bc[k] * f64::from(uv[tri * 6 + k * 2]);
+                    v += bc[k] * f64::from(uv[tri * 6 + k * 2 + 1]);
+                }
+                // Bilinear taps: the texel centres around the point.
+                let (x, y) = (u * w - 0.5, v * h - 0.5);
+                for (px, py) in [
+                    (x.floor(), y.floor()),
+                    (x.floor() + 1.0, y.floor()),
+                    (x.floor(), y.floor() + 1.0),
+                    (x.floor() + 1.0, y.floor() + 1.0),
+                ] {
+                    let (px, py) = (
+                        px.clamp(0.0, w - 1.0) as u32,
+                        py.clamp(0.0, h - 1.0) as u32,
+                    );
+                    taps += 1;
+                    if !colours.contains(&base.get_pixel(px, py).0) {
+                        foreign += 1;
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("{taps} taps, {foreign} read another triangle's colour");
+    assert_eq!(foreign, 0, "{foreign} of {taps} taps read another triangle's colour");
+}
