@@ -460,7 +460,7 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
         (None, None) => None,
     };
     let (built, keep) = match target {
-        None => (wavetex::build(&capture, &params, &bars)?, params.keep),
+        None => (wavetex::build_file(&capture, &params, &bars)?, params.keep),
         Some(target) => {
             let (built, report) = wavetex::rate::build_to_target(
                 &capture,
@@ -485,7 +485,7 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
                     }
                 );
             }
-            (built, c.keep)
+            (wavetex::BuiltFile::from(built), c.keep)
         }
     };
     wavetex::io::write_atomic(&args.output, &built.bytes)?;

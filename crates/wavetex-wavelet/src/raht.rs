@@ -105,6 +105,30 @@ fn row_pair(work: &mut [f32], a: usize, b: usize, cols: usize) -> (&mut [f32], &
     }
 }
 
+/// Puts the rows of `data` (`cols` values each) in the order `from`: row `d` receives the old
+/// row `from[d]`. `from` must be a permutation; one row of scratch, cycle by cycle.
+fn permute_rows(data: &mut [f32], from: &[u32], cols: usize) {
+    let mut done = vec![false; from.len()];
+    let mut tmp = vec![0.0f32; cols];
+    for start in 0..from.len() {
+        if done[start] {
+            continue;
+        }
+        tmp.copy_from_slice(&data[start * cols..(start + 1) * cols]);
+        let mut d = start;
+        loop {
+            done[d] = true;
+            let s = from[d] as usize;
+            if s == start {
+                data[d * cols..(d + 1) * cols].copy_from_slice(&tmp);
+                break;
+            }
+            data.copy_within(s * cols..(s + 1) * cols, d * cols);
+            d = s;
+        }
+    }
+}
+
 fn spread(v: u64) -> u64 {
     // Spreads the low 21 bits of `v` to every third bit.
     let mut x = v & 0x1f_ffff;
@@ -380,6 +404,89 @@ impl Raht {
         Ok(out)
     }
 
+    /// [`Raht::forward`] of an input the caller gives up: the same coefficients bit for bit,
+    /// with one buffer besides the input while the leaves are gathered and none after (the input
+    /// is dropped, and the coefficient rows are put in order in place), where `forward` holds
+    /// three (input, working rows, output). For the residual coder, whose buffers are the
+    /// largest a build holds.
+    pub fn forward_owned(&self, input: Vec<f32>, cols: usize) -> Result<Vec<f32>, WaveletError> {
+        self.check(input.len(), self.n_input, cols, "forward input")?;
+        let n = self.len();
+        if n > 0 && self.merges.len() + 1 != n {
+            return self.forward(&input, cols);
+        }
+        let mut work = vec![0.0f32; n * cols];
+        for (r, (&p, &s)) in self.point.iter().zip(&self.sqrt_w).enumerate() {
+            let src = &input[p as usize * cols..(p as usize + 1) * cols];
+            for (d, &x) in work[r * cols..(r + 1) * cols].iter_mut().zip(src) {
+                *d = s * x;
+            }
+        }
+        drop(input);
+        for m in &self.merges {
+            let (ra, rb) = row_pair(&mut work, m.a as usize, m.b as usize, cols);
+            for (x, y) in ra.iter_mut().zip(rb.iter_mut()) {
+                let (u, v) = (*x, *y);
+                *x = m.ca * u + m.cb * v;
+                *y = -m.cb * u + m.ca * v;
+            }
+        }
+        permute_rows(&mut work, &self.coefficient_rows(), cols);
+        Ok(work)
+    }
+
+    /// [`Raht::inverse`] of coefficients the caller gives up: the same values bit for bit, the
+    /// coefficient rows put back in working order in place, so that besides them only the
+    /// output is held (`inverse` holds the coefficients, working rows and output).
+    pub fn inverse_owned(&self, coeffs: Vec<f32>, cols: usize) -> Result<Vec<f32>, WaveletError> {
+        let n = self.len();
+        self.check(coeffs.len(), n, cols, "inverse input")?;
+        if n > 0 && self.merges.len() + 1 != n {
+            return self.inverse(&coeffs, cols);
+        }
+        let mut work = coeffs;
+        // Working row `rows[c]` holds coefficient row `c`.
+        let rows = self.coefficient_rows();
+        let mut from = vec![0u32; n];
+        for (c, &r) in rows.iter().enumerate() {
+            from[r as usize] = c as u32;
+        }
+        permute_rows(&mut work, &from, cols);
+        for m in self.merges.iter().rev() {
+            let (ra, rb) = row_pair(&mut work, m.a as usize, m.b as usize, cols);
+            for (x, y) in ra.iter_mut().zip(rb.iter_mut()) {
+                let (l, h) = (*x, *y);
+                *x = m.ca * l - m.cb * h;
+                *y = m.cb * l + m.ca * h;
+            }
+        }
+        let mut out = vec![0.0f32; self.n_input * cols];
+        for (r, (&p, &s)) in self.point.iter().zip(&self.sqrt_w).enumerate() {
+            let dst = &mut out[p as usize * cols..(p as usize + 1) * cols];
+            let inv = 1.0 / s;
+            for (d, &x) in dst.iter_mut().zip(&work[r * cols..(r + 1) * cols]) {
+                *d = x * inv;
+            }
+        }
+        Ok(out)
+    }
+
+    /// Per coefficient row `c`, the working row it is read from after the merges: the root's
+    /// for the DC, merge `k`'s `b` for row `merges - k`.
+    fn coefficient_rows(&self) -> Vec<u32> {
+        let n = self.len();
+        let nm = self.merges.len();
+        let mut rows = vec![0u32; n];
+        if n == 0 {
+            return rows;
+        }
+        rows[0] = self.root;
+        for (k, m) in self.merges.iter().enumerate() {
+            rows[nm - k] = m.b;
+        }
+        rows
+    }
+
     /// Inverse of [`Raht::forward`]: coefficients `[coefficient * cols + col]` to
     /// `[point * cols + col]` for every input point (0 where the weight is 0).
     pub fn inverse(&self, coeffs: &[f32], cols: usize) -> Result<Vec<f32>, WaveletError> {
@@ -579,6 +686,34 @@ mod tests {
             }
         }
         assert!(t.inverse_masked(&c, cols, &[true; 3]).is_err());
+    }
+
+    /// The owned forward and inverse give the borrowed ones' values bit for bit (points of
+    /// weight 0 included: the cloud has them), and an empty tree gives empty coefficients.
+    #[test]
+    fn owned_transforms_are_the_borrowed_ones_bit_for_bit() {
+        for (n, bits) in [(1usize, 4u32), (2, 1), (57, 3), (3000, 6)] {
+            let (pos, w) = cloud(n, 100 + n as u64);
+            let t = Raht::new(&pos, &w, &RahtParams { bits }).unwrap();
+            let cols = 4;
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64);
+            let x: Vec<f32> = (0..n * cols).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let c = t.forward(&x, cols).unwrap();
+            let bits_of = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits_of(&t.forward_owned(x.clone(), cols).unwrap()),
+                bits_of(&c)
+            );
+            let y = t.inverse(&c, cols).unwrap();
+            assert_eq!(
+                bits_of(&t.inverse_owned(c.clone(), cols).unwrap()),
+                bits_of(&y)
+            );
+            assert!(t.forward_owned(vec![0.0; 3], cols).is_err());
+        }
+        let empty = Raht::new(&[[0.0; 3]], &[0.0], &RahtParams::default()).unwrap();
+        assert!(empty.forward_owned(vec![1.0, 2.0], 2).unwrap().is_empty());
+        assert_eq!(empty.inverse_owned(Vec::new(), 2).unwrap(), vec![0.0, 0.0]);
     }
 
     #[test]

@@ -1,6 +1,6 @@
-//! Coefficient selection: keep the `k` largest magnitudes (O(n) quickselect, deterministic
-//! tie-break by index), over one block, a pooled batch or each block of a batch; or keep by
-//! threshold.
+//! Coefficient selection: keep the `k` largest magnitudes (O(n): radix select on large inputs,
+//! quickselect on small ones; deterministic tie-break by index), over one block, a pooled
+//! batch or each block of a batch; or keep by threshold.
 //!
 //! Order used everywhere: larger `|v|` first, equal magnitudes by smaller index first
 //! (`f64::total_cmp` on the magnitude, so a NaN ranks above every number).
@@ -62,8 +62,17 @@ fn rank<T: Float>(values: &[T], a: usize, b: usize) -> Ordering {
         .then(a.cmp(&b))
 }
 
-/// Keep the `k` (clamped to `values.len()`) largest-magnitude values: expected O(n)
-/// (`select_nth_unstable_by`, then one scan for the ascending indices).
+/// Sizes from which [`select_largest`] selects by radix ([`select_by_radix`]) instead of by
+/// quickselect over an index permutation: the permutation is 8 bytes per value (twice an `f32`
+/// coefficient array; 150 MB for the 19 M residual coefficients of a 512 x 512, 36-view
+/// capture, the largest allocation of its build), the radix select's histograms 512 KiB in all.
+/// Below it, clearing the histograms would cost more than the quickselect.
+pub const RADIX_SELECT_MIN_LEN: usize = 1 << 16;
+
+/// Keep the `k` (clamped to `values.len()`) largest-magnitude values: O(n), by radix over the
+/// magnitudes' ordering keys for `n >= RADIX_SELECT_MIN_LEN`, by quickselect
+/// (`select_nth_unstable_by`) below; then one scan for the ascending indices. Both give the
+/// same selection (the module's order).
 pub fn select_largest<T: Float>(values: &[T], k: usize) -> Selection {
     let n = values.len();
     let k = k.min(n);
@@ -72,6 +81,9 @@ pub fn select_largest<T: Float>(values: &[T], k: usize) -> Selection {
             indices: Vec::new(),
             threshold: f64::INFINITY,
         };
+    }
+    if n >= RADIX_SELECT_MIN_LEN {
+        return select_by_radix(values, k);
     }
     let mut order: Vec<usize> = (0..n).collect();
     let (_, &mut pivot, _) = order.select_nth_unstable_by(k - 1, |&a, &b| rank(values, a, b));
@@ -83,6 +95,61 @@ pub fn select_largest<T: Float>(values: &[T], k: usize) -> Selection {
         indices,
         threshold: values[pivot].abs().to_f64(),
     }
+}
+
+/// The magnitude's key in the module's order as an unsigned integer: `f64::total_cmp` of
+/// `|v|` is the order of these keys (the same bit manipulation as `total_cmp`, its sign bit
+/// flipped so that the keys compare as `u64`).
+#[inline(always)]
+fn magnitude_key<T: Float>(v: T) -> u64 {
+    let b = v.abs().to_f64().to_bits() as i64;
+    let ordered = b ^ ((((b >> 63) as u64) >> 1) as i64);
+    (ordered as u64) ^ (1 << 63)
+}
+
+/// [`select_largest`] without an index permutation, for `0 < k <= n`: the `k`-th largest key
+/// is found 16 bits at a time (four histogram passes, each over the values whose key has the
+/// digits found so far), then one scan keeps every value above it and, of the values equal to
+/// it, the first ones by index: the quickselect's tie rule.
+fn select_by_radix<T: Float>(values: &[T], k: usize) -> Selection {
+    const BINS: usize = 1 << 16;
+    let mut hist = vec![0usize; BINS];
+    let (mut prefix, mut mask, mut need) = (0u64, 0u64, k);
+    for shift in [48u32, 32, 16, 0] {
+        hist.fill(0);
+        for &v in values {
+            let key = magnitude_key(v);
+            if key & mask == prefix {
+                hist[((key >> shift) as usize) & (BINS - 1)] += 1;
+            }
+        }
+        // The digit, from the top, at which the count of larger values reaches `need`.
+        let mut above = 0usize;
+        for d in (0..BINS).rev() {
+            if above + hist[d] >= need {
+                prefix |= (d as u64) << shift;
+                need -= above;
+                break;
+            }
+            above += hist[d];
+        }
+        mask |= ((BINS - 1) as u64) << shift;
+    }
+    // `prefix` is the k-th largest key; `need` values equal to it are kept.
+    let mut indices = Vec::with_capacity(k);
+    let mut threshold = f64::INFINITY;
+    for (i, &v) in values.iter().enumerate() {
+        let key = magnitude_key(v);
+        if key > prefix {
+            indices.push(i);
+        } else if key == prefix && need > 0 {
+            indices.push(i);
+            need -= 1;
+            threshold = v.abs().to_f64();
+        }
+    }
+    debug_assert_eq!(indices.len(), k);
+    Selection { indices, threshold }
 }
 
 /// Keep the `k` largest magnitudes of a whole batch treated as one pool; indices are positions

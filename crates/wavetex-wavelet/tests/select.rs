@@ -102,3 +102,57 @@ fn batch_selection_is_thread_independent() {
     }
     assert!(select_largest_per_block(&v, 0, 3).is_empty());
 }
+
+/// Inputs of at least `RADIX_SELECT_MIN_LEN` values take the radix select: the same selection
+/// and threshold as the sort oracle, with many ties, with distinct values, with infinities and
+/// NaNs (a NaN magnitude ranks above every number), for `f32` and `f64`.
+#[test]
+fn the_radix_select_of_large_inputs_matches_the_oracle() {
+    use wavetex_wavelet::select::RADIX_SELECT_MIN_LEN;
+    let n = RADIX_SELECT_MIN_LEN * 3 + 17;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let tied = values(n, 5, 30);
+    let distinct: Vec<f32> = (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+    let mut special = distinct.clone();
+    for (i, x) in [
+        f32::NAN,
+        -f32::NAN,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        0.0,
+        -0.0,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        special[i * 1000 + 3] = x;
+    }
+    for (name, v) in [
+        ("tied", &tied),
+        ("distinct", &distinct),
+        ("special", &special),
+    ] {
+        for k in [1, 2, 7, n / 100, n / 3, n - 1, n] {
+            let s = select_largest(v, k);
+            assert_eq!(s.indices, oracle(v, k), "{name}, k = {k}");
+            let want = s
+                .indices
+                .iter()
+                .map(|&i| v[i].abs())
+                .min_by(|a, b| a.total_cmp(b))
+                .expect("k > 0");
+            assert_eq!(
+                s.threshold.to_bits(),
+                f64::from(want).to_bits(),
+                "{name}, k = {k}"
+            );
+            // The f64 path gives the same positions.
+            let v64: Vec<f64> = v.iter().map(|&x| f64::from(x)).collect();
+            assert_eq!(
+                select_largest(&v64, k).indices,
+                s.indices,
+                "{name} as f64, k = {k}"
+            );
+        }
+    }
+}

@@ -282,6 +282,27 @@ pub struct Built {
     pub encoder: EncoderSide,
 }
 
+/// The result of [`build_file`]: [`Built`] without the encoder's side.
+#[derive(Debug)]
+pub struct BuiltFile {
+    /// The `.wtex` bytes.
+    pub bytes: Vec<u8>,
+    /// The bytes, decoded.
+    pub model: Model,
+    /// Figures.
+    pub report: BuildReport,
+}
+
+impl From<Built> for BuiltFile {
+    fn from(b: Built) -> Self {
+        BuiltFile {
+            bytes: b.bytes,
+            model: b.model,
+            report: b.report,
+        }
+    }
+}
+
 /// Fills the unobserved entries of each texel's sequence by linear interpolation between its
 /// nearest observed views (circularly when `circular`: a full turntable turn), or zero when the
 /// texel is never observed.
@@ -690,22 +711,24 @@ pub fn model_prior_residual(
 /// input views at equal keep), then the wavelet coder at `params`' keep, wavelet and step ratio.
 pub fn code_residual(
     atlas: &wavetex_geometry::Atlas,
-    components: &[TexelViews],
+    components: std::borrow::Cow<'_, [TexelViews]>,
     weight: &[f32],
     surface_weights: &[f32],
     circular: bool,
-    display_reference: Option<&TexelViews>,
+    display_reference: Option<TexelViews>,
     params: &BuildParams,
 ) -> Result<(Vec<u8>, ResidualStats), Error> {
-    let mut filled = components.to_vec();
+    let nv = components.first().map_or(0, |c| c.n_views);
+    let mut filled = components.into_owned();
     for r in &mut filled {
-        if let Some(reference) = display_reference {
+        if let Some(reference) = &display_reference {
             to_display(r, reference, params.display_pedestal);
         }
         fill_unobserved(r, weight, circular);
     }
+    // The reference is one value per texel-view: not held through the coding's peak.
+    drop(display_reference);
     let refs: Vec<&TexelViews> = filled.iter().collect();
-    let nv = components.first().map_or(0, |c| c.n_views);
     match params.layout {
         Layout::Patches => encode_residual(
             atlas,
@@ -1247,14 +1270,16 @@ pub struct FinishInput<'a> {
     pub atlas: &'a wavetex_geometry::Atlas,
     /// The fit stage's outcome.
     pub fit: &'a FitOutcome,
-    /// Residual components as [`BuildParams::residual`] asks, before filling.
-    pub residual: &'a [TexelViews],
+    /// Residual components as [`BuildParams::residual`] asks, before filling: owned where the
+    /// caller does not need them after, so that their coding fills them in place instead of a
+    /// copy (one value per texel-view and component less at the build's peak).
+    pub residual: std::borrow::Cow<'a, [TexelViews]>,
 }
 
 /// Stages 6 and 7: the residual coded, the container written and decoded back; returns the
 /// bytes, the decoded model and the build's figures.
 pub fn finish(
-    input: &FinishInput<'_>,
+    input: FinishInput<'_>,
     params: &BuildParams,
     stages: &mut Stages,
     progress: &dyn Progress,
@@ -1265,7 +1290,7 @@ pub fn finish(
         atlas,
         fit,
         residual,
-    } = *input;
+    } = input;
     let nv = capture.views.len();
     let nt = atlas.texel_count;
     let mesh = &setup.mesh;
@@ -1285,7 +1310,7 @@ pub fn finish(
                 &fit.weight,
                 &fit.surface_w,
                 circular,
-                Some(&reference),
+                Some(reference),
                 params,
             );
         }
@@ -1439,14 +1464,26 @@ pub fn build_prepared(
             "prepared with other options than keep's: prepare again",
         ));
     }
-    build_from(
+    let (file, encoder) = build_from(
         capture,
         &prepared.setup,
         prepared.unwrapped.clone(),
         prepared.stages.clone(),
         params,
+        true,
         progress,
-    )
+    )?;
+    Ok(with_encoder(file, encoder))
+}
+
+/// [`Built`] from [`build_from`]'s result when it was asked to keep the encoder's side.
+fn with_encoder(file: BuiltFile, encoder: Option<EncoderSide>) -> Built {
+    Built {
+        bytes: file.bytes,
+        model: file.model,
+        report: file.report,
+        encoder: encoder.expect("build_from keeps the encoder's side when asked to"),
+    }
 }
 
 /// Builds a model of `capture`: [`Setup`], unwrapping, [`fit_stage`], the residual and
@@ -1462,7 +1499,26 @@ pub fn build(
         stages,
         ..
     } = prepare(capture, params, progress)?;
-    build_from(capture, &setup, unwrapped, stages, params, progress)
+    let (file, encoder) = build_from(capture, &setup, unwrapped, stages, params, true, progress)?;
+    Ok(with_encoder(file, encoder))
+}
+
+/// [`build`] for writing the file alone: the same bytes, model and report, without the
+/// encoder's side ([`EncoderSide`]). Its unwrapped diffuse and specular observations (12 bytes
+/// per texel-view each) are dropped once the residual is formed, before the residual's coding,
+/// where a build's memory peaks: `wavetex build` takes this.
+pub fn build_file(
+    capture: &Capture,
+    params: &BuildParams,
+    progress: &dyn Progress,
+) -> Result<BuiltFile, Error> {
+    let Prepared {
+        setup,
+        unwrapped,
+        stages,
+        ..
+    } = prepare(capture, params, progress)?;
+    Ok(build_from(capture, &setup, unwrapped, stages, params, false, progress)?.0)
 }
 
 /// Stages 3-7 of [`build`] from its setup and unwrapped views.
@@ -1472,8 +1528,9 @@ fn build_from(
     u: Unwrapped,
     mut stages: Stages,
     params: &BuildParams,
+    keep_encoder: bool,
     progress: &dyn Progress,
-) -> Result<Built, Error> {
+) -> Result<(BuiltFile, Option<EncoderSide>), Error> {
     let nv = capture.views.len();
     // One layout from here to the coders: view-major, as unwrapping wrote it.
     let Unwrapped {
@@ -1546,23 +1603,26 @@ fn build_from(
             }
         })
     })?;
+    // Without the encoder's side, the observations go before the coding's peak.
+    let observations = keep_encoder.then_some((diffuse, specular));
+    // The coder fills the residual in place; the encoder's side keeps the unfilled one (the
+    // copy the coder made before).
+    let kept_residual = keep_encoder.then(|| residual.clone());
     let (bytes, model, report) = finish(
-        &FinishInput {
+        FinishInput {
             capture,
             setup,
             atlas,
             fit: &fit,
-            residual: &residual,
+            residual: std::borrow::Cow::Owned(residual),
         },
         params,
         &mut stages,
         progress,
     )?;
-    Ok(Built {
-        bytes,
-        model,
-        report,
-        encoder: EncoderSide {
+    let encoder = observations
+        .zip(kept_residual)
+        .map(|((diffuse, specular), residual)| EncoderSide {
             diffuse,
             specular,
             weight: fit.weight,
@@ -1570,8 +1630,15 @@ fn build_from(
             fitted,
             conditions: setup.conds.clone(),
             lit: fit.lit,
+        });
+    Ok((
+        BuiltFile {
+            bytes,
+            model,
+            report,
         },
-    })
+        encoder,
+    ))
 }
 
 #[cfg(test)]

@@ -394,7 +394,7 @@ pub fn separate_residual_rmse(
     let surface_w = crate::surface::surface_weights(atlas, &centers);
     let (bytes, _) = code_residual(
         atlas,
-        &comps,
+        std::borrow::Cow::Borrowed(&comps),
         &enc.weight,
         &surface_w,
         is_full_turn(capture),

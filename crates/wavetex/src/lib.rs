@@ -47,7 +47,7 @@ pub mod surface;
 pub mod synth;
 pub mod table1;
 
-pub use build::{build, BuildParams, BuildReport, Built};
+pub use build::{build, build_file, BuildParams, BuildReport, Built, BuiltFile};
 pub use display::ResidualDomain;
 pub use error::Error;
 pub use model::{

@@ -310,8 +310,7 @@ pub fn encode_surface_observed(
     if let Some(plan) = &lay.plan {
         plan.forward_batch(&mut rows)?;
     }
-    let mut coeffs = lay.raht.forward(&rows, cols)?;
-    drop(rows);
+    let mut coeffs = lay.raht.forward_owned(rows, cols)?;
     let total = coeffs.len();
     let k = keep_count(params.keep_percent / 100.0, total);
     let mut sel = select_largest_pooled(&coeffs, k);
@@ -346,8 +345,10 @@ pub fn encode_surface_observed(
     };
     let (stream, q) = if params.rdo_lambda > 0.0 {
         // Every coefficient is a candidate: rounded to the step, then each index weighed
-        // against one step toward zero by its bits in the coder's contexts.
-        let x: Vec<f32> = coeffs.iter().map(|&c| c / step).collect();
+        // against one step toward zero by its bits in the coder's contexts. Scaled in place
+        // (the coefficients are not needed after it): no second array at the build's peak.
+        let mut x = coeffs;
+        x.par_iter_mut().for_each(|c| *c /= step);
         lay.coder()?.encode_rdo(&x, params.rdo_lambda)?
     } else {
         let mut q = vec![0i32; total];
@@ -397,8 +398,7 @@ fn refill_pass(
             *c = 0.0;
         }
     });
-    let mut rows = lay.raht.inverse(&coeffs, cols)?;
-    drop(coeffs);
+    let mut rows = lay.raht.inverse_owned(coeffs, cols)?;
     if let Some(plan) = &lay.plan {
         plan.inverse_batch(&mut rows)?;
     }
@@ -415,7 +415,7 @@ fn refill_pass(
     if let Some(plan) = &lay.plan {
         plan.forward_batch(&mut rows)?;
     }
-    Ok(lay.raht.forward(&rows, cols)?)
+    Ok(lay.raht.forward_owned(rows, cols)?)
 }
 
 /// A residual stream's header, checked against the model: the layout it describes, its quantizer
@@ -486,8 +486,8 @@ pub fn decode_surface(
     let q = lay.coder()?.decode(&data[stream_start..])?;
     let quant = Quantizer::with_step(step);
     let coeffs: Vec<f32> = q.iter().map(|&x| quant.dequantize(x)).collect();
-    let mut rows = lay.raht.inverse(&coeffs, cols)?;
-    drop(coeffs);
+    drop(q);
+    let mut rows = lay.raht.inverse_owned(coeffs, cols)?;
     if let Some(plan) = &lay.plan {
         plan.inverse_batch(&mut rows)?;
     }

@@ -399,7 +399,11 @@ fn lookups_inside_a_triangle_read_only_its_own_texels() {
         }
         for a in 0..=N {
             for b in 0..=N - a {
-                let bc = [a as f64 / N as f64, b as f64 / N as f64, (N - a - b) as f64 / N as f64];
+                let bc = [
+                    a as f64 / N as f64,
+                    b as f64 / N as f64,
+                    (N - a - b) as f64 / N as f64,
+                ];
                 let (mut u, mut v) = (0.0, 0.0);
                 for k in 0..3 {
                     u += bc[k] * f64::from(uv[tri * 6 + k * 2]);
@@ -413,10 +417,7 @@ fn lookups_inside_a_triangle_read_only_its_own_texels() {
                     (x.floor(), y.floor() + 1.0),
                     (x.floor() + 1.0, y.floor() + 1.0),
                 ] {
-                    let (px, py) = (
-                        px.clamp(0.0, w - 1.0) as u32,
-                        py.clamp(0.0, h - 1.0) as u32,
-                    );
+                    let (px, py) = (px.clamp(0.0, w - 1.0) as u32, py.clamp(0.0, h - 1.0) as u32);
                     taps += 1;
                     if !colours.contains(&base.get_pixel(px, py).0) {
                         foreign += 1;
@@ -426,5 +427,8 @@ fn lookups_inside_a_triangle_read_only_its_own_texels() {
         }
     }
     eprintln!("{taps} taps, {foreign} read another triangle's colour");
-    assert_eq!(foreign, 0, "{foreign} of {taps} taps read another triangle's colour");
+    assert_eq!(
+        foreign, 0,
+        "{foreign} of {taps} taps read another triangle's colour"
+    );
 }

@@ -1,11 +1,12 @@
 //! `build::prepare` + `build::build_prepared` (what `eval` runs for its keeps) give the bytes of
-//! `build` at every keep, and refuse options other than keep's.
+//! `build` at every keep, and refuse options other than keep's; `build_file` (what `wavetex
+//! build` runs: no encoder side) gives `build`'s bytes and report.
 
 mod common;
 
 use wavetex::build::{build_prepared, prepare};
 use wavetex::synth::SynthParams;
-use wavetex::{build, BuildParams, NoProgress};
+use wavetex::{build, build_file, BuildParams, NoProgress};
 
 #[test]
 fn builds_from_one_preparation_equal_builds_of_their_own() {
@@ -33,4 +34,25 @@ fn builds_from_one_preparation_equal_builds_of_their_own() {
         panic!("other options than keep's accepted");
     };
     assert!(err.to_string().contains("prepare"), "{err}");
+}
+
+#[test]
+fn build_file_gives_the_bytes_and_report_of_build() {
+    let (_dir, capture) = common::synth_capture(&SynthParams {
+        views: 8,
+        ..SynthParams::default()
+    });
+    for residual_prior in [true, false] {
+        let params = BuildParams {
+            keep: 2.0,
+            residual_prior,
+            ..BuildParams::default()
+        };
+        let full = build(&capture, &params, &NoProgress).expect("build");
+        let file = build_file(&capture, &params, &NoProgress).expect("build_file");
+        assert_eq!(full.bytes, file.bytes, "residual_prior {residual_prior}");
+        assert_eq!(full.report.texels, file.report.texels);
+        assert_eq!(full.report.fit, file.report.fit);
+        assert_eq!(full.model.meta, file.model.meta);
+    }
 }

@@ -700,12 +700,12 @@ fn encode_merged(
         },
     )?;
     let (bytes, _model, report) = finish(
-        &FinishInput {
+        FinishInput {
             capture: ctx.capture,
             setup: &ctx.setup,
             atlas: &ctx.atlas,
             fit: &fit,
-            residual: &residual,
+            residual: std::borrow::Cow::Owned(residual),
         },
         ctx.params,
         stages,
