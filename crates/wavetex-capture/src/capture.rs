@@ -147,6 +147,9 @@ pub struct Capture {
     /// Most bytes the views being unwrapped or re-solved at one time may take together
     /// ([`crate::ReadParams::max_view_work_bytes`]; `u64::MAX`: one view per worker thread).
     pub max_view_work_bytes: u64,
+    /// Most bytes the build's texel-view arrays may take
+    /// ([`crate::ReadParams::max_texel_view_bytes`]; `u64::MAX`: unbounded).
+    pub max_texel_view_bytes: u64,
 }
 
 /// Reads one image named by field `json_path` of `file`: confined by `root`, capped by
@@ -411,6 +414,7 @@ impl Capture {
             warnings,
             root: root.dir().map(Path::to_path_buf),
             max_view_work_bytes: params.max_view_work_bytes,
+            max_texel_view_bytes: params.max_texel_view_bytes,
         })
     }
 

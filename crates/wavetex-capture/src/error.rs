@@ -79,6 +79,33 @@ pub enum CaptureError {
         /// The error about the file itself (shown in the message, so not chained).
         inner: Box<CaptureError>,
     },
+    /// The build's arrays of one value per texel and view would not fit the memory budget
+    /// ([`crate::unwrap::check_texel_view_budget`]): refused before any view is unwrapped.
+    #[error(
+        "{}: the atlas has {texels} texels for {views} views ({:.2} M texel-views): the build's \
+         arrays of one value per texel and view would take about {} at its peak \
+         ({per} bytes each), over the {} the memory budget leaves them (three quarters of \
+         --memory). Raise --memory, simplify the mesh (`wavetex mesh simplify`) or coarsen the \
+         atlas (--texels-per-pixel, now {texels_per_pixel})",
+        capture.display(), *texels as f64 * *views as f64 / 1e6, human_bytes(*estimate),
+        human_bytes(*budget)
+    )]
+    OverBudget {
+        /// The capture's folder.
+        capture: PathBuf,
+        /// Texels of the atlas.
+        texels: usize,
+        /// Views of the capture.
+        views: usize,
+        /// Bytes per texel-view of the estimate ([`crate::unwrap::TEXEL_VIEW_PEAK_BYTES`]).
+        per: u64,
+        /// The estimated peak of those arrays, bytes.
+        estimate: u64,
+        /// What the budget leaves them ([`crate::ReadParams::max_texel_view_bytes`]).
+        budget: u64,
+        /// The atlas density the texel count came from.
+        texels_per_pixel: f64,
+    },
     /// The mesh could not be loaded or has no usable triangle.
     #[error("{}: mesh: {message}", path.display())]
     Mesh {
@@ -87,6 +114,23 @@ pub enum CaptureError {
         /// What went wrong.
         message: String,
     },
+}
+
+/// `bytes` in binary units with three significant digits (`327 KiB`, `70.2 MiB`, `12.3 GiB`).
+fn human_bytes(bytes: u64) -> String {
+    let units = ["bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
+    let mut v = bytes as f64;
+    let mut u = 0;
+    while v >= 1024.0 && u + 1 < units.len() {
+        v /= 1024.0;
+        u += 1;
+    }
+    match u {
+        0 => format!("{bytes} bytes"),
+        _ if v >= 100.0 => format!("{v:.0} {}", units[u]),
+        _ if v >= 10.0 => format!("{v:.1} {}", units[u]),
+        _ => format!("{v:.2} {}", units[u]),
+    }
 }
 
 impl CaptureError {
@@ -147,6 +191,23 @@ impl CaptureError {
             CaptureError::Outside { .. } => "outside",
             CaptureError::InField { inner, .. } => inner.kind(),
             CaptureError::Mesh { .. } => "mesh",
+            CaptureError::OverBudget { .. } => "over-budget",
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::human_bytes;
+
+    #[test]
+    fn byte_counts_read_in_binary_units() {
+        assert_eq!(human_bytes(0), "0 bytes");
+        assert_eq!(human_bytes(1023), "1023 bytes");
+        assert_eq!(human_bytes(1024), "1.00 KiB");
+        assert_eq!(human_bytes(327_040), "319 KiB");
+        assert_eq!(human_bytes(73_600_000), "70.2 MiB");
+        assert_eq!(human_bytes(13 << 30), "13.0 GiB");
+        assert_eq!(human_bytes(u64::MAX), "16.0 EiB");
     }
 }

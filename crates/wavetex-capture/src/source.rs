@@ -73,6 +73,11 @@ pub struct ReadParams {
     /// ([`crate::unwrap::view_work_bytes`] each): fewer views are processed at once than
     /// there are worker threads when they would take more (at least one). Unlimited by default.
     pub max_view_work_bytes: u64,
+    /// Most bytes the build's arrays of one value per texel and view may take at their peak,
+    /// estimated as [`crate::unwrap::TEXEL_VIEW_PEAK_BYTES`] per texel-view once the atlas is
+    /// laid out: over it, unwrapping is refused before it starts
+    /// ([`crate::unwrap::check_texel_view_budget`]). Unlimited by default.
+    pub max_texel_view_bytes: u64,
 }
 
 impl Default for ReadParams {
@@ -88,6 +93,7 @@ impl Default for ReadParams {
             max_held_image_bytes: u64::MAX,
             read_images_at_open: true,
             max_view_work_bytes: u64::MAX,
+            max_texel_view_bytes: u64::MAX,
         }
     }
 }

@@ -577,6 +577,7 @@ fn unwrap_views(
     params: &UnwrapParams,
     on_view: &(dyn Fn() + Sync),
 ) -> Result<Unwrapped, CaptureError> {
+    check_texel_view_budget(capture, atlas.texel_count, params)?;
     let rows = unwrap_view_range(
         capture,
         mesh,
@@ -586,6 +587,42 @@ fn unwrap_views(
         on_view,
     )?;
     Ok(Unwrapped::from_rows(capture, atlas, params, vec![rows]))
+}
+
+/// Bytes per texel and view that a build's arrays of one value per texel-view take together at
+/// its peak (the residual's coding: the residual, its transform's coefficients, the weights and
+/// what the fit keeps), besides the decoded images and the views in flight, which the budget
+/// bounds apart. Measured from the peak resident memory of `wavetex build --keep 1` less the
+/// held images (docs/RESULTS.md, "Build memory: texel-view arrays over the budget refused"): 70
+/// bytes on a 256² 60-view capture (5.07 M texel-views) and a 512² 36-view one (7.59 M), 88 on
+/// spot-36 (0.93 M), where the process's fixed part weighs more.
+pub const TEXEL_VIEW_PEAK_BYTES: u64 = 80;
+
+/// Refuses an atlas of `texels` texels whose texel-view arrays over the capture's views would
+/// pass [`Capture::max_texel_view_bytes`] ([`TEXEL_VIEW_PEAK_BYTES`] each): the error names the
+/// counts, the estimate, the budget and what to change. Called before any view is unwrapped
+/// (and by each stage of a chunked build, which holds the same arrays once merged).
+pub fn check_texel_view_budget(
+    capture: &Capture,
+    texels: usize,
+    params: &UnwrapParams,
+) -> Result<(), CaptureError> {
+    let views = capture.views.len();
+    let estimate = (texels as u64)
+        .saturating_mul(views as u64)
+        .saturating_mul(TEXEL_VIEW_PEAK_BYTES);
+    if estimate <= capture.max_texel_view_bytes {
+        return Ok(());
+    }
+    Err(CaptureError::OverBudget {
+        capture: capture.source.clone(),
+        texels,
+        views,
+        per: TEXEL_VIEW_PEAK_BYTES,
+        estimate,
+        budget: capture.max_texel_view_bytes,
+        texels_per_pixel: params.atlas.texels_per_pixel,
+    })
 }
 
 /// Bytes per sub-sample of a view in flight: its raster (triangle, barycentrics, depth,

@@ -131,6 +131,7 @@ fn synthetic_capture() -> Capture {
         warnings: Vec::new(),
         root: None,
         max_view_work_bytes: u64::MAX,
+        max_texel_view_bytes: u64::MAX,
     }
 }
 

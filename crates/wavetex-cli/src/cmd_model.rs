@@ -353,6 +353,10 @@ pub struct BuildArgs {
     /// Force one patch size (texels per square side) for every triangle pair.
     #[arg(long)]
     pub patch_size: Option<u32>,
+    /// Atlas density: texels per pixel of each triangle's largest footprint in the views
+    /// (fewer texels: a smaller model and less memory, coarser detail).
+    #[arg(long, default_value_t = wavetex::BuildParams::default().texels_per_pixel)]
+    pub texels_per_pixel: f64,
     /// Residual components to code.
     #[arg(long, value_enum, default_value = "unfiltered")]
     pub residual: ResidualArg,
@@ -391,8 +395,9 @@ pub struct BuildArgs {
     /// Memory budget (e.g. 8G, 512M; default: half the machine's memory). When the decoded
     /// images would take more than a quarter of it, each view is decoded where it is used
     /// instead of all being held; when the views being unwrapped at once would take more than
-    /// half, fewer run at once than there are threads. The model is the same. The texel-view
-    /// store is not bounded by it yet.
+    /// half, fewer run at once than there are threads. The model is the same. A build whose
+    /// arrays of one value per texel and view would take more than three quarters of it (about
+    /// 80 bytes per texel-view) is refused once the atlas is laid out, before unwrapping.
     #[arg(long, value_name = "BYTES", value_parser = wavetex::memory::parse_bytes)]
     pub memory: Option<u64>,
     #[command(flatten)]
@@ -407,6 +412,7 @@ impl BuildArgs {
         wavetex_capture::ReadParams {
             max_held_image_bytes: wavetex::memory::held_image_bytes(budget),
             max_view_work_bytes: wavetex::memory::view_work_bytes(budget),
+            max_texel_view_bytes: wavetex::memory::texel_view_bytes(budget),
             ..self.read.params()
         }
     }
@@ -415,6 +421,15 @@ impl BuildArgs {
     pub fn params(&self) -> anyhow::Result<BuildParams> {
         if !(self.keep > 0.0 && self.keep <= 100.0) {
             anyhow::bail!("--keep: must be in (0, 100], got {}", self.keep);
+        }
+        if !(self.texels_per_pixel.is_finite()
+            && self.texels_per_pixel > 0.0
+            && self.texels_per_pixel <= 64.0)
+        {
+            anyhow::bail!(
+                "--texels-per-pixel: must be in (0, 64], got {}",
+                self.texels_per_pixel
+            );
         }
         if let Some(s) = self.patch_size {
             if !(2..=256).contains(&s) {
@@ -427,6 +442,7 @@ impl BuildArgs {
             keep: self.keep,
             wavelet: self.wavelet.clone(),
             patch_size: self.patch_size,
+            texels_per_pixel: self.texels_per_pixel,
             layout: self.layout.into(),
             residual_prior: !self.plain_residual,
             flatten_weak_sigma: !self.keep_weak_sigma,

@@ -60,6 +60,8 @@ fn inspect_refuses_a_model_above_max_memory() {
 fn build_within_a_small_memory_budget_writes_the_same_file() {
     // `build --memory`: images over a quarter of the budget are decoded where used, said on
     // standard error; the file is the one the default budget writes. A bad size is refused.
+    // (A coarse atlas, so that its texel-view arrays fit the small budget: 4 views of 64 x 64
+    // take 426 KB of decoded images, 2,537 texels x 4 views x 80 bytes 812 KB.)
     let dir = tempfile::tempdir().expect("tempdir");
     let cap = dir.path().join("cap");
     let (a, b) = (dir.path().join("a.wtex"), dir.path().join("b.wtex"));
@@ -68,20 +70,27 @@ fn build_within_a_small_memory_budget_writes_the_same_file() {
         a.to_str().unwrap(),
         b.to_str().unwrap(),
     );
-    let synth = wavetex(&["synth", cap_s, "--views", "4", "--size", "24"]);
+    let synth = wavetex(&["synth", cap_s, "--views", "4", "--size", "64"]);
     assert!(
         synth.status.success(),
         "{}",
         String::from_utf8_lossy(&synth.stderr)
     );
-    let held = wavetex(&["build", cap_s, "-o", a_s]);
+    let coarse = ["--texels-per-pixel", "0.5"];
+    let held = wavetex(&[&["build", cap_s, "-o", a_s][..], &coarse].concat());
     assert!(
         held.status.success(),
         "{}",
         String::from_utf8_lossy(&held.stderr)
     );
     assert!(!String::from_utf8_lossy(&held.stderr).contains("decoded where used"));
-    let small = wavetex(&["build", cap_s, "-o", b_s, "--memory", "4K"]);
+    let small = wavetex(
+        &[
+            &["build", cap_s, "-o", b_s, "--memory", "1500K"][..],
+            &coarse,
+        ]
+        .concat(),
+    );
     let err = String::from_utf8_lossy(&small.stderr);
     assert!(small.status.success(), "{err}");
     assert!(err.contains("decoded where used"), "{err}");
@@ -91,4 +100,70 @@ fn build_within_a_small_memory_budget_writes_the_same_file() {
     let bad = wavetex(&["build", cap_s, "-o", b_s, "--memory", "lots"]);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--memory"));
+}
+
+#[test]
+fn build_refuses_texel_view_arrays_over_the_budget_before_unwrapping() {
+    // The same capture at the default atlas density (4,444 texels x 4 views x 80 bytes, 1.36 MiB)
+    // within 1500K (1.10 MiB for those arrays): refused once the atlas is laid out, with the
+    // counts, the estimate and what to change; no model is written, one-shot or chunked. A
+    // budget that holds them builds; a density out of range is refused.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cap = dir.path().join("cap");
+    let out = dir.path().join("m.wtex");
+    let work = dir.path().join("work");
+    let (cap_s, out_s, work_s) = (
+        cap.to_str().unwrap(),
+        out.to_str().unwrap(),
+        work.to_str().unwrap(),
+    );
+    let synth = wavetex(&["synth", cap_s, "--views", "4", "--size", "64"]);
+    assert!(synth.status.success());
+    for extra in [&[][..], &["--work", work_s][..]] {
+        let r = wavetex(
+            &[
+                &["build", cap_s, "-o", out_s, "--memory", "1500K"][..],
+                extra,
+            ]
+            .concat(),
+        );
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success(), "{extra:?}: built within 1500K");
+        for want in [
+            "the atlas has 4444 texels for 4 views",
+            "would take about 1.36 MiB",
+            "over the 1.10 MiB",
+            "--memory",
+            "--texels-per-pixel, now 1",
+        ] {
+            assert!(err.contains(want), "{extra:?}: {want:?} not in {err}");
+        }
+        assert!(!out.exists(), "{extra:?}: a model was written");
+    }
+    // A chunk of the unwrapping holds its rows only: not refused. The fit stage merges them.
+    let base = [
+        "build", cap_s, "-o", out_s, "--memory", "1500K", "--work", work_s,
+    ];
+    let unwrap = wavetex(&[&base[..], &["--stage", "unwrap", "--chunk", "1/2"]].concat());
+    assert!(
+        unwrap.status.success(),
+        "{}",
+        String::from_utf8_lossy(&unwrap.stderr)
+    );
+    let fit = wavetex(&[&base[..], &["--stage", "fit"]].concat());
+    assert!(!fit.status.success());
+    assert!(String::from_utf8_lossy(&fit.stderr).contains("would take about 1.36 MiB"));
+    let ok = wavetex(&["build", cap_s, "-o", out_s, "--memory", "2M", "--quiet"]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert!(out.exists());
+    for bad in ["0", "-1", "NaN", "100"] {
+        let arg = format!("--texels-per-pixel={bad}");
+        let r = wavetex(&["build", cap_s, "-o", out_s, &arg]);
+        assert!(!r.status.success(), "--texels-per-pixel {bad} accepted");
+        assert!(String::from_utf8_lossy(&r.stderr).contains("--texels-per-pixel"));
+    }
 }

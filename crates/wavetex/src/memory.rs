@@ -9,8 +9,12 @@
 //! re-solved at one time may take [`VIEW_WORK_SHARE`] of it together
 //! ([`wavetex_capture::unwrap::view_work_bytes`] each: the sub-sample raster dominates): fewer
 //! views than worker threads are processed at once when they would take more. Either way the
-//! model is the same, byte for byte. The texel-view store (about 40 bytes per texel and view
-//! while unwrapping) is not bounded by the budget yet.
+//! model is the same, byte for byte. And the build's arrays of one value per texel and view
+//! ([`wavetex_capture::unwrap::TEXEL_VIEW_PEAK_BYTES`] each at their peak, the residual's
+//! coding) may take [`texel_view_bytes`]: a build whose atlas would need more is refused
+//! once the atlas is laid out, before any view is unwrapped, with the counts and what to change
+//! ([`wavetex_capture::unwrap::check_texel_view_budget`]). Those arrays are held in memory,
+//! neither in `f16` nor spilled to a scratch file.
 //!
 //! ```
 //! use wavetex::memory::{held_image_bytes, parse_bytes};
@@ -30,6 +34,15 @@ pub const VIEW_WORK_SHARE: u64 = 2;
 /// ([`wavetex_capture::ReadParams::max_view_work_bytes`]).
 pub fn view_work_bytes(budget: u64) -> u64 {
     budget / VIEW_WORK_SHARE
+}
+
+/// The bytes the build's arrays of one value per texel and view may take under `budget`
+/// ([`wavetex_capture::ReadParams::max_texel_view_bytes`]): three quarters, the quarter that
+/// held images may take left to them. The views in flight (their half) are taken during
+/// unwrapping and the residual's re-solve, when the arrays hold about half of their peak, so
+/// at those stages the sum may pass the budget by about a tenth at the extreme.
+pub fn texel_view_bytes(budget: u64) -> u64 {
+    budget / 4 * 3
 }
 
 /// Budget when the machine's memory cannot be read.

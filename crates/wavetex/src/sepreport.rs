@@ -224,6 +224,7 @@ fn truth_texels(
         warnings: Vec::new(),
         root: capture.root.clone(),
         max_view_work_bytes: capture.max_view_work_bytes,
+        max_texel_view_bytes: capture.max_texel_view_bytes,
     };
     let u = unwrap_mesh(&cap, &built.model.mesh, &unwrap_params(params), &|| {})?;
     Ok(u.diffuse)

@@ -189,6 +189,17 @@ impl<'a> Ctx<'a> {
             key,
         })
     }
+    /// Refuses a build whose merged texel-view arrays (held by the fit and encode stages)
+    /// would not fit the memory budget, as a one-shot build is refused
+    /// ([`wavetex_capture::unwrap::check_texel_view_budget`]). The chunked stages hold their
+    /// chunk's rows only and are not checked.
+    fn check_merged_budget(&self) -> Result<(), Error> {
+        Ok(wavetex_capture::unwrap::check_texel_view_budget(
+            self.capture,
+            self.n_texels(),
+            &self.setup.unwrap,
+        )?)
+    }
     fn n_views(&self) -> usize {
         self.capture.views.len()
     }
@@ -313,6 +324,9 @@ pub fn run_stage(
             format!("stage {stage:?} runs as one job over all chunks: no --chunk"),
         ));
     }
+    if !stage.is_chunked() {
+        ctx.check_merged_budget()?;
+    }
     match stage {
         Stage::Unwrap => {
             unwrap_chunk(&ctx, chunk_of(stage)?, &mut stages, progress).map(Outcome::Wrote)
@@ -337,6 +351,7 @@ pub fn run_all(
 ) -> Result<(Outcome, Vec<PathBuf>), Error> {
     let mut stages = Stages::default();
     let ctx = Ctx::new(capture, params, work, &mut stages, progress)?;
+    ctx.check_merged_budget()?;
     let mut skipped = Vec::new();
     let all: Vec<Chunk> = (0..chunks)
         .map(|index| Chunk {
