@@ -150,6 +150,8 @@ pub struct Capture {
     /// Most bytes the build's texel-view arrays may take
     /// ([`crate::ReadParams::max_texel_view_bytes`]; `u64::MAX`: unbounded).
     pub max_texel_view_bytes: u64,
+    /// Where that limit comes from ([`crate::ReadParams::texel_view_room`]).
+    pub texel_view_room: String,
 }
 
 /// Reads one image named by field `json_path` of `file`: confined by `root`, capped by
@@ -415,6 +417,7 @@ impl Capture {
             root: root.dir().map(Path::to_path_buf),
             max_view_work_bytes: params.max_view_work_bytes,
             max_texel_view_bytes: params.max_texel_view_bytes,
+            texel_view_room: params.texel_view_room.clone(),
         })
     }
 

@@ -84,9 +84,9 @@ pub enum CaptureError {
     #[error(
         "{}: the atlas has {texels} texels for {views} views ({:.2} M texel-views): the build's \
          arrays of one value per texel and view would take about {} at its peak \
-         ({per} bytes each), over the {} the memory budget leaves them (three quarters of \
-         --memory). Raise --memory, simplify the mesh (`wavetex mesh simplify`) or coarsen the \
-         atlas (--texels-per-pixel, now {texels_per_pixel})",
+         ({per} bytes each), over the {} this build may give them ({room}). Raise --memory, \
+         simplify the mesh (`wavetex mesh simplify`) or coarsen the atlas \
+         (--texels-per-pixel, now {texels_per_pixel})",
         capture.display(), *texels as f64 * *views as f64 / 1e6, human_bytes(*estimate),
         human_bytes(*budget)
     )]
@@ -105,6 +105,8 @@ pub enum CaptureError {
         budget: u64,
         /// The atlas density the texel count came from.
         texels_per_pixel: f64,
+        /// Where the budget comes from ([`crate::ReadParams::texel_view_room`]).
+        room: String,
     },
     /// The mesh could not be loaded or has no usable triangle.
     #[error("{}: mesh: {message}", path.display())]
@@ -117,7 +119,7 @@ pub enum CaptureError {
 }
 
 /// `bytes` in binary units with three significant digits (`327 KiB`, `70.2 MiB`, `12.3 GiB`).
-fn human_bytes(bytes: u64) -> String {
+pub fn human_bytes(bytes: u64) -> String {
     let units = ["bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
     let mut v = bytes as f64;
     let mut u = 0;

@@ -39,7 +39,7 @@ pub mod unwrap;
 
 pub use capture::{Capture, View};
 pub use checks::Warning;
-pub use error::CaptureError;
+pub use error::{human_bytes, CaptureError};
 pub use image::ImageRgb;
 pub use source::ReadParams;
 pub use unwrap::{unwrap, Silhouette, UnwrapMethod, UnwrapParams, Unwrapped};

@@ -78,6 +78,9 @@ pub struct ReadParams {
     /// laid out: over it, unwrapping is refused before it starts
     /// ([`crate::unwrap::check_texel_view_budget`]). Unlimited by default.
     pub max_texel_view_bytes: u64,
+    /// Where [`ReadParams::max_texel_view_bytes`] comes from, for its error (e.g. "three
+    /// quarters of --memory").
+    pub texel_view_room: String,
 }
 
 impl Default for ReadParams {
@@ -94,6 +97,7 @@ impl Default for ReadParams {
             read_images_at_open: true,
             max_view_work_bytes: u64::MAX,
             max_texel_view_bytes: u64::MAX,
+            texel_view_room: "the caller's limit".into(),
         }
     }
 }

@@ -622,6 +622,7 @@ pub fn check_texel_view_budget(
         estimate,
         budget: capture.max_texel_view_bytes,
         texels_per_pixel: params.atlas.texels_per_pixel,
+        room: capture.texel_view_room.clone(),
     })
 }
 

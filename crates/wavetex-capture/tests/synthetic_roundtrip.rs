@@ -132,6 +132,7 @@ fn synthetic_capture() -> Capture {
         root: None,
         max_view_work_bytes: u64::MAX,
         max_texel_view_bytes: u64::MAX,
+        texel_view_room: String::new(),
     }
 }
 

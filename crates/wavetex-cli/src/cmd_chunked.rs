@@ -65,7 +65,7 @@ pub fn build(args: &BuildArgs, params: &BuildParams) -> anyhow::Result<()> {
         anyhow::bail!("--work: a chunked build needs a work folder");
     };
     let bars = Bars::new(args.quiet);
-    let mut read = args.read_params();
+    let mut read = args.open_params()?;
     if c.stage.is_some() {
         // One job of many: it decodes the photographs of its own chunk, where they are used.
         read.read_images_at_open = false;
@@ -98,6 +98,7 @@ pub fn build(args: &BuildArgs, params: &BuildParams) -> anyhow::Result<()> {
         Outcome::Wrote(path) => {
             if !args.quiet {
                 eprintln!("  wrote {}", path.display());
+                crate::cmd_model::print_spill_summary();
             }
         }
         Outcome::Model { bytes, report } => {
@@ -105,6 +106,7 @@ pub fn build(args: &BuildArgs, params: &BuildParams) -> anyhow::Result<()> {
             wavetex::io::write_atomic(&args.output, &bytes)?;
             if !args.quiet {
                 crate::cmd_model::print_build_summary(&args.output, &report, params.keep);
+                crate::cmd_model::print_spill_summary();
             }
         }
     }

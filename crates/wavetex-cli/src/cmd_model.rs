@@ -392,28 +392,82 @@ pub struct BuildArgs {
     pub quiet: bool,
     #[command(flatten)]
     pub read: crate::cmd_capture::ReadArgs,
-    /// Memory budget (e.g. 8G, 512M; default: half the machine's memory). When the decoded
-    /// images would take more than a quarter of it, each view is decoded where it is used
-    /// instead of all being held; when the views being unwrapped at once would take more than
-    /// half, fewer run at once than there are threads. The model is the same. A build whose
-    /// arrays of one value per texel and view would take more than three quarters of it (about
-    /// 80 bytes per texel-view) is refused once the atlas is laid out, before unwrapping.
+    /// Memory budget (e.g. 8G, 512M; default: half the machine's memory, at most three
+    /// quarters of the memory limit of the process's control group, as a container or a batch
+    /// job sets it). When the decoded images would take more than a quarter of it, each view is
+    /// decoded where it is used instead of all being held; when the views being unwrapped at
+    /// once would take more than half, fewer run at once than there are threads; large arrays
+    /// past half of it go to scratch files (--scratch). The model is the same. With --no-spill,
+    /// a build whose arrays of one value per texel and view would take more than three
+    /// quarters of it (about 80 bytes per texel-view) is refused once the atlas is laid out.
     #[arg(long, value_name = "BYTES", value_parser = wavetex::memory::parse_bytes)]
     pub memory: Option<u64>,
+    /// Folder for the scratch files that hold the build's large arrays once those on the heap
+    /// pass half the memory budget (default: the output's folder). Each is an unnamed file
+    /// whose disk space is reserved when it is made; none is left behind, however the build
+    /// ends. The model is the same byte for byte.
+    #[arg(long, value_name = "DIR")]
+    pub scratch: Option<PathBuf>,
+    /// Never spill to scratch files: a build whose texel-view arrays would pass three quarters
+    /// of the memory budget is refused instead.
+    #[arg(long, conflicts_with = "scratch")]
+    pub no_spill: bool,
     #[command(flatten)]
     pub chunked: crate::cmd_chunked::ChunkedArgs,
 }
 
 impl BuildArgs {
-    /// How the capture is read: the confinement options, and the images held within the
-    /// memory budget.
-    pub fn read_params(&self) -> wavetex_capture::ReadParams {
+    /// How the capture is read: the confinement options, and the images held and the
+    /// texel-view arrays allowed within the memory budget. Unless `--no-spill`, this turns
+    /// spilling on first ([`crate::spill::enable`]: large blocks past half the budget go to
+    /// scratch files in `--scratch` or the output's folder), and the arrays may then take the
+    /// folder's free space besides; where spilling cannot start, a warning says why and the
+    /// memory bound applies.
+    pub fn open_params(&self) -> anyhow::Result<wavetex_capture::ReadParams> {
         let budget = self.memory.unwrap_or_else(wavetex::memory::default_budget);
-        wavetex_capture::ReadParams {
+        let in_memory = wavetex::memory::texel_view_bytes(budget);
+        let (max_texel_view_bytes, texel_view_room) = match self.spill_to(budget) {
+            Some((dir, free)) => (
+                in_memory.saturating_add(free),
+                format!(
+                    "three quarters of --memory, and the {} free for scratch files in {}",
+                    wavetex_capture::human_bytes(free),
+                    dir.display()
+                ),
+            ),
+            None => (in_memory, "three quarters of --memory".to_string()),
+        };
+        Ok(wavetex_capture::ReadParams {
             max_held_image_bytes: wavetex::memory::held_image_bytes(budget),
             max_view_work_bytes: wavetex::memory::view_work_bytes(budget),
-            max_texel_view_bytes: wavetex::memory::texel_view_bytes(budget),
+            max_texel_view_bytes,
+            texel_view_room,
             ..self.read.params()
+        })
+    }
+
+    /// Turns spilling on for `budget` unless `--no-spill`: the scratch folder and its free
+    /// bytes, or `None` (with a warning when it was asked for but could not start).
+    fn spill_to(&self, budget: u64) -> Option<(PathBuf, u64)> {
+        if self.no_spill {
+            return None;
+        }
+        let dir = self
+            .scratch
+            .clone()
+            .unwrap_or_else(|| wavetex::io::parent_dir(&self.output).to_path_buf());
+        match crate::spill::enable(&dir, budget / 2) {
+            Ok(()) => Some((dir.clone(), crate::spill::free_bytes(&dir).unwrap_or(0))),
+            Err(e) => {
+                if !self.quiet {
+                    eprintln!(
+                        "warning: no scratch files in {} ({e}): the build's arrays stay in \
+                         memory, within three quarters of the budget",
+                        dir.display()
+                    );
+                }
+                None
+            }
         }
     }
 
@@ -463,7 +517,7 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
     }
     let bars = Bars::new(args.quiet);
     let t = std::time::Instant::now();
-    let capture = Capture::open_with(&args.capture, &args.read_params())?;
+    let capture = Capture::open_with(&args.capture, &args.open_params()?)?;
     if !args.quiet {
         crate::cmd_capture::print_warnings(&args.capture, &capture.warnings);
         eprintln!("  {:<12} {:>8.2} s", "read", t.elapsed().as_secs_f64());
@@ -509,7 +563,28 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     print_build_summary(&args.output, &built.report, keep);
+    print_spill_summary();
     Ok(())
+}
+
+/// What went to scratch files, when anything did ([`crate::spill::stats`]).
+pub fn print_spill_summary() {
+    let s = crate::spill::stats();
+    if s.blocks > 0 || s.refused > 0 {
+        eprintln!(
+            "  scratch: {} blocks spilled to files, at most {} at once{}",
+            s.blocks,
+            wavetex_capture::human_bytes(s.spilled_peak),
+            if s.refused > 0 {
+                format!(
+                    "; {} blocks held in memory (no scratch file could be made)",
+                    s.refused
+                )
+            } else {
+                String::new()
+            }
+        );
+    }
 }
 
 /// How the build keeps within its memory budget, when it has to: images decoded where used,

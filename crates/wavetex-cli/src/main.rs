@@ -12,6 +12,11 @@ mod cmd_model;
 mod cmd_scan;
 mod cmd_view;
 mod progress;
+mod spill;
+
+/// Large blocks spill to scratch files when a build's budget says so ([`spill`]).
+#[global_allocator]
+static GLOBAL: spill::SpillAlloc = spill::SpillAlloc;
 
 /// Photographs of a real object in, a small renderable appearance model out.
 #[derive(Debug, Parser)]

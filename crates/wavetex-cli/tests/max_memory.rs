@@ -105,9 +105,9 @@ fn build_within_a_small_memory_budget_writes_the_same_file() {
 #[test]
 fn build_refuses_texel_view_arrays_over_the_budget_before_unwrapping() {
     // The same capture at the default atlas density (4,444 texels x 4 views x 80 bytes, 1.36 MiB)
-    // within 1500K (1.10 MiB for those arrays): refused once the atlas is laid out, with the
-    // counts, the estimate and what to change; no model is written, one-shot or chunked. A
-    // budget that holds them builds; a density out of range is refused.
+    // within 1500K (1.10 MiB for those arrays) and --no-spill: refused once the atlas is laid
+    // out, with the counts, the estimate and what to change; no model is written, one-shot or
+    // chunked. A budget that holds them builds; a density out of range is refused.
     let dir = tempfile::tempdir().expect("tempdir");
     let cap = dir.path().join("cap");
     let out = dir.path().join("m.wtex");
@@ -122,7 +122,15 @@ fn build_refuses_texel_view_arrays_over_the_budget_before_unwrapping() {
     for extra in [&[][..], &["--work", work_s][..]] {
         let r = wavetex(
             &[
-                &["build", cap_s, "-o", out_s, "--memory", "1500K"][..],
+                &[
+                    "build",
+                    cap_s,
+                    "-o",
+                    out_s,
+                    "--memory",
+                    "1500K",
+                    "--no-spill",
+                ][..],
                 extra,
             ]
             .concat(),
@@ -142,7 +150,15 @@ fn build_refuses_texel_view_arrays_over_the_budget_before_unwrapping() {
     }
     // A chunk of the unwrapping holds its rows only: not refused. The fit stage merges them.
     let base = [
-        "build", cap_s, "-o", out_s, "--memory", "1500K", "--work", work_s,
+        "build",
+        cap_s,
+        "-o",
+        out_s,
+        "--memory",
+        "1500K",
+        "--no-spill",
+        "--work",
+        work_s,
     ];
     let unwrap = wavetex(&[&base[..], &["--stage", "unwrap", "--chunk", "1/2"]].concat());
     assert!(
@@ -166,4 +182,79 @@ fn build_refuses_texel_view_arrays_over_the_budget_before_unwrapping() {
         assert!(!r.status.success(), "--texels-per-pixel {bad} accepted");
         assert!(String::from_utf8_lossy(&r.stderr).contains("--texels-per-pixel"));
     }
+}
+
+#[test]
+fn build_over_the_budget_spills_to_scratch_files_and_writes_the_same_model() {
+    // The capture above within 1500K, spilling allowed: the arrays go to unnamed files in
+    // --scratch (blocks of 64 KiB and more here, `WAVETEX_SPILL_MIN_BYTES`; 1 MiB by default)
+    // and the model is the one a build in memory writes, byte for byte, one-shot and chunked.
+    // Nothing is left in the scratch folder. A scratch folder that does not exist is a warning
+    // and the memory bound then applies (refused as with --no-spill).
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cap = dir.path().join("cap");
+    let scratch = dir.path().join("scratch");
+    std::fs::create_dir(&scratch).expect("scratch");
+    let (a, b, c) = (
+        dir.path().join("a.wtex"),
+        dir.path().join("b.wtex"),
+        dir.path().join("c.wtex"),
+    );
+    let work = dir.path().join("work");
+    let s = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    let (cap_s, scratch_s, work_s) = (s(&cap), s(&scratch), s(&work));
+    let synth = wavetex(&["synth", &cap_s, "--views", "4", "--size", "64"]);
+    assert!(synth.status.success());
+    let mem = wavetex(&["build", &cap_s, "-o", &s(&a), "--quiet"]);
+    assert!(
+        mem.status.success(),
+        "{}",
+        String::from_utf8_lossy(&mem.stderr)
+    );
+    let spill = |out: &std::path::Path, extra: &[&str]| {
+        Command::new(BIN)
+            .args([
+                "build",
+                &cap_s,
+                "-o",
+                &s(out),
+                "--memory",
+                "1500K",
+                "--scratch",
+                &scratch_s,
+            ])
+            .args(extra)
+            .env("WAVETEX_SPILL_MIN_BYTES", "65536")
+            .output()
+            .expect("run wavetex")
+    };
+    for (out, extra) in [(&b, &[][..]), (&c, &["--work", work_s.as_str()][..])] {
+        let r = spill(out, extra);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(r.status.success(), "{extra:?}: {err}");
+        assert!(err.contains("blocks spilled to files"), "{extra:?}: {err}");
+        assert!(
+            std::fs::read(&a).expect("a") == std::fs::read(out).expect("spilled"),
+            "{extra:?}: the spilled build wrote another model"
+        );
+        assert_eq!(std::fs::read_dir(&scratch).expect("scratch").count(), 0);
+    }
+    let missing = dir.path().join("no-such-folder");
+    let r = Command::new(BIN)
+        .args([
+            "build",
+            &cap_s,
+            "-o",
+            &s(&b),
+            "--memory",
+            "1500K",
+            "--scratch",
+        ])
+        .arg(&missing)
+        .output()
+        .expect("run wavetex");
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success(), "{err}");
+    assert!(err.contains("no scratch files in"), "{err}");
+    assert!(err.contains("would take about 1.36 MiB"), "{err}");
 }

@@ -11,10 +11,12 @@
 //! views than worker threads are processed at once when they would take more. Either way the
 //! model is the same, byte for byte. And the build's arrays of one value per texel and view
 //! ([`wavetex_capture::unwrap::TEXEL_VIEW_PEAK_BYTES`] each at their peak, the residual's
-//! coding) may take [`texel_view_bytes`]: a build whose atlas would need more is refused
-//! once the atlas is laid out, before any view is unwrapped, with the counts and what to change
-//! ([`wavetex_capture::unwrap::check_texel_view_budget`]). Those arrays are held in memory,
-//! neither in `f16` nor spilled to a scratch file.
+//! coding) may take [`texel_view_bytes`] in memory: the `wavetex` binary spills large blocks
+//! past half the budget to scratch files (its allocator, `wavetex-cli/src/spill.rs`) and lets
+//! them take the scratch folder's free space besides; a build whose atlas would need more is
+//! refused once the atlas is laid out, before any view is unwrapped, with the counts and what
+//! to change ([`wavetex_capture::unwrap::check_texel_view_budget`]). The default budget
+//! ([`default_budget`]) heeds the limit of the process's control group ([`cgroup_limit`]).
 //!
 //! ```
 //! use wavetex::memory::{held_image_bytes, parse_bytes};
@@ -82,9 +84,53 @@ pub fn machine_memory() -> Option<u64> {
     kib.checked_mul(1024)
 }
 
-/// The default budget: half the machine's memory, else [`FALLBACK_BUDGET`].
+/// The memory limit of this process's control group (cgroup v2 `memory.max`, v1
+/// `memory.limit_in_bytes` of the `memory` controller's group, as `/proc/self/cgroup` names
+/// it), where one is set: what a container, a Kubernetes pod or a Slurm job with `--mem` allows,
+/// which the machine's memory does not tell.
+pub fn cgroup_limit() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/self/cgroup").ok()?;
+    cgroup_limit_from(&text, |path| std::fs::read_to_string(path).ok())
+}
+
+/// [`cgroup_limit`] from the text of `/proc/self/cgroup`, reading each limit file with `read`.
+fn cgroup_limit_from(cgroups: &str, read: impl Fn(&str) -> Option<String>) -> Option<u64> {
+    let mut limits = Vec::new();
+    for line in cgroups.lines() {
+        let mut parts = line.splitn(3, ':');
+        let (Some(_), Some(controllers), Some(path)) = (parts.next(), parts.next(), parts.next())
+        else {
+            continue;
+        };
+        let path = path.trim_end_matches('/');
+        let file = if controllers.is_empty() {
+            format!("/sys/fs/cgroup{path}/memory.max")
+        } else if controllers.split(',').any(|c| c == "memory") {
+            format!("/sys/fs/cgroup/memory{path}/memory.limit_in_bytes")
+        } else {
+            continue;
+        };
+        // "max" (v2) or a value near i64::MAX rounded to pages (v1): no limit.
+        if let Some(v) = read(&file).and_then(|t| t.trim().parse::<u64>().ok()) {
+            if v > 0 && v < 1 << 60 {
+                limits.push(v);
+            }
+        }
+    }
+    limits.into_iter().min()
+}
+
+/// The default budget: half the machine's memory, else [`FALLBACK_BUDGET`]; within a control
+/// group with a memory limit, at most three quarters of that limit (the budget bounds estimates,
+/// and a group's limit kills the process when passed).
 pub fn default_budget() -> u64 {
-    machine_memory().map_or(FALLBACK_BUDGET, |m| m / 2)
+    default_budget_for(machine_memory(), cgroup_limit())
+}
+
+/// [`default_budget`] for a machine of `machine` bytes in a group limited to `group` bytes.
+fn default_budget_for(machine: Option<u64>, group: Option<u64>) -> u64 {
+    let half = machine.map_or(FALLBACK_BUDGET, |m| m / 2);
+    group.map_or(half, |g| half.min(g / 4 * 3))
 }
 
 /// Most bytes of decoded images a build within `budget` holds
@@ -117,12 +163,39 @@ mod tests {
     }
 
     #[test]
-    fn the_default_budget_is_half_the_machine() {
+    fn the_default_budget_is_half_the_machine_within_its_group() {
         let b = default_budget();
-        match machine_memory() {
-            Some(m) => assert_eq!(b, m / 2),
-            None => assert_eq!(b, FALLBACK_BUDGET),
+        let half = machine_memory().map_or(FALLBACK_BUDGET, |m| m / 2);
+        match cgroup_limit() {
+            Some(g) => assert_eq!(b, half.min(g / 4 * 3)),
+            None => assert_eq!(b, half),
         }
         assert!(b > 0);
+        let gib = 1u64 << 30;
+        assert_eq!(default_budget_for(Some(24 * gib), None), 12 * gib);
+        assert_eq!(default_budget_for(Some(24 * gib), Some(4 * gib)), 3 * gib);
+        assert_eq!(default_budget_for(Some(24 * gib), Some(64 * gib)), 12 * gib);
+        assert_eq!(default_budget_for(None, None), FALLBACK_BUDGET);
+    }
+
+    #[test]
+    fn cgroup_limits_are_read_from_either_version() {
+        let files = |path: &str| -> Option<String> {
+            match path {
+                "/sys/fs/cgroup/job/memory.max" => Some("4294967296\n".into()),
+                "/sys/fs/cgroup/open/memory.max" => Some("max\n".into()),
+                "/sys/fs/cgroup/memory/pod/a/memory.limit_in_bytes" => Some("419430400\n".into()),
+                "/sys/fs/cgroup/memory/memory.limit_in_bytes" => {
+                    Some("9223372036854771712\n".into())
+                }
+                _ => None,
+            }
+        };
+        assert_eq!(cgroup_limit_from("0::/job\n", files), Some(4 << 30));
+        assert_eq!(cgroup_limit_from("0::/open\n", files), None);
+        let v1 = "5:devices:/\n4:memory:/pod/a\n1:cpu,cpuacct:/\n";
+        assert_eq!(cgroup_limit_from(v1, files), Some(419_430_400));
+        assert_eq!(cgroup_limit_from("4:memory:/\n", files), None);
+        assert_eq!(cgroup_limit_from("garbage\n", files), None);
     }
 }

@@ -225,6 +225,7 @@ fn truth_texels(
         root: capture.root.clone(),
         max_view_work_bytes: capture.max_view_work_bytes,
         max_texel_view_bytes: capture.max_texel_view_bytes,
+        texel_view_room: capture.texel_view_room.clone(),
     };
     let u = unwrap_mesh(&cap, &built.model.mesh, &unwrap_params(params), &|| {})?;
     Ok(u.diffuse)
