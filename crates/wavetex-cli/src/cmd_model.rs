@@ -421,13 +421,13 @@ impl BuildArgs {
     /// texel-view arrays allowed within the memory budget. Unless `--no-spill`, this turns
     /// spilling on first ([`crate::spill::enable`]: large blocks past half the budget go to
     /// scratch files in `--scratch` or the output's folder), and the arrays may then take the
-    /// folder's free space besides; where spilling cannot start, a warning says why and the
-    /// memory bound applies.
+    /// folder's free space besides; where spilling cannot start, the memory bound applies and
+    /// its refusal says why.
     pub fn open_params(&self) -> anyhow::Result<wavetex_capture::ReadParams> {
         let budget = self.memory.unwrap_or_else(wavetex::memory::default_budget);
         let in_memory = wavetex::memory::texel_view_bytes(budget);
         let (max_texel_view_bytes, texel_view_room) = match self.spill_to(budget) {
-            Some((dir, free)) => (
+            Ok(Some((dir, free))) => (
                 in_memory.saturating_add(free),
                 format!(
                     "three quarters of --memory, and the {} free for scratch files in {}",
@@ -435,7 +435,17 @@ impl BuildArgs {
                     dir.display()
                 ),
             ),
-            None => (in_memory, "three quarters of --memory".to_string()),
+            Ok(None) => (
+                in_memory,
+                "three quarters of --memory; --no-spill".to_string(),
+            ),
+            Err((dir, e)) => (
+                in_memory,
+                format!(
+                    "three quarters of --memory; no scratch files in {}: {e}",
+                    dir.display()
+                ),
+            ),
         };
         Ok(wavetex_capture::ReadParams {
             max_held_image_bytes: wavetex::memory::held_image_bytes(budget),
@@ -447,27 +457,22 @@ impl BuildArgs {
     }
 
     /// Turns spilling on for `budget` unless `--no-spill`: the scratch folder and its free
-    /// bytes, or `None` (with a warning when it was asked for but could not start).
-    fn spill_to(&self, budget: u64) -> Option<(PathBuf, u64)> {
+    /// bytes, `None` with `--no-spill`, or the folder and why it cannot hold scratch files
+    /// (said only if the build is then refused: most builds never spill).
+    fn spill_to(&self, budget: u64) -> Result<Option<(PathBuf, u64)>, (PathBuf, std::io::Error)> {
         if self.no_spill {
-            return None;
+            return Ok(None);
         }
         let dir = self
             .scratch
             .clone()
             .unwrap_or_else(|| wavetex::io::parent_dir(&self.output).to_path_buf());
         match crate::spill::enable(&dir, budget / 2) {
-            Ok(()) => Some((dir.clone(), crate::spill::free_bytes(&dir).unwrap_or(0))),
-            Err(e) => {
-                if !self.quiet {
-                    eprintln!(
-                        "warning: no scratch files in {} ({e}): the build's arrays stay in \
-                         memory, within three quarters of the budget",
-                        dir.display()
-                    );
-                }
-                None
+            Ok(()) => {
+                let free = crate::spill::free_bytes(&dir).unwrap_or(0);
+                Ok(Some((dir, free)))
             }
+            Err(e) => Err((dir, e)),
         }
     }
 

@@ -10,6 +10,20 @@ fn wavetex(args: &[&str]) -> std::process::Output {
     Command::new(BIN).args(args).output().expect("run wavetex")
 }
 
+/// A 4-view 64 x 64 synthetic capture in `dir/cap`: 426 KB of decoded images, 4,444 texels at
+/// the default atlas density.
+fn capture_64(dir: &std::path::Path) -> std::path::PathBuf {
+    let cap = dir.join("cap");
+    let cap_s = cap.to_str().expect("utf-8 path");
+    let synth = wavetex(&["synth", cap_s, "--views", "4", "--size", "64"]);
+    assert!(
+        synth.status.success(),
+        "{}",
+        String::from_utf8_lossy(&synth.stderr)
+    );
+    cap
+}
+
 #[test]
 fn inspect_refuses_a_model_above_max_memory() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -63,18 +77,12 @@ fn build_within_a_small_memory_budget_writes_the_same_file() {
     // (A coarse atlas, so that its texel-view arrays fit the small budget: 4 views of 64 x 64
     // take 426 KB of decoded images, 2,537 texels x 4 views x 80 bytes 812 KB.)
     let dir = tempfile::tempdir().expect("tempdir");
-    let cap = dir.path().join("cap");
+    let cap = capture_64(dir.path());
     let (a, b) = (dir.path().join("a.wtex"), dir.path().join("b.wtex"));
     let (cap_s, a_s, b_s) = (
         cap.to_str().unwrap(),
         a.to_str().unwrap(),
         b.to_str().unwrap(),
-    );
-    let synth = wavetex(&["synth", cap_s, "--views", "4", "--size", "64"]);
-    assert!(
-        synth.status.success(),
-        "{}",
-        String::from_utf8_lossy(&synth.stderr)
     );
     let coarse = ["--texels-per-pixel", "0.5"];
     let held = wavetex(&[&["build", cap_s, "-o", a_s][..], &coarse].concat());
@@ -109,7 +117,7 @@ fn build_refuses_texel_view_arrays_over_the_budget_before_unwrapping() {
     // out, with the counts, the estimate and what to change; no model is written, one-shot or
     // chunked. A budget that holds them builds; a density out of range is refused.
     let dir = tempfile::tempdir().expect("tempdir");
-    let cap = dir.path().join("cap");
+    let cap = capture_64(dir.path());
     let out = dir.path().join("m.wtex");
     let work = dir.path().join("work");
     let (cap_s, out_s, work_s) = (
@@ -117,8 +125,6 @@ fn build_refuses_texel_view_arrays_over_the_budget_before_unwrapping() {
         out.to_str().unwrap(),
         work.to_str().unwrap(),
     );
-    let synth = wavetex(&["synth", cap_s, "--views", "4", "--size", "64"]);
-    assert!(synth.status.success());
     for extra in [&[][..], &["--work", work_s][..]] {
         let r = wavetex(
             &[
@@ -189,10 +195,10 @@ fn build_over_the_budget_spills_to_scratch_files_and_writes_the_same_model() {
     // The capture above within 1500K, spilling allowed: the arrays go to unnamed files in
     // --scratch (blocks of 64 KiB and more here, `WAVETEX_SPILL_MIN_BYTES`; 1 MiB by default)
     // and the model is the one a build in memory writes, byte for byte, one-shot and chunked.
-    // Nothing is left in the scratch folder. A scratch folder that does not exist is a warning
-    // and the memory bound then applies (refused as with --no-spill).
+    // Nothing is left in the scratch folder. With a scratch folder that does not exist the
+    // memory bound applies (refused as with --no-spill), and the refusal says why.
     let dir = tempfile::tempdir().expect("tempdir");
-    let cap = dir.path().join("cap");
+    let cap = capture_64(dir.path());
     let scratch = dir.path().join("scratch");
     std::fs::create_dir(&scratch).expect("scratch");
     let (a, b, c) = (
@@ -203,8 +209,6 @@ fn build_over_the_budget_spills_to_scratch_files_and_writes_the_same_model() {
     let work = dir.path().join("work");
     let s = |p: &std::path::Path| p.to_str().unwrap().to_string();
     let (cap_s, scratch_s, work_s) = (s(&cap), s(&scratch), s(&work));
-    let synth = wavetex(&["synth", &cap_s, "--views", "4", "--size", "64"]);
-    assert!(synth.status.success());
     let mem = wavetex(&["build", &cap_s, "-o", &s(&a), "--quiet"]);
     assert!(
         mem.status.success(),
