@@ -593,7 +593,7 @@ fn unwrap_views(
 /// its peak (the residual's coding: the residual, its transform's coefficients, the weights and
 /// what the fit keeps), besides the decoded images and the views in flight, which the budget
 /// bounds apart. Measured from the peak resident memory of `wavetex build --keep 1` less the
-/// held images (docs/RESULTS.md, "Build memory: texel-view arrays over the budget refused"): 70
+/// held images (docs/RESULTS.md, "Build memory: large arrays spilled to scratch files past the budget"): 70
 /// bytes on a 256² 60-view capture (5.07 M texel-views) and a 512² 36-view one (7.59 M), 88 on
 /// spot-36 (0.93 M), where the process's fixed part weighs more.
 pub const TEXEL_VIEW_PEAK_BYTES: u64 = 80;
@@ -601,7 +601,7 @@ pub const TEXEL_VIEW_PEAK_BYTES: u64 = 80;
 /// Refuses an atlas of `texels` texels whose texel-view arrays over the capture's views would
 /// pass [`Capture::max_texel_view_bytes`] ([`TEXEL_VIEW_PEAK_BYTES`] each): the error names the
 /// counts, the estimate, the budget and what to change. Called before any view is unwrapped
-/// (and by each stage of a chunked build, which holds the same arrays once merged).
+/// (and by the stages of a chunked build that hold the merged arrays: fit and encode).
 pub fn check_texel_view_budget(
     capture: &Capture,
     texels: usize,

@@ -65,7 +65,7 @@ pub fn build(args: &BuildArgs, params: &BuildParams) -> anyhow::Result<()> {
         anyhow::bail!("--work: a chunked build needs a work folder");
     };
     let bars = Bars::new(args.quiet);
-    let mut read = args.open_params()?;
+    let mut read = args.open_params();
     if c.stage.is_some() {
         // One job of many: it decodes the photographs of its own chunk, where they are used.
         read.read_images_at_open = false;

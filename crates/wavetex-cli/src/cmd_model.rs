@@ -423,7 +423,7 @@ impl BuildArgs {
     /// scratch files in `--scratch` or the output's folder), and the arrays may then take the
     /// folder's free space besides; where spilling cannot start, the memory bound applies and
     /// its refusal says why.
-    pub fn open_params(&self) -> anyhow::Result<wavetex_capture::ReadParams> {
+    pub fn open_params(&self) -> wavetex_capture::ReadParams {
         let budget = self.memory.unwrap_or_else(wavetex::memory::default_budget);
         let in_memory = wavetex::memory::texel_view_bytes(budget);
         let (max_texel_view_bytes, texel_view_room) = match self.spill_to(budget) {
@@ -447,13 +447,13 @@ impl BuildArgs {
                 ),
             ),
         };
-        Ok(wavetex_capture::ReadParams {
+        wavetex_capture::ReadParams {
             max_held_image_bytes: wavetex::memory::held_image_bytes(budget),
             max_view_work_bytes: wavetex::memory::view_work_bytes(budget),
             max_texel_view_bytes,
             texel_view_room,
             ..self.read.params()
-        })
+        }
     }
 
     /// Turns spilling on for `budget` unless `--no-spill`: the scratch folder and its free
@@ -522,7 +522,7 @@ pub fn build(args: BuildArgs) -> anyhow::Result<()> {
     }
     let bars = Bars::new(args.quiet);
     let t = std::time::Instant::now();
-    let capture = Capture::open_with(&args.capture, &args.open_params()?)?;
+    let capture = Capture::open_with(&args.capture, &args.open_params())?;
     if !args.quiet {
         crate::cmd_capture::print_warnings(&args.capture, &capture.warnings);
         eprintln!("  {:<12} {:>8.2} s", "read", t.elapsed().as_secs_f64());
