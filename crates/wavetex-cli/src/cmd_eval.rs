@@ -66,6 +66,8 @@ pub struct EvalArgs {
     pub quiet: bool,
     #[command(flatten)]
     pub read: crate::cmd_capture::ReadArgs,
+    #[command(flatten)]
+    pub memory: crate::cmd_model::MemoryArgs,
 }
 
 fn print_codecs(r: &EvalReport) {
@@ -152,7 +154,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     let mut p = EvalParams {
         keeps: args.keep.clone(),
         heldout: args.heldout.clone(),
-        read: args.read.params(),
+        read: args.memory.read_params(&args.read, &args.output),
         ..EvalParams::default()
     };
     p.build.wavelet = args.wavelet.clone();
@@ -187,6 +189,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
         print_report(&report);
         print_codecs(&report);
         println!("report: {}", files.index.display());
+        crate::cmd_model::print_spill_summary();
     }
     Ok(())
 }

@@ -27,6 +27,8 @@ pub struct FitArgs {
     pub normals: crate::cmd_model::ShadingArgs,
     #[command(flatten)]
     pub read: crate::cmd_capture::ReadArgs,
+    #[command(flatten)]
+    pub memory: crate::cmd_model::MemoryArgs,
 }
 
 fn rgb(a: [f32; 3]) -> String {
@@ -106,7 +108,7 @@ fn print_text(s: &FitSummary, args: &FitArgs) {
 /// Runs `wavetex fit`.
 pub fn run(args: FitArgs) -> anyhow::Result<()> {
     let file = wavetex::eval::capture_json(&args.capture);
-    let capture = Capture::open_with(&file, &args.read.params())
+    let capture = Capture::open_with(&file, &args.memory.read_params(&args.read, &args.dump))
         .with_context(|| format!("opening capture {}", args.capture.display()))?;
     if !args.quiet {
         crate::cmd_capture::print_warnings(&args.capture, &capture.warnings);
@@ -124,5 +126,6 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
     } else {
         print_text(&summary, &args);
     }
+    crate::cmd_model::print_spill_summary();
     Ok(())
 }

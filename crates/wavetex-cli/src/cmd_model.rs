@@ -336,6 +336,102 @@ pub fn describe_materials(m: &wavetex::MaterialsReport) -> String {
     )
 }
 
+/// The memory budget of a command that reads a capture whole (build, eval, fit), and where its
+/// large arrays may spill (flattened into their arguments).
+#[derive(Debug, Clone, Args)]
+pub struct MemoryArgs {
+    /// Memory budget (e.g. 8G, 512M; default: half the machine's memory, at most three
+    /// quarters of the memory limit of the process's control group, as a container or a batch
+    /// job sets it). When the decoded images would take more than a quarter of it, each view is
+    /// decoded where it is used instead of all being held; when the views being unwrapped at
+    /// once would take more than half, fewer run at once than there are threads; large arrays
+    /// past half of it go to scratch files (--scratch). The results are the same. With
+    /// --no-spill, a run whose arrays of one value per texel and view would take more than
+    /// three quarters of it (about 80 bytes per texel-view) is refused once the atlas is laid
+    /// out.
+    #[arg(long, value_name = "BYTES", value_parser = wavetex::memory::parse_bytes)]
+    pub memory: Option<u64>,
+    /// Folder for the scratch files that hold the large arrays once those on the heap pass
+    /// half the memory budget (default: the folder the output is written in). Each is an
+    /// unnamed file whose disk space is reserved when it is made; none is left behind, however
+    /// the command ends. The output is the same byte for byte.
+    #[arg(long, value_name = "DIR")]
+    pub scratch: Option<PathBuf>,
+    /// Never spill to scratch files: a run whose texel-view arrays would pass three quarters
+    /// of the memory budget is refused instead.
+    #[arg(long, conflicts_with = "scratch")]
+    pub no_spill: bool,
+}
+
+impl MemoryArgs {
+    /// How the capture is read: the confinement options of `read`, and the images held and
+    /// the texel-view arrays allowed within the memory budget. Unless `--no-spill`, this turns
+    /// spilling on first ([`crate::spill::enable`]: large blocks past half the budget go to
+    /// scratch files in `--scratch`, else in the folder `output` is written in), and the arrays
+    /// may then take the folder's free space besides; where spilling cannot start, the memory
+    /// bound applies and its refusal says why.
+    pub fn read_params(
+        &self,
+        read: &crate::cmd_capture::ReadArgs,
+        output: &std::path::Path,
+    ) -> wavetex_capture::ReadParams {
+        let budget = self.memory.unwrap_or_else(wavetex::memory::default_budget);
+        let in_memory = wavetex::memory::texel_view_bytes(budget);
+        let (max_texel_view_bytes, texel_view_room) = match self.spill_to(budget, output) {
+            Ok(Some((dir, free))) => (
+                in_memory.saturating_add(free),
+                format!(
+                    "three quarters of --memory, and the {} free for scratch files in {}",
+                    wavetex_capture::human_bytes(free),
+                    dir.display()
+                ),
+            ),
+            Ok(None) => (
+                in_memory,
+                "three quarters of --memory; --no-spill".to_string(),
+            ),
+            Err((dir, e)) => (
+                in_memory,
+                format!(
+                    "three quarters of --memory; no scratch files in {}: {e}",
+                    dir.display()
+                ),
+            ),
+        };
+        wavetex_capture::ReadParams {
+            max_held_image_bytes: wavetex::memory::held_image_bytes(budget),
+            max_view_work_bytes: wavetex::memory::view_work_bytes(budget),
+            max_texel_view_bytes,
+            texel_view_room,
+            ..read.params()
+        }
+    }
+
+    /// Turns spilling on for `budget` unless `--no-spill`: the scratch folder and its free
+    /// bytes, `None` with `--no-spill`, or the folder and why it cannot hold scratch files
+    /// (said only if the run is then refused: most runs never spill).
+    fn spill_to(
+        &self,
+        budget: u64,
+        output: &std::path::Path,
+    ) -> Result<Option<(PathBuf, u64)>, (PathBuf, std::io::Error)> {
+        if self.no_spill {
+            return Ok(None);
+        }
+        let dir = self
+            .scratch
+            .clone()
+            .unwrap_or_else(|| wavetex::io::parent_dir(output).to_path_buf());
+        match crate::spill::enable(&dir, budget / 2) {
+            Ok(()) => {
+                let free = crate::spill::free_bytes(&dir).unwrap_or(0);
+                Ok(Some((dir, free)))
+            }
+            Err(e) => Err((dir, e)),
+        }
+    }
+}
+
 /// `wavetex build`.
 #[derive(Debug, Args)]
 pub struct BuildArgs {
@@ -392,88 +488,17 @@ pub struct BuildArgs {
     pub quiet: bool,
     #[command(flatten)]
     pub read: crate::cmd_capture::ReadArgs,
-    /// Memory budget (e.g. 8G, 512M; default: half the machine's memory, at most three
-    /// quarters of the memory limit of the process's control group, as a container or a batch
-    /// job sets it). When the decoded images would take more than a quarter of it, each view is
-    /// decoded where it is used instead of all being held; when the views being unwrapped at
-    /// once would take more than half, fewer run at once than there are threads; large arrays
-    /// past half of it go to scratch files (--scratch). The model is the same. With --no-spill,
-    /// a build whose arrays of one value per texel and view would take more than three
-    /// quarters of it (about 80 bytes per texel-view) is refused once the atlas is laid out.
-    #[arg(long, value_name = "BYTES", value_parser = wavetex::memory::parse_bytes)]
-    pub memory: Option<u64>,
-    /// Folder for the scratch files that hold the build's large arrays once those on the heap
-    /// pass half the memory budget (default: the output's folder). Each is an unnamed file
-    /// whose disk space is reserved when it is made; none is left behind, however the build
-    /// ends. The model is the same byte for byte.
-    #[arg(long, value_name = "DIR")]
-    pub scratch: Option<PathBuf>,
-    /// Never spill to scratch files: a build whose texel-view arrays would pass three quarters
-    /// of the memory budget is refused instead.
-    #[arg(long, conflicts_with = "scratch")]
-    pub no_spill: bool,
+    #[command(flatten)]
+    pub memory: MemoryArgs,
     #[command(flatten)]
     pub chunked: crate::cmd_chunked::ChunkedArgs,
 }
 
 impl BuildArgs {
-    /// How the capture is read: the confinement options, and the images held and the
-    /// texel-view arrays allowed within the memory budget. Unless `--no-spill`, this turns
-    /// spilling on first ([`crate::spill::enable`]: large blocks past half the budget go to
-    /// scratch files in `--scratch` or the output's folder), and the arrays may then take the
-    /// folder's free space besides; where spilling cannot start, the memory bound applies and
-    /// its refusal says why.
+    /// How the capture is read: [`MemoryArgs::read_params`] with the scratch files beside the
+    /// output by default.
     pub fn open_params(&self) -> wavetex_capture::ReadParams {
-        let budget = self.memory.unwrap_or_else(wavetex::memory::default_budget);
-        let in_memory = wavetex::memory::texel_view_bytes(budget);
-        let (max_texel_view_bytes, texel_view_room) = match self.spill_to(budget) {
-            Ok(Some((dir, free))) => (
-                in_memory.saturating_add(free),
-                format!(
-                    "three quarters of --memory, and the {} free for scratch files in {}",
-                    wavetex_capture::human_bytes(free),
-                    dir.display()
-                ),
-            ),
-            Ok(None) => (
-                in_memory,
-                "three quarters of --memory; --no-spill".to_string(),
-            ),
-            Err((dir, e)) => (
-                in_memory,
-                format!(
-                    "three quarters of --memory; no scratch files in {}: {e}",
-                    dir.display()
-                ),
-            ),
-        };
-        wavetex_capture::ReadParams {
-            max_held_image_bytes: wavetex::memory::held_image_bytes(budget),
-            max_view_work_bytes: wavetex::memory::view_work_bytes(budget),
-            max_texel_view_bytes,
-            texel_view_room,
-            ..self.read.params()
-        }
-    }
-
-    /// Turns spilling on for `budget` unless `--no-spill`: the scratch folder and its free
-    /// bytes, `None` with `--no-spill`, or the folder and why it cannot hold scratch files
-    /// (said only if the build is then refused: most builds never spill).
-    fn spill_to(&self, budget: u64) -> Result<Option<(PathBuf, u64)>, (PathBuf, std::io::Error)> {
-        if self.no_spill {
-            return Ok(None);
-        }
-        let dir = self
-            .scratch
-            .clone()
-            .unwrap_or_else(|| wavetex::io::parent_dir(&self.output).to_path_buf());
-        match crate::spill::enable(&dir, budget / 2) {
-            Ok(()) => {
-                let free = crate::spill::free_bytes(&dir).unwrap_or(0);
-                Ok(Some((dir, free)))
-            }
-            Err(e) => Err((dir, e)),
-        }
+        self.memory.read_params(&self.read, &self.output)
     }
 
     /// The pipeline options these arguments select.

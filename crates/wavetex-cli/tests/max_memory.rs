@@ -262,3 +262,74 @@ fn build_over_the_budget_spills_to_scratch_files_and_writes_the_same_model() {
     assert!(err.contains("no scratch files in"), "{err}");
     assert!(err.contains("would take about 1.36 MiB"), "{err}");
 }
+
+/// `report.json` of an eval without its timings (`seconds` of every point).
+fn report_without_timings(out: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("report.json")).expect("report.json");
+    let mut v: serde_json::Value = serde_json::from_str(&text).expect("report JSON");
+    for p in v["points"].as_array_mut().expect("points") {
+        p.as_object_mut().expect("point").remove("seconds");
+    }
+    v
+}
+
+#[test]
+fn eval_and_fit_over_the_budget_spill_to_scratch_files_and_give_the_same_figures() {
+    // `eval` and `fit` take the build's --memory, --scratch and --no-spill: within 1500K their
+    // large arrays (here blocks of 64 KiB and more) go to unnamed files in --scratch, and the
+    // figures are those of a run in memory; nothing is left in the scratch folder.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cap = capture_64(dir.path());
+    let scratch = dir.path().join("scratch");
+    std::fs::create_dir(&scratch).expect("scratch");
+    let s = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    let (cap_s, scratch_s) = (s(&cap), s(&scratch));
+    let run = |args: &[&str], spill: bool| {
+        let mut c = Command::new(BIN);
+        c.args(args);
+        if spill {
+            c.args(["--memory", "1500K", "--scratch", &scratch_s])
+                .env("WAVETEX_SPILL_MIN_BYTES", "65536");
+        }
+        let r = c.output().expect("run wavetex");
+        assert!(
+            r.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&r.stderr)
+        );
+        r
+    };
+    let (ea, eb) = (dir.path().join("eval-a"), dir.path().join("eval-b"));
+    run(
+        &["eval", &cap_s, "--keep", "1", "-o", &s(&ea), "--quiet"],
+        false,
+    );
+    let r = run(&["eval", &cap_s, "--keep", "1", "-o", &s(&eb)], true);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("blocks spilled to files"), "{err}");
+    assert_eq!(report_without_timings(&ea), report_without_timings(&eb));
+    assert_eq!(std::fs::read_dir(&scratch).expect("scratch").count(), 0);
+
+    let (fa, fb) = (dir.path().join("fit-a"), dir.path().join("fit-b"));
+    let a = run(&["fit", &cap_s, "--dump", &s(&fa), "--json"], false);
+    let b = run(&["fit", &cap_s, "--dump", &s(&fb), "--json"], true);
+    let err = String::from_utf8_lossy(&b.stderr);
+    assert!(err.contains("blocks spilled to files"), "{err}");
+    let json = |o: &std::process::Output, dump: &std::path::Path| {
+        let text = String::from_utf8_lossy(&o.stdout).replace(&s(dump), "DUMP");
+        let mut v: serde_json::Value = serde_json::from_str(&text).expect("fit JSON");
+        if let Some(m) = v.as_object_mut() {
+            m.remove("seconds");
+        }
+        v
+    };
+    assert_eq!(json(&a, &fa), json(&b, &fb));
+    for f in ["kd.png", "status.png"] {
+        assert_eq!(
+            std::fs::read(fa.join(f)).ok(),
+            std::fs::read(fb.join(f)).ok(),
+            "{f}"
+        );
+    }
+    assert_eq!(std::fs::read_dir(&scratch).expect("scratch").count(), 0);
+}
