@@ -494,11 +494,19 @@ pub struct SeparationReportArgs {
     pub json: Option<PathBuf>,
     #[command(flatten)]
     pub read: crate::cmd_capture::ReadArgs,
+    // The memory budget (scratch files beside `--json`, else in the working folder).
+    #[command(flatten)]
+    pub memory: crate::cmd_model::MemoryArgs,
 }
 
 pub fn separation_report_cmd(a: SeparationReportArgs) -> anyhow::Result<()> {
     use wavetex::sepreport::{separation_report, write_report, SepReportParams};
-    let capture = wavetex_capture::Capture::open_with(&a.capture, &a.read.params())?;
+    let beside = a
+        .json
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("report.json"));
+    let capture =
+        wavetex_capture::Capture::open_with(&a.capture, &a.memory.read_params(&a.read, &beside))?;
     let methods = a
         .methods
         .iter()
@@ -523,5 +531,6 @@ pub fn separation_report_cmd(a: SeparationReportArgs) -> anyhow::Result<()> {
     if let Some(p) = &a.json {
         write_report(p, &report)?;
     }
+    crate::cmd_model::print_spill_summary();
     Ok(())
 }

@@ -274,8 +274,9 @@ fn report_without_timings(out: &std::path::Path) -> serde_json::Value {
 }
 
 #[test]
-fn eval_and_fit_over_the_budget_spill_to_scratch_files_and_give_the_same_figures() {
-    // `eval` and `fit` take the build's --memory, --scratch and --no-spill: within 1500K their
+fn eval_fit_and_separation_report_over_the_budget_spill_and_give_the_same_figures() {
+    // `eval`, `fit` and `separation-report` take the build's --memory, --scratch and
+    // --no-spill: within 1500K their
     // large arrays (here blocks of 64 KiB and more) go to unnamed files in --scratch, and the
     // figures are those of a run in memory; nothing is left in the scratch folder.
     let dir = tempfile::tempdir().expect("tempdir");
@@ -331,5 +332,31 @@ fn eval_and_fit_over_the_budget_spill_to_scratch_files_and_give_the_same_figures
             "{f}"
         );
     }
+    assert_eq!(std::fs::read_dir(&scratch).expect("scratch").count(), 0);
+
+    // `separation-report` too (one method): the same text and JSON.
+    let (ja, jb) = (dir.path().join("sep-a.json"), dir.path().join("sep-b.json"));
+    let sep = |j: &std::path::Path, spill: bool| {
+        let j = s(j);
+        run(
+            &[
+                "separation-report",
+                &cap_s,
+                "--methods",
+                "circular",
+                "--json",
+                &j,
+            ],
+            spill,
+        )
+    };
+    let (a, b) = (sep(&ja, false), sep(&jb, true));
+    let err = String::from_utf8_lossy(&b.stderr);
+    assert!(err.contains("blocks spilled to files"), "{err}");
+    assert_eq!(a.stdout, b.stdout);
+    assert_eq!(
+        std::fs::read(&ja).expect("json a"),
+        std::fs::read(&jb).expect("json b")
+    );
     assert_eq!(std::fs::read_dir(&scratch).expect("scratch").count(), 0);
 }
