@@ -132,31 +132,24 @@ fn blur_coverage(rgb: &mut [[f32; 3]], alpha: &mut [f32], w: usize, h: usize, si
         .collect();
     let ks: f32 = k.iter().sum();
     let k: Vec<f32> = k.iter().map(|v| v / ks).collect();
-    let blur = |src: &[f32]| -> Vec<f32> {
-        let mut tmp = vec![0.0f32; w * h];
+    // One pass along x (`dx` 1) or y: every pixel the kernel's mean of its clamped neighbours.
+    let pass = |src: &[f32], dx: i64| -> Vec<f32> {
         let mut out = vec![0.0f32; w * h];
-        for y in 0..h {
-            for x in 0..w {
+        for y in 0..h as i64 {
+            for x in 0..w as i64 {
                 let mut acc = 0.0;
                 for (i, kv) in k.iter().enumerate() {
-                    let xx = (x as i64 + i as i64 - rad).clamp(0, w as i64 - 1) as usize;
-                    acc += kv * src[y * w + xx];
+                    let d = i as i64 - rad;
+                    let xx = (x + d * dx).clamp(0, w as i64 - 1);
+                    let yy = (y + d * (1 - dx)).clamp(0, h as i64 - 1);
+                    acc += kv * src[(yy * w as i64 + xx) as usize];
                 }
-                tmp[y * w + x] = acc;
-            }
-        }
-        for y in 0..h {
-            for x in 0..w {
-                let mut acc = 0.0;
-                for (i, kv) in k.iter().enumerate() {
-                    let yy = (y as i64 + i as i64 - rad).clamp(0, h as i64 - 1) as usize;
-                    acc += kv * tmp[yy * w + x];
-                }
-                out[y * w + x] = acc;
+                out[(y * w as i64 + x) as usize] = acc;
             }
         }
         out
     };
+    let blur = |src: &[f32]| pass(&pass(src, 1), 0);
     let ab = blur(alpha);
     // Colour per pixel: rgb / alpha, filled outward from covered pixels by blurred means.
     let mut col = vec![[0.0f32; 3]; w * h];
