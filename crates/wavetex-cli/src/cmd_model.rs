@@ -336,8 +336,8 @@ pub fn describe_materials(m: &wavetex::MaterialsReport) -> String {
     )
 }
 
-/// The memory budget of a command that reads a capture whole (build, eval, fit), and where its
-/// large arrays may spill (flattened into their arguments).
+/// The memory budget of a command that reads a capture whole (build, eval, fit,
+/// separation-report), and where its large arrays may spill (flattened into their arguments).
 #[derive(Debug, Clone, Args)]
 pub struct MemoryArgs {
     /// Memory budget (e.g. 8G, 512M; default: half the machine's memory, at most three
