@@ -1454,16 +1454,7 @@ pub fn build_prepared(
     params: &BuildParams,
     progress: &dyn Progress,
 ) -> Result<Built, Error> {
-    let same = BuildParams {
-        keep: prepared.params.keep,
-        ..params.clone()
-    };
-    if same != prepared.params {
-        return Err(Error::option(
-            "prepared",
-            "prepared with other options than keep's: prepare again",
-        ));
-    }
+    prepared.check(params)?;
     let (file, encoder) = build_from(
         capture,
         &prepared.setup,
@@ -1474,6 +1465,44 @@ pub fn build_prepared(
         progress,
     )?;
     Ok(with_encoder(file, encoder))
+}
+
+/// [`build_prepared`] for the last build from `prepared`: its unwrapped views are moved into
+/// the build instead of copied (the same bytes; one copy of them less at the build's peak).
+pub fn build_prepared_last(
+    capture: &Capture,
+    prepared: Prepared,
+    params: &BuildParams,
+    progress: &dyn Progress,
+) -> Result<Built, Error> {
+    prepared.check(params)?;
+    let (file, encoder) = build_from(
+        capture,
+        &prepared.setup,
+        prepared.unwrapped,
+        prepared.stages,
+        params,
+        true,
+        progress,
+    )?;
+    Ok(with_encoder(file, encoder))
+}
+
+impl Prepared {
+    /// Refuses `params` unless they are the preparation's but for `keep`.
+    fn check(&self, params: &BuildParams) -> Result<(), Error> {
+        let same = BuildParams {
+            keep: self.params.keep,
+            ..params.clone()
+        };
+        if same != self.params {
+            return Err(Error::option(
+                "prepared",
+                "prepared with other options than keep's: prepare again",
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// [`Built`] from [`build_from`]'s result when it was asked to keep the encoder's side.

@@ -800,8 +800,9 @@ mod run {
             .collect();
         // The mesh and the unwrapped views do not depend on keep: made once, and each keep's
         // build starts from them (the same bytes as a build of its own). Its time is counted in
-        // the first keep's build time. The preparation is held beside each build's copy of it:
-        // eval holds the unwrapped views twice.
+        // the first keep's build time. The preparation is held beside each build's copy of it
+        // (eval holds the unwrapped views twice), except in the last (largest) keep's build,
+        // which takes them over.
         let mut base = params.build.clone();
         if !params.codecs.is_empty() || params.raw {
             // Table 1 compares codecs on one residual: every codec of `crate::table1` codes
@@ -809,15 +810,27 @@ mod run {
             base.residual_domain = crate::ResidualDomain::Linear;
         }
         let t = std::time::Instant::now();
-        let prepared = crate::build::prepare(&capture, &base, progress)?;
+        let mut prepared = Some(crate::build::prepare(&capture, &base, progress)?);
         let mut prepare_s = t.elapsed().as_secs_f64();
-        for &keep in &keeps {
+        for (i, &keep) in keeps.iter().enumerate() {
             let t = std::time::Instant::now();
             let build_params = BuildParams {
                 keep,
                 ..base.clone()
             };
-            let built = crate::build::build_prepared(&capture, &prepared, &build_params, progress)?;
+            let built = match prepared.take() {
+                Some(p) if i + 1 == keeps.len() => {
+                    crate::build::build_prepared_last(&capture, p, &build_params, progress)?
+                }
+                Some(p) => {
+                    let built =
+                        crate::build::build_prepared(&capture, &p, &build_params, progress)?;
+                    prepared = Some(p);
+                    built
+                }
+                // Taken by the last keep alone.
+                None => return Err(Error::option("keep", "eval: the preparation was used up")),
+            };
             let build_s = t.elapsed().as_secs_f64() + std::mem::take(&mut prepare_s);
             let t = std::time::Instant::now();
             let pass = render_pass(&built.model, &targets, &opts)?;

@@ -1,10 +1,11 @@
-//! `build::prepare` + `build::build_prepared` (what `eval` runs for its keeps) give the bytes of
-//! `build` at every keep, and refuse options other than keep's; `build_file` (what `wavetex
+//! `build::prepare` + `build::build_prepared` (what `eval` runs for its keeps;
+//! `build_prepared_last` for the last one) give the bytes of `build` at every keep, and refuse
+//! options other than keep's; `build_file` (what `wavetex
 //! build` runs: no encoder side) gives `build`'s bytes and report.
 
 mod common;
 
-use wavetex::build::{build_prepared, prepare};
+use wavetex::build::{build_prepared, build_prepared_last, prepare};
 use wavetex::synth::SynthParams;
 use wavetex::{build, build_file, BuildParams, NoProgress};
 
@@ -28,12 +29,28 @@ fn builds_from_one_preparation_equal_builds_of_their_own() {
     }
     let other = BuildParams {
         texels_per_pixel: 0.5,
-        ..base
+        ..base.clone()
     };
     let Err(err) = build_prepared(&capture, &prepared, &other, &NoProgress) else {
         panic!("other options than keep's accepted");
     };
     assert!(err.to_string().contains("prepare"), "{err}");
+    let last = BuildParams {
+        keep: 26.0,
+        ..base.clone()
+    };
+    let own = build(&capture, &last, &NoProgress).expect("build");
+    let Err(err) = build_prepared_last(
+        &capture,
+        prepare(&capture, &base, &NoProgress).expect("prepare"),
+        &other,
+        &NoProgress,
+    ) else {
+        panic!("other options than keep's accepted by the last build");
+    };
+    assert!(err.to_string().contains("prepare"), "{err}");
+    let from = build_prepared_last(&capture, prepared, &last, &NoProgress).expect("build");
+    assert_eq!(own.bytes, from.bytes, "keep 26, the last build");
 }
 
 #[test]
