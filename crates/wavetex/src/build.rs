@@ -1455,16 +1455,15 @@ pub fn build_prepared(
     progress: &dyn Progress,
 ) -> Result<Built, Error> {
     prepared.check(params)?;
-    let (file, encoder) = build_from(
+    let (unwrapped, stages) = (prepared.unwrapped.clone(), prepared.stages.clone());
+    from_prepared_parts(
         capture,
         &prepared.setup,
-        prepared.unwrapped.clone(),
-        prepared.stages.clone(),
+        unwrapped,
+        stages,
         params,
-        true,
         progress,
-    )?;
-    Ok(with_encoder(file, encoder))
+    )
 }
 
 /// [`build_prepared`] for the last build from `prepared`: its unwrapped views are moved into
@@ -1476,15 +1475,25 @@ pub fn build_prepared_last(
     progress: &dyn Progress,
 ) -> Result<Built, Error> {
     prepared.check(params)?;
-    let (file, encoder) = build_from(
-        capture,
-        &prepared.setup,
-        prepared.unwrapped,
-        prepared.stages,
-        params,
-        true,
-        progress,
-    )?;
+    let Prepared {
+        setup,
+        unwrapped,
+        stages,
+        ..
+    } = prepared;
+    from_prepared_parts(capture, &setup, unwrapped, stages, params, progress)
+}
+
+/// The build of [`build_prepared`] and [`build_prepared_last`] from the preparation's parts.
+fn from_prepared_parts(
+    capture: &Capture,
+    setup: &Setup,
+    unwrapped: Unwrapped,
+    stages: Stages,
+    params: &BuildParams,
+    progress: &dyn Progress,
+) -> Result<Built, Error> {
+    let (file, encoder) = build_from(capture, setup, unwrapped, stages, params, true, progress)?;
     Ok(with_encoder(file, encoder))
 }
 
