@@ -154,7 +154,9 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     let mut p = EvalParams {
         keeps: args.keep.clone(),
         heldout: args.heldout.clone(),
-        read: args.memory.read_params(&args.read, &args.output),
+        read: args
+            .memory
+            .read_params(&args.read, wavetex::io::parent_dir(&args.output)),
         ..EvalParams::default()
     };
     p.build.wavelet = args.wavelet.clone();
@@ -501,12 +503,12 @@ pub struct SeparationReportArgs {
 
 pub fn separation_report_cmd(a: SeparationReportArgs) -> anyhow::Result<()> {
     use wavetex::sepreport::{separation_report, write_report, SepReportParams};
-    let beside = a
+    let scratch = a
         .json
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("report.json"));
+        .as_deref()
+        .map_or(std::path::Path::new("."), wavetex::io::parent_dir);
     let capture =
-        wavetex_capture::Capture::open_with(&a.capture, &a.memory.read_params(&a.read, &beside))?;
+        wavetex_capture::Capture::open_with(&a.capture, &a.memory.read_params(&a.read, scratch))?;
     let methods = a
         .methods
         .iter()

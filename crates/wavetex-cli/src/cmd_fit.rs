@@ -108,8 +108,13 @@ fn print_text(s: &FitSummary, args: &FitArgs) {
 /// Runs `wavetex fit`.
 pub fn run(args: FitArgs) -> anyhow::Result<()> {
     let file = wavetex::eval::capture_json(&args.capture);
-    let capture = Capture::open_with(&file, &args.memory.read_params(&args.read, &args.dump))
-        .with_context(|| format!("opening capture {}", args.capture.display()))?;
+    let capture = Capture::open_with(
+        &file,
+        &args
+            .memory
+            .read_params(&args.read, wavetex::io::parent_dir(&args.dump)),
+    )
+    .with_context(|| format!("opening capture {}", args.capture.display()))?;
     if !args.quiet {
         crate::cmd_capture::print_warnings(&args.capture, &capture.warnings);
     }

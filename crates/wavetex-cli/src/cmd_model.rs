@@ -367,17 +367,17 @@ impl MemoryArgs {
     /// How the capture is read: the confinement options of `read`, and the images held and
     /// the texel-view arrays allowed within the memory budget. Unless `--no-spill`, this turns
     /// spilling on first ([`crate::spill::enable`]: large blocks past half the budget go to
-    /// scratch files in `--scratch`, else in the folder `output` is written in), and the arrays
+    /// scratch files in `--scratch`, else in `default_scratch`), and the arrays
     /// may then take the folder's free space besides; where spilling cannot start, the memory
     /// bound applies and its refusal says why.
     pub fn read_params(
         &self,
         read: &crate::cmd_capture::ReadArgs,
-        output: &std::path::Path,
+        default_scratch: &std::path::Path,
     ) -> wavetex_capture::ReadParams {
         let budget = self.memory.unwrap_or_else(wavetex::memory::default_budget);
         let in_memory = wavetex::memory::texel_view_bytes(budget);
-        let (max_texel_view_bytes, texel_view_room) = match self.spill_to(budget, output) {
+        let (max_texel_view_bytes, texel_view_room) = match self.spill_to(budget, default_scratch) {
             Ok(Some((dir, free))) => (
                 in_memory.saturating_add(free),
                 format!(
@@ -413,7 +413,7 @@ impl MemoryArgs {
     fn spill_to(
         &self,
         budget: u64,
-        output: &std::path::Path,
+        default_scratch: &std::path::Path,
     ) -> Result<Option<(PathBuf, u64)>, (PathBuf, std::io::Error)> {
         if self.no_spill {
             return Ok(None);
@@ -421,7 +421,7 @@ impl MemoryArgs {
         let dir = self
             .scratch
             .clone()
-            .unwrap_or_else(|| wavetex::io::parent_dir(output).to_path_buf());
+            .unwrap_or_else(|| default_scratch.to_path_buf());
         match crate::spill::enable(&dir, budget / 2) {
             Ok(()) => {
                 let free = crate::spill::free_bytes(&dir).unwrap_or(0);
@@ -498,7 +498,8 @@ impl BuildArgs {
     /// How the capture is read: [`MemoryArgs::read_params`] with the scratch files beside the
     /// output by default.
     pub fn open_params(&self) -> wavetex_capture::ReadParams {
-        self.memory.read_params(&self.read, &self.output)
+        self.memory
+            .read_params(&self.read, wavetex::io::parent_dir(&self.output))
     }
 
     /// The pipeline options these arguments select.
