@@ -505,6 +505,44 @@ pub fn solve_with_prior(
     prior: ViewPrior<'_>,
     params: &UnwrapParams,
 ) -> Result<(Option<Vec<Rgb>>, Vec<Rgb>), CaptureError> {
+    let (diffuse, unfiltered) = solve_images_with_prior(
+        capture,
+        mesh,
+        atlas,
+        view,
+        [prior.diffuse, Some(prior.unfiltered)],
+        params,
+    )?;
+    Ok((diffuse, unfiltered.unwrap_or_default()))
+}
+
+/// [`solve_with_prior`] of the diffuse image alone (`gain * filtered`), pulled toward `prior`:
+/// `None` where the view has no filtered photograph. The back-projection of the diffuse
+/// observations (the facade's `backproject`) re-solves every view this way.
+pub fn solve_diffuse_with_prior(
+    capture: &Capture,
+    mesh: &wavetex_geometry::Mesh,
+    atlas: &Atlas,
+    view: usize,
+    prior: &[Rgb],
+    params: &UnwrapParams,
+) -> Result<Option<Vec<Rgb>>, CaptureError> {
+    Ok(solve_images_with_prior(capture, mesh, atlas, view, [Some(prior), None], params)?.0)
+}
+
+/// A view's diffuse and unfiltered images as re-solved (`None`: not solved).
+type SolvedImages = (Option<Vec<Rgb>>, Option<Vec<Rgb>>);
+
+/// The view's diffuse and unfiltered images solved toward their priors (`[diffuse,
+/// unfiltered]`; `None`: that image is not solved).
+fn solve_images_with_prior(
+    capture: &Capture,
+    mesh: &wavetex_geometry::Mesh,
+    atlas: &Atlas,
+    view: usize,
+    [prior_diffuse, prior_unfiltered]: [Option<&[Rgb]>; 2],
+    params: &UnwrapParams,
+) -> Result<SolvedImages, CaptureError> {
     let params = &params.for_capture(capture);
     let v = capture.views[view].images()?;
     let v = v.as_ref();
@@ -516,7 +554,7 @@ pub fn solve_with_prior(
     drop(raster);
     let gain = capture.gain_f32();
     let masks = view_masks(v, atlas, &a);
-    let diffuse = match (prior.diffuse, &v.filtered) {
+    let diffuse = match (prior_diffuse, &v.filtered) {
         (Some(pd), Some(f)) => Some(solve_image(
             atlas,
             cam,
@@ -529,16 +567,18 @@ pub fn solve_with_prior(
         )),
         _ => None,
     };
-    let unfiltered = solve_image(
-        atlas,
-        cam,
-        &a,
-        &v.unfiltered,
-        &masks.measured,
-        &visible,
-        params,
-        Some(prior.unfiltered),
-    );
+    let unfiltered = prior_unfiltered.map(|pu| {
+        solve_image(
+            atlas,
+            cam,
+            &a,
+            &v.unfiltered,
+            &masks.measured,
+            &visible,
+            params,
+            Some(pu),
+        )
+    });
     Ok((diffuse, unfiltered))
 }
 

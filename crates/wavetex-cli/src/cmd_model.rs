@@ -239,6 +239,13 @@ pub struct ShadingArgs {
     /// files on a mesh coarser than the object).
     #[arg(long)]
     pub no_highlight_normals: bool,
+    /// Rounds of back-projection of the diffuse observations toward the fitted model, each
+    /// followed by a refit: texture detail that every view agrees on is restored in K_d, noise
+    /// and what differs from view to view is not (default 2 in the surface layout, 0 with
+    /// `--layout patches`, the paper's fit; 0 keeps the observations as unwrapped). Only
+    /// with the circular polarizers' separation.
+    #[arg(long, value_name = "ROUNDS", value_parser = clap::value_parser!(u32).range(0..=8))]
+    pub back_projection: Option<u32>,
     /// Refine the capture mesh after decoding (the file keeps the coarse mesh and the number
     /// of levels).
     #[arg(long, value_enum, default_value = "auto")]
@@ -292,6 +299,7 @@ impl ShadingArgs {
         if self.no_highlight_normals {
             p.highlight_normals = None;
         }
+        p.back_projection = self.back_projection.map(|r| r as usize);
         p.fit.specular = match self.specular {
             SpecularArg::Ts => wavetex::SpecularModel::TorranceSparrow,
             SpecularArg::Ggx => wavetex::SpecularModel::Ggx,
@@ -696,6 +704,19 @@ pub fn print_build_summary(output: &std::path::Path, r: &wavetex::BuildReport, k
                 c.factor, c.ks_se
             );
         }
+    }
+    let bp = &r.back_projection;
+    if let Some(why) = &bp.skipped {
+        println!("  diffuse back-projection: not run ({why})");
+    } else if let (Some(g), Some(p)) = (bp.mean_gain.last(), bp.passed.last()) {
+        println!(
+            "  diffuse back-projected toward the model: {} rounds, last round's gain {:.2} on \
+             average, above 0.5 on {:.1}% of texels (--back-projection 0 keeps the unwrapped \
+             observations)",
+            bp.rounds,
+            g,
+            100.0 * p
+        );
     }
     if let Some(n) = &r.normals {
         if let Some(a) = &n.auto {

@@ -9,7 +9,7 @@
 //! quantizer rounding), `MB` (mesh bits), `SOLVE=iterations,lambda` (unwrapping solver),
 //! `NOPRIOR` (residual against the plain unwrapping), `RSOLVE=iterations,lambda` (its re-solve), `NOFLAT` (keep weak lobes' `sigma`),
 //! `NORMALS=auto|mesh|photometric|FINE_MESH` (normal source; default auto), `ALLDIR` (refine every direction),
-//! `COAT` (coat index), `NPRIOR=prior,smooth` (estimate weights), `NROUNDS=rounds,irls` (estimate iterations), `NSTEP` (normal-map step), `STAGES` (print the build's stage times).
+//! `COAT` (coat index), `NPRIOR=prior,smooth` (estimate weights), `NROUNDS=rounds,irls` (estimate iterations), `NSTEP` (normal-map step), `STAGES` (print the build's stage times), `BP` (rounds of back-projection of the diffuse observations).
 
 use rayon::prelude::*;
 use wavetex::eval::{capture_targets, heldout_targets, is_relit, Target};
@@ -184,6 +184,9 @@ fn main() {
                 let x: Vec<u32> = v.split(',').map(|s| s.parse().unwrap()).collect();
                 p.normal_estimate.rounds = x[0];
                 p.normal_estimate.irls_iterations = x[1];
+            }
+            if let Some(r) = std::env::var("BP").ok().and_then(|s| s.parse().ok()) {
+                p.back_projection = Some(r);
             }
             if std::env::var("NOHL").is_ok() {
                 p.highlight_normals = None;

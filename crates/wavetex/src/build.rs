@@ -28,6 +28,7 @@ use wavetex_reflectance::{
 };
 use wavetex_render::Condition;
 
+use crate::backproject::{back_project_round, BackProjectInput, BackProjectReport};
 use crate::display::{reference_texels, to_display, ResidualDomain, Shadows};
 use crate::model::{
     format_for, lit_mask, mesh_from_decoded, model_texels, tags, Layout, Meta, Model, ResidualMode,
@@ -140,6 +141,12 @@ pub struct BuildParams {
     pub separation: Option<Separation>,
     /// Settings of the unfiltered-only separations.
     pub separation_params: SeparationParams,
+    /// Rounds of back-projection of the diffuse observations toward the fitted model, each
+    /// followed by a refit ([`crate::backproject`]); `None`:
+    /// [`crate::backproject::DEFAULT_ROUNDS`] in the surface layout, none in the paper's
+    /// patch layout. Only the circular polarizers' separation has diffuse photographs to
+    /// re-solve; the others run no round.
+    pub back_projection: Option<usize>,
 }
 
 /// The normal map's step at keep 2 when [`BuildParams::normal_step`] is `None`; other keeps
@@ -165,6 +172,14 @@ impl BuildParams {
     pub fn effective_normal_step(&self) -> f32 {
         self.normal_step.unwrap_or_else(|| {
             (NORMAL_STEP_AT_KEEP_2 * ParamSteps::keep_factor(self.keep)).min(NORMAL_STEP_MAX)
+        })
+    }
+
+    /// Rounds of back-projection: [`BuildParams::back_projection`], or its layout's default.
+    pub fn effective_back_projection(&self) -> usize {
+        self.back_projection.unwrap_or(match self.layout {
+            Layout::Surface => crate::backproject::DEFAULT_ROUNDS,
+            Layout::Patches => 0,
         })
     }
 }
@@ -205,6 +220,7 @@ impl Default for BuildParams {
             highlight_normals: Some(wavetex_reflectance::HighlightParams::default()),
             separation: None,
             separation_params: SeparationParams::default(),
+            back_projection: None,
         }
     }
 }
@@ -238,6 +254,8 @@ pub struct BuildReport {
     pub fit: FitReport,
     /// The normal stage ([`NormalSource::Photometric`], [`NormalSource::Baked`]).
     pub normals: Option<NormalsReport>,
+    /// The back-projection of the diffuse observations ([`crate::backproject`]).
+    pub back_projection: BackProjectReport,
     /// Levels the decoded mesh was refined by ([`crate::refine`]).
     pub mesh_refine: u32,
     /// What [`MeshRefine::Auto`] measured (absent for the other choices).
@@ -965,6 +983,8 @@ pub struct FitOutcome {
     pub normals: Vec<nalgebra::Vector3<f64>>,
     /// The normal stage's figures.
     pub normal_report: Option<NormalsReport>,
+    /// The back-projection's figures ([`crate::backproject`]).
+    pub back_projection: BackProjectReport,
     /// The fit's figures.
     pub fit_report: FitReport,
     /// Quantizer steps of the parameter maps.
@@ -1151,13 +1171,14 @@ pub fn fit_stage(
     } else {
         &normals
     };
-    // The fit's view of the observations (the refinement and the refit change the normals).
-    let observed = FitInput {
+    // The fit's view of the observations (the refinement and the refit change the normals; the
+    // back-projection the diffuse observations).
+    let base = FitInput {
         positions: atlas.texel_positions(),
         normals: shade_normals,
         views: &views,
-        diffuse: &diffuse.data,
-        specular: &specular.data,
+        diffuse: &[],
+        specular: &[],
         weight: &weight,
         lit: &lit,
         graph: TexelGraph {
@@ -1165,8 +1186,63 @@ pub fn fit_stage(
             neighbors: &graph.neighbors,
         },
     };
-    let (mut fitted, mut fit_report) =
-        stages.run(progress, "fit", nt as u64, || fit(&observed, &params.fit))?;
+    let (mut fitted, mut fit_report) = stages.run(progress, "fit", nt as u64, || {
+        fit(
+            &FitInput {
+                diffuse: &diffuse.data,
+                specular: &specular.data,
+                ..base
+            },
+            &params.fit,
+        )
+    })?;
+    // 4b. The diffuse observations sharpened across the views, and the fit rerun on them. The
+    // fit's copy: the stage hands on the separation's diffuse as it was (the residual's plain
+    // form, `separation-report` and the encoder side read it).
+    let rounds = params.effective_back_projection();
+    let mut sharpened: Option<TexelViews> = None;
+    let mut back_projection = BackProjectReport::default();
+    if rounds > 0 && setup.method != Separation::Circular {
+        back_projection.skipped = Some(format!(
+            "the {} separation's diffuse is not the filtered photographs'",
+            setup.method.name()
+        ));
+    } else if rounds > 0 {
+        let bp = BackProjectInput {
+            capture,
+            mesh,
+            atlas,
+            conds,
+            lit: &lit,
+            weight: &weight,
+            unwrap: &residual_unwrap_params(params),
+        };
+        let sharp = sharpened.insert(diffuse.clone());
+        for _ in 0..rounds {
+            let round = stages.run(progress, "back-projection", nv as u64, || {
+                back_project_round(&bp, &fitted, sharp)
+            })?;
+            (fitted, fit_report) =
+                stages.run(progress, "back-projection fit", nt as u64, || {
+                    fit(
+                        &FitInput {
+                            diffuse: &sharp.data,
+                            specular: &specular.data,
+                            ..base
+                        },
+                        &params.fit,
+                    )
+                })?;
+            back_projection.rounds += 1;
+            back_projection.mean_gain.push(round.mean_gain);
+            back_projection.passed.push(round.passed);
+        }
+    }
+    let observed = FitInput {
+        diffuse: &sharpened.as_ref().unwrap_or(&diffuse).data,
+        specular: &specular.data,
+        ..base
+    };
     // Photometric normals (the diffuse estimate) are refined from the highlights. The first fit
     // ran on the estimate as decoded (its map, coded in the normal stage, is then replaced), so
     // the lobes the search holds fixed are the ones a build without the refinement codes.
@@ -1247,6 +1323,7 @@ pub fn fit_stage(
             normal_bytes,
             normals,
             normal_report,
+            back_projection,
             fit_report,
             steps,
             specular_step_auto,
@@ -1402,6 +1479,7 @@ pub fn finish(
         residual: resid_stats,
         fit: fit.fit_report.clone(),
         normals: fit.normal_report.clone(),
+        back_projection: fit.back_projection.clone(),
         mesh_refine: setup.mesh_refine,
         mesh_refine_auto: setup.refine_auto,
         specular_step_auto: fit.specular_step_auto,

@@ -17,6 +17,7 @@
 //! Sections of the file: [`sections`] (mesh, atlas, conditions, parameters) and [`residual`]
 //! (the wavelet-coded residual); [`table1`] the codecs the paper's Table 1 compares with it.
 
+pub mod backproject;
 pub mod build;
 pub mod chunked;
 #[cfg(all(feature = "report", feature = "synth"))]

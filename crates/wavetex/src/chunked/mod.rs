@@ -517,6 +517,8 @@ struct FitExtras {
     steps: ParamSteps,
     #[serde(default)]
     specular_step_auto: Option<crate::specstep::SpecularStepChoice>,
+    #[serde(default)]
+    back_projection: crate::backproject::BackProjectReport,
 }
 
 fn fit_merged(
@@ -571,6 +573,7 @@ fn fit_merged(
         lobe: o.decoded.lobe,
         steps: o.steps,
         specular_step_auto: o.specular_step_auto,
+        back_projection: o.back_projection.clone(),
     };
     let json =
         serde_json::to_vec(&extras).map_err(|e| Error::encode(ctx.fit_file(), e.to_string()))?;
@@ -631,6 +634,7 @@ fn read_fit(ctx: &Ctx<'_>) -> Result<FitOutcome, Error> {
         normal_bytes,
         normals,
         normal_report: extras.normal_report,
+        back_projection: extras.back_projection,
         fit_report: extras.fit_report,
         steps: extras.steps,
         specular_step_auto: extras.specular_step_auto,
