@@ -37,6 +37,21 @@ fn benches(c: &mut Criterion) {
                 .len()
         })
     });
+    // The same build without the back-projection of the diffuse observations
+    // (`BuildParams::back_projection` 0): what its two rounds cost.
+    g.bench_function("build_end_to_end_keep2_no_back_projection", |b| {
+        let params = BuildParams {
+            back_projection: Some(0),
+            ..BuildParams::default()
+        };
+        b.iter(|| {
+            let cap = Capture::open(&dir).expect("open");
+            build(&cap, &params, &NoProgress)
+                .expect("build")
+                .bytes
+                .len()
+        })
+    });
     // The same build without the refill of unobserved texel-views (`BuildParams::fill_passes`
     // 0): what the refill's projection pass costs.
     g.bench_function("build_end_to_end_keep2_no_refill", |b| {

@@ -81,3 +81,28 @@ fn with_sensor_noise_the_gate_keeps_the_novel_views() {
         "bytes: {bytes0} -> {bytes2}"
     );
 }
+
+/// Crossed linear polarizers: the diffuse is the Fresnel-corrected split, not a photograph's,
+/// so no round runs, the report says why, and the file is the one `--back-projection 0` writes.
+#[test]
+fn a_linear_capture_runs_no_round_and_says_why() {
+    let mut p = SynthParams {
+        views: 8,
+        heldout: false,
+        filter: wavetex::polarization::Filter::Linear,
+        ..SynthParams::default()
+    };
+    p.rig.size = 48;
+    let (_dir, capture) = synth_capture(&p);
+    let default = build(&capture, &BuildParams::default(), &NoProgress).expect("build");
+    let bp = &default.report.back_projection;
+    assert_eq!(bp.rounds, 0);
+    let why = bp.skipped.as_deref().expect("a reason");
+    assert!(why.contains("linear"), "{why}");
+    let off = BuildParams {
+        back_projection: Some(0),
+        ..BuildParams::default()
+    };
+    let none = build(&capture, &off, &NoProgress).expect("build");
+    assert_eq!(default.bytes, none.bytes);
+}
