@@ -36,6 +36,7 @@ use wavetex_capture::unwrap::{solve_diffuse_with_prior, UnwrapParams};
 use wavetex_capture::Capture;
 use wavetex_geometry::{Atlas, Mesh};
 use wavetex_reflectance::Parameters;
+use wavetex_render::relight::luma;
 use wavetex_render::{model_texels, Condition};
 
 use crate::residual::TexelViews;
@@ -92,12 +93,8 @@ pub struct RoundStats {
     pub passed: f64,
 }
 
-fn luma(c: &[f32; 3]) -> f32 {
-    (c[0] + c[1] + c[2]) / 3.0
-}
-
-/// The Wiener gain of one texel from `(model, correction)` channel means over its observing
-/// views (module doc, step 2); `None` with fewer than [`MIN_VIEWS`] views or no model signal.
+/// The positive-part James-Stein gain of one texel from `(model, correction)` channel means
+/// over its observing views (module doc, step 2); `None` with fewer than [`MIN_VIEWS`] views or no model signal.
 pub fn texel_gain(samples: impl Iterator<Item = (f32, f32)> + Clone) -> Option<f32> {
     let (mut smm, mut smc, mut n) = (0.0f64, 0.0f64, 0usize);
     for (m, c) in samples.clone() {
