@@ -11,7 +11,7 @@
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
-use wavetex_geometry::{rasterize, Camera, Mesh, RasterParams};
+use wavetex_geometry::{rasterize_depth, Camera, Mesh, RasterParams};
 
 use crate::capture::Capture;
 use crate::image::ImageRgb;
@@ -45,18 +45,30 @@ pub fn read_mask(path: &Path, width: u32, height: u32) -> Result<Vec<bool>, Capt
 
 /// The pixels of `camera` whose centre ray hits `mesh`, row-major.
 pub fn silhouette(mesh: &Mesh, camera: &Camera) -> Vec<bool> {
-    let r = rasterize(
+    silhouette_of(mesh, false, camera)
+}
+
+/// [`silhouette`], told whether `mesh` is closed and outward ([`Mesh::is_closed_outward`]):
+/// then, from a camera outside its bounding sphere, only the triangles facing the camera are
+/// drawn (the first surface a ray meets there faces it, and the rasterizer leaves no sample of
+/// a closed mesh's silhouette uncovered), about half of them, and the pixels are the same.
+pub fn silhouette_of(mesh: &Mesh, closed_outward: bool, camera: &Camera) -> Vec<bool> {
+    let (centre, radius) = mesh.bounding_sphere();
+    let outside = (camera.center() - centre).norm() > radius;
+    // The depth buffer alone (background at infinite depth): the samples of `rasterize`
+    // without its other buffers and triangle planes.
+    rasterize_depth(
         mesh,
         camera,
         &RasterParams {
             samples_per_axis: 1,
+            cull_back_faces: closed_outward && outside,
             ..RasterParams::default()
         },
-    );
-    (0..camera.height)
-        .flat_map(|y| (0..camera.width).map(move |x| (x, y)))
-        .map(|(x, y)| r.hit_center(x, y))
-        .collect()
+    )
+    .into_iter()
+    .map(f32::is_finite)
+    .collect()
 }
 
 /// The object mask of the view whose image is `image` (see the module doc): its mask file when
@@ -142,5 +154,60 @@ mod tests {
         assert!(e.contains("m.png") && e.contains("4x3"), "{e}");
         let ok = read_mask(&p, 4, 3).unwrap();
         assert!(ok.iter().all(|&b| b));
+    }
+
+    /// A closed outward mesh: its front faces alone give the same silhouette from outside, and
+    /// from inside its bounding sphere every triangle is drawn as before.
+    #[test]
+    fn the_front_faces_of_a_closed_mesh_give_its_silhouette() {
+        use nalgebra::{Point3, Vector3};
+        let (seg, rings) = (24u32, 12u32);
+        // Rows 1..rings of a bumpy sphere (some rays cross it more than twice), and one
+        // vertex at each pole.
+        let mut pos = vec![Point3::new(0.0, 1.0, 0.0), Point3::new(0.0, -1.0, 0.0)];
+        for r in 1..rings {
+            let th = std::f64::consts::PI * f64::from(r) / f64::from(rings);
+            for k in 0..seg {
+                let ph = 2.0 * std::f64::consts::PI * f64::from(k) / f64::from(seg);
+                let rad = 1.0 + 0.3 * (3.0 * ph).sin() * th.sin();
+                pos.push(Point3::new(
+                    rad * th.sin() * ph.cos(),
+                    rad * th.cos(),
+                    rad * th.sin() * ph.sin(),
+                ));
+            }
+        }
+        let at = |r: u32, k: u32| 2 + (r - 1) * seg + k % seg;
+        let mut tris = Vec::new();
+        for k in 0..seg {
+            tris.push([0, at(1, k + 1), at(1, k)]);
+            tris.push([1, at(rings - 1, k), at(rings - 1, k + 1)]);
+        }
+        for r in 1..rings - 1 {
+            for k in 0..seg {
+                let (a, b) = (at(r, k), at(r, k + 1));
+                let (c, d) = (at(r + 1, k), at(r + 1, k + 1));
+                tris.push([a, b, d]);
+                tris.push([a, d, c]);
+            }
+        }
+        let mesh = Mesh::from_triangles(pos, tris).unwrap();
+        assert!(mesh.is_closed_outward());
+        let mut hits = 0;
+        for (k, eye) in [
+            Point3::new(3.0, 0.4, 0.5),
+            Point3::new(-0.5, 2.5, 1.5),
+            Point3::new(0.2, -0.3, -2.8),
+            Point3::new(0.1, 0.1, 0.2),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let cam = Camera::look_at(61, 47, 40.0, eye, Point3::origin(), Vector3::y());
+            let all = silhouette(&mesh, &cam);
+            assert_eq!(silhouette_of(&mesh, true, &cam), all, "camera {k}");
+            hits += all.iter().filter(|&&h| h).count();
+        }
+        assert!(hits > 1000, "{hits} pixels hit");
     }
 }

@@ -39,12 +39,12 @@
 
 use rayon::prelude::*;
 use wavetex_geometry::{
-    bilinear_gather, rasterize, visible_texels, Atlas, AtlasParams, Camera, RasterParams,
-    SampleMatrix,
+    bilinear_gather, rasterize, Atlas, AtlasParams, Camera, RasterParams, SampleMatrix,
 };
 
 use crate::capture::{Capture, View};
 use crate::image::ImageRgb;
+use crate::operators::{ViewOperator, ViewOperators};
 use crate::solve::{solve_tikhonov, Rgb, SolveParams};
 use crate::CaptureError;
 pub use wavetex_geometry::TexelViews;
@@ -407,19 +407,15 @@ fn scaled(img: &ImageRgb, gain: [f32; 3]) -> ImageRgb {
 }
 
 fn unwrap_view(
-    mesh: &wavetex_geometry::Mesh,
     atlas: &Atlas,
     view: &View,
+    op: &ViewOperator,
     gain: [f32; 3],
     params: &UnwrapParams,
 ) -> ViewResult {
     let cam = &view.camera;
-    let (raster, a) = view_operator(mesh, atlas, cam, params.samples_per_axis);
-    let visible = visible_texels(atlas, cam, &raster);
-    // The raster (sub-samples per pixel: the largest array of a view) is done with; the solve
-    // needs only `A`.
-    drop(raster);
-    let masks = view_masks(view, atlas, &a);
+    let (a, visible) = (&op.matrix, &op.visible);
+    let masks = view_masks(view, atlas, a);
     // Weight: visible, untainted, and the nearest pixel is valid in every image.
     let (w, h) = (cam.width as i64, cam.height as i64);
     let weight: Vec<f32> = (0..atlas.texel_count)
@@ -442,18 +438,8 @@ fn unwrap_view(
         })
         .collect();
     let observed: Vec<bool> = weight.iter().map(|&x| x > 0.0).collect();
-    let solve = |img: &ImageRgb| {
-        solve_image(
-            atlas,
-            cam,
-            &a,
-            img,
-            &masks.measured,
-            &observed,
-            params,
-            None,
-        )
-    };
+    let solve =
+        |img: &ImageRgb| solve_image(atlas, cam, a, img, &masks.measured, &observed, params, None);
     let (diffuse, unfiltered) = match &view.filtered {
         Some(f) => rayon::join(|| solve(&scaled(f, gain)), || solve(&view.unfiltered)),
         None => {
@@ -504,6 +490,7 @@ pub fn solve_with_prior(
     view: usize,
     prior: ViewPrior<'_>,
     params: &UnwrapParams,
+    ops: &ViewOperators,
 ) -> Result<(Option<Vec<Rgb>>, Vec<Rgb>), CaptureError> {
     let (diffuse, unfiltered) = solve_images_with_prior(
         capture,
@@ -512,6 +499,7 @@ pub fn solve_with_prior(
         view,
         [prior.diffuse, Some(prior.unfiltered)],
         params,
+        ops,
     )?;
     Ok((diffuse, unfiltered.unwrap_or_default()))
 }
@@ -526,8 +514,9 @@ pub fn solve_diffuse_with_prior(
     view: usize,
     prior: &[Rgb],
     params: &UnwrapParams,
+    ops: &ViewOperators,
 ) -> Result<Option<Vec<Rgb>>, CaptureError> {
-    Ok(solve_images_with_prior(capture, mesh, atlas, view, [Some(prior), None], params)?.0)
+    Ok(solve_images_with_prior(capture, mesh, atlas, view, [Some(prior), None], params, ops)?.0)
 }
 
 /// A view's diffuse and unfiltered images as re-solved (`None`: not solved).
@@ -542,26 +531,24 @@ fn solve_images_with_prior(
     view: usize,
     [prior_diffuse, prior_unfiltered]: [Option<&[Rgb]>; 2],
     params: &UnwrapParams,
+    ops: &ViewOperators,
 ) -> Result<SolvedImages, CaptureError> {
     let params = &params.for_capture(capture);
     let v = capture.views[view].images()?;
     let v = v.as_ref();
     let cam = &v.camera;
-    let (raster, a) = view_operator(mesh, atlas, cam, params.samples_per_axis);
-    let visible = visible_texels(atlas, cam, &raster);
-    // The raster (sub-samples per pixel: the largest array of a view) is done with; the solve
-    // needs only `A`.
-    drop(raster);
+    let op = ops.get(view, mesh, atlas, cam, params.samples_per_axis);
+    let (a, visible) = (&op.matrix, &op.visible);
     let gain = capture.gain_f32();
-    let masks = view_masks(v, atlas, &a);
+    let masks = view_masks(v, atlas, a);
     let diffuse = match (prior_diffuse, &v.filtered) {
         (Some(pd), Some(f)) => Some(solve_image(
             atlas,
             cam,
-            &a,
+            a,
             &scaled(f, gain),
             &masks.measured,
-            &visible,
+            visible,
             params,
             Some(pd),
         )),
@@ -571,10 +558,10 @@ fn solve_images_with_prior(
         solve_image(
             atlas,
             cam,
-            &a,
+            a,
             &v.unfiltered,
             &masks.measured,
-            &visible,
+            visible,
             params,
             Some(pu),
         )
@@ -594,7 +581,14 @@ pub fn unwrap_with_atlas(
     atlas: Atlas,
     params: &UnwrapParams,
 ) -> Result<Unwrapped, CaptureError> {
-    unwrap_views(capture, &capture.mesh, atlas, params, &|| {})
+    unwrap_views(
+        capture,
+        &capture.mesh,
+        atlas,
+        params,
+        &|| {},
+        &ViewOperators::none(),
+    )
 }
 
 /// Builds the atlas for `mesh` (in place of `capture.mesh`, e.g. the mesh as its decoder will
@@ -606,8 +600,20 @@ pub fn unwrap_mesh(
     params: &UnwrapParams,
     on_view: &(dyn Fn() + Sync),
 ) -> Result<Unwrapped, CaptureError> {
+    unwrap_mesh_with(capture, mesh, params, on_view, &ViewOperators::none())
+}
+
+/// [`unwrap_mesh`] keeping the views' operators in `ops` for the solves that follow
+/// ([`crate::operators`]).
+pub fn unwrap_mesh_with(
+    capture: &Capture,
+    mesh: &wavetex_geometry::Mesh,
+    params: &UnwrapParams,
+    on_view: &(dyn Fn() + Sync),
+    ops: &ViewOperators,
+) -> Result<Unwrapped, CaptureError> {
     let atlas = Atlas::build(mesh, &capture.cameras(), &params.atlas);
-    unwrap_views(capture, mesh, atlas, params, on_view)
+    unwrap_views(capture, mesh, atlas, params, on_view, ops)
 }
 
 fn unwrap_views(
@@ -616,8 +622,10 @@ fn unwrap_views(
     atlas: Atlas,
     params: &UnwrapParams,
     on_view: &(dyn Fn() + Sync),
+    ops: &ViewOperators,
 ) -> Result<Unwrapped, CaptureError> {
     check_texel_view_budget(capture, atlas.texel_count, params)?;
+    ops.fit_to_store(atlas.texel_count as u64 * capture.views.len() as u64);
     let rows = unwrap_view_range(
         capture,
         mesh,
@@ -625,6 +633,7 @@ fn unwrap_views(
         params,
         0..capture.views.len(),
         on_view,
+        ops,
     )?;
     Ok(Unwrapped::from_rows(capture, atlas, params, vec![rows]))
 }
@@ -749,6 +758,7 @@ pub fn unwrap_view_range(
     params: &UnwrapParams,
     views: std::ops::Range<usize>,
     on_view: &(dyn Fn() + Sync),
+    ops: &ViewOperators,
 ) -> Result<ViewRows, CaptureError> {
     let resolved = params.for_capture(capture);
     let params = &resolved;
@@ -767,12 +777,20 @@ pub fn unwrap_view_range(
         with_views_in_flight(in_flight, || {
             capture.views[views.clone()]
                 .par_iter()
+                .enumerate()
                 .zip(diffuse.data.par_chunks_mut(rows))
                 .zip(unfiltered.data.par_chunks_mut(rows))
                 .zip(weight.par_chunks_mut(rows))
-                .map(|(((v, d), u), w)| {
+                .map(|((((i, v), d), u), w)| {
                     let view = v.images()?;
-                    let r = unwrap_view(mesh, atlas, &view, gain, params);
+                    let op = ops.get(
+                        views.start + i,
+                        mesh,
+                        atlas,
+                        &view.camera,
+                        params.samples_per_axis,
+                    );
+                    let r = unwrap_view(atlas, &view, &op, gain, params);
                     d.copy_from_slice(&r.diffuse);
                     u.copy_from_slice(&r.unfiltered);
                     w.copy_from_slice(&r.weight);

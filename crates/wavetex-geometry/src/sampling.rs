@@ -117,6 +117,13 @@ impl SampleMatrix {
     pub fn nnz(&self) -> usize {
         self.texels.len()
     }
+    /// Heap bytes the matrix holds.
+    pub fn heap_bytes(&self) -> usize {
+        self.offsets.len() * std::mem::size_of::<usize>()
+            + self.texels.len() * 4
+            + self.weights.len() * 4
+            + self.coverage.len() * 4
+    }
     /// Fraction of pixel `pixel`'s sub-samples that hit the mesh (equals the row sum).
     pub fn coverage(&self, pixel: usize) -> f32 {
         self.coverage[pixel]

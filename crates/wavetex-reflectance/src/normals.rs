@@ -706,7 +706,7 @@ fn solve_texel(
         }
         a /= wsum;
         r /= wsum;
-        let eig = SymmetricEigen::new(a).eigenvalues;
+        let eig = a.symmetric_eigenvalues();
         let (emin, emax) = eig.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &e| {
             (lo.min(e), hi.max(e))
         });
@@ -724,7 +724,7 @@ fn solve_texel(
             let l2 = basis.transpose() * lhs * basis;
             let r2 = basis.transpose() * rhs;
             let a2 = basis.transpose() * a * basis;
-            let e2 = SymmetricEigen::new(a2).eigenvalues;
+            let e2 = a2.symmetric_eigenvalues();
             let (lo, hi) = (e2[0].min(e2[1]), e2[0].max(e2[1]));
             if !(hi > 0.0 && lo / hi >= p.min_rcond) {
                 return fallback(obs, &n0, p, NormalStatus::IllConditioned);

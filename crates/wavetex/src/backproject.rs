@@ -33,7 +33,7 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use wavetex_capture::unwrap::{solve_diffuse_with_prior, UnwrapParams};
-use wavetex_capture::Capture;
+use wavetex_capture::{Capture, ViewOperators};
 use wavetex_geometry::{Atlas, Mesh};
 use wavetex_reflectance::Parameters;
 use wavetex_render::relight::luma;
@@ -68,6 +68,8 @@ pub struct BackProjectInput<'a> {
     pub weight: &'a [f32],
     /// The unwrapping's solver settings.
     pub unwrap: &'a UnwrapParams,
+    /// The views' operators kept so far.
+    pub operators: &'a ViewOperators,
 }
 
 /// Figures of the back-projection, as the build report gives them.
@@ -175,6 +177,7 @@ pub fn back_project_round(
                         v,
                         &md,
                         input.unwrap,
+                        input.operators,
                     )?;
                     // A view without a filtered photograph has no diffuse image to re-solve:
                     // its observations stay, and it gives no correction.

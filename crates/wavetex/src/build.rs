@@ -17,8 +17,9 @@ use serde::Serialize;
 use serde_json::json;
 use wavetex_capture::solve::SolveParams;
 use wavetex_capture::spec::SeparationKind;
-use wavetex_capture::unwrap::{unwrap_mesh, UnwrapParams, Unwrapped};
+use wavetex_capture::unwrap::{unwrap_mesh_with, UnwrapParams, Unwrapped};
 use wavetex_capture::Capture;
+use wavetex_capture::ViewOperators;
 use wavetex_codec::container::Container;
 use wavetex_codec::mesh::{encode_mesh, MeshParams};
 use wavetex_geometry::AtlasParams;
@@ -264,8 +265,20 @@ pub struct BuildReport {
     pub specular_step_auto: Option<SpecularStepChoice>,
     /// Texels of the atlas.
     pub texels: usize,
+    /// The views' operators built and reused since the setup was made
+    /// ([`Setup::operators`]).
+    pub view_operators: ViewOperatorCounts,
     /// Seconds per stage.
     pub seconds: BTreeMap<String, f64>,
+}
+
+/// How often the views' operators ([`wavetex_capture::ViewOperators`]) were built and reused.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct ViewOperatorCounts {
+    /// Operators built (rasterized and made into a matrix).
+    pub built: u64,
+    /// Solves that took a kept operator.
+    pub reused: u64,
 }
 
 /// What the encoder knew, for measuring the decoded model against it.
@@ -627,6 +640,8 @@ pub struct ModelPrior<'a> {
     pub weight: &'a [f32],
     /// Unwrapping settings (the solver's iterations and pull).
     pub unwrap: &'a UnwrapParams,
+    /// The views' operators kept so far ([`Setup::operators`]).
+    pub operators: &'a ViewOperators,
 }
 
 /// The residual per view as the least-energy correction of the decoded model that reproduces
@@ -687,6 +702,7 @@ pub fn model_prior_residual(
                             unfiltered: &mu,
                         },
                         m.unwrap,
+                        m.operators,
                     )?;
                     let w = &m.weight[v * nt..(v + 1) * nt];
                     let observed = |t: usize| w[t] > 0.0;
@@ -885,6 +901,10 @@ pub struct Setup {
     /// The conditions as the decoder sees them: COND holds `f32`, and the display domain's
     /// reference values (`crate::display`) must be the decoder's to the bit.
     pub conds: Vec<Condition>,
+    /// The views' operators, kept from the unwrapping for the back-projection and the
+    /// residual's re-solve within [`crate::memory::operator_cache_bytes`]
+    /// ([`wavetex_capture::operators`]; a copy of the setup starts with none kept).
+    pub operators: ViewOperators,
 }
 
 impl Setup {
@@ -925,6 +945,10 @@ impl Setup {
             refine_auto,
             unwrap: unwrap_params(params),
             conds,
+            operators: ViewOperators::new(
+                capture.views.len(),
+                crate::memory::operator_cache_bytes(capture.max_view_work_bytes),
+            ),
         })
     }
 
@@ -1216,6 +1240,7 @@ pub fn fit_stage(
             lit: &lit,
             weight: &weight,
             unwrap: &residual_unwrap_params(params),
+            operators: &setup.operators,
         };
         let sharp = sharpened.insert(diffuse.clone());
         for _ in 0..rounds {
@@ -1484,6 +1509,10 @@ pub fn finish(
         mesh_refine_auto: setup.refine_auto,
         specular_step_auto: fit.specular_step_auto,
         texels: nt,
+        view_operators: {
+            let (built, reused) = setup.operators.counts();
+            ViewOperatorCounts { built, reused }
+        },
         seconds: stages.to_map(),
     };
     Ok((bytes, model, report))
@@ -1513,7 +1542,13 @@ pub fn prepare(
     let setup = Setup::new(capture, params, &mut stages, progress)?;
     // 2. Unwrap.
     let unwrapped = stages.run(progress, "unwrap", nv as u64, || {
-        unwrap_mesh(capture, &setup.mesh, &setup.unwrap, &|| progress.advance(1))
+        unwrap_mesh_with(
+            capture,
+            &setup.mesh,
+            &setup.unwrap,
+            &|| progress.advance(1),
+            &setup.operators,
+        )
     })?;
     Ok(Prepared {
         setup,
@@ -1690,6 +1725,7 @@ fn build_from(
                     lit: &fit.lit,
                     weight: &fit.weight,
                     unwrap: &residual_unwrap_params(params),
+                    operators: &setup.operators,
                 },
                 params.residual,
                 0..nv,
@@ -1719,6 +1755,9 @@ fn build_from(
             }
         })
     })?;
+    // The views are solved for the last time: their kept operators go before the coding's
+    // peak (a later build from the same setup builds and keeps them again).
+    setup.operators.clear();
     // Without the encoder's side, the observations go before the coding's peak.
     let observations = keep_encoder.then_some((diffuse, specular));
     // The coder fills the residual in place; the encoder's side keeps the unfilled one (the

@@ -368,6 +368,7 @@ pub fn separate_residual_rmse(
                 lit: &enc.lit,
                 weight: &enc.weight,
                 unwrap: &crate::build::residual_unwrap_params(build),
+                operators: &wavetex_capture::ViewOperators::none(),
             },
             ResidualMode::Separate,
             0..enc.conditions.len(),

@@ -48,7 +48,9 @@ pub mod surface;
 pub mod synth;
 pub mod table1;
 
-pub use build::{build, build_file, BuildParams, BuildReport, Built, BuiltFile};
+pub use build::{
+    build, build_file, BuildParams, BuildReport, Built, BuiltFile, ViewOperatorCounts,
+};
 pub use display::ResidualDomain;
 pub use error::Error;
 pub use model::{

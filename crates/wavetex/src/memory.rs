@@ -38,6 +38,24 @@ pub fn view_work_bytes(budget: u64) -> u64 {
     budget / VIEW_WORK_SHARE
 }
 
+/// Divisor of the views-in-flight bytes that the views' kept operators may take
+/// ([`operator_cache_bytes`]).
+pub const OPERATOR_CACHE_SHARE: u64 = 8;
+
+/// Most bytes of kept operators whatever the budget.
+pub const MAX_OPERATOR_CACHE_BYTES: u64 = 1 << 30;
+
+/// The most bytes a build may keep of its views' operators between the solves of the views
+/// ([`wavetex_capture::ViewOperators`]), given the bytes its views in flight may take
+/// ([`wavetex_capture::ReadParams::max_view_work_bytes`]): an eighth of them (a sixteenth of
+/// `--memory`), at most [`MAX_OPERATOR_CACHE_BYTES`]. Within that, the cache takes no more
+/// than an eighth of the build's estimated peak, or 64 MiB
+/// ([`wavetex_capture::ViewOperators::fit_to_store`]), and the build drops it once the
+/// residual has been re-solved.
+pub fn operator_cache_bytes(view_work_bytes: u64) -> u64 {
+    (view_work_bytes / OPERATOR_CACHE_SHARE).min(MAX_OPERATOR_CACHE_BYTES)
+}
+
 /// The bytes the build's arrays of one value per texel and view may take under `budget`
 /// ([`wavetex_capture::ReadParams::max_texel_view_bytes`]): three quarters, the quarter that
 /// held images may take left to them. The views in flight (their half) are taken during

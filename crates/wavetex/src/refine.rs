@@ -16,7 +16,7 @@
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use wavetex_capture::mask::{mask_path, object_mask_in, silhouette};
+use wavetex_capture::mask::{mask_path, object_mask_in, silhouette_of};
 use wavetex_capture::Capture;
 use wavetex_geometry::{refine_pn, Mesh, RefineParams};
 
@@ -78,6 +78,7 @@ pub fn auto_refine(
     coarse: &Mesh,
     refined: &Mesh,
 ) -> Result<RefineChoice, Error> {
+    let closed = [coarse.is_closed_outward(), refined.is_closed_outward()];
     let counts: Vec<Option<(u64, u64, u64)>> = capture
         .views
         .par_iter()
@@ -91,8 +92,8 @@ pub fn auto_refine(
                 coarse,
                 capture.root.as_deref(),
             )?;
-            let a = silhouette(coarse, &v.camera);
-            let b = silhouette(refined, &v.camera);
+            let a = silhouette_of(coarse, closed[0], &v.camera);
+            let b = silhouette_of(refined, closed[1], &v.camera);
             let (mut differ, mut ca, mut cb) = (0u64, 0u64, 0u64);
             for ((&m, &a), &b) in mask.iter().zip(&a).zip(&b) {
                 if a != b {

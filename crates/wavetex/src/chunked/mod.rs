@@ -398,6 +398,7 @@ fn unwrap_chunk(
             &ctx.setup.unwrap,
             views.clone(),
             &|| progress.advance(1),
+            &ctx.setup.operators,
         )
     })?;
     let mut w = Writer::new(&ctx.header(Kind::Unwrap, views));
@@ -663,6 +664,7 @@ fn residual_chunk(
                 lit: &fit.lit,
                 weight: &fit.weight,
                 unwrap: &crate::build::residual_unwrap_params(ctx.params),
+                operators: &ctx.setup.operators,
             },
             ctx.params.residual,
             views.clone(),
