@@ -15,7 +15,9 @@
 //! past half the budget to scratch files (its allocator, `wavetex-cli/src/spill.rs`) and lets
 //! them take the scratch folder's free space besides; a build whose atlas would need more is
 //! refused once the atlas is laid out, before any view is unwrapped, with the counts and what
-//! to change ([`wavetex_capture::unwrap::check_texel_view_budget`]). The default budget
+//! to change ([`wavetex_capture::unwrap::check_texel_view_budget`]). The views' operators
+//! kept between the solves of the views ([`wavetex_capture::ViewOperators`]) take at most
+//! [`operator_cache_bytes`]; they change the time of a build, never its bytes. The default budget
 //! ([`default_budget`]) heeds the limit of the process's control group ([`cgroup_limit`]).
 //!
 //! ```
