@@ -206,18 +206,27 @@ impl ViewOperators {
     }
 }
 
-/// Fingerprint of what an operator depends on besides the camera (never leaves the process).
+/// Fingerprint of what an operator depends on besides the camera (never leaves the process):
+/// the counts, and at most about 4,096 evenly spaced entries of each array, so that it costs
+/// the same whatever the mesh's size (it guards against a cache handed other inputs, not
+/// against a mesh edited in place).
 fn fingerprint(mesh: &Mesh, atlas: &Atlas, samples_per_axis: u32) -> u64 {
+    fn spaced<T>(v: &[T]) -> impl Iterator<Item = &T> {
+        v.iter().step_by((v.len() / 4096).max(1))
+    }
     let mut h = DefaultHasher::new();
     samples_per_axis.hash(&mut h);
-    mesh.triangles.hash(&mut h);
-    for p in &mesh.positions {
+    (mesh.triangles.len(), mesh.positions.len()).hash(&mut h);
+    for t in spaced(&mesh.triangles) {
+        t.hash(&mut h);
+    }
+    for p in spaced(&mesh.positions) {
         for c in p.coords.iter() {
             c.to_bits().hash(&mut h);
         }
     }
-    atlas.texel_count.hash(&mut h);
-    for p in &atlas.patches {
+    (atlas.texel_count, atlas.patches.len()).hash(&mut h);
+    for p in spaced(&atlas.patches) {
         (p.size, p.first_texel, p.tris).hash(&mut h);
     }
     h.finish()

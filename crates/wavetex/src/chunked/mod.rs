@@ -398,7 +398,8 @@ fn unwrap_chunk(
             &ctx.setup.unwrap,
             views.clone(),
             &|| progress.advance(1),
-            &ctx.setup.operators,
+            // A chunk's process ends after its unwrapping: nothing to keep.
+            &wavetex_capture::ViewOperators::none(),
         )
     })?;
     let mut w = Writer::new(&ctx.header(Kind::Unwrap, views));
@@ -664,7 +665,8 @@ fn residual_chunk(
                 lit: &fit.lit,
                 weight: &fit.weight,
                 unwrap: &crate::build::residual_unwrap_params(ctx.params),
-                operators: &ctx.setup.operators,
+                // Each view of the chunk is solved once here: nothing to keep.
+                operators: &wavetex_capture::ViewOperators::none(),
             },
             ctx.params.residual,
             views.clone(),
