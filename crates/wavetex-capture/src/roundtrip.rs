@@ -1,5 +1,5 @@
 //! Round-trip measurement: render each view's unwrapped unfiltered texels back through the
-//! [`SampleMatrix`] (plus, for uncovered parts of pixels, the background the unwrapping fitted
+//! [`wavetex_geometry::SampleMatrix`] (plus, for uncovered parts of pixels, the background the unwrapping fitted
 //! against: the declared one for [`Silhouette::Known`], else the input image itself, a
 //! resampling diagnostic, not a model score) and compare with
 //! the input over object pixels, as RMSE in 8-bit sRGB units (unrounded). This is the resampling

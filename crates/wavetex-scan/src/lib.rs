@@ -1,5 +1,5 @@
 //! Geometry acquisition for wavetex (the paper's section 2): range scans of an object on a
-//! turntable are aligned into one frame ([`align`]), and the colour camera is calibrated from
+//! turntable are aligned into one frame ([`mod@align`]), and the colour camera is calibrated from
 //! checkerboard photographs ([`calibrate`]).
 //!
 //! Inputs are the `wavetex-scans/1` set (`scans.json` + PLY point clouds, [`io`]) and a

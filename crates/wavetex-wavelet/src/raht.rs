@@ -20,7 +20,7 @@
 //! given identical inputs) -> [`Raht::forward`] on `cols` signals at once (row-major
 //! `[point][col]`) -> coefficients `[coefficient][col]`, coarse to fine: row 0 is the DC of the
 //! root, then the high-pass coefficients from the last merge to the first, so every
-//! coefficient's [`Raht::parent`] comes before it -> [`Raht::inverse`].
+//! coefficient's parent (`Raht::parent`) comes before it -> [`Raht::inverse`].
 //!
 //! Written here rather than taken from a crate: no maintained Rust crate implements RAHT, and the
 //! codec needs its exact tree (parents, scales) for context modelling.

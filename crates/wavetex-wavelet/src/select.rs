@@ -62,7 +62,7 @@ fn rank<T: Float>(values: &[T], a: usize, b: usize) -> Ordering {
         .then(a.cmp(&b))
 }
 
-/// Sizes from which [`select_largest`] selects by radix ([`select_by_radix`]) instead of by
+/// Sizes from which [`select_largest`] selects by radix (`select_by_radix`) instead of by
 /// quickselect over an index permutation: the permutation is 8 bytes per value (twice an `f32`
 /// coefficient array; 150 MB for the 19 M residual coefficients of a 512 x 512, 36-view
 /// capture, the largest allocation of its build), the radix select's histograms 512 KiB in all.

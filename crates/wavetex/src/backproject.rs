@@ -1,7 +1,7 @@
 //! Multi-view super-resolution of the diffuse observations: iterative back-projection (after
 //! Irani and Peleg's) with a per-texel significance gate.
 //!
-//! The unwrapping ([`wavetex_capture::unwrap`]) solves each view alone, pulled toward the
+//! The unwrapping ([`wavetex_capture::unwrap()`]) solves each view alone, pulled toward the
 //! plain bilinear samples of that view. A texture finer than one view's pixels then comes out
 //! of every view smoothed and aliased its own way, and the fit's `K_d` (a weighted mean over
 //! the views) is blurred by all of them: the residual has to restore the detail view by view,

@@ -55,7 +55,7 @@ const TEXEL_CHUNK: usize = 256;
 
 /// Peak bytes per atlas texel that an on-demand residual holds or uses while reconstructing a
 /// view, besides its columns: the surface transform's tree and the coder's shape (about 50),
-/// two decoding columns (8), the inverse transform's three buffers of [`COLUMN_GROUP`] columns
+/// two decoding columns (8), the inverse transform's three buffers of `COLUMN_GROUP` columns
 /// (288), the reference's model shading (24), the kept views with their references and flags
 /// ([`CACHED_VIEWS`] x 25), and the copy handed out (12).
 pub const ON_DEMAND_BYTES_PER_TEXEL: u64 = 512;

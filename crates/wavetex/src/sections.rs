@@ -3,7 +3,7 @@
 //! reflectance parameter maps, coded lossily per patch with the wavelet machinery).
 //!
 //! Every decoder here checks sizes against what it read before allocating, and reports a
-//! [`CodecError`] naming the section.
+//! [`wavetex_codec::CodecError`] naming the section.
 
 use nalgebra::{Point3, Unit, Vector3};
 use wavetex_codec::container::{compress, decompress_bounded};

@@ -3,7 +3,7 @@
 //!
 //! The polarizer separations take the diffuse reflection from the filtered (crossed-polarizer)
 //! photographs, `I_d = gain * I_crossed`, as unwrapping does
-//! ([`wavetex_capture::unwrap`]; with a parallel-polarizer photograph the specular is
+//! ([`wavetex_capture::unwrap()`]; with a parallel-polarizer photograph the specular is
 //! `gain/2 * (I_parallel - I_crossed)`, else `I_unfiltered - I_d`):
 //!
 //! - [`Separation::Circular`] (the paper's): that split as it is.

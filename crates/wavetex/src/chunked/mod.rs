@@ -1,4 +1,4 @@
-//! Chunked builds: [`crate::build`] split into stages that separate processes run, for a
+//! Chunked builds: [`crate::build()`] split into stages that separate processes run, for a
 //! cluster's batch scheduler (a Slurm job array, a Kubernetes Indexed Job; see `deploy/`), or
 //! that one process runs in turn and resumes after an interruption ([`run_all`]).
 //!
@@ -128,7 +128,7 @@ pub enum Outcome {
     Wrote(PathBuf),
     /// The merge: the model's bytes and the build's figures (the caller writes the file).
     Model {
-        /// The `.wtex` bytes, identical to [`crate::build`]'s.
+        /// The `.wtex` bytes, identical to [`crate::build()`]'s.
         bytes: Vec<u8>,
         /// Figures of the build (the fit's from `fit.bin`; seconds of this process).
         report: Box<BuildReport>,

@@ -5,7 +5,7 @@
 //! `max_spatial_levels`); each level stores its detail `G_l - expand(G_{l+1})` and the top level
 //! its low-pass. The pyramid is overcomplete (about 1 + 1/8 + 1/64 of the samples for three
 //! halved axes), the largest `keep`% of all its values over the whole model are kept, quantized
-//! with the selection threshold as step and entropy coded with [`CoeffCoder`] per class and level.
+//! with the selection threshold as step and entropy coded with [`wavetex_codec::coeff::CoeffCoder`] per class and level.
 //! Hand-written: the reduce/expand filters (no library implements them on these blocks).
 //!
 //! Stream: `u32 n_views`, `u8 components`, `u8 view_levels`, `f32 step`, the class table, then
